@@ -1,0 +1,1 @@
+//! zsel_kernels: hand-written CPU hot paths for ResNet9 as candle custom ops.
