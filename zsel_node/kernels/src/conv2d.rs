@@ -1,0 +1,367 @@
+//! 2-D convolution (no bias, groups 1, dilation 1) with input and weight gradients, computed
+//! channels-last by the microkernel tiles without an im2col buffer.
+//!
+//! Input-gradient for stride s is split into s×s output-parity classes, each a dense convolution
+//! with its own subset of taps, so strided layers do no work on inserted zeros.
+
+use crate::gemm::{pack_b, pixel_gemm, row_gemm};
+use crate::layout::{
+    self, f32_data, nchw_as_nhwc, nhwc_contiguous, pad_nhwc, round16, with_f32, Nhwc,
+};
+use candle_core::{bail, CpuStorage, CustomOp2, Device, Layout, Result, Shape, Tensor};
+
+/// Geometry of one convolution.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvGeom {
+    /// Input dims (channels-last).
+    pub x: Nhwc,
+    pub cout: usize,
+    pub kh: usize,
+    pub kw: usize,
+    pub stride: usize,
+    pub pad: usize,
+}
+
+impl ConvGeom {
+    /// Output height.
+    pub fn ho(&self) -> usize {
+        (self.x.h + 2 * self.pad - self.kh) / self.stride + 1
+    }
+    /// Output width.
+    pub fn wo(&self) -> usize {
+        (self.x.w + 2 * self.pad - self.kw) / self.stride + 1
+    }
+    /// Output dims (channels-last).
+    pub fn y(&self) -> Nhwc {
+        Nhwc {
+            n: self.x.n,
+            h: self.ho(),
+            w: self.wo(),
+            c: self.cout,
+        }
+    }
+
+    fn check(x: Nhwc, wdims: &[usize], stride: usize, pad: usize) -> Result<ConvGeom> {
+        let &[cout, cin, kh, kw] = wdims else {
+            bail!("zsel conv2d: weight must be [cout, cin, kh, kw], got {wdims:?}")
+        };
+        if cin != x.c {
+            bail!(
+                "zsel conv2d: input has {} channels but the weight expects {cin}",
+                x.c
+            )
+        }
+        if stride == 0 {
+            bail!("zsel conv2d: stride must be ≥ 1")
+        }
+        if x.h + 2 * pad < kh || x.w + 2 * pad < kw {
+            bail!(
+                "zsel conv2d: input {}×{} with padding {pad} is smaller than the {kh}×{kw} kernel",
+                x.h,
+                x.w
+            )
+        }
+        Ok(ConvGeom {
+            x,
+            cout,
+            kh,
+            kw,
+            stride,
+            pad,
+        })
+    }
+}
+
+/// Convolution of an NCHW-shaped `x` with an OIHW `w` (no bias), differentiable in both.
+/// The result is an NCHW-shaped channels-last view; numerics match `Tensor::conv2d`.
+pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<Tensor> {
+    let (n, _, h, wd) = x.dims4()?;
+    ConvGeom::check(
+        Nhwc {
+            n,
+            h,
+            w: wd,
+            c: x.dim(1)?,
+        },
+        w.dims(),
+        stride,
+        padding,
+    )?;
+    x.apply_op2(w, Conv2dOp { stride, padding })?
+        .permute((0, 3, 1, 2))
+}
+
+struct Conv2dOp {
+    stride: usize,
+    padding: usize,
+}
+
+impl CustomOp2 for Conv2dOp {
+    fn name(&self) -> &'static str {
+        "zsel-conv2d"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (x, xd) = nchw_as_nhwc(f32_data(s1, self.name())?, l1, self.name())?;
+        let w = layout::contiguous(f32_data(s2, self.name())?, l2);
+        let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
+        let y = forward(&x, &w, g);
+        let yd = g.y();
+        Ok((CpuStorage::F32(y), Shape::from((yd.n, yd.h, yd.w, yd.c))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let name = "zsel-conv2d-bwd";
+        let (n, c, h, wd) = x.dims4()?;
+        let g = ConvGeom::check(Nhwc { n, h, w: wd, c }, w.dims(), self.stride, self.padding)?;
+        with_f32(grad, name, |gd, gl| {
+            let (dy, dyd) = nhwc_contiguous(gd, gl, name)?;
+            if dyd != g.y() {
+                bail!(
+                    "{name}: gradient shape {dyd:?} does not match the output {:?}",
+                    g.y()
+                )
+            }
+            let dx = if x.track_op() {
+                let wv = with_f32(
+                    w,
+                    name,
+                    |wv, wl| Ok(layout::contiguous(wv, wl).into_owned()),
+                )?;
+                Some(layout::nchw_view_from_nhwc(
+                    backward_input(&dy, &wv, g),
+                    g.x,
+                )?)
+            } else {
+                None
+            };
+            let dw = if w.track_op() {
+                let xv = with_f32(x, name, |xv, xl| {
+                    Ok(nchw_as_nhwc(xv, xl, name)?.0.into_owned())
+                })?;
+                Some(Tensor::from_vec(
+                    backward_weight(&xv, &dy, g),
+                    w.shape(),
+                    &Device::Cpu,
+                )?)
+            } else {
+                None
+            };
+            Ok((dx, dw))
+        })
+    }
+}
+
+/// Forward convolution: NHWC `x`, OIHW `w` → NHWC output.
+pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (p, s) = (g.pad, g.stride);
+    let (ho, wo) = (g.ho(), g.wo());
+    let (hp, wp) = (h + 2 * p, wd + 2 * p);
+    let xpad = if p == 0 {
+        std::borrow::Cow::Borrowed(x)
+    } else {
+        pad_nhwc(x, g.x, p, p, p, p, 0).into()
+    };
+    let khw = g.kh * g.kw;
+    let cout_pad = round16(g.cout);
+    let (packed, ps) = pack_b(khw * cin, cout_pad, |k, j| {
+        if j < g.cout {
+            let (t, ci) = (k / cin, k % cin);
+            w[(j * cin + ci) * khw + t]
+        } else {
+            0.0
+        }
+    });
+    let taps: Vec<usize> = (0..khw)
+        .map(|t| ((t / g.kw) * wp + t % g.kw) * cin)
+        .collect();
+    let m = n * ho * wo;
+    let mut a_rows = Vec::with_capacity(m);
+    for b in 0..n {
+        for oy in 0..ho {
+            for ox in 0..wo {
+                a_rows.push(((b * hp + oy * s) * wp + ox * s) * cin);
+            }
+        }
+    }
+    let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
+    let mut y = vec![0f32; m * cout_pad];
+    row_gemm(&xpad, &a_rows, &taps, cin, &packed, &ps, &mut y, &c_rows);
+    compact_channels(y, m, cout_pad, g.cout)
+}
+
+/// Input gradient: NHWC `dy` (output dims), OIHW `w` → NHWC gradient of the input.
+pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (p, s) = (g.pad as i64, g.stride as i64);
+    let (ho, wo) = (g.ho(), g.wo());
+    let cout = g.cout;
+    let khw = g.kh * g.kw;
+    // Taps of each output-parity class and the offsets they read in dy.
+    struct Class {
+        ry: usize,
+        rx: usize,
+        taps: Vec<(usize, i64, i64)>,
+    }
+    let mut classes = Vec::new();
+    let (mut lo_h, mut hi_h, mut lo_w, mut hi_w) = (0i64, 0i64, 0i64, 0i64);
+    for ry in 0..g.stride.min(h) {
+        for rx in 0..g.stride.min(wd) {
+            let mut taps = Vec::new();
+            for ky in 0..g.kh {
+                for kx in 0..g.kw {
+                    let (ny, nx) = (ry as i64 + p - ky as i64, rx as i64 + p - kx as i64);
+                    if ny.rem_euclid(s) == 0 && nx.rem_euclid(s) == 0 {
+                        let (dh, dw) = (ny / s, nx / s);
+                        let (amax, bmax) = (
+                            ((h - 1 - ry) / g.stride) as i64,
+                            ((wd - 1 - rx) / g.stride) as i64,
+                        );
+                        lo_h = lo_h.max(-dh);
+                        lo_w = lo_w.max(-dw);
+                        hi_h = hi_h.max(amax + dh - (ho as i64 - 1));
+                        hi_w = hi_w.max(bmax + dw - (wo as i64 - 1));
+                        taps.push((ky * g.kw + kx, dh, dw));
+                    }
+                }
+            }
+            if !taps.is_empty() {
+                classes.push(Class { ry, rx, taps });
+            }
+        }
+    }
+    let yd = g.y();
+    let dyp = pad_nhwc(
+        dy,
+        yd,
+        lo_h as usize,
+        hi_h as usize,
+        lo_w as usize,
+        hi_w as usize,
+        0,
+    );
+    let (hq, wq) = (ho + (lo_h + hi_h) as usize, wo + (lo_w + hi_w) as usize);
+    let cin_pad = round16(cin);
+    let mut dx = vec![0f32; n * h * wd * cin_pad];
+    for cl in &classes {
+        let taps: Vec<usize> = cl
+            .taps
+            .iter()
+            .map(|&(_, dh, dw)| (((dh + lo_h) as usize) * wq + (dw + lo_w) as usize) * cout)
+            .collect();
+        let tap_idx: Vec<usize> = cl.taps.iter().map(|t| t.0).collect();
+        let (packed, ps) = pack_b(tap_idx.len() * cout, cin_pad, |k, j| {
+            if j < cin {
+                let (ti, co) = (k / cout, k % cout);
+                w[(co * cin + j) * khw + tap_idx[ti]]
+            } else {
+                0.0
+            }
+        });
+        let (na, nb) = (
+            (h - cl.ry).div_ceil(g.stride),
+            (wd - cl.rx).div_ceil(g.stride),
+        );
+        let mut a_rows = Vec::with_capacity(n * na * nb);
+        let mut c_rows = Vec::with_capacity(n * na * nb);
+        for b in 0..n {
+            for a in 0..na {
+                for bb in 0..nb {
+                    a_rows.push(((b * hq + a) * wq + bb) * cout);
+                    c_rows.push(
+                        ((b * h + a * g.stride + cl.ry) * wd + bb * g.stride + cl.rx) * cin_pad,
+                    );
+                }
+            }
+        }
+        row_gemm(&dyp, &a_rows, &taps, cout, &packed, &ps, &mut dx, &c_rows);
+    }
+    compact_channels(dx, n * h * wd, cin_pad, cin)
+}
+
+/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient of the weight.
+pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (p, s) = (g.pad, g.stride);
+    let (ho, wo) = (g.ho(), g.wo());
+    let (hp, wp) = (h + 2 * p, wd + 2 * p);
+    let xpad = pad_nhwc(x, g.x, p, p, p, p, 16);
+    let cout = g.cout;
+    let cout_pad = round16(cout);
+    let dyp: std::borrow::Cow<[f32]> = if cout_pad == cout {
+        dy.into()
+    } else {
+        let m = n * ho * wo;
+        let mut v = vec![0f32; m * cout_pad];
+        for i in 0..m {
+            v[i * cout_pad..i * cout_pad + cout].copy_from_slice(&dy[i * cout..(i + 1) * cout]);
+        }
+        v.into()
+    };
+    let mut k_base = Vec::with_capacity(n * ho * wo);
+    for b in 0..n {
+        for oy in 0..ho {
+            for ox in 0..wo {
+                k_base.push(((b * hp + oy * s) * wp + ox * s) * cin);
+            }
+        }
+    }
+    let khw = g.kh * g.kw;
+    let groups: Vec<(usize, usize, usize)> = (0..khw)
+        .map(|t| (t * cin, ((t / g.kw) * wp + t % g.kw) * cin, cin))
+        .collect();
+    let mut cbuf = vec![0f32; khw * cin * cout_pad];
+    pixel_gemm(
+        &xpad, &k_base, &groups, &dyp, cout_pad, cout_pad, &mut cbuf, cout_pad,
+    );
+    let mut dw = vec![0f32; cout * cin * khw];
+    for t in 0..khw {
+        for ci in 0..cin {
+            let row = &cbuf[(t * cin + ci) * cout_pad..];
+            for co in 0..cout {
+                dw[(co * cin + ci) * khw + t] = row[co];
+            }
+        }
+    }
+    dw
+}
+
+/// Drops the zero channels that padded `c` up to `c_pad`.
+fn compact_channels(v: Vec<f32>, rows: usize, c_pad: usize, c: usize) -> Vec<f32> {
+    if c_pad == c {
+        return v;
+    }
+    let mut out = vec![0f32; rows * c];
+    for r in 0..rows {
+        out[r * c..(r + 1) * c].copy_from_slice(&v[r * c_pad..r * c_pad + c]);
+    }
+    out
+}

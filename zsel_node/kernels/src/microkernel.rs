@@ -1,0 +1,251 @@
+//! Register-blocked f32 GEMM tiles, the single compute core behind every convolution here.
+//!
+//! Two tile shapes cover forward, input-gradient and weight-gradient convolutions without an
+//! im2col buffer: rows are addressed through per-row offsets into a (padded, channels-last)
+//! source, so a convolution tap is just an extra offset. AVX-512 when the CPU has it, a portable
+//! scalar loop otherwise (same results up to summation order).
+
+/// Lanes of one SIMD vector; column blocks are multiples of this.
+pub const LANES: usize = 16;
+
+/// One output tile of a "rows × taps × channels" GEMM:
+/// `C[r, j] (+)= Σ_t Σ_i A[a_rows[r] + taps[t] + i] · B[(t·kc + i)·ldb + j]` for `r < rows`,
+/// `j < 16·nv`. `a_rows`/`c_rows` have `mr` entries (unused rows may repeat a valid offset).
+#[derive(Clone, Copy)]
+pub struct RowTile<'a> {
+    pub a: &'a [f32],
+    pub a_rows: &'a [usize],
+    pub taps: &'a [usize],
+    pub kc: usize,
+    pub b: &'a [f32],
+    pub ldb: usize,
+    pub c_rows: &'a [usize],
+    pub rows: usize,
+    pub accumulate: bool,
+}
+
+/// One output tile of a GEMM reducing over pixels (weight gradients):
+/// `C[r·ldc + j] (+)= Σ_k A[k_base[k] + a_off + r] · B[k·ldb + j]` for `r < rows`, `j < 16·nv`.
+/// `A` must have `mr` readable floats past every `k_base[k] + a_off` (callers keep slack).
+#[derive(Clone, Copy)]
+pub struct PixelTile<'a> {
+    pub a: &'a [f32],
+    pub k_base: &'a [usize],
+    pub a_off: usize,
+    pub b: &'a [f32],
+    pub ldb: usize,
+    pub ldc: usize,
+    pub rows: usize,
+    pub accumulate: bool,
+}
+
+/// Whether the AVX-512 tiles can run on this CPU (checked once).
+pub fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| is_x86_feature_detected!("avx512f"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Row-tile height for a column block of `nv` vectors (keeps ≤ 24 accumulators in registers).
+pub fn row_tile_height(nv: usize) -> usize {
+    match nv {
+        4 => 6,
+        2 => 12,
+        _ => 12,
+    }
+}
+
+/// Pixel-tile height (rows of consecutive channels) for a column block of `nv` vectors.
+pub fn pixel_tile_height(nv: usize) -> usize {
+    row_tile_height(nv)
+}
+
+/// Runs one [`RowTile`] writing into `c` (column block of `nv` vectors starting at `c[0]`).
+///
+/// # Safety
+/// Every offset the tile describes must lie inside `a`, `b` and `c`; `c` may be shared between
+/// threads only for disjoint tiles.
+pub unsafe fn row_tile(t: &RowTile<'_>, nv: usize, c: *mut f32) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked above); bounds are the caller's contract.
+        unsafe {
+            match (nv, t.a_rows.len()) {
+                (4, 6) => return avx512::row_tile::<6, 4>(t, c),
+                (2, 12) => return avx512::row_tile::<12, 2>(t, c),
+                (1, 12) => return avx512::row_tile::<12, 1>(t, c),
+                _ => {}
+            }
+        }
+    }
+    // SAFETY: forwarded contract.
+    unsafe { row_tile_scalar(t, nv, c) }
+}
+
+/// Runs one [`PixelTile`] writing into `c` (tile origin).
+///
+/// # Safety
+/// As for [`row_tile`].
+pub unsafe fn pixel_tile(t: &PixelTile<'_>, nv: usize, mr: usize, c: *mut f32) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the CPU supports AVX-512F; bounds are the caller's contract.
+        unsafe {
+            match (nv, mr) {
+                (4, 6) => return avx512::pixel_tile::<6, 4>(t, c),
+                (2, 12) => return avx512::pixel_tile::<12, 2>(t, c),
+                (1, 12) => return avx512::pixel_tile::<12, 1>(t, c),
+                _ => {}
+            }
+        }
+    }
+    // SAFETY: forwarded contract.
+    unsafe { pixel_tile_scalar(t, nv, c) }
+}
+
+unsafe fn row_tile_scalar(t: &RowTile<'_>, nv: usize, c: *mut f32) {
+    let nb = nv * LANES;
+    let mut acc = vec![0f32; nb];
+    for r in 0..t.rows {
+        acc.iter_mut().for_each(|v| *v = 0.0);
+        for (ti, &off) in t.taps.iter().enumerate() {
+            let arow = &t.a[t.a_rows[r] + off..t.a_rows[r] + off + t.kc];
+            for (i, &av) in arow.iter().enumerate() {
+                let brow = &t.b[(ti * t.kc + i) * t.ldb..(ti * t.kc + i) * t.ldb + nb];
+                for (s, &bv) in acc.iter_mut().zip(brow) {
+                    *s += av * bv;
+                }
+            }
+        }
+        for (j, &s) in acc.iter().enumerate() {
+            // SAFETY: caller guarantees the tile lies inside `c`.
+            unsafe {
+                let p = c.add(t.c_rows[r] + j);
+                *p = if t.accumulate { *p + s } else { s };
+            }
+        }
+    }
+}
+
+unsafe fn pixel_tile_scalar(t: &PixelTile<'_>, nv: usize, c: *mut f32) {
+    let nb = nv * LANES;
+    let mut acc = vec![0f32; nb];
+    for r in 0..t.rows {
+        acc.iter_mut().for_each(|v| *v = 0.0);
+        for (k, &kb) in t.k_base.iter().enumerate() {
+            let av = t.a[kb + t.a_off + r];
+            let brow = &t.b[k * t.ldb..k * t.ldb + nb];
+            for (s, &bv) in acc.iter_mut().zip(brow) {
+                *s += av * bv;
+            }
+        }
+        for (j, &s) in acc.iter().enumerate() {
+            // SAFETY: caller guarantees the tile lies inside `c`.
+            unsafe {
+                let p = c.add(r * t.ldc + j);
+                *p = if t.accumulate { *p + s } else { s };
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{PixelTile, RowTile, LANES};
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn row_tile<const MR: usize, const NV: usize>(t: &RowTile<'_>, c: *mut f32) {
+        let mut acc = [[_mm512_setzero_ps(); NV]; MR];
+        let a = t.a.as_ptr();
+        let b = t.b.as_ptr();
+        let kc = t.kc;
+        for (ti, &off) in t.taps.iter().enumerate() {
+            let mut ap = [a; MR];
+            for r in 0..MR {
+                // SAFETY: offsets are inside `a` by the caller's contract.
+                ap[r] = unsafe { a.add(t.a_rows[r] + off) };
+            }
+            let mut bp = b.wrapping_add(ti * kc * t.ldb);
+            for i in 0..kc {
+                let mut bv = [_mm512_setzero_ps(); NV];
+                for v in 0..NV {
+                    // SAFETY: 16 floats at bp + 16v are inside `b`.
+                    bv[v] = unsafe { _mm512_loadu_ps(bp.add(v * LANES)) };
+                }
+                for r in 0..MR {
+                    // SAFETY: ap[r] + i is inside `a`.
+                    let av = _mm512_set1_ps(unsafe { *ap[r].add(i) });
+                    for v in 0..NV {
+                        acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+                    }
+                }
+                bp = bp.wrapping_add(t.ldb);
+            }
+        }
+        for r in 0..MR {
+            if r < t.rows {
+                for v in 0..NV {
+                    // SAFETY: the tile's outputs lie inside `c`.
+                    unsafe {
+                        let p = c.add(t.c_rows[r] + v * LANES);
+                        let s = if t.accumulate {
+                            _mm512_add_ps(_mm512_loadu_ps(p), acc[r][v])
+                        } else {
+                            acc[r][v]
+                        };
+                        _mm512_storeu_ps(p, s);
+                    }
+                }
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn pixel_tile<const MR: usize, const NV: usize>(t: &PixelTile<'_>, c: *mut f32) {
+        let mut acc = [[_mm512_setzero_ps(); NV]; MR];
+        // SAFETY: a_off is inside `a` by the caller's contract.
+        let a = unsafe { t.a.as_ptr().add(t.a_off) };
+        let mut bp = t.b.as_ptr();
+        for &kb in t.k_base {
+            let mut bv = [_mm512_setzero_ps(); NV];
+            for v in 0..NV {
+                // SAFETY: B row k lies inside `b`.
+                bv[v] = unsafe { _mm512_loadu_ps(bp.add(v * LANES)) };
+            }
+            // SAFETY: MR floats past kb + a_off are readable (caller keeps slack).
+            let ap = unsafe { a.add(kb) };
+            for r in 0..MR {
+                // SAFETY: see above.
+                let av = _mm512_set1_ps(unsafe { *ap.add(r) });
+                for v in 0..NV {
+                    acc[r][v] = _mm512_fmadd_ps(av, bv[v], acc[r][v]);
+                }
+            }
+            bp = bp.wrapping_add(t.ldb);
+        }
+        for r in 0..MR {
+            if r < t.rows {
+                for v in 0..NV {
+                    // SAFETY: the tile's outputs lie inside `c`.
+                    unsafe {
+                        let p = c.add(r * t.ldc + v * LANES);
+                        let s = if t.accumulate {
+                            _mm512_add_ps(_mm512_loadu_ps(p), acc[r][v])
+                        } else {
+                            acc[r][v]
+                        };
+                        _mm512_storeu_ps(p, s);
+                    }
+                }
+            }
+        }
+    }
+}

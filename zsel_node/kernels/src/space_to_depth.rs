@@ -1,0 +1,87 @@
+//! Space-to-depth (the ResNet stem's 4×4 pixel unshuffle, PyTorch channel order
+//! `(dy·b + dx)·C + c`), forward and backward, producing channels-last output.
+
+use crate::layout::{f32_data, nchw_as_nhwc, nchw_view_from_nhwc, nhwc_contiguous, with_f32, Nhwc};
+use candle_core::{bail, CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use rayon::prelude::*;
+
+/// `[N, C, H, W] → [N, b²·C, H/b, W/b]` with output channel `(dy·b + dx)·C + c` holding input
+/// pixel `(b·y + dy, b·x + dx)` of channel `c`, as the reference `SpaceToDepth` module.
+pub fn space_to_depth(x: &Tensor, block: usize) -> Result<Tensor> {
+    let (_, _, h, w) = x.dims4()?;
+    if block == 0 || h % block != 0 || w % block != 0 {
+        bail!("zsel space_to_depth: input {h}×{w} is not divisible by the block size {block}")
+    }
+    x.apply_op1(SpaceToDepthOp { b: block })?
+        .permute((0, 3, 1, 2))
+}
+
+struct SpaceToDepthOp {
+    b: usize,
+}
+
+/// Moves data between the NHWC input `big` and the NHWC output `small` (one row of the output at a
+/// time); `to_small` picks the direction.
+fn shuffle(big: &mut [f32], small: &mut [f32], d: Nhwc, b: usize, to_small: bool) {
+    let (ho, wo, c) = (d.h / b, d.w / b, d.c);
+    let run = b * c;
+    let rows_small: Vec<&mut [f32]> = small.chunks_mut(wo * b * b * c).collect();
+    let rows_big: Vec<&mut [f32]> = big.chunks_mut(b * d.w * c).collect();
+    rows_small.into_par_iter().zip(rows_big).for_each(|(s, g)| {
+        let _ = ho;
+        for dy in 0..b {
+            for x in 0..wo {
+                let gi = (dy * d.w + x * b) * c;
+                let si = x * b * b * c + dy * run;
+                if to_small {
+                    s[si..si + run].copy_from_slice(&g[gi..gi + run]);
+                } else {
+                    g[gi..gi + run].copy_from_slice(&s[si..si + run]);
+                }
+            }
+        }
+    });
+}
+
+impl CustomOp1 for SpaceToDepthOp {
+    fn name(&self) -> &'static str {
+        "zsel-space-to-depth"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (x, d) = nchw_as_nhwc(f32_data(s, self.name())?, l, self.name())?;
+        let b = self.b;
+        let mut big = x.into_owned();
+        let mut out = vec![0f32; d.len()];
+        shuffle(&mut big, &mut out, d, b, true);
+        Ok((
+            CpuStorage::F32(out),
+            Shape::from((d.n, d.h / b, d.w / b, d.c * b * b)),
+        ))
+    }
+
+    fn bwd(&self, x: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let name = "zsel-space-to-depth-bwd";
+        let (n, c, h, w) = x.dims4()?;
+        let d = Nhwc { n, h, w, c };
+        let b = self.b;
+        let dx = with_f32(grad, name, |gv, gl| {
+            let (dy, dd) = nhwc_contiguous(gv, gl, name)?;
+            if dd
+                != (Nhwc {
+                    n,
+                    h: h / b,
+                    w: w / b,
+                    c: c * b * b,
+                })
+            {
+                bail!("{name}: gradient shape {dd:?} does not match the output")
+            }
+            let mut small = dy.into_owned();
+            let mut dx = vec![0f32; d.len()];
+            shuffle(&mut dx, &mut small, d, b, false);
+            Ok(dx)
+        })?;
+        Ok(Some(nchw_view_from_nhwc(dx, d)?))
+    }
+}

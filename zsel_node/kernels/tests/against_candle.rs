@@ -1,0 +1,304 @@
+//! Every zsel kernel against the stock candle op it replaces, forward and gradients, on random
+//! shapes drawn from a seeded host RNG. Error measure: max |ours − stock| / max |stock| ≤ 1e-4.
+
+use candle_core::{DType, Device, Module, Result, Tensor, Var};
+
+/// Small deterministic RNG (xorshift64*), so failures reproduce.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
+        v[self.below(v.len())]
+    }
+    fn normal(&mut self, shape: &[usize]) -> Tensor {
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|_| {
+                let (a, b) = (
+                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
+                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
+                );
+                ((-2.0 * (a + 1e-12).ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()) as f32
+            })
+            .collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+}
+
+/// Stock convolution in a form whose candle backward works for every shape: candle's conv2d
+/// backward fails unless (h + 2p − k) is a multiple of the stride, so pad explicitly and crop the
+/// rows/columns no output reads (both differentiable) before a padding-free stock conv.
+fn stock_conv(x: &Tensor, w: &Tensor, stride: usize, pad: usize) -> Result<Tensor> {
+    let (_, _, h, wd) = x.dims4()?;
+    let k = w.dim(2)?;
+    let x = x.pad_with_zeros(2, pad, pad)?.pad_with_zeros(3, pad, pad)?;
+    let (ho, wo) = (
+        (h + 2 * pad - k) / stride + 1,
+        (wd + 2 * pad - k) / stride + 1,
+    );
+    let x = x
+        .narrow(2, 0, (ho - 1) * stride + k)?
+        .narrow(3, 0, (wo - 1) * stride + k)?;
+    x.conv2d(w, 0, stride, 1, 1)
+}
+
+/// Stock AvgPool(3, 2, pad 1, count_include_pad): candle has no padded pool and no backward for
+/// stride ≠ kernel, so write it as a convolution with a fixed 1/9 diagonal kernel.
+fn stock_avg_pool_3s2p1(x: &Tensor) -> Result<Tensor> {
+    let c = x.dim(1)?;
+    let mut w = vec![0f32; c * c * 9];
+    for i in 0..c {
+        w[(i * c + i) * 9..(i * c + i) * 9 + 9]
+            .iter_mut()
+            .for_each(|v| *v = 1.0 / 9.0);
+    }
+    stock_conv(x, &Tensor::from_vec(w, (c, c, 3, 3), &Device::Cpu)?, 2, 1)
+}
+
+fn rel_err(ours: &Tensor, stock: &Tensor) -> f32 {
+    assert_eq!(ours.dims(), stock.dims(), "shapes differ");
+    let diff = (ours - stock)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap();
+    let scale = stock.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
+    let (d, s) = (
+        diff.to_scalar::<f32>().unwrap(),
+        scale.to_scalar::<f32>().unwrap(),
+    );
+    d / s.max(1e-12)
+}
+
+fn assert_close(what: &str, ours: &Tensor, stock: &Tensor) {
+    let e = rel_err(ours, stock);
+    assert!(e <= 1e-4, "{what}: relative error {e:e} > 1e-4");
+}
+
+/// Runs `f` on stock and zsel paths with the same inputs; compares outputs and the gradients of
+/// `Σ out · r` with respect to every input.
+fn check(
+    what: &str,
+    inputs: &[Tensor],
+    rng: &mut Rng,
+    f: impl Fn(bool, &[Tensor]) -> Result<Tensor>,
+) {
+    let run = |zsel: bool| {
+        let vars: Vec<Var> = inputs
+            .iter()
+            .map(|t| Var::from_tensor(t).unwrap())
+            .collect();
+        let ts: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
+        let out = f(zsel, &ts).unwrap();
+        (vars, out)
+    };
+    let (sv, so) = run(false);
+    let (zv, zo) = run(true);
+    assert_close(&format!("{what} forward"), &zo, &so);
+    let r = rng.normal(so.dims());
+    let sg = (&so * &r)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap_or_else(|e| panic!("{what}: stock backward: {e}"));
+    let zg = (&zo * &r).unwrap().sum_all().unwrap().backward().unwrap();
+    for (i, (s, z)) in sv.iter().zip(&zv).enumerate() {
+        let (gs, gz) = (
+            sg.get(s).expect("stock grad"),
+            zg.get(z).expect("zsel grad"),
+        );
+        assert_close(&format!("{what} grad of input {i}"), gz, gs);
+    }
+}
+
+#[test]
+fn conv2d_matches_candle_on_random_shapes() {
+    let mut rng = Rng(0x5eed_c0de);
+    for case in 0..24 {
+        let n = 1 + rng.below(3);
+        let cin = rng.pick(&[3, 16, 32, 48, 20]);
+        let cout = rng.pick(&[16, 32, 64, 24, 128]);
+        let k = rng.pick(&[1, 3]);
+        let stride = rng.pick(&[1, 2]);
+        let pad = if k == 3 { rng.pick(&[0, 1]) } else { 0 };
+        let (h, w) = (k + rng.below(14), k + rng.below(14));
+        let x = rng.normal(&[n, cin, h, w]);
+        let wt = (rng.normal(&[cout, cin, k, k]) * 0.2).unwrap();
+        let what = format!("case {case}: conv2d n{n} {cin}->{cout} {h}x{w} k{k} s{stride} p{pad}");
+        check(&what, &[x, wt], &mut rng, |zsel, t| {
+            if zsel {
+                zsel_kernels::conv2d(&t[0], &t[1], stride, pad)
+            } else {
+                stock_conv(&t[0], &t[1], stride, pad)
+            }
+        });
+    }
+}
+
+#[test]
+fn group_norm_matches_candle_nn_with_and_without_relu() {
+    let mut rng = Rng(42);
+    for case in 0..12 {
+        let n = 1 + rng.below(3);
+        let groups = rng.pick(&[1, 2, 4, 16]);
+        let c = groups * rng.pick(&[1, 2, 4]);
+        let (h, w) = (1 + rng.below(12), 1 + rng.below(12));
+        let relu = case % 2 == 0;
+        let x = rng.normal(&[n, c, h, w]).affine(3.0, 0.5).unwrap();
+        let gamma = (rng.normal(&[c]) + 1.0).unwrap();
+        let beta = rng.normal(&[c]);
+        let what = format!("case {case}: group_norm n{n} c{c} g{groups} {h}x{w} relu {relu}");
+        check(&what, &[x, gamma, beta], &mut rng, |zsel, t| {
+            if zsel {
+                zsel_kernels::group_norm(&t[0], &t[1], &t[2], groups, 1e-5, relu)
+            } else {
+                let gn = candle_nn::GroupNorm::new(t[1].clone(), t[2].clone(), c, groups, 1e-5)?;
+                let y = gn.forward(&t[0])?;
+                if relu {
+                    y.relu()
+                } else {
+                    Ok(y)
+                }
+            }
+        });
+    }
+}
+
+#[test]
+fn avg_pool_3x3_stride2_pad1_matches_stock_reference() {
+    let mut rng = Rng(7);
+    for case in 0..8 {
+        let (n, c) = (1 + rng.below(3), rng.pick(&[3, 16, 32]));
+        let (h, w) = (2 + rng.below(15), 2 + rng.below(15));
+        let x = rng.normal(&[n, c, h, w]);
+        check(
+            &format!("case {case}: avg_pool n{n} c{c} {h}x{w}"),
+            &[x],
+            &mut rng,
+            |zsel, t| {
+                if zsel {
+                    zsel_kernels::avg_pool2d(&t[0], 3, 2, 1)
+                } else {
+                    stock_avg_pool_3s2p1(&t[0])
+                }
+            },
+        );
+    }
+}
+
+#[test]
+fn space_to_depth_matches_reference_reshape() {
+    let mut rng = Rng(9);
+    for case in 0..6 {
+        let (n, c) = (1 + rng.below(2), rng.pick(&[1, 3, 5]));
+        let (h, w) = (4 * (1 + rng.below(5)), 4 * (1 + rng.below(5)));
+        let x = rng.normal(&[n, c, h, w]);
+        check(
+            &format!("case {case}: s2d n{n} c{c} {h}x{w}"),
+            &[x],
+            &mut rng,
+            |zsel, t| {
+                if zsel {
+                    zsel_kernels::space_to_depth(&t[0], 4)
+                } else {
+                    t[0].reshape((n, c, h / 4, 4, w / 4, 4))?
+                        .permute((0, 3, 5, 1, 2, 4))?
+                        .reshape((n, c * 16, h / 4, w / 4))
+                }
+            },
+        );
+    }
+}
+
+#[test]
+fn add_relu_matches_stock() {
+    let mut rng = Rng(11);
+    let (a, b) = (rng.normal(&[2, 16, 5, 7]), rng.normal(&[2, 16, 5, 7]));
+    check("add_relu", &[a, b], &mut rng, |zsel, t| {
+        if zsel {
+            zsel_kernels::add_relu(&t[0], &t[1])
+        } else {
+            (&t[0] + &t[1])?.relu()
+        }
+    });
+}
+
+/// A BasicBlock-like chain, so our channels-last views feed each other and mix with stock ops.
+#[test]
+fn chained_block_matches_stock() {
+    let mut rng = Rng(13);
+    let x = rng.normal(&[2, 3, 32, 32]);
+    let w0 = (rng.normal(&[32, 48, 1, 1]) * 0.2).unwrap();
+    let w1 = (rng.normal(&[64, 32, 3, 3]) * 0.1).unwrap();
+    let w2 = (rng.normal(&[64, 64, 3, 3]) * 0.1).unwrap();
+    let wd = (rng.normal(&[64, 32, 1, 1]) * 0.2).unwrap();
+    let g = (rng.normal(&[64]) + 1.0).unwrap();
+    let b = rng.normal(&[64]);
+    check("block", &[x, w0, w1, w2, wd, g, b], &mut rng, |zsel, t| {
+        let gn = |x: &Tensor, groups, relu| -> Result<Tensor> {
+            let c = x.dim(1)?;
+            let (gg, bb) = (t[5].narrow(0, 0, c)?, t[6].narrow(0, 0, c)?);
+            if zsel {
+                zsel_kernels::group_norm(x, &gg, &bb, groups, 1e-5, relu)
+            } else {
+                let y = candle_nn::GroupNorm::new(gg, bb, c, groups, 1e-5)?.forward(x)?;
+                if relu {
+                    y.relu()
+                } else {
+                    Ok(y)
+                }
+            }
+        };
+        if zsel {
+            let s = zsel_kernels::space_to_depth(&t[0], 4)?;
+            let s = gn(&zsel_kernels::conv2d(&s, &t[1], 1, 0)?, 16, true)?;
+            let a = gn(&zsel_kernels::conv2d(&s, &t[2], 2, 1)?, 16, true)?;
+            let a = gn(&zsel_kernels::conv2d(&a, &t[3], 1, 1)?, 16, false)?;
+            let d = zsel_kernels::avg_pool2d(&s, 3, 2, 1)?;
+            let d = gn(&zsel_kernels::conv2d(&d, &t[4], 1, 0)?, 16, false)?;
+            zsel_kernels::add_relu(&a, &d)?.flatten_from(1)
+        } else {
+            let (n, c, h, w) = t[0].dims4()?;
+            let s = t[0]
+                .reshape((n, c, h / 4, 4, w / 4, 4))?
+                .permute((0, 3, 5, 1, 2, 4))?
+                .reshape((n, c * 16, h / 4, w / 4))?;
+            let s = gn(&stock_conv(&s, &t[1], 1, 0)?, 16, true)?;
+            let a = gn(&stock_conv(&s, &t[2], 2, 1)?, 16, true)?;
+            let a = gn(&stock_conv(&a, &t[3], 1, 1)?, 16, false)?;
+            let d = stock_avg_pool_3s2p1(&s)?;
+            let d = gn(&stock_conv(&d, &t[4], 1, 0)?, 16, false)?;
+            (a + d)?.relu()?.flatten_from(1)
+        }
+    });
+}
+
+#[test]
+fn non_f32_input_is_an_error_not_a_panic() {
+    let x = Tensor::zeros((1, 16, 4, 4), DType::F64, &Device::Cpu).unwrap();
+    let w = Tensor::zeros((16, 16, 3, 3), DType::F64, &Device::Cpu).unwrap();
+    let e = zsel_kernels::conv2d(&x, &w, 1, 1).unwrap_err().to_string();
+    assert!(e.contains("f32"), "{e}");
+    let w = Tensor::zeros((16, 8, 3, 3), DType::F32, &Device::Cpu).unwrap();
+    let x = x.to_dtype(DType::F32).unwrap();
+    let e = zsel_kernels::conv2d(&x, &w, 1, 1).unwrap_err().to_string();
+    assert!(e.contains("channels"), "{e}");
+    let g = Tensor::ones(16, DType::F32, &Device::Cpu).unwrap();
+    let e = zsel_kernels::group_norm(&x, &g, &g, 3, 1e-5, true)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("num_groups (3)"), "{e}");
+}
