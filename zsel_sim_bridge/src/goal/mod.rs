@@ -9,7 +9,7 @@ pub mod view;
 pub use audio::{audio_goal, AudioClip};
 pub use edgemap::{edgemap, EdgeParams};
 pub use sketch::{SketchBank, SketchStyle};
-pub use view::{goal_view_heading, ViewSampling};
+pub use view::{edgemap_goal, goal_view_heading, image_goal, GoalSampling};
 
 use image::{GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};

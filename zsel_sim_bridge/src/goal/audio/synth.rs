@@ -156,19 +156,25 @@ fn toilet(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
     let mut t = secs(rng.random_range(0.0..1.5), rate);
     while t < n {
         let flush = rng.random_range(3.0..5.0f32);
-        let refill = rng.random_range(2.5..4.5f32);
-        let mut roar = Biquad::bandpass(rng.random_range(500.0..900.0), 0.7, rate);
+        let refill = rng.random_range(1.5..3.0f32);
+        // The flush: a low roar that bursts in and decays, a bright splash at the start and a
+        // gurgling drain rumble.
+        let mut roar = Biquad::bandpass(rng.random_range(250.0..600.0), 0.6, rate);
+        let mut splash = Biquad::highpass(1500.0, 0.7, rate);
         let mut rumble = Biquad::lowpass(250.0, 0.7, rate);
+        let tau = rng.random_range(0.8..1.6f32);
         let gurgle_rate = rng.random_range(4.0..9.0f32);
         let mut gurgle_phase = 0f32;
         let flen = secs(flush, rate);
         add(out, t, flen, |i| {
             let ts = i as f32 / rate;
-            let env =
-                (ts / 0.15).min(1.0) * (1.0 - 0.5 * ts / flush) * (((flush - ts) / 0.5).min(1.0));
+            let env = (ts / 0.08).min(1.0)
+                * (0.25 + 0.75 * (-ts / tau).exp())
+                * ((flush - ts) / 0.5).min(1.0);
             gurgle_phase += gurgle_rate * (1.0 + 0.3 * (ts * 1.7).sin()) / rate;
             let gurgle = 0.5 + 0.5 * (2.0 * PI * gurgle_phase).sin();
-            env * (0.6 * roar.process(gaussian(rng)) + 0.9 * gurgle * rumble.process(gaussian(rng)))
+            env * (0.8 * roar.process(gaussian(rng)) + 0.6 * gurgle * rumble.process(gaussian(rng)))
+                + 0.3 * (-ts / 0.4).exp() * splash.process(gaussian(rng))
         });
         // Bubbles while draining: short rising chirps.
         let bubbles = rng.random_range(10..25);
@@ -202,9 +208,9 @@ fn toilet(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
                 last = f;
             }
             let env = (ts / 0.5).min(1.0) * ((refill - ts) / 0.5).min(1.0);
-            env * (0.5 * fill.process(gaussian(rng)) + 0.3 * flow.process(gaussian(rng)))
+            env * (0.3 * fill.process(gaussian(rng)) + 0.2 * flow.process(gaussian(rng)))
         });
-        t += rlen + secs(rng.random_range(0.3..2.0), rate);
+        t += rlen + secs(rng.random_range(0.3..1.0), rate);
     }
 }
 
