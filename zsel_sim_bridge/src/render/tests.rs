@@ -1,0 +1,157 @@
+//! Tests of the renderer on a hand-built room and on generated houses.
+
+use super::*;
+use crate::scene::{
+    DoorSpec, ObjectKind, ObjectSpec, Pattern, RoomSpec, SceneSpec, CLASS_CEILING, CLASS_FLOOR,
+    SCENE_FORMAT,
+};
+use glam::{Vec2, Vec3};
+use zsel_msgs::vocab::RoomType;
+
+/// Two 4 m x 4 m rooms side by side (x 0..4 and 4..8), a door between them, one couch.
+pub(crate) fn two_rooms() -> Scene {
+    let m = Material::plain([200, 200, 200]);
+    let room = |id: u8, x0: f32, t: RoomType| RoomSpec {
+        id,
+        room_type: t,
+        rect: crate::scene::Rect::new(Vec2::new(x0, 0.0), Vec2::new(x0 + 4.0, 4.0)),
+        floor: Material::new(Pattern::Checker, [180, 180, 180], [90, 90, 90], 0.5),
+        wall: m,
+    };
+    let spec = SceneSpec {
+        format: SCENE_FORMAT,
+        seed: 0,
+        ceiling_height: 2.6,
+        wall_thickness: 0.1,
+        ceiling: Material::plain([240, 240, 240]),
+        trim: Material::plain([100, 70, 50]),
+        rooms: vec![
+            room(0, 0.0, RoomType::LivingRoom),
+            room(1, 4.0, RoomType::Bedroom),
+        ],
+        doors: vec![DoorSpec {
+            rooms: [0, 1],
+            a: Vec2::new(4.0, 1.5),
+            b: Vec2::new(4.0, 2.5),
+            height: 2.1,
+        }],
+        objects: vec![ObjectSpec {
+            id: 1,
+            kind: ObjectKind::Couch,
+            room: 0,
+            position: Vec2::new(0.6, 2.0),
+            yaw: 0.0,
+            size: Vec3::new(0.9, 2.0, 0.85),
+            colour: [150, 40, 40],
+            accent: [170, 50, 50],
+        }],
+    };
+    Scene::from_spec(spec).unwrap()
+}
+
+#[test]
+fn depth_to_a_wall_ahead_is_the_planar_distance() {
+    let scene = two_rooms();
+    let r = Renderer::new(&scene);
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    // Stand at (2, 3) facing -y: the wall's face is at y = 0.05.
+    let f = r.render_frame(&cam, &Pose::new(2.0, 3.0, -std::f32::consts::FRAC_PI_2));
+    let mid = 64 * 128 + 64;
+    assert!((f.depth[mid] - 2.95).abs() < 0.01, "depth {}", f.depth[mid]);
+    assert_eq!(f.semantic[mid].class, CLASS_WALL);
+    assert_eq!(f.semantic[mid].room, 0);
+    // Planar depth: the same wall at the image edge column is at the same depth.
+    let edge = 64 * 128 + 40;
+    assert!(
+        (f.depth[edge] - 2.95).abs() < 0.02,
+        "edge depth {}",
+        f.depth[edge]
+    );
+    assert_eq!(f.semantic[0].class, CLASS_CEILING);
+    assert_eq!(f.semantic[127 * 128 + 64].class, CLASS_FLOOR);
+    // Floor depth at the bottom row is eye height / tan(angle below horizon).
+    let v = (1.0 - 2.0 * 127.5 / 128.0) * 1.0f32;
+    assert!((f.depth[127 * 128 + 64] - 1.25 / -v).abs() < 0.01);
+}
+
+#[test]
+fn object_ahead_shows_in_semantics_with_its_category() {
+    let scene = two_rooms();
+    let r = Renderer::new(&scene);
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let f = r.render_frame(&cam, &Pose::new(3.0, 2.0, std::f32::consts::PI));
+    let frac = f.instance_fraction(1);
+    assert!(frac > 0.1, "couch covers {frac}");
+    let px = f.semantic.iter().find(|s| s.instance == 1).unwrap();
+    assert_eq!(px.category(), Some(zsel_msgs::vocab::ObjectCategory::Couch));
+    assert_eq!(px.room, 0);
+    // Below the horizon the ray passes over the seat and meets the backrest (x 0.15..0.39),
+    // nearer than the wall behind it (x = 0.05).
+    let mid = 80 * 128 + 64;
+    assert_eq!(f.semantic[mid].instance, 1);
+    assert!(
+        f.depth[mid] > 2.55 && f.depth[mid] < 2.65,
+        "{}",
+        f.depth[mid]
+    );
+    // Lower down the ray meets the seat's front.
+    let low = 100 * 128 + 64;
+    assert_eq!(f.semantic[low].instance, 1);
+    assert!(f.depth[low] > 1.9 && f.depth[low] < 2.0, "{}", f.depth[low]);
+}
+
+#[test]
+fn door_lets_the_view_into_the_next_room() {
+    let scene = two_rooms();
+    let r = Renderer::new(&scene);
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let f = r.render_frame(&cam, &Pose::new(2.0, 2.0, 0.0));
+    let mid = 64 * 128 + 64;
+    assert!(
+        f.depth[mid] > 5.5,
+        "looking through the door: {}",
+        f.depth[mid]
+    );
+    assert_eq!(f.semantic[mid].room, 1);
+}
+
+#[test]
+fn same_seed_same_image_bytes_and_rgb_only_matches() {
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let pose = |s: &Scene| {
+        let r = s.rooms()[0].rect;
+        Pose::new(r.center().x, r.center().y, 0.7)
+    };
+    let a = Scene::generate(11);
+    let b = Scene::generate(11);
+    let fa = Renderer::new(&a).render_frame(&cam, &pose(&a));
+    let fb = Renderer::new(&b).render_frame(&cam, &pose(&b));
+    assert_eq!(fa, fb);
+    let mut rgb = vec![0u8; cam.pixels() * 3];
+    Renderer::new(&a)
+        .render_rgb_only(&cam, &pose(&a), &mut rgb)
+        .unwrap();
+    assert_eq!(rgb, fa.rgb);
+    // Not a blank image: many distinct colours.
+    let distinct: std::collections::HashSet<&[u8]> = fa.rgb.chunks(3).collect();
+    assert!(distinct.len() > 200, "{} colours", distinct.len());
+}
+
+#[test]
+fn any_resolution_and_wrong_buffers_are_errors() {
+    let scene = two_rooms();
+    let r = Renderer::new(&scene);
+    for (w, h) in [(64, 64), (160, 120), (33, 17)] {
+        let cam = Camera::new(CameraConfig::with_size(w, h)).unwrap();
+        let f = r.render_frame(&cam, &Pose::new(2.0, 2.0, 0.3));
+        assert_eq!(f.rgb.len(), w * h * 3);
+        assert!(f.depth.iter().all(|d| d.is_finite() && *d > 0.0));
+    }
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let mut small = vec![0u8; 10];
+    let err = r
+        .render_rgb_only(&cam, &Pose::new(2.0, 2.0, 0.0), &mut small)
+        .unwrap_err();
+    assert!(err.to_string().contains("rgb buffer has 10"), "{err}");
+    assert!(Camera::new(CameraConfig::with_size(0, 10)).is_err());
+}

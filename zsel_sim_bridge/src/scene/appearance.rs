@@ -1,0 +1,486 @@
+//! Surface appearance: a material is a procedural pattern over two colours, evaluated from
+//! surface coordinates in metres. Each room type has its own family of floors and walls and
+//! every house varies the colours and pattern scales, so rooms can be told apart by look.
+
+use super::rng::{mix64, SimRng};
+use serde::{Deserialize, Serialize};
+use zsel_msgs::vocab::RoomType;
+
+/// A procedural pattern; `scale` of the material sets its period in metres.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pattern {
+    /// One flat colour.
+    Plain,
+    /// Fine brightness noise (carpet, plaster, fabric).
+    Speckle,
+    /// Vertical stripes (wallpaper) alternating base and accent.
+    Stripes,
+    /// Accent below height `scale`, base above, with a trim line (wall panelling).
+    Wainscot,
+    /// Square tiles of side `scale` with accent-coloured grout.
+    Tiles,
+    /// Checkerboard of side `scale`.
+    Checker,
+    /// Wooden boards of width `scale`, staggered joints.
+    Planks,
+    /// Blotchy mix of base and accent (foliage).
+    Leaves,
+    /// A dark screen inside a black bezel.
+    Screen,
+    /// Cabinet doors: panels separated by dark seams.
+    Panels,
+    /// Bookshelf: wooden boards every `scale` metres with coloured book spines between.
+    Books,
+}
+
+/// A surface material: pattern, two colours and the pattern's scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// The pattern.
+    pub pattern: Pattern,
+    /// Main colour (sRGB).
+    pub base: [u8; 3],
+    /// Second colour (grout, stripes, lower panel, screen glow).
+    pub accent: [u8; 3],
+    /// Pattern period in metres.
+    pub scale: f32,
+}
+
+/// Where on a surface a colour is asked for: `u` runs along the surface, `v` up it (or along
+/// the second floor axis), in metres; `width` and `v_min..v_max` bound the face (objects).
+#[derive(Clone, Copy, Debug)]
+pub struct TexCoord {
+    /// Coordinate along the face (0 at its left edge for object faces, world-aligned otherwise).
+    pub u: f32,
+    /// Height (walls, objects) or the second floor axis.
+    pub v: f32,
+    /// Face width for object faces (metres); infinite for walls and floors.
+    pub width: f32,
+    /// Lowest `v` of the face.
+    pub v_min: f32,
+    /// Highest `v` of the face.
+    pub v_max: f32,
+}
+
+#[inline(always)]
+fn hash2(i: i32, j: i32, salt: u32) -> f32 {
+    let h = mix64(
+        ((i as u32 as u64) << 32 | j as u32 as u64)
+            ^ ((salt as u64) << 17).wrapping_mul(0x9E37_79B9),
+    );
+    (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+}
+
+#[inline(always)]
+fn scaled(c: [f32; 3], k: f32) -> [f32; 3] {
+    [c[0] * k, c[1] * k, c[2] * k]
+}
+
+#[inline(always)]
+fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+/// Book spine colours (muted reds, blues, greens, ochres).
+const BOOK_COLOURS: [[f32; 3]; 6] = [
+    [140.0, 40.0, 35.0],
+    [40.0, 60.0, 120.0],
+    [50.0, 100.0, 60.0],
+    [190.0, 150.0, 60.0],
+    [220.0, 210.0, 190.0],
+    [90.0, 50.0, 90.0],
+];
+
+impl Material {
+    /// A material from parts.
+    pub const fn new(pattern: Pattern, base: [u8; 3], accent: [u8; 3], scale: f32) -> Material {
+        Material {
+            pattern,
+            base,
+            accent,
+            scale,
+        }
+    }
+
+    /// One flat colour.
+    pub const fn plain(base: [u8; 3]) -> Material {
+        Material {
+            pattern: Pattern::Plain,
+            base,
+            accent: base,
+            scale: 1.0,
+        }
+    }
+
+    /// The unlit colour at `tc`, channels in 0..=255 as floats.
+    #[inline(always)]
+    pub fn texel(&self, tc: TexCoord) -> [f32; 3] {
+        let base = [
+            self.base[0] as f32,
+            self.base[1] as f32,
+            self.base[2] as f32,
+        ];
+        let accent = [
+            self.accent[0] as f32,
+            self.accent[1] as f32,
+            self.accent[2] as f32,
+        ];
+        let s = self.scale;
+        match self.pattern {
+            Pattern::Plain => base,
+            Pattern::Speckle => {
+                let h = hash2(
+                    (tc.u * (1.0 / 0.03)).floor() as i32,
+                    (tc.v * (1.0 / 0.03)).floor() as i32,
+                    1,
+                );
+                scaled(base, 0.9 + 0.2 * h)
+            }
+            Pattern::Stripes => {
+                let f = (tc.u / s).rem_euclid(1.0);
+                if f < 0.5 {
+                    base
+                } else {
+                    accent
+                }
+            }
+            Pattern::Wainscot => {
+                if tc.v < s {
+                    let f = (tc.u / 0.15).rem_euclid(1.0);
+                    if f < 0.08 {
+                        scaled(accent, 0.8)
+                    } else {
+                        accent
+                    }
+                } else if tc.v < s + 0.05 {
+                    scaled(accent, 0.7)
+                } else {
+                    base
+                }
+            }
+            Pattern::Tiles => {
+                let fu = (tc.u / s).rem_euclid(1.0);
+                let fv = (tc.v / s).rem_euclid(1.0);
+                if fu < 0.06 || fv < 0.06 {
+                    accent
+                } else {
+                    let h = hash2((tc.u / s).floor() as i32, (tc.v / s).floor() as i32, 2);
+                    scaled(base, 0.94 + 0.12 * h)
+                }
+            }
+            Pattern::Checker => {
+                let p = ((tc.u / s).floor() as i32 + (tc.v / s).floor() as i32) & 1;
+                if p == 0 {
+                    base
+                } else {
+                    accent
+                }
+            }
+            Pattern::Planks => {
+                let row = (tc.v / s).floor();
+                let fv = tc.v / s - row;
+                let len = s * 7.0;
+                let shift = hash2(row as i32, 0, 3) * len;
+                let col = ((tc.u + shift) / len).floor();
+                let fu = (tc.u + shift) / len - col;
+                if fv < 0.05 || fu < 0.008 {
+                    scaled(base, 0.55)
+                } else {
+                    let h = hash2(col as i32, row as i32, 4);
+                    let grain = hash2((tc.u * 40.0).floor() as i32, row as i32, 5);
+                    lerp3(scaled(base, 0.82 + 0.3 * h), accent, 0.15 * grain)
+                }
+            }
+            Pattern::Leaves => {
+                let h = hash2((tc.u / s).floor() as i32, (tc.v / s).floor() as i32, 6);
+                let h2 = hash2(
+                    (tc.u / (s * 0.5)).floor() as i32,
+                    (tc.v / (s * 0.5)).floor() as i32,
+                    7,
+                );
+                scaled(lerp3(base, accent, h), 0.75 + 0.45 * h2)
+            }
+            Pattern::Screen => {
+                let bezel = 0.035;
+                if tc.u < bezel
+                    || tc.u > tc.width - bezel
+                    || tc.v < tc.v_min + bezel
+                    || tc.v > tc.v_max - bezel
+                {
+                    [18.0, 18.0, 20.0]
+                } else {
+                    let t = (tc.v - tc.v_min) / (tc.v_max - tc.v_min).max(1e-3);
+                    let glare = if (tc.u / tc.width.max(1e-3) + t * 0.6 - 0.55).abs() < 0.06 {
+                        1.35
+                    } else {
+                        1.0
+                    };
+                    scaled(lerp3(accent, base, t), glare)
+                }
+            }
+            Pattern::Panels => {
+                let n = (tc.width / 0.5).round().max(1.0);
+                let fu = (tc.u * n / tc.width.max(1e-3)).rem_euclid(1.0);
+                let dv = tc.v - tc.v_min;
+                if fu < 0.03 || fu > 0.97 || dv < 0.04 || tc.v_max - tc.v < 0.03 {
+                    scaled(base, 0.55)
+                } else if (fu - 0.85).abs() < 0.03
+                    && (tc.v - (tc.v_min + tc.v_max) * 0.5).abs() < 0.06
+                {
+                    accent
+                } else {
+                    base
+                }
+            }
+            Pattern::Books => {
+                let shelf = ((tc.v - tc.v_min) / s).floor();
+                let fv = (tc.v - tc.v_min) / s - shelf;
+                if fv < 0.08 || tc.u < 0.03 || tc.u > tc.width - 0.03 || tc.v > tc.v_max - 0.04 {
+                    base
+                } else {
+                    let book = (tc.u / 0.045).floor() as i32;
+                    let h = hash2(book, shelf as i32, 8);
+                    let top = 0.55 + 0.35 * hash2(book, shelf as i32, 9);
+                    if fv > top || h > 0.9 {
+                        scaled(base, 0.35)
+                    } else {
+                        BOOK_COLOURS[(h * 6.0) as usize % 6]
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Material {
+    /// The unlit colour of a horizontal face (object tops and undersides, floors) at world
+    /// point (x, y); face-shaped patterns (screens, panels, books, panelling) show their base.
+    #[inline(always)]
+    pub fn top_texel(&self, x: f32, y: f32) -> [f32; 3] {
+        match self.pattern {
+            Pattern::Screen | Pattern::Panels | Pattern::Books | Pattern::Wainscot => [
+                self.base[0] as f32,
+                self.base[1] as f32,
+                self.base[2] as f32,
+            ],
+            _ => self.texel(TexCoord {
+                u: x,
+                v: y,
+                width: f32::INFINITY,
+                v_min: f32::NEG_INFINITY,
+                v_max: f32::INFINITY,
+            }),
+        }
+    }
+}
+
+/// Scales each channel of a colour by a random factor in [1-j, 1+j] (clamped to 0..=255).
+pub fn jitter_colour(rng: &mut SimRng, c: [u8; 3], j: f32) -> [u8; 3] {
+    let k = rng.uniform(1.0 - j, 1.0 + j);
+    let mut out = [0u8; 3];
+    for i in 0..3 {
+        let kc = k * rng.uniform(1.0 - j * 0.4, 1.0 + j * 0.4);
+        out[i] = (c[i] as f32 * kc).clamp(0.0, 255.0) as u8;
+    }
+    out
+}
+
+fn pick_colour(rng: &mut SimRng, palette: &[[u8; 3]]) -> [u8; 3] {
+    let c = *rng.pick(palette);
+    jitter_colour(rng, c, 0.08)
+}
+
+/// A floor and a wall material for a room of this type, drawn from its family.
+pub fn room_materials(room_type: RoomType, rng: &mut SimRng) -> (Material, Material) {
+    use Pattern::*;
+    let woods: &[[u8; 3]] = &[[150, 100, 60], [120, 80, 50], [175, 130, 85], [100, 65, 40]];
+    match room_type {
+        RoomType::LivingRoom => {
+            let floor = Material::new(
+                Planks,
+                pick_colour(rng, woods),
+                [90, 60, 35],
+                rng.uniform(0.14, 0.2),
+            );
+            let paint = pick_colour(
+                rng,
+                &[
+                    [225, 205, 170],
+                    [205, 170, 140],
+                    [190, 200, 165],
+                    [230, 215, 190],
+                ],
+            );
+            let wall = if rng.chance(0.5) {
+                Material::new(
+                    Wainscot,
+                    paint,
+                    pick_colour(rng, &[[245, 245, 240], [150, 110, 80]]),
+                    rng.uniform(0.8, 1.0),
+                )
+            } else {
+                Material::new(Speckle, paint, paint, 1.0)
+            };
+            (floor, wall)
+        }
+        RoomType::Kitchen => {
+            let floor = Material::new(
+                Checker,
+                pick_colour(rng, &[[235, 235, 230], [200, 120, 80], [215, 200, 160]]),
+                pick_colour(rng, &[[40, 40, 45], [120, 60, 40], [150, 140, 120]]),
+                rng.uniform(0.3, 0.45),
+            );
+            let wall = Material::new(
+                Tiles,
+                pick_colour(rng, &[[240, 240, 225], [220, 235, 210], [245, 225, 195]]),
+                [170, 170, 165],
+                rng.uniform(0.12, 0.2),
+            );
+            (floor, wall)
+        }
+        RoomType::Bedroom => {
+            let floor = Material::new(
+                Speckle,
+                pick_colour(
+                    rng,
+                    &[
+                        [190, 175, 150],
+                        [130, 140, 170],
+                        [170, 160, 160],
+                        [150, 120, 110],
+                    ],
+                ),
+                [0, 0, 0],
+                1.0,
+            );
+            let a = pick_colour(
+                rng,
+                &[
+                    [200, 190, 225],
+                    [185, 210, 230],
+                    [235, 200, 205],
+                    [215, 230, 200],
+                ],
+            );
+            let b = jitter_colour(rng, a, 0.0).map(|x| (x as f32 * 0.85) as u8);
+            let wall = Material::new(Stripes, a, b, rng.uniform(0.12, 0.3));
+            (floor, wall)
+        }
+        RoomType::Office => {
+            let floor = if rng.chance(0.6) {
+                Material::new(
+                    Speckle,
+                    pick_colour(rng, &[[95, 100, 110], [80, 95, 120], [110, 105, 95]]),
+                    [0, 0, 0],
+                    1.0,
+                )
+            } else {
+                Material::new(
+                    Planks,
+                    pick_colour(rng, &[[90, 60, 40], [70, 50, 35]]),
+                    [60, 40, 25],
+                    0.12,
+                )
+            };
+            let wall = Material::new(
+                Plain,
+                pick_colour(rng, &[[170, 185, 195], [200, 200, 195], [150, 170, 165]]),
+                [0, 0, 0],
+                1.0,
+            );
+            (floor, wall)
+        }
+        RoomType::Bathroom => {
+            let floor = Material::new(
+                Tiles,
+                pick_colour(rng, &[[225, 225, 225], [170, 175, 180], [200, 225, 225]]),
+                [110, 110, 115],
+                rng.uniform(0.15, 0.25),
+            );
+            let wall = Material::new(
+                Tiles,
+                pick_colour(
+                    rng,
+                    &[
+                        [150, 205, 220],
+                        [120, 190, 180],
+                        [235, 240, 245],
+                        [175, 200, 235],
+                    ],
+                ),
+                [235, 235, 235],
+                rng.uniform(0.25, 0.35),
+            );
+            (floor, wall)
+        }
+        RoomType::DiningRoom => {
+            let floor = if rng.chance(0.5) {
+                Material::new(
+                    Planks,
+                    pick_colour(rng, woods),
+                    [200, 160, 110],
+                    rng.uniform(0.08, 0.12),
+                )
+            } else {
+                Material::new(
+                    Checker,
+                    pick_colour(rng, &[[160, 110, 70]]),
+                    pick_colour(rng, &[[110, 70, 40]]),
+                    0.25,
+                )
+            };
+            let upper = pick_colour(
+                rng,
+                &[
+                    [150, 50, 50],
+                    [110, 120, 70],
+                    [200, 170, 110],
+                    [70, 90, 120],
+                ],
+            );
+            let lower = pick_colour(rng, &[[90, 60, 40], [235, 230, 220]]);
+            (
+                floor,
+                Material::new(Wainscot, upper, lower, rng.uniform(0.9, 1.1)),
+            )
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn room_families_differ_by_pattern() {
+        let mut rng = SimRng::new(1);
+        let walls: Vec<Pattern> = RoomType::ALL
+            .iter()
+            .map(|&t| room_materials(t, &mut rng).1.pattern)
+            .collect();
+        // Bedroom (stripes), office (plain) and bathroom/kitchen (tiles) walls are recognisable.
+        assert_eq!(walls[RoomType::Bedroom.index()], Pattern::Stripes);
+        assert_eq!(walls[RoomType::Office.index()], Pattern::Plain);
+        assert_eq!(walls[RoomType::Bathroom.index()], Pattern::Tiles);
+    }
+
+    #[test]
+    fn texels_stay_in_range() {
+        let m = Material::new(Pattern::Planks, [250, 250, 250], [255, 255, 255], 0.15);
+        for i in 0..100 {
+            let t = m.texel(TexCoord {
+                u: i as f32 * 0.37,
+                v: i as f32 * 0.11,
+                width: 1.0,
+                v_min: 0.0,
+                v_max: 1.0,
+            });
+            assert!(t.iter().all(|c| c.is_finite() && *c >= 0.0));
+        }
+    }
+}
