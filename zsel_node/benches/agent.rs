@@ -1,1 +1,132 @@
-fn main() {}
+//! Agent benchmark: `agent.step` latency (goal embedding cached) at 128×128 on 1 and 2 threads,
+//! goal-encoding time per modality, batched encoder throughput and frame conversion time.
+//! Candle's CPU ops read RAYON_NUM_THREADS on every call, so each thread count runs in a child
+//! process of this binary with that variable set. Prints `BENCH <name> <value> <unit>` lines.
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
+use std::time::Instant;
+use zsel_msgs::GoalModality;
+use zsel_node::agent::Agent;
+use zsel_node::frame::{Frame, PixelEncoding};
+use zsel_node::goal::{AudioClip, Goal};
+use zsel_node::model_files::{Manifest, Model};
+use zsel_node::nn::{Kernels, SplitMix64};
+
+const THREADS_ENV: &str = "ZSEL_BENCH_THREADS";
+const STEPS: usize = 300;
+const WARMUP: usize = 10;
+
+fn main() -> Result<()> {
+    match std::env::var(THREADS_ENV) {
+        Ok(t) => run_child(t.parse().context("ZSEL_BENCH_THREADS must be a number")?),
+        Err(_) => {
+            for threads in [1usize, 2] {
+                let status = std::process::Command::new(std::env::current_exe()?)
+                    .env(THREADS_ENV, threads.to_string())
+                    .env("RAYON_NUM_THREADS", threads.to_string())
+                    .status()?;
+                anyhow::ensure!(
+                    status.success(),
+                    "benchmark child with {threads} threads failed: {status}"
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn percentile(samples: &mut [f64], p: f64) -> f64 {
+    samples.sort_by(|a, b| a.total_cmp(b));
+    let i = ((samples.len() as f64 - 1.0) * p).round() as usize;
+    samples[i]
+}
+
+fn time_ms(mut f: impl FnMut() -> Result<()>, warmup: usize, runs: usize) -> Result<Vec<f64>> {
+    for _ in 0..warmup {
+        f()?;
+    }
+    (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            f()?;
+            Ok(t.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect()
+}
+
+fn random_frame(w: u32, h: u32, seed: u64) -> Frame<'static> {
+    let mut rng = SplitMix64::new(seed);
+    let data: Vec<u8> = (0..w * h * 3)
+        .map(|_| (rng.next_u64() % 256) as u8)
+        .collect();
+    Frame::packed(w, h, PixelEncoding::Rgb8, data).expect("valid frame")
+}
+
+fn goal_of(modality: GoalModality, frame: &Frame<'static>) -> Goal<'static> {
+    match modality {
+        GoalModality::Image => Goal::Image(frame.clone()),
+        GoalModality::Sketch => Goal::Sketch(frame.clone()),
+        GoalModality::Edgemap => Goal::Edgemap(frame.clone()),
+        GoalModality::Label => Goal::Label("potted plant".into()),
+        GoalModality::Audio => Goal::Audio(AudioClip {
+            samples: (0..16_000).map(|i| (i as f32 * 0.07).sin() * 0.5).collect(),
+            sample_rate: 16_000,
+        }),
+    }
+}
+
+fn run_child(threads: usize) -> Result<()> {
+    let t = format!("t{threads}");
+    let frame = random_frame(128, 128, 1);
+    for &kernels in Kernels::ALL {
+        let tag = if kernels == Kernels::Stock {
+            String::new()
+        } else {
+            format!(".{}", kernels.name())
+        };
+        let model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+        let mut agent = Agent::from_model(model)?;
+        agent.reset(&Goal::Label("chair".into()))?;
+        let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
+        println!(
+            "BENCH agent.step{tag}.{t}.p50 {:.3} ms",
+            percentile(&mut steps, 0.50)
+        );
+        println!(
+            "BENCH agent.step{tag}.{t}.p99 {:.3} ms",
+            percentile(&mut steps, 0.99)
+        );
+
+        let model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+        for (modality, part) in &model.goal_encoders {
+            let goal = goal_of(*modality, &frame);
+            let mut s = time_ms(|| part.net.encode(&goal).map(|_| ()), 3, 30)?;
+            println!(
+                "BENCH goal.encode{tag}.{}.{t}.p50 {:.3} ms",
+                modality.name(),
+                percentile(&mut s, 0.5)
+            );
+        }
+
+        let batch = Tensor::stack(&vec![frame.to_tensor(128, &Device::Cpu)?; 16], 0)?;
+        let encoder = &model.observation.net;
+        let s = time_ms(
+            || encoder.forward(&batch).map(|_| ()).map_err(Into::into),
+            2,
+            10,
+        )?;
+        let mean = s.iter().sum::<f64>() / s.len() as f64;
+        println!(
+            "BENCH encoder.batch16{tag}.{t} {:.1} img/s",
+            16.0 * 1e3 / mean
+        );
+    }
+    let camera = random_frame(640, 480, 2);
+    let mut s = time_ms(|| camera.to_rgb_chw(128).map(|_| ()), 5, 100)?;
+    println!(
+        "BENCH frame.convert.640x480_to_128.{t}.p50 {:.3} ms",
+        percentile(&mut s, 0.5)
+    );
+    Ok(())
+}

@@ -1,1 +1,662 @@
-//! (to be written)
+//! Model directories: one safetensors file per network (f_O, π, one per goal modality) plus a YAML
+//! manifest (architecture, modalities and their files, label vocabulary, spectrogram settings,
+//! provenance). The trainer writes them, the node, bag playback and the demo load them.
+//! Loading checks every tensor's name and shape; errors name the file and the tensor.
+
+use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig};
+use crate::nn::init::SplitMix64;
+use crate::nn::{seeded_var_builder, Kernels, Policy, PolicyConfig, ResNet9Config, VisualEncoder};
+use anyhow::{bail, Context, Result};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::VarMap;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use zsel_msgs::{GoalLabel, GoalModality};
+
+/// The manifest's file name inside a model directory.
+pub const MANIFEST_FILE: &str = "manifest.yaml";
+/// Where the node and the demo look for weights by default (relative to the repository root).
+pub const DEFAULT_MODEL_DIR: &str = "models/zsel-default";
+/// The architecture this code builds.
+pub const ARCHITECTURE_NAME: &str = "zsel-resnet9-gru";
+/// The manifest format this code reads and writes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Network sizes; everything needed to rebuild the tensors' shapes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Architecture {
+    /// Must be `zsel-resnet9-gru`.
+    pub name: String,
+    /// Square input side of the visual encoders (128 reference, 64 for experiments).
+    pub resolution: usize,
+    /// ResNet9 base planes (32).
+    pub base_planes: usize,
+    /// ResNet9 GroupNorm groups (16).
+    pub num_groups: usize,
+    /// ResNet9 flattened output (512).
+    pub visual_flat_size: usize,
+    /// Observation and goal embedding size (128).
+    pub embedding_size: usize,
+    /// GRU hidden size (128).
+    pub hidden_size: usize,
+    /// GRU layers (2).
+    pub recurrent_layers: usize,
+    /// Previous-action embedding size (32).
+    pub prev_action_size: usize,
+}
+
+impl Architecture {
+    /// The reference architecture at `resolution`.
+    pub fn reference(resolution: usize) -> Self {
+        Architecture {
+            name: ARCHITECTURE_NAME.to_string(),
+            resolution,
+            base_planes: 32,
+            num_groups: 16,
+            visual_flat_size: 512,
+            embedding_size: 128,
+            hidden_size: 128,
+            recurrent_layers: 2,
+            prev_action_size: 32,
+        }
+    }
+
+    /// The RGB ResNet9 config with the chosen kernels.
+    pub fn resnet9(&self, kernels: Kernels) -> ResNet9Config {
+        ResNet9Config {
+            in_channels: 3,
+            resolution: self.resolution,
+            base_planes: self.base_planes,
+            num_groups: self.num_groups,
+            flat_size: self.visual_flat_size,
+            input_scale: 1.0 / 255.0,
+            kernels,
+        }
+    }
+
+    /// The policy config.
+    pub fn policy(&self) -> PolicyConfig {
+        PolicyConfig {
+            embedding_size: self.embedding_size,
+            prev_action_size: self.prev_action_size,
+            hidden_size: self.hidden_size,
+            num_layers: self.recurrent_layers,
+        }
+    }
+}
+
+/// How tensors are stored on disk; always f32 in memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Storage {
+    /// Full precision.
+    #[default]
+    F32,
+    /// Half precision (input statistics stay f32).
+    F16,
+}
+
+/// Where the weights came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Provenance {
+    /// Training recipe (name or command line).
+    pub recipe: String,
+    /// Training steps (environment steps or optimiser steps, as the recipe says).
+    pub steps: u64,
+    /// Measured results (name → value).
+    pub metrics: BTreeMap<String, f64>,
+    /// Free text: machine, hours, caveats.
+    pub notes: String,
+}
+
+/// The YAML manifest of a model directory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Must be 1.
+    pub format_version: u32,
+    /// Network sizes.
+    pub architecture: Architecture,
+    /// File of f_O.
+    pub observation_encoder: String,
+    /// File of π.
+    pub policy: String,
+    /// Modality name → file of its goal encoder.
+    pub goal_encoders: BTreeMap<String, String>,
+    /// Label vocabulary in input-id order (canonical names).
+    pub label_vocabulary: Vec<String>,
+    /// Spectrogram settings of the audio encoder.
+    #[serde(default)]
+    pub mel: MelConfig,
+    /// On-disk precision.
+    #[serde(default)]
+    pub storage: Storage,
+    /// Where the weights came from.
+    #[serde(default)]
+    pub provenance: Provenance,
+}
+
+impl Manifest {
+    /// A manifest for the reference architecture at `resolution` with every modality, files
+    /// named `observation.safetensors`, `policy.safetensors`, `goal_<modality>.safetensors`.
+    pub fn reference(resolution: usize) -> Self {
+        Manifest {
+            format_version: FORMAT_VERSION,
+            architecture: Architecture::reference(resolution),
+            observation_encoder: "observation.safetensors".into(),
+            policy: "policy.safetensors".into(),
+            goal_encoders: GoalModality::ALL
+                .iter()
+                .map(|m| {
+                    (
+                        m.name().to_string(),
+                        format!("goal_{}.safetensors", m.name()),
+                    )
+                })
+                .collect(),
+            label_vocabulary: GoalLabel::all()
+                .iter()
+                .map(|l| l.name().to_string())
+                .collect(),
+            mel: MelConfig::default(),
+            storage: Storage::F32,
+            provenance: Provenance::default(),
+        }
+    }
+
+    /// Reads and checks `dir/manifest.yaml`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(MANIFEST_FILE);
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading model manifest {}", path.display()))?;
+        let manifest: Manifest = serde_yaml::from_str(&text)
+            .with_context(|| format!("parsing model manifest {}", path.display()))?;
+        manifest
+            .check()
+            .with_context(|| format!("model manifest {}", path.display()))?;
+        Ok(manifest)
+    }
+
+    /// Checks version, architecture name and sizes, modality names and the vocabulary.
+    pub fn check(&self) -> Result<()> {
+        if self.format_version != FORMAT_VERSION {
+            bail!(
+                "format_version {} is not supported (expected {FORMAT_VERSION})",
+                self.format_version
+            )
+        }
+        if self.architecture.name != ARCHITECTURE_NAME {
+            bail!(
+                "architecture.name {:?} is not {ARCHITECTURE_NAME:?}",
+                self.architecture.name
+            )
+        }
+        self.architecture.resnet9(Kernels::Stock).validate()?;
+        for m in self.goal_encoders.keys() {
+            GoalModality::parse(m).with_context(|| format!("goal_encoders key {m:?}"))?;
+        }
+        self.labels()?;
+        Ok(())
+    }
+
+    /// The label vocabulary parsed.
+    pub fn labels(&self) -> Result<Vec<GoalLabel>> {
+        self.label_vocabulary
+            .iter()
+            .map(|l| GoalLabel::parse(l).with_context(|| format!("label_vocabulary entry {l:?}")))
+            .collect()
+    }
+
+    /// The goal encoders' config with the chosen kernels.
+    pub fn goal_encoder_config(&self, kernels: Kernels) -> Result<GoalEncoderConfig> {
+        Ok(GoalEncoderConfig {
+            visual: self.architecture.resnet9(kernels),
+            embedding_size: self.architecture.embedding_size,
+            label_vocabulary: self.labels()?,
+            mel: self.mel,
+        })
+    }
+
+    /// The file of a modality's encoder, if the model has one.
+    pub fn goal_encoder_file(&self, modality: GoalModality) -> Option<&str> {
+        self.goal_encoders
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map(|(_, f)| f.as_str())
+    }
+
+    /// The modalities the model has encoders for.
+    pub fn modalities(&self) -> Vec<GoalModality> {
+        self.goal_encoders
+            .keys()
+            .filter_map(|k| GoalModality::parse(k).ok())
+            .collect()
+    }
+}
+
+/// A network with the variables it is made of: train with `vars.all_vars()`, save with
+/// [`save_vars`]. The network's tensors share storage with the variables.
+pub struct Part<T> {
+    /// The network.
+    pub net: T,
+    /// Its variables, named as in the safetensors file.
+    pub vars: VarMap,
+}
+
+/// Every part of a model, ready to run or to train.
+pub struct Model {
+    /// The manifest it was built from (the trainer fills in provenance before saving).
+    pub manifest: Manifest,
+    /// f_O.
+    pub observation: Part<VisualEncoder>,
+    /// π.
+    pub policy: Part<Policy>,
+    /// One encoder per modality in the manifest.
+    pub goal_encoders: HashMap<GoalModality, Part<Box<dyn GoalEncoder>>>,
+}
+
+/// A seed for one part, so parts with equal tensor names still get different values.
+pub fn part_seed(seed: u64, part: &str) -> u64 {
+    let h = part.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    SplitMix64::new(seed ^ h).next_u64()
+}
+
+fn build_observation(
+    m: &Manifest,
+    kernels: Kernels,
+    seed: u64,
+    dev: &Device,
+) -> Result<Part<VisualEncoder>> {
+    let vars = VarMap::new();
+    let vb = seeded_var_builder(&vars, part_seed(seed, "observation"), dev);
+    let net = VisualEncoder::new(
+        m.architecture.resnet9(kernels),
+        m.architecture.embedding_size,
+        vb,
+    )?;
+    Ok(Part { net, vars })
+}
+
+fn build_policy(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<Policy>> {
+    let vars = VarMap::new();
+    let net = Policy::new(
+        m.architecture.policy(),
+        seeded_var_builder(&vars, part_seed(seed, "policy"), dev),
+    )?;
+    Ok(Part { net, vars })
+}
+
+fn build_goal(
+    m: &Manifest,
+    modality: GoalModality,
+    kernels: Kernels,
+    seed: u64,
+    dev: &Device,
+) -> Result<Part<Box<dyn GoalEncoder>>> {
+    let vars = VarMap::new();
+    let vb = seeded_var_builder(
+        &vars,
+        part_seed(seed, &format!("goal_{}", modality.name())),
+        dev,
+    );
+    let net = build_goal_encoder(modality, &m.goal_encoder_config(kernels)?, vb)?;
+    Ok(Part { net, vars })
+}
+
+impl Model {
+    /// A freshly initialised model (reproducible from `seed`) for every part of `manifest`.
+    pub fn init(manifest: Manifest, seed: u64, kernels: Kernels, device: &Device) -> Result<Self> {
+        manifest.check()?;
+        let observation = build_observation(&manifest, kernels, seed, device)?;
+        let policy = build_policy(&manifest, seed, device)?;
+        let mut goal_encoders = HashMap::new();
+        for m in manifest.modalities() {
+            goal_encoders.insert(m, build_goal(&manifest, m, kernels, seed, device)?);
+        }
+        Ok(Model {
+            manifest,
+            observation,
+            policy,
+            goal_encoders,
+        })
+    }
+
+    /// Loads a model directory; every file and tensor is checked against the manifest.
+    pub fn load(dir: &Path, kernels: Kernels, device: &Device) -> Result<Self> {
+        let manifest = Manifest::read(dir)?;
+        let observation = build_observation(&manifest, kernels, 0, device)?;
+        load_vars(
+            &observation.vars,
+            &dir.join(&manifest.observation_encoder),
+            device,
+        )?;
+        let policy = build_policy(&manifest, 0, device)?;
+        load_vars(&policy.vars, &dir.join(&manifest.policy), device)?;
+        let mut goal_encoders = HashMap::new();
+        for m in manifest.modalities() {
+            goal_encoders.insert(
+                m,
+                load_goal_encoder_from(&manifest, dir, m, kernels, device)?,
+            );
+        }
+        Ok(Model {
+            manifest,
+            observation,
+            policy,
+            goal_encoders,
+        })
+    }
+
+    /// Writes every part and then the manifest into `dir` (created if needed); each file is
+    /// written to a temporary name and renamed, so a killed save never leaves a torn file.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating model directory {}", dir.display()))?;
+        let mut manifest = self.manifest.clone();
+        let storage = manifest.storage;
+        save_vars(
+            &self.observation.vars,
+            &dir.join(&manifest.observation_encoder),
+            storage,
+        )?;
+        save_vars(&self.policy.vars, &dir.join(&manifest.policy), storage)?;
+        manifest.goal_encoders.retain(|k, _| {
+            GoalModality::parse(k)
+                .map(|m| self.goal_encoders.contains_key(&m))
+                .unwrap_or(false)
+        });
+        for (m, part) in &self.goal_encoders {
+            let file = match manifest.goal_encoder_file(*m) {
+                Some(f) => f.to_string(),
+                None => {
+                    let f = format!("goal_{}.safetensors", m.name());
+                    manifest
+                        .goal_encoders
+                        .insert(m.name().to_string(), f.clone());
+                    f
+                }
+            };
+            save_vars(&part.vars, &dir.join(file), storage)?;
+        }
+        let text = serde_yaml::to_string(&manifest)?;
+        write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
+    }
+}
+
+/// Loads one modality's encoder from a model directory, e.g. to swap it into a running agent.
+pub fn load_goal_encoder(
+    dir: &Path,
+    modality: GoalModality,
+    kernels: Kernels,
+    device: &Device,
+) -> Result<Part<Box<dyn GoalEncoder>>> {
+    let manifest = Manifest::read(dir)?;
+    load_goal_encoder_from(&manifest, dir, modality, kernels, device)
+}
+
+fn load_goal_encoder_from(
+    manifest: &Manifest,
+    dir: &Path,
+    modality: GoalModality,
+    kernels: Kernels,
+    device: &Device,
+) -> Result<Part<Box<dyn GoalEncoder>>> {
+    let Some(file) = manifest.goal_encoder_file(modality) else {
+        bail!(
+            "model {} has no {modality} goal encoder (it has: {:?})",
+            dir.display(),
+            manifest.goal_encoders.keys()
+        )
+    };
+    let part = build_goal(manifest, modality, kernels, 0, device)?;
+    load_vars(&part.vars, &dir.join(file), device)?;
+    Ok(part)
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_path(path);
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".tmp");
+    path.with_file_name(name)
+}
+
+/// Saves variables to a safetensors file (atomically), in f16 if asked; input statistics
+/// (`normalize.*`, whose sample count overflows f16) always stay f32.
+pub fn save_vars(vars: &VarMap, path: &Path, storage: Storage) -> Result<()> {
+    let data = vars.data().lock().expect("VarMap lock poisoned");
+    let mut tensors: HashMap<String, Tensor> = HashMap::with_capacity(data.len());
+    for (name, var) in data.iter() {
+        let t = var.as_tensor().detach();
+        let keep_f32 = name.starts_with("normalize.") || name.contains(".normalize.");
+        let t = match storage {
+            Storage::F16 if !keep_f32 => t.to_dtype(DType::F16)?,
+            _ => t.to_dtype(DType::F32)?,
+        };
+        tensors.insert(name.clone(), t);
+    }
+    drop(data);
+    let tmp = tmp_path(path);
+    candle_core::safetensors::save(&tensors, &tmp)
+        .with_context(|| format!("writing weights {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+/// Loads a safetensors file into existing variables: every variable must be in the file with
+/// its shape, the file must hold nothing else; f16/bf16/f64 are converted to f32.
+pub fn load_vars(vars: &VarMap, path: &Path, device: &Device) -> Result<()> {
+    if !path.is_file() {
+        bail!("weights file {} does not exist", path.display())
+    }
+    let tensors = candle_core::safetensors::load(path, device).with_context(|| {
+        format!(
+            "weights file {} is not a readable safetensors file",
+            path.display()
+        )
+    })?;
+    let data = vars.data().lock().expect("VarMap lock poisoned");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let Some(t) = tensors.get(name) else {
+            bail!(
+                "weights file {}: tensor {name} is missing (expected shape {:?})",
+                path.display(),
+                var.shape().dims()
+            )
+        };
+        if t.shape() != var.shape() {
+            bail!(
+                "weights file {}: tensor {name} has shape {:?}, expected {:?}",
+                path.display(),
+                t.shape().dims(),
+                var.shape().dims()
+            )
+        }
+        let t = match t.dtype() {
+            DType::F32 | DType::F16 | DType::BF16 | DType::F64 => t.to_dtype(DType::F32)?,
+            other => bail!(
+                "weights file {}: tensor {name} has dtype {other:?}, expected a float",
+                path.display()
+            ),
+        };
+        let values = t.flatten_all()?.to_vec1::<f32>()?;
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            bail!(
+                "weights file {}: tensor {name} holds a non-finite value at index {i}",
+                path.display()
+            )
+        }
+        var.set(&t)
+            .with_context(|| format!("weights file {}: setting tensor {name}", path.display()))?;
+    }
+    let mut extra: Vec<&String> = tensors.keys().filter(|k| !data.contains_key(*k)).collect();
+    if !extra.is_empty() {
+        extra.sort();
+        bail!(
+            "weights file {}: unexpected tensors {extra:?} (the file does not match the manifest's architecture)",
+            path.display()
+        )
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmpdir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("zsel_model_files_{tag}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    fn small_manifest() -> Manifest {
+        let mut m = Manifest::reference(64);
+        m.goal_encoders.retain(|k, _| k == "label" || k == "image");
+        m.provenance.recipe = "unit test".into();
+        m.provenance.metrics.insert("success".into(), 0.5);
+        m
+    }
+
+    #[test]
+    fn save_then_load_gives_identical_tensors_and_manifest() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("roundtrip");
+        let model = Model::init(small_manifest(), 11, Kernels::Stock, &dev)?;
+        model.save(&dir)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        assert_eq!(loaded.manifest, model.manifest);
+        for (a, b) in [
+            (&model.observation.vars, &loaded.observation.vars),
+            (&model.policy.vars, &loaded.policy.vars),
+        ] {
+            let (a, b) = (a.data().lock().unwrap(), b.data().lock().unwrap());
+            assert_eq!(a.len(), b.len());
+            for (name, v) in a.iter() {
+                let x = v.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+                let y = b[name].as_tensor().flatten_all()?.to_vec1::<f32>()?;
+                assert_eq!(x, y, "{name}");
+            }
+        }
+        assert_eq!(loaded.goal_encoders.len(), 2);
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn f16_storage_loads_close_to_f32() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("f16");
+        let mut manifest = small_manifest();
+        manifest.storage = Storage::F16;
+        let model = Model::init(manifest, 3, Kernels::Stock, &dev)?;
+        model.save(&dir)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        let a = model.policy.vars.data().lock().unwrap()["gru.weight_ih_l0"]
+            .as_tensor()
+            .clone();
+        let b = loaded.policy.vars.data().lock().unwrap()["gru.weight_ih_l0"]
+            .as_tensor()
+            .clone();
+        let err = (a - b)?.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+        assert!(err > 0.0 && err < 1e-3, "{err}");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn broken_directories_are_errors_naming_file_and_tensor() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("broken");
+        let err = Model::load(&dir, Kernels::Stock, &dev).err().unwrap();
+        assert!(format!("{err:#}").contains("manifest.yaml"), "{err:#}");
+        Model::init(small_manifest(), 1, Kernels::Stock, &dev)?.save(&dir)?;
+
+        // A corrupt weights file.
+        let policy = dir.join("policy.safetensors");
+        let good = std::fs::read(&policy)?;
+        std::fs::write(&policy, b"not safetensors")?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("policy.safetensors"), "{err}");
+
+        // A tensor missing and a tensor of the wrong shape.
+        std::fs::write(&policy, &good)?;
+        let mut tensors = candle_core::safetensors::load(&policy, &dev)?;
+        tensors.remove("actor.bias");
+        candle_core::safetensors::save(&tensors, &policy)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(
+            err.contains("policy.safetensors") && err.contains("actor.bias"),
+            "{err}"
+        );
+        tensors.insert("actor.bias".into(), Tensor::zeros(7, DType::F32, &dev)?);
+        candle_core::safetensors::save(&tensors, &policy)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("actor.bias") && err.contains("[7]"), "{err}");
+        tensors.insert("actor.bias".into(), Tensor::zeros(4, DType::F32, &dev)?);
+        tensors.insert("surprise".into(), Tensor::zeros(4, DType::F32, &dev)?);
+        candle_core::safetensors::save(&tensors, &policy)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("surprise"), "{err}");
+        std::fs::write(&policy, &good)?;
+
+        // A missing goal encoder file, then a manifest with a different resolution.
+        std::fs::remove_file(dir.join("goal_label.safetensors"))?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("goal_label.safetensors"), "{err}");
+        let mut m = small_manifest();
+        m.architecture.resolution = 128;
+        m.goal_encoders.retain(|k, _| k == "image");
+        std::fs::write(dir.join(MANIFEST_FILE), serde_yaml::to_string(&m)?)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(
+            err.contains("observation.safetensors")
+                && err.contains("backbone.compression.conv.weight"),
+            "{err}"
+        );
+        // A bad vocabulary entry.
+        m.label_vocabulary.push("spaceship".into());
+        std::fs::write(dir.join(MANIFEST_FILE), serde_yaml::to_string(&m)?)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("spaceship"), "{err}");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+}
