@@ -1,8 +1,26 @@
 //! zsel_msgs: ROS 2 wire types for zsel (serde structs whose CDR encoding is identical to the
 //! ROS 2 messages of the same name) and the shared action / goal vocabulary.
 
+#[macro_use]
+mod definition;
+
+pub mod builtin_interfaces;
+pub mod geometry_msgs;
+pub mod sensor_msgs;
+pub mod std_msgs;
 pub mod vocab;
 
+mod audio_clip;
+mod episode_info;
+mod episode_result;
+mod nav_action;
+mod nav_status;
+
+pub use audio_clip::AudioClip;
+pub use episode_info::EpisodeInfo;
+pub use episode_result::EpisodeResult;
+pub use nav_action::NavAction;
+pub use nav_status::{NavState, NavStatus};
 pub use vocab::{Action, GoalLabel, GoalModality, ObjectCategory, RoomType, UnknownName};
 
 use serde::{de::DeserializeOwned, Serialize};
@@ -18,7 +36,11 @@ pub trait RosMessage: Serialize + DeserializeOwned + Clone + Send + 'static {
     /// The DDS type name under ROS 2 name mangling: `package::msg::dds_::Name_`.
     fn dds_type_name() -> String {
         let mut parts = Self::TYPE_NAME.split('/');
-        let (pkg, kind, name) = (parts.next().unwrap_or(""), parts.next().unwrap_or("msg"), parts.next().unwrap_or(""));
+        let (pkg, kind, name) = (
+            parts.next().unwrap_or(""),
+            parts.next().unwrap_or("msg"),
+            parts.next().unwrap_or(""),
+        );
         format!("{pkg}::{kind}::dds_::{name}_")
     }
 }

@@ -16,7 +16,12 @@ pub enum Action {
 
 impl Action {
     /// All actions in policy-output order.
-    pub const ALL: [Action; 4] = [Action::Stop, Action::MoveForward, Action::TurnLeft, Action::TurnRight];
+    pub const ALL: [Action; 4] = [
+        Action::Stop,
+        Action::MoveForward,
+        Action::TurnLeft,
+        Action::TurnRight,
+    ];
 
     /// The policy-output index (also the `action` field of NavAction).
     pub fn id(self) -> u8 {
@@ -83,7 +88,13 @@ impl GoalModality {
         GoalModality::ALL
             .into_iter()
             .find(|m| m.name() == key)
-            .ok_or_else(|| UnknownName::new("goal modality", name, GoalModality::ALL.iter().map(|m| m.name())))
+            .ok_or_else(|| {
+                UnknownName::new(
+                    "goal modality",
+                    name,
+                    GoalModality::ALL.iter().map(|m| m.name()),
+                )
+            })
     }
 }
 
@@ -139,7 +150,14 @@ impl ObjectCategory {
             ObjectCategory::Bed => &["beds", "bunk bed", "double bed"],
             ObjectCategory::Chair => &["chairs", "seat", "armchair", "stool"],
             ObjectCategory::Couch => &["sofa", "couches", "settee", "loveseat"],
-            ObjectCategory::PottedPlant => &["plant", "house plant", "houseplant", "potted_plant", "pot plant", "flower pot"],
+            ObjectCategory::PottedPlant => &[
+                "plant",
+                "house plant",
+                "houseplant",
+                "potted_plant",
+                "pot plant",
+                "flower pot",
+            ],
             ObjectCategory::Toilet => &["wc", "loo", "toilets", "commode"],
             ObjectCategory::Tv => &["television", "tv monitor", "tv_monitor", "telly", "tv set"],
         }
@@ -195,11 +213,25 @@ impl RoomType {
     /// Synonyms accepted besides the canonical name.
     pub fn synonyms(self) -> &'static [&'static str] {
         match self {
-            RoomType::LivingRoom => &["living_room", "livingroom", "lounge", "family room", "sitting room", "den"],
+            RoomType::LivingRoom => &[
+                "living_room",
+                "livingroom",
+                "lounge",
+                "family room",
+                "sitting room",
+                "den",
+            ],
             RoomType::Kitchen => &["kitchens", "kitchenette"],
             RoomType::Bedroom => &["bed room", "bed_room", "sleeping room", "master bedroom"],
             RoomType::Office => &["study", "home office", "workroom"],
-            RoomType::Bathroom => &["restroom", "toilet room", "washroom", "bath room", "bath_room", "lavatory"],
+            RoomType::Bathroom => &[
+                "restroom",
+                "toilet room",
+                "washroom",
+                "bath room",
+                "bath_room",
+                "lavatory",
+            ],
             RoomType::DiningRoom => &["dining_room", "diningroom", "dining area", "dining"],
         }
     }
@@ -258,7 +290,11 @@ impl GoalLabel {
                 return Ok(label);
             }
         }
-        Err(UnknownName::new("goal label", text, GoalLabel::all().iter().map(|l| l.name())))
+        Err(UnknownName::new(
+            "goal label",
+            text,
+            GoalLabel::all().iter().map(|l| l.name()),
+        ))
     }
 }
 
@@ -290,13 +326,23 @@ pub struct UnknownName {
 
 impl UnknownName {
     fn new<'a>(what: &'static str, given: &str, known: impl Iterator<Item = &'a str>) -> Self {
-        UnknownName { what, given: given.to_string(), known: known.map(str::to_string).collect() }
+        UnknownName {
+            what,
+            given: given.to_string(),
+            known: known.map(str::to_string).collect(),
+        }
     }
 }
 
 impl fmt::Display for UnknownName {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "unknown {} {:?}; known: {}", self.what, self.given, self.known.join(", "))
+        write!(
+            f,
+            "unknown {} {:?}; known: {}",
+            self.what,
+            self.given,
+            self.known.join(", ")
+        )
     }
 }
 
@@ -317,20 +363,46 @@ mod tests {
 
     #[test]
     fn labels_parse_with_synonyms() {
-        assert_eq!(GoalLabel::parse("Sofa").unwrap(), GoalLabel::Object(ObjectCategory::Couch));
-        assert_eq!(GoalLabel::parse("television").unwrap(), GoalLabel::Object(ObjectCategory::Tv));
-        assert_eq!(GoalLabel::parse("plant").unwrap(), GoalLabel::Object(ObjectCategory::PottedPlant));
-        assert_eq!(GoalLabel::parse("potted_plant").unwrap(), GoalLabel::Object(ObjectCategory::PottedPlant));
-        assert_eq!(GoalLabel::parse("restroom").unwrap(), GoalLabel::Room(RoomType::Bathroom));
-        assert_eq!(GoalLabel::parse(" Lounge ").unwrap(), GoalLabel::Room(RoomType::LivingRoom));
-        assert_eq!(GoalLabel::parse("living-room").unwrap(), GoalLabel::Room(RoomType::LivingRoom));
+        assert_eq!(
+            GoalLabel::parse("Sofa").unwrap(),
+            GoalLabel::Object(ObjectCategory::Couch)
+        );
+        assert_eq!(
+            GoalLabel::parse("television").unwrap(),
+            GoalLabel::Object(ObjectCategory::Tv)
+        );
+        assert_eq!(
+            GoalLabel::parse("plant").unwrap(),
+            GoalLabel::Object(ObjectCategory::PottedPlant)
+        );
+        assert_eq!(
+            GoalLabel::parse("potted_plant").unwrap(),
+            GoalLabel::Object(ObjectCategory::PottedPlant)
+        );
+        assert_eq!(
+            GoalLabel::parse("restroom").unwrap(),
+            GoalLabel::Room(RoomType::Bathroom)
+        );
+        assert_eq!(
+            GoalLabel::parse(" Lounge ").unwrap(),
+            GoalLabel::Room(RoomType::LivingRoom)
+        );
+        assert_eq!(
+            GoalLabel::parse("living-room").unwrap(),
+            GoalLabel::Room(RoomType::LivingRoom)
+        );
     }
 
     #[test]
     fn unknown_label_lists_known_ones() {
         let err = GoalLabel::parse("spaceship").unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("spaceship") && msg.contains("potted plant") && msg.contains("dining room"), "{msg}");
+        assert!(
+            msg.contains("spaceship")
+                && msg.contains("potted plant")
+                && msg.contains("dining room"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -344,7 +416,13 @@ mod tests {
 
     #[test]
     fn modality_parse() {
-        assert_eq!(GoalModality::parse("EdgeMap").unwrap(), GoalModality::Edgemap);
-        assert!(GoalModality::parse("smell").unwrap_err().to_string().contains("audio"));
+        assert_eq!(
+            GoalModality::parse("EdgeMap").unwrap(),
+            GoalModality::Edgemap
+        );
+        assert!(GoalModality::parse("smell")
+            .unwrap_err()
+            .to_string()
+            .contains("audio"));
     }
 }

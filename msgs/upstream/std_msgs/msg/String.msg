@@ -1,0 +1,3 @@
+# A single string.
+
+string data
