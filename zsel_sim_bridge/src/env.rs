@@ -1,0 +1,395 @@
+//! One episode runner, shared by the ROS simulator node, the trainer and the evaluations:
+//! `reset(episode)` gives the first observation and the goal, `step(action)` moves the agent and
+//! returns reward, done, collision and the measures; the finished episode's metrics follow.
+
+use crate::goal::{
+    audio_goal, edgemap_goal, goal_view_heading, image_goal, EdgeParams, GoalData, GoalSampling,
+    GoalSplit, SketchBank,
+};
+use crate::metrics::{heading_difference, EpisodeMetrics, RewardKind, RewardTracker, StepState};
+use crate::motion::{self, MotionConfig};
+use crate::nav::OracleFollower;
+use crate::render::{Camera, CameraConfig, Frame, FrameMut, RenderError};
+use crate::scene::{Pose, SimRng};
+use crate::task::{Episode, EpisodeGoal, GoalTarget, TaskKind, World, WorldCache};
+use anyhow::{anyhow, bail, Context, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, OnceLock};
+use zsel_msgs::vocab::{Action, GoalLabel, GoalModality};
+
+/// How an environment observes, moves, pays and draws goals.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvConfig {
+    /// The egocentric camera (128×128, 90°, 1.25 m by default); goal images use it too.
+    pub camera: CameraConfig,
+    /// Step sizes and actuation noise.
+    pub motion: MotionConfig,
+    /// Which reward `step` pays.
+    pub reward: RewardKind,
+    /// Random goals per reset (training) or fixed per episode id (evaluation).
+    pub sampling: GoalSampling,
+    /// Which goal sources (drawings, sound clips) goals come from.
+    pub goal_split: GoalSplit,
+    /// The modality goals are given in; `None` takes the task's default.
+    pub modality: Option<GoalModality>,
+    /// Edge detector settings of edgemap goals.
+    #[serde(skip, default)]
+    pub edges: EdgeParams,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            camera: CameraConfig::default(),
+            motion: MotionConfig::default(),
+            reward: RewardKind::View,
+            sampling: GoalSampling::Fixed,
+            goal_split: GoalSplit::Test,
+            modality: None,
+            edges: EdgeParams::default(),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Training settings: view reward, a fresh goal view every reset, train goal sources.
+    pub fn training() -> EnvConfig {
+        EnvConfig {
+            sampling: GoalSampling::Random,
+            goal_split: GoalSplit::Train,
+            ..EnvConfig::default()
+        }
+    }
+}
+
+/// What one step returns besides the observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepInfo {
+    /// Reward for this step.
+    pub reward: f32,
+    /// The episode ended (STOP or step limit).
+    pub done: bool,
+    /// The move was blocked.
+    pub collided: bool,
+    /// Measures after the step.
+    pub state: StepState,
+    /// Agent pose after the step.
+    pub pose: Pose,
+    /// Steps taken so far, this one included.
+    pub steps: u32,
+}
+
+struct Running {
+    episode: Episode,
+    world: Arc<World>,
+    target: GoalTarget,
+    /// Heading of the goal view (pose goals only).
+    goal_heading: Option<f32>,
+    pose: Pose,
+    steps: u32,
+    path_length: f32,
+    reward: RewardTracker,
+    state: StepState,
+    result: Option<EpisodeMetrics>,
+}
+
+/// A single navigation episode at a time.
+pub struct Env {
+    config: EnvConfig,
+    camera: Camera,
+    worlds: Arc<WorldCache>,
+    goal_rng: ChaCha8Rng,
+    motion_rng: SimRng,
+    running: Option<Running>,
+}
+
+/// The sketch drawings, loaded once per process on first use.
+fn sketch_bank() -> Result<&'static SketchBank> {
+    static BANK: OnceLock<std::result::Result<SketchBank, String>> = OnceLock::new();
+    BANK.get_or_init(|| SketchBank::load_default().map_err(|e| format!("{e:#}")))
+        .as_ref()
+        .map_err(|e| anyhow!("loading sketch goals: {e}"))
+}
+
+impl Env {
+    /// An environment drawing its houses from `worlds`; `seed` fixes its goal and noise streams.
+    pub fn new(config: EnvConfig, worlds: Arc<WorldCache>, seed: u64) -> Result<Env> {
+        let camera = Camera::new(config.camera).context("environment camera")?;
+        Ok(Env {
+            config,
+            camera,
+            worlds,
+            goal_rng: ChaCha8Rng::seed_from_u64(seed),
+            motion_rng: SimRng::new(seed ^ 0x6d6f_7469_6f6e),
+            running: None,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    /// The camera observations are rendered with.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// Starts `episode`: renders the first observation into `out` and returns the goal.
+    /// Errors name the episode: unknown house content, no path from the start, a modality
+    /// the task cannot give.
+    pub fn reset(&mut self, episode: &Episode, out: FrameMut<'_>) -> Result<GoalData> {
+        self.running = None;
+        let id = &episode.episode_id;
+        if !episode.goal.fits(episode.task) {
+            bail!(
+                "episode {id}: goal {:?} is not a {} goal",
+                episode.goal,
+                episode.task
+            );
+        }
+        let world = self.worlds.get(episode.scene_seed);
+        let target =
+            GoalTarget::resolve(&world, &episode.goal).with_context(|| format!("episode {id}"))?;
+        let start = episode.start;
+        if !world.grid.is_free(start.position) {
+            bail!(
+                "episode {id}: start {} is not free space in scene {}",
+                start.position,
+                episode.scene_seed
+            );
+        }
+        let Some(d0) = target.distance(&world, start.position) else {
+            bail!(
+                "episode {id}: no path from start {} to the goal in scene {}",
+                start.position,
+                episode.scene_seed
+            );
+        };
+        let modality = self
+            .config
+            .modality
+            .unwrap_or(episode.task.default_modality());
+        if !episode.task.modalities().contains(&modality) {
+            bail!(
+                "episode {id}: a {} goal cannot be given as {modality}",
+                episode.task
+            );
+        }
+        let mut rng = match self.config.sampling {
+            GoalSampling::Random => {
+                ChaCha8Rng::seed_from_u64(rand::Rng::random(&mut self.goal_rng))
+            }
+            GoalSampling::Fixed => {
+                ChaCha8Rng::seed_from_u64(crate::goal::stable_hash(id.as_bytes()))
+            }
+        };
+        let goal_heading = match episode.goal {
+            EpisodeGoal::Pose { .. } => Some(goal_view_heading(id, self.config.sampling, &mut rng)),
+            _ => None,
+        };
+        let goal = self.make_goal(episode, modality, goal_heading, d0, &world, &mut rng)?;
+        let state = StepState {
+            distance_to_goal: d0,
+            view_angle: goal_heading.map(|h| heading_difference(start.heading, h)),
+            success: false,
+        };
+        let reward = RewardTracker::new(self.config.reward, &state);
+        world
+            .renderer
+            .render(&self.camera, &start, out)
+            .map_err(|e| render_error(e, id))?;
+        self.running = Some(Running {
+            episode: episode.clone(),
+            world,
+            target,
+            goal_heading,
+            pose: start,
+            steps: 0,
+            path_length: 0.0,
+            reward,
+            state,
+            result: None,
+        });
+        Ok(goal)
+    }
+
+    fn make_goal(
+        &self,
+        episode: &Episode,
+        modality: GoalModality,
+        goal_heading: Option<f32>,
+        distance: f32,
+        world: &World,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<GoalData> {
+        let id = &episode.episode_id;
+        Ok(match (modality, episode.goal) {
+            (GoalModality::Image, EpisodeGoal::Pose { position }) => GoalData::Image(image_goal(
+                &world.renderer,
+                &self.camera,
+                position,
+                goal_heading.unwrap_or(0.0),
+            )),
+            (GoalModality::Edgemap, EpisodeGoal::Pose { position }) => {
+                GoalData::Edgemap(edgemap_goal(
+                    &world.renderer,
+                    &self.camera,
+                    position,
+                    goal_heading.unwrap_or(0.0),
+                    &self.config.edges,
+                ))
+            }
+            (GoalModality::Label, EpisodeGoal::Object { category }) => {
+                GoalData::Label(GoalLabel::Object(category))
+            }
+            (GoalModality::Label, EpisodeGoal::Room { room_type }) => {
+                GoalData::Label(GoalLabel::Room(room_type))
+            }
+            (GoalModality::Sketch, EpisodeGoal::Object { category }) => {
+                GoalData::Sketch(sketch_bank()?.goal(category, self.config.goal_split, rng)?)
+            }
+            (GoalModality::Audio, EpisodeGoal::Object { category }) => {
+                GoalData::Audio(audio_goal(category, self.config.goal_split, distance, rng))
+            }
+            (m, g) => bail!("episode {id}: a {g:?} goal cannot be given as {m}"),
+        })
+    }
+
+    /// Applies `action`, renders the new observation into `out` and returns the step's reward,
+    /// done flag, collision and measures. Stepping a finished episode is an error.
+    pub fn step(&mut self, action: Action, out: FrameMut<'_>) -> Result<StepInfo> {
+        let camera = &self.camera;
+        let run = self
+            .running
+            .as_mut()
+            .ok_or_else(|| anyhow!("step before reset"))?;
+        if run.result.is_some() {
+            bail!(
+                "episode {} is over; reset before stepping",
+                run.episode.episode_id
+            );
+        }
+        let moved = motion::step(
+            &run.world.grid,
+            run.pose,
+            action,
+            &self.config.motion,
+            &mut self.motion_rng,
+        );
+        run.pose = moved.pose;
+        run.steps += 1;
+        run.path_length += moved.moved;
+        let stopped = action == Action::Stop;
+        let p = run.pose.position;
+        // Off the goal's reachable set (only possible with noise): keep the last distance.
+        let distance = run
+            .target
+            .distance(&run.world, p)
+            .unwrap_or(run.state.distance_to_goal);
+        run.state = StepState {
+            distance_to_goal: distance,
+            view_angle: run
+                .goal_heading
+                .map(|h| heading_difference(run.pose.heading, h)),
+            success: stopped && run.target.reached(&run.world, p),
+        };
+        let reward = run.reward.step(&run.state);
+        let done = stopped || run.steps >= run.episode.max_steps;
+        if done {
+            run.result = Some(EpisodeMetrics::from_final(
+                &run.state,
+                run.episode.geodesic_distance,
+                run.path_length,
+                run.steps,
+            ));
+        }
+        run.world
+            .renderer
+            .render(camera, &run.pose, out)
+            .map_err(|e| render_error(e, &run.episode.episode_id))?;
+        Ok(StepInfo {
+            reward,
+            done,
+            collided: moved.collided,
+            state: run.state,
+            pose: run.pose,
+            steps: run.steps,
+        })
+    }
+
+    /// [`Env::reset`] into a new owned frame.
+    pub fn reset_frame(&mut self, episode: &Episode) -> Result<(Frame, GoalData)> {
+        let mut frame = Frame::new(self.camera.width(), self.camera.height());
+        let goal = self.reset(episode, frame.as_mut())?;
+        Ok((frame, goal))
+    }
+
+    /// [`Env::step`] into a new owned frame.
+    pub fn step_frame(&mut self, action: Action) -> Result<(Frame, StepInfo)> {
+        let mut frame = Frame::new(self.camera.width(), self.camera.height());
+        let info = self.step(action, frame.as_mut())?;
+        Ok((frame, info))
+    }
+
+    /// The finished episode's metrics (`None` while it runs or before any reset).
+    pub fn result(&self) -> Option<EpisodeMetrics> {
+        self.running.as_ref().and_then(|r| r.result)
+    }
+
+    /// Whether an episode is running and not over.
+    pub fn is_running(&self) -> bool {
+        self.running.as_ref().is_some_and(|r| r.result.is_none())
+    }
+
+    /// The current episode.
+    pub fn episode(&self) -> Option<&Episode> {
+        self.running.as_ref().map(|r| &r.episode)
+    }
+
+    /// The agent's pose.
+    pub fn pose(&self) -> Option<Pose> {
+        self.running.as_ref().map(|r| r.pose)
+    }
+
+    /// The house of the current episode.
+    pub fn world(&self) -> Option<&Arc<World>> {
+        self.running.as_ref().map(|r| &r.world)
+    }
+
+    /// Heading (radians) of the current goal view, for pose goals.
+    pub fn goal_heading(&self) -> Option<f32> {
+        self.running.as_ref().and_then(|r| r.goal_heading)
+    }
+
+    /// The goal as measured in the current house.
+    pub fn target(&self) -> Option<&GoalTarget> {
+        self.running.as_ref().map(|r| &r.target)
+    }
+
+    /// The shortest-path expert's next action (imitation learning, tests, SPL upper bound):
+    /// the greedy oracle follower, with STOP where the task counts success.
+    pub fn oracle_action(&self) -> Option<Action> {
+        let run = self.running.as_ref()?;
+        if run.result.is_some() {
+            return None;
+        }
+        let p = run.pose.position;
+        if run.target.reached(&run.world, p) {
+            return Some(Action::Stop);
+        }
+        let stop_distance = match run.episode.task {
+            // Region goals: walk until inside; the follower stops only where the field is 0.
+            TaskKind::ObjectNav | TaskKind::RoomNav => 0.0,
+            TaskKind::ImageNav | TaskKind::ViewNav => crate::metrics::SUCCESS_DISTANCE * 0.95,
+        };
+        let follower = OracleFollower::new(self.config.motion, stop_distance);
+        Some(follower.next_action(&run.world.grid, &run.target.field, run.pose))
+    }
+}
+
+fn render_error(e: RenderError, id: &str) -> anyhow::Error {
+    anyhow!("episode {id}: rendering: {e}")
+}

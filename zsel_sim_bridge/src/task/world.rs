@@ -1,0 +1,94 @@
+//! A house ready for episodes: the scene with its renderer, occupancy grid and sight-line map,
+//! built once per scene seed and shared (read-only) by every environment that visits it.
+
+use super::visibility::OcclusionMap;
+use crate::nav::{NavConfig, OccupancyGrid};
+use crate::render::Renderer;
+use crate::scene::Scene;
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Mutex};
+
+/// One house and everything derived from it that episodes need.
+#[derive(Debug)]
+pub struct World {
+    /// The house.
+    pub scene: Scene,
+    /// Its renderer.
+    pub renderer: Renderer,
+    /// Where the agent may stand.
+    pub grid: OccupancyGrid,
+    /// What blocks sight at camera height (ObjectNav visibility).
+    pub occlusion: OcclusionMap,
+}
+
+impl World {
+    /// Generates the house of `seed` and prepares it.
+    pub fn generate(seed: u64, nav: &NavConfig) -> World {
+        World::from_scene(Scene::generate(seed), nav)
+    }
+
+    /// Prepares a given scene (e.g. one loaded from a file).
+    pub fn from_scene(scene: Scene, nav: &NavConfig) -> World {
+        let renderer = Renderer::new(&scene);
+        let grid = OccupancyGrid::from_scene(&scene, nav);
+        let occlusion = OcclusionMap::new(&scene);
+        World {
+            scene,
+            renderer,
+            grid,
+            occlusion,
+        }
+    }
+}
+
+/// Worlds by scene seed, shared between environments and threads, keeping the most recently
+/// built `capacity` houses.
+#[derive(Debug)]
+pub struct WorldCache {
+    nav: NavConfig,
+    capacity: usize,
+    inner: Mutex<(HashMap<u64, Arc<World>>, VecDeque<u64>)>,
+}
+
+impl WorldCache {
+    /// An empty cache building grids with `nav`, holding at most `capacity` worlds (≥ 1).
+    pub fn new(nav: NavConfig, capacity: usize) -> WorldCache {
+        WorldCache {
+            nav,
+            capacity: capacity.max(1),
+            inner: Mutex::new((HashMap::new(), VecDeque::new())),
+        }
+    }
+
+    /// The grid settings worlds are built with.
+    pub fn nav(&self) -> &NavConfig {
+        &self.nav
+    }
+
+    /// The world of `seed`, built on first use. Building happens outside the lock, so threads
+    /// needing different houses do not wait for each other.
+    pub fn get(&self, seed: u64) -> Arc<World> {
+        if let Some(w) = self.lock().0.get(&seed) {
+            return w.clone();
+        }
+        let world = Arc::new(World::generate(seed, &self.nav));
+        let mut guard = self.lock();
+        let (map, order) = &mut *guard;
+        if let Some(w) = map.get(&seed) {
+            return w.clone();
+        }
+        map.insert(seed, world.clone());
+        order.push_back(seed);
+        while order.len() > self.capacity {
+            if let Some(old) = order.pop_front() {
+                map.remove(&old);
+            }
+        }
+        world
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, (HashMap<u64, Arc<World>>, VecDeque<u64>)> {
+        // A panic while holding the lock leaves the map consistent (inserts are atomic).
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
