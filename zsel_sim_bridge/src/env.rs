@@ -393,3 +393,224 @@ impl Env {
 fn render_error(e: RenderError, id: &str) -> anyhow::Error {
     anyhow!("episode {id}: rendering: {e}")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::goal::audio::{CLIP_SAMPLES, SAMPLE_RATE};
+    use crate::metrics::{SLACK_REWARD, SUCCESS_REWARD};
+    use crate::nav::NavConfig;
+    use crate::scene::SceneSplit;
+    use crate::task::{generate_dataset, GeneratorConfig};
+    use std::f32::consts::PI;
+
+    fn worlds() -> Arc<WorldCache> {
+        static CACHE: OnceLock<Arc<WorldCache>> = OnceLock::new();
+        CACHE
+            .get_or_init(|| Arc::new(WorldCache::new(NavConfig::default(), 16)))
+            .clone()
+    }
+
+    fn episodes(task: TaskKind, n: usize) -> Vec<Episode> {
+        let cfg = GeneratorConfig {
+            episodes_per_scene: 4,
+            ..GeneratorConfig::default()
+        };
+        generate_dataset(task, SceneSplit::Val, 0..n, &cfg, &worlds())
+            .unwrap()
+            .episodes
+    }
+
+    fn small(config: EnvConfig) -> EnvConfig {
+        EnvConfig {
+            camera: CameraConfig::with_size(48, 32),
+            ..config
+        }
+    }
+
+    #[test]
+    fn view_reward_pays_the_official_formula_along_an_oracle_run() {
+        let ep = &episodes(TaskKind::ImageNav, 2)[1];
+        let mut env = Env::new(small(EnvConfig::default()), worlds(), 1).unwrap();
+        let (frame, goal) = env.reset_frame(ep).unwrap();
+        assert_eq!(frame.rgb.len(), 48 * 32 * 3);
+        assert!(matches!(goal, GoalData::Image(ref img) if img.dimensions() == (48, 32)));
+        let goal_heading = env.goal_heading().unwrap();
+        let measure = |d: f32, h: f32| {
+            d + if d <= 1.0 {
+                heading_difference(h, goal_heading)
+            } else {
+                PI
+            }
+        };
+        let mut prev = measure(ep.geodesic_distance, ep.start.heading);
+        let mut total = 0.0;
+        let mut forward_moves = 0;
+        loop {
+            let action = env.oracle_action().unwrap();
+            let (_, info) = env.step_frame(action).unwrap();
+            let m = measure(info.state.distance_to_goal, info.pose.heading);
+            let theta = heading_difference(info.pose.heading, goal_heading);
+            let bonus = if info.state.success {
+                0.5 + if theta <= 25f32.to_radians() {
+                    0.5
+                } else {
+                    0.0
+                }
+            } else {
+                0.0
+            };
+            let want = SLACK_REWARD + (prev - m) + SUCCESS_REWARD * bonus;
+            assert!(
+                (info.reward - want).abs() < 1e-4,
+                "step {}: {} vs {want}",
+                info.steps,
+                info.reward
+            );
+            prev = m;
+            total += info.reward;
+            forward_moves += (action == Action::MoveForward && !info.collided) as u32;
+            if info.done {
+                assert_eq!(action, Action::Stop);
+                break;
+            }
+        }
+        let r = env.result().unwrap();
+        assert!(r.success && r.spl > 0.99 && r.steps >= 2, "{r:?}");
+        assert!(
+            (r.path_length - 0.25 * forward_moves as f32).abs() < 1e-4,
+            "{r:?}"
+        );
+        assert!(total > 4.0, "{total}");
+    }
+
+    #[test]
+    fn dtg_reward_and_step_limit() {
+        let mut ep = episodes(TaskKind::RoomNav, 1)[0].clone();
+        ep.max_steps = 5;
+        let mut env = Env::new(
+            small(EnvConfig {
+                reward: RewardKind::DistanceToGoal,
+                ..EnvConfig::default()
+            }),
+            worlds(),
+            2,
+        )
+        .unwrap();
+        env.reset_frame(&ep).unwrap();
+        let mut prev = ep.geodesic_distance;
+        for k in 1..=5 {
+            let (_, info) = env.step_frame(Action::TurnLeft).unwrap();
+            assert!(
+                (info.reward - (SLACK_REWARD + prev - info.state.distance_to_goal)).abs() < 1e-5
+            );
+            prev = info.state.distance_to_goal;
+            assert_eq!(info.done, k == 5);
+            assert!(info.state.view_angle.is_none(), "room goals have no view");
+        }
+        let r = env.result().unwrap();
+        assert!(
+            !r.success
+                && r.spl == 0.0
+                && r.steps == 5
+                && r.path_length == 0.0
+                && r.view_angle_deg == 180.0
+        );
+    }
+
+    #[test]
+    fn collisions_are_reported_and_stop_the_agent() {
+        let ep = &episodes(TaskKind::ImageNav, 1)[0];
+        let mut env = Env::new(small(EnvConfig::default()), worlds(), 3).unwrap();
+        env.reset_frame(ep).unwrap();
+        let mut collided = None;
+        for _ in 0..200 {
+            let before = env.pose().unwrap();
+            let (_, info) = env.step_frame(Action::MoveForward).unwrap();
+            if info.collided {
+                assert_eq!(info.pose.position, before.position);
+                collided = Some(info);
+                break;
+            }
+        }
+        assert!(collided.is_some(), "walking straight must hit something");
+    }
+
+    #[test]
+    fn goal_views_are_fixed_for_evaluation_and_drawn_anew_for_training() {
+        let ep = &episodes(TaskKind::ViewNav, 1)[0];
+        let mut eval = Env::new(small(EnvConfig::default()), worlds(), 4).unwrap();
+        let a = eval.reset_frame(ep).unwrap().1;
+        let b = eval.reset_frame(ep).unwrap().1;
+        assert_eq!(a, b);
+        let GoalData::Edgemap(edges) = &a else {
+            panic!("viewnav gives an edgemap")
+        };
+        assert_eq!(edges.dimensions(), (48, 32));
+        assert!(
+            edges.pixels().any(|p| p.0[0] == 255)
+                && edges.pixels().all(|p| p.0[0] == 0 || p.0[0] == 255)
+        );
+        let mut train = Env::new(small(EnvConfig::training()), worlds(), 4).unwrap();
+        let h1 = {
+            train.reset_frame(ep).unwrap();
+            train.goal_heading().unwrap()
+        };
+        train.reset_frame(ep).unwrap();
+        assert_ne!(h1, train.goal_heading().unwrap());
+    }
+
+    #[test]
+    fn objectnav_goals_in_every_object_modality() {
+        let ep = &episodes(TaskKind::ObjectNav, 1)[0];
+        let EpisodeGoal::Object { category } = ep.goal else {
+            unreachable!()
+        };
+        for modality in [
+            GoalModality::Label,
+            GoalModality::Sketch,
+            GoalModality::Audio,
+        ] {
+            let mut env = Env::new(
+                small(EnvConfig {
+                    modality: Some(modality),
+                    ..EnvConfig::default()
+                }),
+                worlds(),
+                5,
+            )
+            .unwrap();
+            let goal = env.reset_frame(ep).unwrap().1;
+            assert_eq!(goal.modality(), modality);
+            match goal {
+                GoalData::Label(l) => assert_eq!(l, GoalLabel::Object(category)),
+                GoalData::Sketch(img) => assert_eq!(img.dimensions(), (128, 128)),
+                GoalData::Audio(clip) => {
+                    assert_eq!(
+                        (clip.sample_rate, clip.samples.len()),
+                        (SAMPLE_RATE, CLIP_SAMPLES)
+                    );
+                    // Louder when closer: gain is 1 / max(d, 1).
+                    let peak = clip.samples.iter().fold(0f32, |m, s| m.max(s.abs()));
+                    assert!(peak <= 0.9 / ep.geodesic_distance.max(1.0) + 1e-4, "{peak}");
+                }
+                _ => unreachable!(),
+            }
+        }
+        let mut env = Env::new(
+            small(EnvConfig {
+                modality: Some(GoalModality::Sketch),
+                ..EnvConfig::default()
+            }),
+            worlds(),
+            5,
+        )
+        .unwrap();
+        let room = &episodes(TaskKind::RoomNav, 1)[0];
+        let e = env.reset_frame(room).unwrap_err().to_string();
+        assert!(
+            e.contains("cannot be given as sketch") && e.contains(&room.episode_id),
+            "{e}"
+        );
+    }
+}
