@@ -336,6 +336,25 @@ mod tests {
     }
 
     #[test]
+    fn a_saved_and_loaded_model_acts_identically() -> Result<()> {
+        let dir = std::env::temp_dir().join(format!("zsel_agent_roundtrip_{}", std::process::id()));
+        let model = Model::init(Manifest::reference(64), 8, Kernels::Stock, &Device::Cpu)?;
+        model.save(&dir)?;
+        let mut a = Agent::from_model(model)?;
+        let mut b = Agent::load(&dir, Kernels::Stock)?;
+        let (_, frame) = rgb_frame(64, 64, 7);
+        for goal in [Goal::Image(frame.clone()), Goal::Label("sofa".into())] {
+            a.reset(&goal)?;
+            b.reset(&goal)?;
+            for _ in 0..3 {
+                assert_eq!(a.step(&frame)?, b.step(&frame)?);
+            }
+        }
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
     fn swapping_one_goal_encoder_keeps_the_rest() -> Result<()> {
         let mut a = agent();
         let other = Model::init(Manifest::reference(64), 99, Kernels::Stock, &Device::Cpu)?;

@@ -62,4 +62,8 @@ impl GoalEncoder for AudioGoalEncoder {
     fn forward(&self, batch: &Tensor) -> candle_core::Result<Tensor> {
         self.encoder.forward(batch)
     }
+
+    fn update_input_statistics(&self, batch: &Tensor) -> candle_core::Result<()> {
+        self.encoder.backbone().update_input_statistics(batch)
+    }
 }

@@ -94,6 +94,12 @@ pub trait GoalEncoder: Send + Sync {
     /// Batched, differentiable forward: [N, ...] prepared inputs → [N, embedding].
     fn forward(&self, batch: &Tensor) -> candle_core::Result<Tensor>;
 
+    /// Folds a batch of prepared inputs into the encoder's input statistics (trainer only;
+    /// encoders without running statistics, like the label MLP, do nothing).
+    fn update_input_statistics(&self, _batch: &Tensor) -> candle_core::Result<()> {
+        Ok(())
+    }
+
     /// One goal → its embedding [1, embedding].
     fn encode(&self, goal: &Goal) -> Result<Tensor> {
         Ok(self.forward(&self.prepare(goal)?.unsqueeze(0)?)?)
