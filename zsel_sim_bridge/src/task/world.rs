@@ -41,13 +41,16 @@ impl World {
     }
 }
 
+/// The cached worlds by seed, and their seeds oldest first.
+type Slots = (HashMap<u64, Arc<World>>, VecDeque<u64>);
+
 /// Worlds by scene seed, shared between environments and threads, keeping the most recently
 /// built `capacity` houses.
 #[derive(Debug)]
 pub struct WorldCache {
     nav: NavConfig,
     capacity: usize,
-    inner: Mutex<(HashMap<u64, Arc<World>>, VecDeque<u64>)>,
+    inner: Mutex<Slots>,
 }
 
 impl WorldCache {
@@ -87,7 +90,7 @@ impl WorldCache {
         world
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, (HashMap<u64, Arc<World>>, VecDeque<u64>)> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Slots> {
         // A panic while holding the lock leaves the map consistent (inserts are atomic).
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
