@@ -6,6 +6,8 @@ mod definition;
 
 pub mod builtin_interfaces;
 pub mod geometry_msgs;
+#[cfg(feature = "ros")]
+pub mod ros;
 pub mod sensor_msgs;
 pub mod std_msgs;
 pub mod vocab;
