@@ -1,5 +1,8 @@
-//! Vectorized-environment throughput: env steps/s of `VecEnv` at 128×128 RGB for several N,
-//! under a random policy (forward-heavy, as early in training), auto-resets included.
+//! Vectorized-environment throughput: env steps/s of `VecEnv` at 128×128 RGB for several N.
+//! `sim.vec_env.n<N>.128`: a forward-heavy random policy with rare STOPs (long episodes, as a
+//! trained agent runs). `sim.vec_env_uniform.n<N>.128`: uniformly random actions, so a quarter
+//! of the steps are STOP and auto-reset (new episode, goal image) dominates, as at the start of
+//! training.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -10,9 +13,8 @@ use zsel_sim_bridge::scene::{SceneSplit, SimRng};
 use zsel_sim_bridge::task::{GeneratorConfig, TaskKind, WorldCache};
 use zsel_sim_bridge::vec_env::{EpisodeSource, VecEnv, VecEnvConfig};
 
-/// Prints `BENCH sim.vec_env.n<N>.128 <steps/s> steps/s` for each N.
-pub fn vec_env_benches() {
-    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
+/// Env steps per second of `n` environments under `policy` (uniform draw in [0, 1) → action).
+fn steps_per_s(n: usize, worlds: &Arc<WorldCache>, policy: fn(f32) -> Action) -> f64 {
     let source = EpisodeSource::Generated {
         task: TaskKind::ImageNav,
         split: SceneSplit::Train,
@@ -21,42 +23,55 @@ pub fn vec_env_benches() {
             ..GeneratorConfig::default()
         },
     };
-    for n in [1usize, 8, 32] {
-        let config = VecEnvConfig {
-            num_envs: n,
-            seed: 11,
-            env: EnvConfig::training(),
-            depth: false,
-            semantic: false,
-        };
-        let mut v = VecEnv::new(config, source.clone(), worlds.clone()).expect("vec env builds");
-        let mut rng = SimRng::new(5);
-        let mut actions = vec![Action::MoveForward; n];
-        let mut run = |budget: Duration| {
-            let start = Instant::now();
-            let mut steps = 0usize;
-            while start.elapsed() < budget {
-                for a in actions.iter_mut() {
-                    let u = rng.next_f32();
-                    // Mostly forward, some turns, a rare STOP (which ends the episode and resets).
-                    *a = if u < 0.6 {
-                        Action::MoveForward
-                    } else if u < 0.8 {
-                        Action::TurnLeft
-                    } else if u < 0.998 {
-                        Action::TurnRight
-                    } else {
-                        Action::Stop
-                    };
-                }
-                v.step(&actions).expect("vec env steps");
-                steps += n;
+    let config = VecEnvConfig {
+        num_envs: n,
+        seed: 11,
+        env: EnvConfig::training(),
+        depth: false,
+        semantic: false,
+    };
+    let mut v = VecEnv::new(config, source, worlds.clone()).expect("vec env builds");
+    let mut rng = SimRng::new(5);
+    let mut actions = vec![Action::MoveForward; n];
+    let mut run = |budget: Duration| {
+        let start = Instant::now();
+        let mut steps = 0usize;
+        while start.elapsed() < budget {
+            for a in actions.iter_mut() {
+                *a = policy(rng.next_f32());
             }
-            std::hint::black_box(v.rgb());
-            steps as f64 / start.elapsed().as_secs_f64()
-        };
-        run(Duration::from_millis(300));
-        let rate = run(Duration::from_millis(2000));
+            v.step(&actions).expect("vec env steps");
+            steps += n;
+        }
+        std::hint::black_box(v.rgb());
+        steps as f64 / start.elapsed().as_secs_f64()
+    };
+    run(Duration::from_millis(300));
+    run(Duration::from_millis(2000))
+}
+
+fn forward_heavy(u: f32) -> Action {
+    match u {
+        u if u < 0.6 => Action::MoveForward,
+        u if u < 0.8 => Action::TurnLeft,
+        u if u < 0.998 => Action::TurnRight,
+        _ => Action::Stop,
+    }
+}
+
+fn uniform(u: f32) -> Action {
+    Action::ALL[((u * 4.0) as usize).min(3)]
+}
+
+/// Prints the `BENCH sim.vec_env*.n<N>.128 <steps/s> steps/s` lines.
+pub fn vec_env_benches() {
+    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
+    for n in [1usize, 8, 32] {
+        let rate = steps_per_s(n, &worlds, forward_heavy);
         println!("BENCH sim.vec_env.n{n}.128 {rate:.0} steps/s");
+    }
+    for n in [8usize] {
+        let rate = steps_per_s(n, &worlds, uniform);
+        println!("BENCH sim.vec_env_uniform.n{n}.128 {rate:.0} steps/s");
     }
 }

@@ -84,7 +84,7 @@ pub struct StepInfo {
 struct Running {
     episode: Episode,
     world: Arc<World>,
-    target: GoalTarget,
+    target: Arc<GoalTarget>,
     /// Heading of the goal view (pose goals only).
     goal_heading: Option<f32>,
     pose: Pose,
@@ -151,8 +151,33 @@ impl Env {
             );
         }
         let world = self.worlds.get(episode.scene_seed);
-        let target =
-            GoalTarget::resolve(&world, &episode.goal).with_context(|| format!("episode {id}"))?;
+        let target = world
+            .target(&episode.goal)
+            .with_context(|| format!("episode {id}"))?;
+        self.reset_with_target(episode, world, target, out)
+    }
+
+    /// [`Env::reset`] with the house and resolved goal already at hand (as the episode
+    /// generator hands them over), skipping the distance-field search.
+    pub fn reset_with_target(
+        &mut self,
+        episode: &Episode,
+        world: Arc<World>,
+        target: Arc<GoalTarget>,
+        out: FrameMut<'_>,
+    ) -> Result<GoalData> {
+        self.running = None;
+        let id = &episode.episode_id;
+        if !episode.goal.fits(episode.task) {
+            bail!(
+                "episode {id}: goal {:?} is not a {} goal",
+                episode.goal,
+                episode.task
+            );
+        }
+        if world.scene.seed() != episode.scene_seed || target.goal != episode.goal {
+            bail!("episode {id}: the given house or goal target is not this episode's");
+        }
         let start = episode.start;
         if !world.grid.is_free(start.position) {
             bail!(
@@ -366,7 +391,7 @@ impl Env {
 
     /// The goal as measured in the current house.
     pub fn target(&self) -> Option<&GoalTarget> {
-        self.running.as_ref().map(|r| &r.target)
+        self.running.as_ref().map(|r| r.target.as_ref())
     }
 
     /// The shortest-path expert's next action (imitation learning, tests, SPL upper bound):

@@ -8,7 +8,8 @@ use crate::metrics::EpisodeMetrics;
 use crate::render::{FrameMut, SemanticPixel};
 use crate::scene::{mix64, SceneSplit, SimRng};
 use crate::task::{
-    episode_scene_seed, generate_episode, Dataset, Episode, GeneratorConfig, TaskKind, WorldCache,
+    episode_scene_seed, generate_episode_with_target, Dataset, Episode, GeneratorConfig, TaskKind,
+    WorldCache,
 };
 use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
@@ -324,9 +325,14 @@ fn next_episode(
                 let index = slot.cursor;
                 slot.cursor += n;
                 let world = worlds.get(episode_scene_seed(*split, index, config));
-                match generate_episode(&world, *task, *split, index, config) {
-                    Ok(ep) => {
-                        slot.goal = slot.env.reset(&ep, reborrow(&mut out))?;
+                match generate_episode_with_target(&world, *task, *split, index, config) {
+                    Ok((ep, target)) => {
+                        slot.goal = slot.env.reset_with_target(
+                            &ep,
+                            world.clone(),
+                            target,
+                            reborrow(&mut out),
+                        )?;
                         last_err = None;
                         break;
                     }

@@ -7,7 +7,9 @@ use super::target::GoalTarget;
 use super::world::{World, WorldCache};
 use crate::goal::stable_hash;
 use crate::scene::{mix64, scene_seeds, Pose, SceneSplit, SimRng};
+use glam::Vec2;
 use rayon::prelude::*;
+use std::sync::Arc;
 use thiserror::Error;
 use zsel_msgs::vocab::{ObjectCategory, RoomType};
 
@@ -99,6 +101,18 @@ pub fn generate_episode(
     index: usize,
     config: &GeneratorConfig,
 ) -> Result<Episode, GenerateError> {
+    generate_episode_with_target(world, task, split, index, config).map(|(ep, _)| ep)
+}
+
+/// [`generate_episode`], also handing back the goal resolved in the house, so an environment
+/// starting the episode at once need not compute its distance field again.
+pub fn generate_episode_with_target(
+    world: &World,
+    task: TaskKind,
+    split: SceneSplit,
+    index: usize,
+    config: &GeneratorConfig,
+) -> Result<(Episode, Arc<GoalTarget>), GenerateError> {
     let mut rng = SimRng::new(mix64(stable_hash(
         episode_id(task, split, index).as_bytes(),
     )));
@@ -110,20 +124,28 @@ pub fn generate_episode(
         why,
         tries: config.max_tries,
     };
-    let make =
-        |start: Pose, goal: EpisodeGoal, d0: f32, de: f32, difficulty: Option<Difficulty>| {
-            Episode {
-                episode_id: episode_id(task, split, index),
-                task,
-                scene_seed: seed,
-                start,
-                goal,
-                max_steps: task.max_steps(),
-                geodesic_distance: d0,
-                euclidean_distance: de,
-                difficulty,
-            }
-        };
+    let make = |start: Vec2,
+                rng: &mut SimRng,
+                goal: EpisodeGoal,
+                d0: f32,
+                de: f32,
+                difficulty: Option<Difficulty>| {
+        let heading = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
+        Episode {
+            episode_id: episode_id(task, split, index),
+            task,
+            scene_seed: seed,
+            start: Pose {
+                position: start,
+                heading,
+            },
+            goal,
+            max_steps: task.max_steps(),
+            geodesic_distance: d0,
+            euclidean_distance: de,
+            difficulty,
+        }
+    };
     let ratio_ok = |d0: f32, de: f32| {
         config
             .min_geodesic_ratio
@@ -134,42 +156,30 @@ pub fn generate_episode(
             let bin = config.difficulty.unwrap_or(Difficulty::ALL[index % 3]);
             let range = bin.range();
             for _ in 0..config.max_tries {
-                let Some(start) = world.grid.sample_navigable(&mut rng) else {
+                // Goal first: its distance field is what the episode measures with, so one
+                // search both picks the start and gives d0.
+                let Some(position) = world.grid.sample_navigable(&mut rng) else {
                     break;
                 };
-                let from_start = world.grid.distance_field(&[start]);
-                let goals = world.grid.navigable_points_where(|p| {
-                    from_start
-                        .distance(p)
-                        .is_some_and(|d| range.contains(&d) && ratio_ok(d, (p - start).length()))
-                });
-                if goals.is_empty() {
-                    continue;
-                }
-                let position = goals[rng.below(goals.len())];
                 let goal = EpisodeGoal::Pose { position };
-                // Measure d0 exactly as the environment will: the goal's field at the start.
-                let Ok(target) = GoalTarget::resolve(world, &goal) else {
+                let Ok(target) = world.target(&goal) else {
                     continue;
                 };
+                let starts = world.grid.navigable_points_where(|p| {
+                    target
+                        .field
+                        .distance(p)
+                        .is_some_and(|d| range.contains(&d) && ratio_ok(d, (p - position).length()))
+                });
+                if starts.is_empty() {
+                    continue;
+                }
+                let start = starts[rng.below(starts.len())];
                 let Some(d0) = target.field.distance(start) else {
                     continue;
                 };
                 let de = (position - start).length();
-                if !range.contains(&d0) || !ratio_ok(d0, de) {
-                    continue;
-                }
-                let heading = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
-                return Ok(make(
-                    Pose {
-                        position: start,
-                        heading,
-                    },
-                    goal,
-                    d0,
-                    de,
-                    Some(bin),
-                ));
+                return Ok((make(start, &mut rng, goal, d0, de, Some(bin)), target));
             }
             Err(fail(format!("{} geodesic distance {range:?}", bin.name())))
         }
@@ -188,7 +198,7 @@ pub fn generate_episode(
             // The index picks the preferred goal; goals absent from the house fall through to
             // the next, so every category and room type is used across episodes.
             for goal in goals {
-                let Ok(target) = GoalTarget::resolve(world, &goal) else {
+                let Ok(target) = world.target(&goal) else {
                     continue;
                 };
                 for _ in 0..config.max_tries {
@@ -207,22 +217,10 @@ pub fn generate_episode(
                     {
                         continue;
                     }
-                    let heading = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
-                    return Ok(make(
-                        Pose {
-                            position: start,
-                            heading,
-                        },
-                        goal,
-                        d0,
-                        de,
-                        None,
-                    ));
+                    return Ok((make(start, &mut rng, goal, d0, de, None), target));
                 }
             }
-            Err(fail(format!(
-                "a start {MIN_REGION_START_DISTANCE}–{MAX_REGION_START_DISTANCE} m from any goal present"
-            )))
+            Err(fail(format!("a start {MIN_REGION_START_DISTANCE}–{MAX_REGION_START_DISTANCE} m from any goal present")))
         }
     }
 }

@@ -12,8 +12,8 @@ pub mod world;
 pub use dataset::{Dataset, DatasetError, DATASET_FORMAT};
 pub use episode::{Difficulty, Episode, EpisodeGoal, TaskKind};
 pub use generate::{
-    episode_id, episode_scene_seed, generate_dataset, generate_episode, GenerateError,
-    GeneratorConfig,
+    episode_id, episode_scene_seed, generate_dataset, generate_episode,
+    generate_episode_with_target, GenerateError, GeneratorConfig,
 };
 pub use target::{GoalTarget, TargetError};
 pub use visibility::OcclusionMap;

@@ -1,6 +1,8 @@
 //! A house ready for episodes: the scene with its renderer, occupancy grid and sight-line map,
 //! built once per scene seed and shared (read-only) by every environment that visits it.
 
+use super::episode::EpisodeGoal;
+use super::target::{GoalTarget, TargetError};
 use super::visibility::OcclusionMap;
 use crate::nav::{NavConfig, OccupancyGrid};
 use crate::render::Renderer;
@@ -19,6 +21,8 @@ pub struct World {
     pub grid: OccupancyGrid,
     /// What blocks sight at camera height (ObjectNav visibility).
     pub occlusion: OcclusionMap,
+    /// Resolved category and room-type goals (at most 12 per house), reused by every episode.
+    region_targets: Mutex<HashMap<String, Arc<GoalTarget>>>,
 }
 
 impl World {
@@ -37,7 +41,35 @@ impl World {
             renderer,
             grid,
             occlusion,
+            region_targets: Mutex::new(HashMap::new()),
         }
+    }
+}
+
+impl World {
+    /// The goal resolved in this house: category and room-type goals are computed once per
+    /// house and shared; a goal position is resolved anew (it is rarely asked for twice).
+    pub fn target(&self, goal: &EpisodeGoal) -> Result<Arc<GoalTarget>, TargetError> {
+        let key = match goal {
+            EpisodeGoal::Pose { .. } => return GoalTarget::resolve(self, goal).map(Arc::new),
+            EpisodeGoal::Object { category } => format!("object/{}", category.name()),
+            EpisodeGoal::Room { room_type } => format!("room/{}", room_type.name()),
+        };
+        let cached = self
+            .region_targets
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&key)
+            .cloned();
+        if let Some(t) = cached {
+            return Ok(t);
+        }
+        let target = Arc::new(GoalTarget::resolve(self, goal)?);
+        self.region_targets
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(key, target.clone());
+        Ok(target)
     }
 }
 
