@@ -416,6 +416,12 @@ mod tests {
     }
 
     #[test]
+    fn the_agent_can_move_to_another_thread() {
+        fn assert_send<T: Send + 'static>() {}
+        assert_send::<Agent>();
+    }
+
+    #[test]
     fn sample_and_argmax_follow_the_distribution() {
         let p = [0.1, 0.6, 0.2, 0.1];
         assert_eq!(argmax(&p), 1);

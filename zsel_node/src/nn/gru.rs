@@ -190,9 +190,10 @@ mod tests {
         let dev = Device::Cpu;
         let gru = tiny();
         let (x, h) = (0.8f64, 0.4f64);
-        let r = sig(0.5 * x + 0.1 + 1.0 * h + 0.0);
-        let z = sig(-1.0 * x + 0.0 + 0.5 * h + 0.2);
-        let n = (2.0 * x - 0.2 + r * (-1.0 * h + 0.3)).tanh();
+        // w_ih = (0.5, -1, 2), w_hh = (1, 0.5, -1), b_ih = (0.1, 0, -0.2), b_hh = (0, 0.2, 0.3)
+        let r = sig(0.5 * x + 0.1 + h);
+        let z = sig(-x + 0.5 * h + 0.2);
+        let n = (2.0 * x - 0.2 + r * (0.3 - h)).tanh();
         let expected = (1.0 - z) * n + z * h;
         let xt = Tensor::new(&[[x as f32]], &dev)?;
         let ht = Tensor::new(&[[[h as f32]]], &dev)?;

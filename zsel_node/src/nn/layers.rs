@@ -57,7 +57,7 @@ impl GroupNorm {
         kernels: Kernels,
         vb: VarBuilder,
     ) -> Result<Self> {
-        if num_groups == 0 || channels % num_groups != 0 {
+        if num_groups == 0 || !channels.is_multiple_of(num_groups) {
             bail!(
                 "GroupNorm at {}: num_groups ({num_groups}) must divide channels ({channels})",
                 vb.prefix()

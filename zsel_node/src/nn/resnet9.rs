@@ -59,7 +59,7 @@ impl ResNet9Config {
 
     /// Checks that the configuration describes a buildable network.
     pub fn validate(&self) -> Result<()> {
-        if self.resolution == 0 || self.resolution % 32 != 0 {
+        if self.resolution == 0 || !self.resolution.is_multiple_of(32) {
             bail!(
                 "ResNet9 resolution {} must be a positive multiple of 32",
                 self.resolution
@@ -73,7 +73,7 @@ impl ResNet9Config {
                 self.flat_size
             )
         }
-        if self.num_groups == 0 || self.base_planes % self.num_groups != 0 {
+        if self.num_groups == 0 || !self.base_planes.is_multiple_of(self.num_groups) {
             bail!(
                 "ResNet9 num_groups ({}) must divide base_planes ({})",
                 self.num_groups,
@@ -266,7 +266,7 @@ impl ResNet9 {
         let x = self
             .compression_gn
             .forward(&self.compression_conv.forward(&x)?, true)?;
-        x.flatten_from(1)
+        ops::to_nchw(k, &x)?.flatten_from(1)
     }
 }
 
