@@ -345,6 +345,19 @@ impl Env {
         })
     }
 
+    /// Renders the current view again without acting (e.g. a node republishing its camera, or
+    /// asking for depth and semantics the step did not render).
+    pub fn observe(&self, out: FrameMut<'_>) -> Result<()> {
+        let run = self
+            .running
+            .as_ref()
+            .ok_or_else(|| anyhow!("observe before reset"))?;
+        run.world
+            .renderer
+            .render(&self.camera, &run.pose, out)
+            .map_err(|e| render_error(e, &run.episode.episode_id))
+    }
+
     /// [`Env::reset`] into a new owned frame.
     pub fn reset_frame(&mut self, episode: &Episode) -> Result<(Frame, GoalData)> {
         let mut frame = Frame::new(self.camera.width(), self.camera.height());
@@ -507,6 +520,40 @@ mod tests {
             "{r:?}"
         );
         assert!(total > 4.0, "{total}");
+    }
+
+    #[test]
+    fn observe_renders_the_current_view_with_any_buffers() {
+        let ep = &episodes(TaskKind::ImageNav, 1)[0];
+        let mut env = Env::new(small(EnvConfig::default()), worlds(), 6).unwrap();
+        let mut empty = Frame::new(48, 32);
+        assert!(env
+            .observe(empty.as_mut())
+            .unwrap_err()
+            .to_string()
+            .contains("before reset"));
+        let (first, _) = env.reset_frame(ep).unwrap();
+        let mut again = Frame::new(48, 32);
+        env.observe(again.as_mut()).unwrap();
+        assert_eq!(first, again);
+        let mut rgb = vec![0u8; 48 * 32 * 3];
+        env.observe(FrameMut {
+            rgb: &mut rgb,
+            depth: None,
+            semantic: None,
+        })
+        .unwrap();
+        assert_eq!(rgb, first.rgb);
+        let mut wrong = vec![0u8; 10];
+        let e = env
+            .observe(FrameMut {
+                rgb: &mut wrong,
+                depth: None,
+                semantic: None,
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&ep.episode_id) && e.contains("rgb"), "{e}");
     }
 
     #[test]

@@ -159,7 +159,7 @@ fn toilet(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
         let refill = rng.random_range(1.5..3.0f32);
         // The flush: a low roar that bursts in and decays, a bright splash at the start and a
         // gurgling drain rumble.
-        let mut roar = Biquad::bandpass(rng.random_range(250.0..600.0), 0.6, rate);
+        let mut roar = Biquad::bandpass(rng.random_range(200.0..450.0), 0.5, rate);
         let mut splash = Biquad::highpass(1500.0, 0.7, rate);
         let mut rumble = Biquad::lowpass(250.0, 0.7, rate);
         let tau = rng.random_range(0.8..1.6f32);
@@ -192,7 +192,7 @@ fn toilet(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
         t += flen;
         // Refill: water running into the tank, a narrow band of noise whose resonance rises as
         // the tank fills, over a low flow rumble.
-        let f_start = rng.random_range(500.0..800.0f32);
+        let f_start = rng.random_range(350.0..600.0f32);
         let mut flow = Biquad::lowpass(400.0, 0.7, rate);
         let rlen = secs(refill, rate);
         let mut last = f_start;
