@@ -1,1 +1,178 @@
-fn main() {}
+//! ResNet9 speed with stock candle ops against zsel_kernels, side by side in one run: forward
+//! latency at batch 1, forward throughput at batch 16 and training throughput at batch 32
+//! (forward + backward + AdamW) at 128×128 and 64×64, plus the ratio of each pair.
+//! Runs on RAYON_NUM_THREADS threads (2 unless set). Prints `BENCH <name> <value> <unit>` lines.
+//! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
+//! times only ours (for profiling).
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use std::time::{Duration, Instant};
+use zsel_node::nn::{seeded_var_builder, Kernels, ResNet9, ResNet9Config};
+
+/// Median seconds per call of `f`, after warm-up, over at least `min_iters` calls or `budget`.
+fn time_median(
+    min_iters: usize,
+    budget: Duration,
+    mut f: impl FnMut() -> Result<()>,
+) -> Result<f64> {
+    f()?;
+    f()?;
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < min_iters || (start.elapsed() < budget && times.len() < 1000) {
+        let t = Instant::now();
+        f()?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(|a, b| a.total_cmp(b));
+    Ok(times[times.len() / 2])
+}
+
+/// A deterministic image batch of 0..255 pixel values.
+fn batch(n: usize, res: usize) -> Result<Tensor> {
+    let len = n * 3 * res * res;
+    let v: Vec<f32> = (0..len)
+        .map(|i| ((i * 2_654_435_761usize) >> 7 & 255) as f32)
+        .collect();
+    Ok(Tensor::from_vec(v, (n, 3, res, res), &Device::Cpu)?)
+}
+
+fn network(kernels: Kernels, res: usize) -> Result<(ResNet9, VarMap)> {
+    let vm = VarMap::new();
+    let config = ResNet9Config {
+        resolution: res,
+        kernels,
+        ..ResNet9Config::reference()
+    };
+    let net = ResNet9::new(config, seeded_var_builder(&vm, 7, &Device::Cpu))?;
+    Ok((net, vm))
+}
+
+struct Figures {
+    fwd_b1_ms: f64,
+    fwd_b16_ips: f64,
+    train_b32_ips: Option<f64>,
+}
+
+fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
+    let (net, vm) = network(kernels, res)?;
+    let budget = Duration::from_secs_f64(if quick { 0.2 } else { 2.0 });
+    let min = if quick { 2 } else { 5 };
+    let x1 = batch(1, res)?;
+    let fwd_b1 = time_median(min, budget, || {
+        net.forward(&x1)?;
+        Ok(())
+    })?;
+    let x16 = batch(16, res)?;
+    let fwd_b16 = time_median(min, budget, || {
+        net.forward(&x16)?;
+        Ok(())
+    })?;
+    let x32 = batch(32, res)?;
+    let vars: Vec<Var> = vm.all_vars();
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let train = time_median(min.min(3), budget, || {
+        let loss = net.forward(&x32)?.sqr()?.mean_all()?;
+        opt.backward_step(&loss)?;
+        Ok(())
+    });
+    let train_b32_ips = match train {
+        Ok(t) => Some(32.0 / t),
+        Err(e) => {
+            eprintln!(
+                "kernels bench: {} training step at {res}×{res} failed: {}",
+                kernels.name(),
+                e.to_string().lines().next().unwrap_or("")
+            );
+            None
+        }
+    };
+    Ok(Figures {
+        fwd_b1_ms: fwd_b1 * 1e3,
+        fwd_b16_ips: 16.0 / fwd_b16,
+        train_b32_ips,
+    })
+}
+
+/// Checks the two implementations agree on the benchmark network before timing them.
+fn agreement(res: usize) -> Result<f32> {
+    let x = batch(2, res)?;
+    let (stock, _) = network(Kernels::Stock, res)?;
+    let (zsel, _) = network(Kernels::Zsel, res)?;
+    let (a, b) = (stock.forward(&x)?, zsel.forward(&x)?);
+    let diff = (&a - &b)?
+        .abs()?
+        .flatten_all()?
+        .max(0)?
+        .to_scalar::<f32>()?;
+    let scale = a.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+    Ok(diff / scale.max(1e-12))
+}
+
+fn main() -> Result<()> {
+    if std::env::var("RAYON_NUM_THREADS").is_err() {
+        std::env::set_var("RAYON_NUM_THREADS", "2");
+    }
+    let threads: usize = std::env::var("RAYON_NUM_THREADS")?
+        .parse()
+        .context("RAYON_NUM_THREADS")?;
+    let quick = std::env::var("ZSEL_BENCH_QUICK").is_ok();
+    println!("BENCH kernels.threads {threads} threads");
+    println!(
+        "BENCH kernels.avx512 {} bool",
+        zsel_kernels::has_avx512() as u8
+    );
+    for res in [128usize, 64] {
+        println!(
+            "BENCH kernels.resnet9.agreement.{res} {:.2e} rel_err",
+            agreement(res)?
+        );
+        // ZSEL_BENCH_SKIP_STOCK=1 times only ours (for profiling); ratios then read NaN.
+        let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
+            Figures {
+                fwd_b1_ms: f64::NAN,
+                fwd_b16_ips: f64::NAN,
+                train_b32_ips: None,
+            }
+        } else {
+            measure(Kernels::Stock, res, quick)?
+        };
+        let zsel = measure(Kernels::Zsel, res, quick)?;
+        let pr = |what: &str, unit: &str, s: f64, z: f64, lower_is_better: bool| {
+            println!("BENCH kernels.resnet9.{what}.{res}.stock {s:.3} {unit}");
+            println!("BENCH kernels.resnet9.{what}.{res}.zsel {z:.3} {unit}");
+            let ratio = if lower_is_better { s / z } else { z / s };
+            println!("BENCH kernels.resnet9.{what}.{res}.speedup {ratio:.2} x");
+        };
+        pr("fwd.b1", "ms", stock.fwd_b1_ms, zsel.fwd_b1_ms, true);
+        pr(
+            "fwd.b16",
+            "img/s",
+            stock.fwd_b16_ips,
+            zsel.fwd_b16_ips,
+            false,
+        );
+        match (stock.train_b32_ips, zsel.train_b32_ips) {
+            (Some(s), Some(z)) => pr("train.b32", "img/s", s, z, false),
+            (s, z) => {
+                for (name, v) in [("stock", s), ("zsel", z)] {
+                    match v {
+                        Some(v) => {
+                            println!("BENCH kernels.resnet9.train.b32.{res}.{name} {v:.3} img/s")
+                        }
+                        None => println!("BENCH kernels.resnet9.train.b32.{res}.{name} failed -"),
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,10 +1,9 @@
 //! `relu(a + b)`, the residual join of a BasicBlock, in one pass, forward and backward.
 
-use crate::layout::{f32_data, nchw_as_nhwc, nchw_view_from_nhwc, nhwc_contiguous, with_f32, Nhwc};
+use crate::layout::{f32_data, nhwc_contiguous, nhwc_dims, nhwc_tensor, with_f32};
 use candle_core::{bail, CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
-use rayon::prelude::*;
 
-/// `relu(a + b)` of two NCHW-shaped tensors of equal shape.
+/// `relu(a + b)` of two channels-last `[N, H, W, C]` tensors of equal shape.
 pub fn add_relu(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     if a.dims() != b.dims() {
         bail!(
@@ -13,7 +12,7 @@ pub fn add_relu(a: &Tensor, b: &Tensor) -> Result<Tensor> {
             b.dims()
         )
     }
-    a.apply_op2(b, AddReluOp)?.permute((0, 3, 1, 2))
+    a.apply_op2(b, AddReluOp)
 }
 
 struct AddReluOp;
@@ -32,10 +31,10 @@ impl CustomOp2 for AddReluOp {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (a, d) = nchw_as_nhwc(f32_data(s1, self.name())?, l1, self.name())?;
-        let (b, _) = nchw_as_nhwc(f32_data(s2, self.name())?, l2, self.name())?;
+        let (a, d) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
+        let (b, _) = nhwc_contiguous(f32_data(s2, self.name())?, l2, self.name())?;
         let mut y = vec![0f32; d.len()];
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(i, out)| {
+        crate::par::chunks_mut(&mut y, CHUNK, |i, out| {
             let (a, b) = (&a[i * CHUNK..], &b[i * CHUNK..]);
             for (j, o) in out.iter_mut().enumerate() {
                 *o = (a[j] + b[j]).max(0.0);
@@ -52,15 +51,14 @@ impl CustomOp2 for AddReluOp {
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let name = "zsel-add-relu-bwd";
-        let (n, c, h, w) = a.dims4()?;
-        let d = Nhwc { n, h, w, c };
+        let d = nhwc_dims(a)?;
         let y = with_f32(res, name, |v, l| {
             Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
         })?;
         let dx = with_f32(grad, name, |gv, gl| {
             let (dy, _) = nhwc_contiguous(gv, gl, name)?;
             let mut dx = vec![0f32; d.len()];
-            dx.par_chunks_mut(CHUNK).enumerate().for_each(|(i, out)| {
+            crate::par::chunks_mut(&mut dx, CHUNK, |i, out| {
                 let (g, y) = (&dy[i * CHUNK..], &y[i * CHUNK..]);
                 for (j, o) in out.iter_mut().enumerate() {
                     *o = if y[j] > 0.0 { g[j] } else { 0.0 };
@@ -68,7 +66,7 @@ impl CustomOp2 for AddReluOp {
             });
             Ok(dx)
         })?;
-        let t = nchw_view_from_nhwc(dx, d)?;
+        let t = nhwc_tensor(dx, d)?;
         Ok((Some(t.clone()), Some(t)))
     }
 }

@@ -5,9 +5,7 @@
 //! with its own subset of taps, so strided layers do no work on inserted zeros.
 
 use crate::gemm::{pack_b, pixel_gemm, row_gemm};
-use crate::layout::{
-    self, f32_data, nchw_as_nhwc, nhwc_contiguous, pad_nhwc, round16, with_f32, Nhwc,
-};
+use crate::layout::{self, f32_data, nhwc_contiguous, pad_nhwc, round16, with_f32, Nhwc};
 use candle_core::{bail, CpuStorage, CustomOp2, Device, Layout, Result, Shape, Tensor};
 
 /// Geometry of one convolution.
@@ -72,23 +70,11 @@ impl ConvGeom {
     }
 }
 
-/// Convolution of an NCHW-shaped `x` with an OIHW `w` (no bias), differentiable in both.
-/// The result is an NCHW-shaped channels-last view; numerics match `Tensor::conv2d`.
+/// Convolution of a channels-last `x` [N, H, W, Cin] with an OIHW `w` [Cout, Cin, k, k] (no
+/// bias) → [N, Ho, Wo, Cout], differentiable in both; numerics match `Tensor::conv2d`.
 pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<Tensor> {
-    let (n, _, h, wd) = x.dims4()?;
-    ConvGeom::check(
-        Nhwc {
-            n,
-            h,
-            w: wd,
-            c: x.dim(1)?,
-        },
-        w.dims(),
-        stride,
-        padding,
-    )?;
-    x.apply_op2(w, Conv2dOp { stride, padding })?
-        .permute((0, 3, 1, 2))
+    ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
+    x.apply_op2(w, Conv2dOp { stride, padding })
 }
 
 struct Conv2dOp {
@@ -108,7 +94,7 @@ impl CustomOp2 for Conv2dOp {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let (x, xd) = nchw_as_nhwc(f32_data(s1, self.name())?, l1, self.name())?;
+        let (x, xd) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let w = layout::contiguous(f32_data(s2, self.name())?, l2);
         let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
         let y = forward(&x, &w, g);
@@ -124,8 +110,7 @@ impl CustomOp2 for Conv2dOp {
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let name = "zsel-conv2d-bwd";
-        let (n, c, h, wd) = x.dims4()?;
-        let g = ConvGeom::check(Nhwc { n, h, w: wd, c }, w.dims(), self.stride, self.padding)?;
+        let g = ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), self.stride, self.padding)?;
         with_f32(grad, name, |gd, gl| {
             let (dy, dyd) = nhwc_contiguous(gd, gl, name)?;
             if dyd != g.y() {
@@ -140,16 +125,13 @@ impl CustomOp2 for Conv2dOp {
                     name,
                     |wv, wl| Ok(layout::contiguous(wv, wl).into_owned()),
                 )?;
-                Some(layout::nchw_view_from_nhwc(
-                    backward_input(&dy, &wv, g),
-                    g.x,
-                )?)
+                Some(layout::nhwc_tensor(backward_input(&dy, &wv, g), g.x)?)
             } else {
                 None
             };
             let dw = if w.track_op() {
                 let xv = with_f32(x, name, |xv, xl| {
-                    Ok(nchw_as_nhwc(xv, xl, name)?.0.into_owned())
+                    Ok(nhwc_contiguous(xv, xl, name)?.0.into_owned())
                 })?;
                 Some(Tensor::from_vec(
                     backward_weight(&xv, &dy, g),
@@ -165,6 +147,10 @@ impl CustomOp2 for Conv2dOp {
 }
 
 /// Forward convolution: NHWC `x`, OIHW `w` → NHWC output.
+///
+/// With fewer output pixels than output channels (small maps at batch 1) the GEMM is turned
+/// around — weights stream straight from OIHW as the broadcast operand and only the small patch
+/// matrix is packed — so no weight repacking is paid per call where it would dominate.
 pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     let Nhwc {
         n,
@@ -181,15 +167,8 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         pad_nhwc(x, g.x, p, p, p, p, 0).into()
     };
     let khw = g.kh * g.kw;
+    let k = khw * cin;
     let cout_pad = round16(g.cout);
-    let (packed, ps) = pack_b(khw * cin, cout_pad, |k, j| {
-        if j < g.cout {
-            let (t, ci) = (k / cin, k % cin);
-            w[(j * cin + ci) * khw + t]
-        } else {
-            0.0
-        }
-    });
     let taps: Vec<usize> = (0..khw)
         .map(|t| ((t / g.kw) * wp + t % g.kw) * cin)
         .collect();
@@ -202,6 +181,41 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
             }
         }
     }
+    if round16(m) < cout_pad {
+        // Transposed: Yᵀ[co, pixel] = Σ_k W[co, k] · patch[k, pixel], k = ci·khw + t (OIHW order).
+        let m_pad = round16(m);
+        let (packed, ps) = crate::gemm::pack_b_rows(k, m_pad, |j, col| {
+            if j < m {
+                for (t, &off) in taps.iter().enumerate() {
+                    let src = &xpad[a_rows[j] + off..a_rows[j] + off + cin];
+                    for (ci, &v) in src.iter().enumerate() {
+                        col.set(ci * khw + t, v);
+                    }
+                }
+            }
+        });
+        let w_rows: Vec<usize> = (0..g.cout).map(|co| co * k).collect();
+        let c_rows: Vec<usize> = (0..g.cout).map(|co| co * m_pad).collect();
+        let mut yt = vec![0f32; g.cout * m_pad];
+        row_gemm(w, &w_rows, &[0], k, &packed, &ps, &mut yt, &c_rows);
+        let mut y = vec![0f32; m * g.cout];
+        for (co, row) in yt.chunks(m_pad).enumerate() {
+            for (pix, &v) in row[..m].iter().enumerate() {
+                y[pix * g.cout + co] = v;
+            }
+        }
+        return y;
+    }
+    let (packed, ps) = crate::gemm::pack_b_rows(k, cout_pad, |j, col| {
+        if j < g.cout {
+            let row = &w[j * k..(j + 1) * k];
+            for ci in 0..cin {
+                for t in 0..khw {
+                    col.set(t * cin + ci, row[ci * khw + t]);
+                }
+            }
+        }
+    });
     let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
     let mut y = vec![0f32; m * cout_pad];
     row_gemm(&xpad, &a_rows, &taps, cin, &packed, &ps, &mut y, &c_rows);
@@ -364,4 +378,49 @@ fn compact_channels(v: Vec<f32>, rows: usize, c_pad: usize, c: usize) -> Vec<f32
         out[r * c..(r + 1) * c].copy_from_slice(&v[r * c_pad..r * c_pad + c]);
     }
     out
+}
+
+#[cfg(test)]
+mod tmp_timing {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn timing() {
+        for &(n, cin, cout, k, s, side) in &[
+            (16usize, 48usize, 32usize, 1usize, 1usize, 32usize),
+            (16, 32, 32, 3, 1, 32),
+            (16, 64, 128, 3, 2, 16),
+            (16, 256, 256, 3, 1, 4),
+        ] {
+            let g = ConvGeom {
+                x: Nhwc {
+                    n,
+                    h: side,
+                    w: side,
+                    c: cin,
+                },
+                cout,
+                kh: k,
+                kw: k,
+                stride: s,
+                pad: k / 2,
+            };
+            let x: Vec<f32> = (0..g.x.len()).map(|i| (i % 7) as f32).collect();
+            let w: Vec<f32> = (0..cout * cin * k * k).map(|i| (i % 5) as f32).collect();
+            let dy: Vec<f32> = (0..g.y().len()).map(|i| (i % 3) as f32).collect();
+            let flop = 2.0 * (g.y().len() * cin * k * k) as f64;
+            for _ in 0..2 {
+                let t = std::time::Instant::now();
+                let _ = forward(&x, &w, g);
+                let f = t.elapsed().as_secs_f64();
+                let t = std::time::Instant::now();
+                let _ = backward_input(&dy, &w, g);
+                let bi = t.elapsed().as_secs_f64();
+                let t = std::time::Instant::now();
+                let _ = backward_weight(&x, &dy, g);
+                let bw = t.elapsed().as_secs_f64();
+                eprintln!("{n} {cin}->{cout} k{k} s{s} {side}: fwd {:.1} bwd_in {:.1} bwd_w {:.1} GFLOP/s", flop / f * 1e-9, flop / bi * 1e-9, flop / bw * 1e-9);
+            }
+        }
+    }
 }

@@ -1,9 +1,8 @@
 //! Multithreaded drivers around the microkernel tiles: packing of the B operand into column
-//! panels and the split of a problem into tiles run on the rayon pool.
+//! panels and the split of a problem into tiles run on candle's worker pool.
 
 use crate::layout::SharedMut;
 use crate::microkernel::{self, PixelTile, RowTile, LANES};
-use rayon::prelude::*;
 
 /// A column panel of the packed B operand: columns `c0 .. c0 + 16·nv`, stored k-major at `off`.
 #[derive(Clone, Copy, Debug)]
@@ -44,15 +43,12 @@ pub fn pack_b(
 ) -> (Vec<f32>, Vec<Panel>) {
     let ps = panels(n_pad, k);
     let mut buf = vec![0f32; k * n_pad];
-    let mut chunks: Vec<(&mut [f32], Panel)> = Vec::with_capacity(ps.len());
-    let mut rest = buf.as_mut_slice();
-    for p in &ps {
-        let (head, tail) = rest.split_at_mut(k * p.nv * LANES);
-        chunks.push((head, *p));
-        rest = tail;
-    }
-    chunks.into_par_iter().for_each(|(dst, p)| {
+    let base = SharedMut(buf.as_mut_ptr());
+    crate::par::for_each(ps.len(), |i| {
+        let p = ps[i];
         let nb = p.nv * LANES;
+        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
+        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
         for kk in 0..k {
             for j in 0..nb {
                 dst[kk * nb + j] = f(kk, p.c0 + j);
@@ -62,8 +58,58 @@ pub fn pack_b(
     (buf, ps)
 }
 
+/// Write access to one column of a packed B buffer (entries `kk · stride` from its start).
+pub struct Column {
+    ptr: *mut f32,
+    stride: usize,
+    k: usize,
+}
+
+impl Column {
+    /// Sets row `kk` of this column.
+    #[inline(always)]
+    pub fn set(&mut self, kk: usize, v: f32) {
+        assert!(
+            kk < self.k,
+            "packed column row {kk} out of range {}",
+            self.k
+        );
+        // SAFETY: kk < k keeps the write inside this column's entries of the buffer.
+        unsafe { *self.ptr.add(kk * self.stride) = v };
+    }
+}
+
+/// Packs B (`k` × `n_pad`) column by column: `fill(j, column)` sets the entries of column `j`
+/// (entries left unset stay zero); columns are filled in parallel.
+pub fn pack_b_rows(
+    k: usize,
+    n_pad: usize,
+    fill: impl Fn(usize, &mut Column) + Sync,
+) -> (Vec<f32>, Vec<Panel>) {
+    let ps = panels(n_pad, k);
+    let mut buf = vec![0f32; k * n_pad];
+    let base = SharedMut(buf.as_mut_ptr());
+    crate::par::for_each(n_pad.div_ceil(LANES), |blk| {
+        for col in blk * LANES..(blk + 1) * LANES {
+            let Some(p) = ps.iter().find(|p| col < p.c0 + p.nv * LANES) else {
+                continue;
+            };
+            let (nb, j) = (p.nv * LANES, col - p.c0);
+            // Column `col` owns buf[p.off + j + kk·nb] for kk < k: disjoint across columns.
+            // SAFETY: p.off + j is inside `buf` and the writes stay inside the panel.
+            let mut column = Column {
+                ptr: unsafe { base.get().add(p.off + j) },
+                stride: nb,
+                k,
+            };
+            fill(col, &mut column);
+        }
+    });
+    (buf, ps)
+}
+
 /// `C[c_rows[m] + j] = Σ_t Σ_i A[a_rows[m] + taps[t] + i] · B[t·kc + i, j]` for all rows `m` and
-/// packed columns `j`, tiles spread over the rayon pool.
+/// packed columns `j`, tiles spread over the worker pool.
 #[allow(clippy::too_many_arguments)]
 pub fn row_gemm(
     a: &[f32],
@@ -118,10 +164,7 @@ pub fn row_gemm(
     if items.len() * k * 16 < 1 << 16 {
         items.iter().for_each(run);
     } else {
-        items
-            .par_iter()
-            .with_max_len(1.max(items.len() / 64))
-            .for_each(run);
+        crate::par::for_each(items.len(), |i| run(&items[i]));
     }
 }
 
@@ -168,9 +211,6 @@ pub fn pixel_gemm(
             // SAFETY: tiles write disjoint C regions; A has slack for the tile height.
             unsafe { microkernel::pixel_tile(&tile, p.nv, mr, cp.get().add(row * ldc + p.c0)) };
         };
-        items
-            .par_iter()
-            .with_max_len(1.max(items.len() / 64))
-            .for_each(run);
+        crate::par::for_each(items.len(), |i| run(&items[i]));
     }
 }

@@ -2,9 +2,8 @@
 //! backward, channels-last. The per-group statistics of the forward pass are kept in the op for
 //! the backward pass, and the ReLU mask is read from the output.
 
-use crate::layout::{f32_data, nchw_as_nhwc, nchw_view_from_nhwc, nhwc_contiguous, with_f32, Nhwc};
+use crate::layout::{f32_data, nhwc_contiguous, nhwc_dims, nhwc_tensor, with_f32, Nhwc};
 use candle_core::{bail, CpuStorage, CustomOp3, Device, Layout, Result, Shape, Tensor};
-use rayon::prelude::*;
 use std::sync::Mutex;
 
 /// `relu?(group_norm(x) · gamma + beta)` for an NCHW-shaped `x` and `[C]` gamma/beta;
@@ -17,7 +16,7 @@ pub fn group_norm(
     eps: f64,
     relu: bool,
 ) -> Result<Tensor> {
-    let c = x.dims4()?.1;
+    let c = nhwc_dims(x)?.c;
     if groups == 0 || c % groups != 0 {
         bail!("zsel group_norm: num_groups ({groups}) must divide num_channels ({c})")
     }
@@ -34,7 +33,7 @@ pub fn group_norm(
         relu,
         stats: Mutex::new(Vec::new()),
     };
-    x.apply_op3(gamma, beta, op)?.permute((0, 3, 1, 2))
+    x.apply_op3(gamma, beta, op)
 }
 
 struct GroupNormOp {
@@ -48,7 +47,7 @@ struct GroupNormOp {
 /// How a batch is cut into pixel chunks so that both threads have work even at batch 1.
 fn chunks(d: Nhwc) -> Vec<(usize, usize, usize)> {
     let hw = d.h * d.w;
-    let per = rayon::current_num_threads()
+    let per = crate::par::threads()
         .div_ceil(d.n)
         .max(1)
         .min(hw.div_ceil(64).max(1));
@@ -68,16 +67,14 @@ fn channel_sums(
     parts: &[(usize, usize, usize)],
     f: impl Fn(usize, usize, &mut [f32]) + Sync,
 ) -> Vec<Vec<f32>> {
-    let partial: Vec<(usize, Vec<f32>)> = parts
-        .par_iter()
-        .map(|&(n, p0, p1)| {
-            let mut acc = vec![0f32; d.c];
-            for p in p0..p1 {
-                f(n, n * d.h * d.w + p, &mut acc);
-            }
-            (n, acc)
-        })
-        .collect();
+    let partial: Vec<(usize, Vec<f32>)> = crate::par::map(parts.len(), |i| {
+        let (n, p0, p1) = parts[i];
+        let mut acc = vec![0f32; d.c];
+        for p in p0..p1 {
+            f(n, n * d.h * d.w + p, &mut acc);
+        }
+        (n, acc)
+    });
     let mut out = vec![vec![0f32; d.c]; d.n];
     for (n, acc) in partial {
         for (o, a) in out[n].iter_mut().zip(acc) {
@@ -102,7 +99,7 @@ impl CustomOp3 for GroupNormOp {
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let name = self.name();
-        let (x, d) = nchw_as_nhwc(f32_data(s1, name)?, l1, name)?;
+        let (x, d) = nhwc_contiguous(f32_data(s1, name)?, l1, name)?;
         let gamma = crate::layout::contiguous(f32_data(s2, name)?, l2);
         let beta = crate::layout::contiguous(f32_data(s3, name)?, l3);
         let (c, g) = (d.c, self.groups);
@@ -151,7 +148,7 @@ impl CustomOp3 for GroupNormOp {
         let mut y = vec![0f32; d.len()];
         let relu = self.relu;
         let hw = d.h * d.w;
-        y.par_chunks_mut(c * 64).enumerate().for_each(|(i, out)| {
+        crate::par::chunks_mut(&mut y, c * 64, |i, out| {
             let pix0 = i * 64;
             for (k, o) in out.chunks_mut(c).enumerate() {
                 let pix = pix0 + k;
@@ -178,17 +175,13 @@ impl CustomOp3 for GroupNormOp {
         let name = "zsel-group-norm-bwd";
         let stats = self.stats.lock().expect("stats lock").clone();
         let gamma_v: Vec<f32> = gamma.to_vec1()?;
-        let xv = with_f32(x, name, |v, l| Ok(nchw_as_nhwc(v, l, name)?.0.into_owned()))?;
+        let xv = with_f32(x, name, |v, l| {
+            Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
+        })?;
         let yv = with_f32(res, name, |v, l| {
             Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
         })?;
-        let (dn, dc, dh, dw) = x.dims4()?;
-        let d = Nhwc {
-            n: dn,
-            h: dh,
-            w: dw,
-            c: dc,
-        };
+        let d = nhwc_dims(x)?;
         if stats.len() != d.n * self.groups {
             bail!("{name}: forward statistics missing")
         }
@@ -238,7 +231,7 @@ impl CustomOp3 for GroupNormOp {
                 }
             }
             let mut dx = vec![0f32; d.len()];
-            dx.par_chunks_mut(c * 64).enumerate().for_each(|(i, out)| {
+            crate::par::chunks_mut(&mut dx, c * 64, |i, out| {
                 for (k, o) in out.chunks_mut(c).enumerate() {
                     let pix = i * 64 + k;
                     let n = pix / hw;
@@ -255,7 +248,7 @@ impl CustomOp3 for GroupNormOp {
             Ok((dx, dgamma, dbeta))
         })?;
         let dx = if x.track_op() {
-            Some(nchw_view_from_nhwc(dxv, d)?)
+            Some(nhwc_tensor(dxv, d)?)
         } else {
             None
         };

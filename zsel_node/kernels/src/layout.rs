@@ -87,6 +87,28 @@ pub fn nhwc_contiguous<'a>(
 pub fn contiguous<'a>(data: &'a [f32], layout: &Layout) -> Cow<'a, [f32]> {
     match layout.contiguous_offsets() {
         Some((a, b)) => Cow::Borrowed(&data[a..b]),
+        None if layout.dims().len() == 4 => {
+            let (d, st, o) = (layout.dims(), layout.stride(), layout.start_offset());
+            let mut out = vec![0f32; d.iter().product()];
+            // Loop order follows the source's smallest stride innermost for cache-friendly reads.
+            let inner = (0..4).min_by_key(|&i| st[i]).unwrap_or(3);
+            let mut order: Vec<usize> = (0..4).filter(|&i| i != inner).collect();
+            order.push(inner);
+            let ost = [d[1] * d[2] * d[3], d[2] * d[3], d[3], 1];
+            let (a, b, c, e) = (order[0], order[1], order[2], order[3]);
+            for i in 0..d[a] {
+                for j in 0..d[b] {
+                    for k in 0..d[c] {
+                        let s0 = o + i * st[a] + j * st[b] + k * st[c];
+                        let t0 = i * ost[a] + j * ost[b] + k * ost[c];
+                        for l in 0..d[e] {
+                            out[t0 + l * ost[e]] = data[s0 + l * st[e]];
+                        }
+                    }
+                }
+            }
+            Cow::Owned(out)
+        }
         None => {
             let (dims, st) = (layout.dims(), layout.stride());
             let n: usize = dims.iter().product();
@@ -136,9 +158,15 @@ pub fn pad_nhwc(
     out
 }
 
-/// Wraps contiguous NHWC data as an NCHW-shaped channels-last view.
-pub fn nchw_view_from_nhwc(data: Vec<f32>, d: Nhwc) -> Result<Tensor> {
-    Tensor::from_vec(data, (d.n, d.h, d.w, d.c), &Device::Cpu)?.permute((0, 3, 1, 2))
+/// Wraps contiguous NHWC data as an `[N, H, W, C]` tensor.
+pub fn nhwc_tensor(data: Vec<f32>, d: Nhwc) -> Result<Tensor> {
+    Tensor::from_vec(data, (d.n, d.h, d.w, d.c), &Device::Cpu)
+}
+
+/// Reads the dims of an `[N, H, W, C]` tensor.
+pub fn nhwc_dims(t: &Tensor) -> Result<Nhwc> {
+    let (n, h, w, c) = t.dims4()?;
+    Ok(Nhwc { n, h, w, c })
 }
 
 /// Runs `f` on the f32 data and layout of a CPU tensor (used by backward passes).

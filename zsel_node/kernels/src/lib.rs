@@ -1,22 +1,39 @@
 //! zsel_kernels: hand-written CPU hot paths for ResNet9 as candle custom ops.
 //!
-//! Every op takes and returns NCHW-shaped f32 CPU tensors, is differentiable, and computes
-//! channels-last: results are NCHW *views* of NHWC storage, so a chain of these ops never
-//! transposes, while stock candle ops can still consume them. Parallel on the rayon pool
-//! (`RAYON_NUM_THREADS`), AVX-512 where the CPU has it with a portable fallback.
+//! Activations are channels-last `[N, H, W, C]` f32 CPU tensors from `space_to_depth` (which
+//! takes the NCHW image) to `to_nchw` (before flattening), so a chain of these ops never
+//! transposes and candle's gradient accumulation only ever adds contiguous tensors. Weights stay
+//! in candle's OIHW layout. Every op is differentiable. Parallel on candle's CPU worker
+//! pool (`RAYON_NUM_THREADS` threads), AVX-512 where the CPU has it with a portable fallback.
 
+mod adamw;
 mod add_relu;
 mod conv2d;
 mod gemm;
 mod group_norm;
 mod layout;
 mod microkernel;
+mod par;
 mod pool;
 mod space_to_depth;
 
+pub use adamw::AdamW;
 pub use add_relu::add_relu;
 pub use conv2d::conv2d;
 pub use group_norm::group_norm;
 pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;
 pub use space_to_depth::space_to_depth;
+
+use candle_core::{Result, Tensor};
+
+/// Channels-last `[N, H, W, C]` → contiguous NCHW `[N, C, H, W]` (differentiable), e.g. before
+/// flattening features in PyTorch's (C, H, W) order.
+pub fn to_nchw(x: &Tensor) -> Result<Tensor> {
+    x.permute((0, 3, 1, 2))?.contiguous()
+}
+
+/// NCHW `[N, C, H, W]` → contiguous channels-last `[N, H, W, C]` (differentiable).
+pub fn to_nhwc(x: &Tensor) -> Result<Tensor> {
+    x.permute((0, 2, 3, 1))?.contiguous()
+}

@@ -1,14 +1,13 @@
 //! Average pooling with zero padding counted in the divisor (PyTorch's `AvgPool2d` default,
 //! `count_include_pad=True`), forward and backward, channels-last and multithreaded.
 
-use crate::layout::{f32_data, nchw_as_nhwc, nchw_view_from_nhwc, nhwc_contiguous, with_f32, Nhwc};
+use crate::layout::{f32_data, nhwc_contiguous, nhwc_dims, nhwc_tensor, with_f32, Nhwc};
 use candle_core::{bail, CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
-use rayon::prelude::*;
 
 /// `AvgPool2d(kernel, stride, padding)` of an NCHW-shaped `x`, dividing by `kernel²` everywhere
 /// (equal to candle's `pad_with_zeros` followed by `avg_pool2d_with_stride`).
 pub fn avg_pool2d(x: &Tensor, kernel: usize, stride: usize, padding: usize) -> Result<Tensor> {
-    let (_, _, h, w) = x.dims4()?;
+    let (_, h, w, _) = x.dims4()?;
     if kernel == 0 || stride == 0 || h + 2 * padding < kernel || w + 2 * padding < kernel {
         bail!("zsel avg_pool2d: kernel {kernel}, stride {stride}, padding {padding} do not fit a {h}×{w} input")
     }
@@ -16,8 +15,7 @@ pub fn avg_pool2d(x: &Tensor, kernel: usize, stride: usize, padding: usize) -> R
         k: kernel,
         s: stride,
         p: padding,
-    })?
-    .permute((0, 3, 1, 2))
+    })
 }
 
 struct AvgPoolOp {
@@ -61,37 +59,35 @@ impl CustomOp1 for AvgPoolOp {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (x, d) = nchw_as_nhwc(f32_data(s, self.name())?, l, self.name())?;
+        let (x, d) = nhwc_contiguous(f32_data(s, self.name())?, l, self.name())?;
         let o = self.out(d);
         let c = d.c;
         let inv = 1.0 / (self.k * self.k) as f32;
         let mut y = vec![0f32; o.len()];
-        y.par_chunks_mut((o.w * c).max(1))
-            .enumerate()
-            .for_each(|(row, out)| {
-                let (n, oy) = (row / o.h, row % o.h);
-                let (y0, y1) = self.window(oy, d.h);
-                for ox in 0..o.w {
-                    let (x0, x1) = self.window(ox, d.w);
-                    let acc = &mut out[ox * c..(ox + 1) * c];
-                    for iy in y0..y1 {
-                        for ix in x0..x1 {
-                            let src = &x[((n * d.h + iy) * d.w + ix) * c..][..c];
-                            for (a, v) in acc.iter_mut().zip(src) {
-                                *a += v;
-                            }
+        crate::par::chunks_mut(&mut y, o.w * c, |row, out| {
+            let (n, oy) = (row / o.h, row % o.h);
+            let (y0, y1) = self.window(oy, d.h);
+            for ox in 0..o.w {
+                let (x0, x1) = self.window(ox, d.w);
+                let acc = &mut out[ox * c..(ox + 1) * c];
+                for iy in y0..y1 {
+                    for ix in x0..x1 {
+                        let src = &x[((n * d.h + iy) * d.w + ix) * c..][..c];
+                        for (a, v) in acc.iter_mut().zip(src) {
+                            *a += v;
                         }
                     }
-                    acc.iter_mut().for_each(|a| *a *= inv);
                 }
-            });
+                acc.iter_mut().for_each(|a| *a *= inv);
+            }
+        });
         Ok((CpuStorage::F32(y), Shape::from((o.n, o.h, o.w, o.c))))
     }
 
     fn bwd(&self, x: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
         let name = "zsel-avg-pool2d-bwd";
-        let (n, c, h, w) = x.dims4()?;
-        let d = Nhwc { n, h, w, c };
+        let d = nhwc_dims(x)?;
+        let (h, w, c) = (d.h, d.w, d.c);
         let o = self.out(d);
         let inv = 1.0 / (self.k * self.k) as f32;
         let dx = with_f32(grad, name, |gv, gl| {
@@ -100,27 +96,25 @@ impl CustomOp1 for AvgPoolOp {
                 bail!("{name}: gradient shape {dd:?} does not match the output {o:?}")
             }
             let mut dx = vec![0f32; d.len()];
-            dx.par_chunks_mut((w * c).max(1))
-                .enumerate()
-                .for_each(|(row, out)| {
-                    let (b, iy) = (row / h, row % h);
-                    let (oy0, oy1) = self.covering(iy, o.h);
-                    for ix in 0..w {
-                        let (ox0, ox1) = self.covering(ix, o.w);
-                        let acc = &mut out[ix * c..(ix + 1) * c];
-                        for oy in oy0..oy1 {
-                            for ox in ox0..ox1 {
-                                let src = &dy[((b * o.h + oy) * o.w + ox) * c..][..c];
-                                for (a, v) in acc.iter_mut().zip(src) {
-                                    *a += v;
-                                }
+            crate::par::chunks_mut(&mut dx, w * c, |row, out| {
+                let (b, iy) = (row / h, row % h);
+                let (oy0, oy1) = self.covering(iy, o.h);
+                for ix in 0..w {
+                    let (ox0, ox1) = self.covering(ix, o.w);
+                    let acc = &mut out[ix * c..(ix + 1) * c];
+                    for oy in oy0..oy1 {
+                        for ox in ox0..ox1 {
+                            let src = &dy[((b * o.h + oy) * o.w + ox) * c..][..c];
+                            for (a, v) in acc.iter_mut().zip(src) {
+                                *a += v;
                             }
                         }
-                        acc.iter_mut().for_each(|a| *a *= inv);
                     }
-                });
+                    acc.iter_mut().for_each(|a| *a *= inv);
+                }
+            });
             Ok(dx)
         })?;
-        Ok(Some(nchw_view_from_nhwc(dx, d)?))
+        Ok(Some(nhwc_tensor(dx, d)?))
     }
 }

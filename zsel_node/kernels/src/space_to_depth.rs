@@ -1,34 +1,39 @@
 //! Space-to-depth (the ResNet stem's 4×4 pixel unshuffle, PyTorch channel order
 //! `(dy·b + dx)·C + c`), forward and backward, producing channels-last output.
 
-use crate::layout::{f32_data, nchw_as_nhwc, nchw_view_from_nhwc, nhwc_contiguous, with_f32, Nhwc};
+use crate::layout::{f32_data, nchw_as_nhwc, nhwc_contiguous, with_f32, Nhwc};
 use candle_core::{bail, CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
-use rayon::prelude::*;
 
-/// `[N, C, H, W] → [N, b²·C, H/b, W/b]` with output channel `(dy·b + dx)·C + c` holding input
-/// pixel `(b·y + dy, b·x + dx)` of channel `c`, as the reference `SpaceToDepth` module.
+/// NCHW image `[N, C, H, W]` → channels-last `[N, H/b, W/b, b²·C]`, channel `(dy·b + dx)·C + c`
+/// holding input pixel `(b·y + dy, b·x + dx)` of channel `c` as the reference `SpaceToDepth`
+/// (whose NCHW output is this tensor permuted by (0, 3, 1, 2)). The entry into the NHWC ops.
 pub fn space_to_depth(x: &Tensor, block: usize) -> Result<Tensor> {
     let (_, _, h, w) = x.dims4()?;
     if block == 0 || h % block != 0 || w % block != 0 {
         bail!("zsel space_to_depth: input {h}×{w} is not divisible by the block size {block}")
     }
-    x.apply_op1(SpaceToDepthOp { b: block })?
-        .permute((0, 3, 1, 2))
+    x.apply_op1(SpaceToDepthOp { b: block })
 }
 
 struct SpaceToDepthOp {
     b: usize,
 }
 
-/// Moves data between the NHWC input `big` and the NHWC output `small` (one row of the output at a
-/// time); `to_small` picks the direction.
+/// Moves data between the NHWC input `big` and the NHWC output `small`, one output row (= `b`
+/// input rows) per work item; `to_small` picks the direction.
 fn shuffle(big: &mut [f32], small: &mut [f32], d: Nhwc, b: usize, to_small: bool) {
-    let (ho, wo, c) = (d.h / b, d.w / b, d.c);
+    let (wo, c) = (d.w / b, d.c);
     let run = b * c;
-    let rows_small: Vec<&mut [f32]> = small.chunks_mut(wo * b * b * c).collect();
-    let rows_big: Vec<&mut [f32]> = big.chunks_mut(b * d.w * c).collect();
-    rows_small.into_par_iter().zip(rows_big).for_each(|(s, g)| {
-        let _ = ho;
+    let (row_small, row_big) = (wo * b * b * c, b * d.w * c);
+    let (sp, gp) = (
+        crate::layout::SharedMut(small.as_mut_ptr()),
+        crate::layout::SharedMut(big.as_mut_ptr()),
+    );
+    crate::par::for_each(d.n * (d.h / b), |row| {
+        // SAFETY: row `row` of `small` and rows b·row.. of `big` belong to this item only.
+        let s = unsafe { std::slice::from_raw_parts_mut(sp.get().add(row * row_small), row_small) };
+        // SAFETY: as above.
+        let g = unsafe { std::slice::from_raw_parts_mut(gp.get().add(row * row_big), row_big) };
         for dy in 0..b {
             for x in 0..wo {
                 let gi = (dy * d.w + x * b) * c;
@@ -82,6 +87,9 @@ impl CustomOp1 for SpaceToDepthOp {
             shuffle(&mut dx, &mut small, d, b, false);
             Ok(dx)
         })?;
-        Ok(Some(nchw_view_from_nhwc(dx, d)?))
+        // The input is NCHW-shaped: hand back the gradient as an NCHW view of NHWC data.
+        Ok(Some(
+            crate::layout::nhwc_tensor(dx, d)?.permute((0, 3, 1, 2))?,
+        ))
     }
 }

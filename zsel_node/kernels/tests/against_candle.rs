@@ -2,6 +2,7 @@
 //! shapes drawn from a seeded host RNG. Error measure: max |ours − stock| / max |stock| ≤ 1e-4.
 
 use candle_core::{DType, Device, Module, Result, Tensor, Var};
+use zsel_kernels::{add_relu, avg_pool2d, conv2d, group_norm, space_to_depth, to_nchw, to_nhwc};
 
 /// Small deterministic RNG (xorshift64*), so failures reproduce.
 struct Rng(u64);
@@ -140,7 +141,7 @@ fn conv2d_matches_candle_on_random_shapes() {
         let what = format!("case {case}: conv2d n{n} {cin}->{cout} {h}x{w} k{k} s{stride} p{pad}");
         check(&what, &[x, wt], &mut rng, |zsel, t| {
             if zsel {
-                zsel_kernels::conv2d(&t[0], &t[1], stride, pad)
+                to_nchw(&conv2d(&to_nhwc(&t[0])?, &t[1], stride, pad)?)
             } else {
                 stock_conv(&t[0], &t[1], stride, pad)
             }
@@ -163,7 +164,14 @@ fn group_norm_matches_candle_nn_with_and_without_relu() {
         let what = format!("case {case}: group_norm n{n} c{c} g{groups} {h}x{w} relu {relu}");
         check(&what, &[x, gamma, beta], &mut rng, |zsel, t| {
             if zsel {
-                zsel_kernels::group_norm(&t[0], &t[1], &t[2], groups, 1e-5, relu)
+                to_nchw(&group_norm(
+                    &to_nhwc(&t[0])?,
+                    &t[1],
+                    &t[2],
+                    groups,
+                    1e-5,
+                    relu,
+                )?)
             } else {
                 let gn = candle_nn::GroupNorm::new(t[1].clone(), t[2].clone(), c, groups, 1e-5)?;
                 let y = gn.forward(&t[0])?;
@@ -190,7 +198,7 @@ fn avg_pool_3x3_stride2_pad1_matches_stock_reference() {
             &mut rng,
             |zsel, t| {
                 if zsel {
-                    zsel_kernels::avg_pool2d(&t[0], 3, 2, 1)
+                    to_nchw(&avg_pool2d(&to_nhwc(&t[0])?, 3, 2, 1)?)
                 } else {
                     stock_avg_pool_3s2p1(&t[0])
                 }
@@ -212,7 +220,7 @@ fn space_to_depth_matches_reference_reshape() {
             &mut rng,
             |zsel, t| {
                 if zsel {
-                    zsel_kernels::space_to_depth(&t[0], 4)
+                    to_nchw(&space_to_depth(&t[0], 4)?)
                 } else {
                     t[0].reshape((n, c, h / 4, 4, w / 4, 4))?
                         .permute((0, 3, 5, 1, 2, 4))?
@@ -229,7 +237,7 @@ fn add_relu_matches_stock() {
     let (a, b) = (rng.normal(&[2, 16, 5, 7]), rng.normal(&[2, 16, 5, 7]));
     check("add_relu", &[a, b], &mut rng, |zsel, t| {
         if zsel {
-            zsel_kernels::add_relu(&t[0], &t[1])
+            to_nchw(&add_relu(&to_nhwc(&t[0])?, &to_nhwc(&t[1])?)?)
         } else {
             (&t[0] + &t[1])?.relu()
         }
@@ -249,10 +257,10 @@ fn chained_block_matches_stock() {
     let b = rng.normal(&[64]);
     check("block", &[x, w0, w1, w2, wd, g, b], &mut rng, |zsel, t| {
         let gn = |x: &Tensor, groups, relu| -> Result<Tensor> {
-            let c = x.dim(1)?;
+            let c = if zsel { x.dim(3)? } else { x.dim(1)? };
             let (gg, bb) = (t[5].narrow(0, 0, c)?, t[6].narrow(0, 0, c)?);
             if zsel {
-                zsel_kernels::group_norm(x, &gg, &bb, groups, 1e-5, relu)
+                group_norm(x, &gg, &bb, groups, 1e-5, relu)
             } else {
                 let y = candle_nn::GroupNorm::new(gg, bb, c, groups, 1e-5)?.forward(x)?;
                 if relu {
@@ -263,13 +271,13 @@ fn chained_block_matches_stock() {
             }
         };
         if zsel {
-            let s = zsel_kernels::space_to_depth(&t[0], 4)?;
-            let s = gn(&zsel_kernels::conv2d(&s, &t[1], 1, 0)?, 16, true)?;
-            let a = gn(&zsel_kernels::conv2d(&s, &t[2], 2, 1)?, 16, true)?;
-            let a = gn(&zsel_kernels::conv2d(&a, &t[3], 1, 1)?, 16, false)?;
-            let d = zsel_kernels::avg_pool2d(&s, 3, 2, 1)?;
-            let d = gn(&zsel_kernels::conv2d(&d, &t[4], 1, 0)?, 16, false)?;
-            zsel_kernels::add_relu(&a, &d)?.flatten_from(1)
+            let s = space_to_depth(&t[0], 4)?;
+            let s = gn(&conv2d(&s, &t[1], 1, 0)?, 16, true)?;
+            let a = gn(&conv2d(&s, &t[2], 2, 1)?, 16, true)?;
+            let a = gn(&conv2d(&a, &t[3], 1, 1)?, 16, false)?;
+            let d = avg_pool2d(&s, 3, 2, 1)?;
+            let d = gn(&conv2d(&d, &t[4], 1, 0)?, 16, false)?;
+            to_nchw(&add_relu(&a, &d)?)?.flatten_from(1)
         } else {
             let (n, c, h, w) = t[0].dims4()?;
             let s = t[0]
@@ -288,17 +296,67 @@ fn chained_block_matches_stock() {
 
 #[test]
 fn non_f32_input_is_an_error_not_a_panic() {
-    let x = Tensor::zeros((1, 16, 4, 4), DType::F64, &Device::Cpu).unwrap();
+    let x = Tensor::zeros((1, 4, 4, 16), DType::F64, &Device::Cpu).unwrap();
     let w = Tensor::zeros((16, 16, 3, 3), DType::F64, &Device::Cpu).unwrap();
-    let e = zsel_kernels::conv2d(&x, &w, 1, 1).unwrap_err().to_string();
+    let e = conv2d(&x, &w, 1, 1).unwrap_err().to_string();
     assert!(e.contains("f32"), "{e}");
     let w = Tensor::zeros((16, 8, 3, 3), DType::F32, &Device::Cpu).unwrap();
     let x = x.to_dtype(DType::F32).unwrap();
-    let e = zsel_kernels::conv2d(&x, &w, 1, 1).unwrap_err().to_string();
+    let e = conv2d(&x, &w, 1, 1).unwrap_err().to_string();
     assert!(e.contains("channels"), "{e}");
     let g = Tensor::ones(16, DType::F32, &Device::Cpu).unwrap();
-    let e = zsel_kernels::group_norm(&x, &g, &g, 3, 1e-5, true)
+    let e = group_norm(&x, &g, &g, 3, 1e-5, true)
         .unwrap_err()
         .to_string();
     assert!(e.contains("num_groups (3)"), "{e}");
+}
+
+#[test]
+fn fused_adamw_matches_candle_nn_adamw() {
+    use candle_nn::Optimizer;
+    let mut rng = Rng(17);
+    let init = rng.normal(&[3, 40_000]);
+    let params = candle_nn::ParamsAdamW {
+        lr: 1e-2,
+        weight_decay: 0.1,
+        ..Default::default()
+    };
+    let (a, b) = (
+        Var::from_tensor(&init).unwrap(),
+        Var::from_tensor(&init).unwrap(),
+    );
+    let mut stock = candle_nn::AdamW::new(vec![a.clone()], params.clone()).unwrap();
+    let mut ours = zsel_kernels::AdamW::new(vec![b.clone()], params).unwrap();
+    for _ in 0..5 {
+        let target = rng.normal(&[3, 40_000]);
+        stock
+            .backward_step(
+                &(a.as_tensor() - &target)
+                    .unwrap()
+                    .sqr()
+                    .unwrap()
+                    .sum_all()
+                    .unwrap(),
+            )
+            .unwrap();
+        ours.backward_step(
+            &(b.as_tensor() - &target)
+                .unwrap()
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap(),
+        )
+        .unwrap();
+    }
+    assert_close(
+        "AdamW parameters after 5 steps",
+        b.as_tensor(),
+        a.as_tensor(),
+    );
+    let moved = rel_err(a.as_tensor(), &init);
+    assert!(
+        moved > 1e-3,
+        "the parameters barely moved ({moved:e}), the test would not see a wrong update"
+    );
 }

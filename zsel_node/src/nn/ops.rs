@@ -1,6 +1,10 @@
 //! The hot ops of the encoders in one place (conv2d, GroupNorm(+ReLU), average pooling,
 //! space-to-depth), each switchable between stock candle and zsel's own CPU kernels, so the two
 //! can be compared side by side in one run and every network uses the same implementation.
+//!
+//! Activation layout depends on the kernels: Stock keeps NCHW throughout; Zsel is channels-last
+//! `[N, H, W, C]` from `space_to_depth` (which takes the NCHW image) until `to_nchw`, so its ops
+//! never transpose and autograd only adds contiguous tensors. Weights are OIHW for both.
 
 use candle_core::{bail, Result, Tensor, D};
 
@@ -11,7 +15,8 @@ pub enum Kernels {
     /// Candle's own tensor ops (with autograd).
     #[default]
     Stock,
-    /// zsel_kernels: channels-last AVX-512 custom ops with their own backward passes (f32, CPU).
+    /// zsel_kernels: channels-last AVX-512 custom ops with their own backward passes (f32, CPU);
+    /// activations are `[N, H, W, C]` between `space_to_depth` and `to_nchw`.
     Zsel,
 }
 
@@ -52,12 +57,12 @@ pub fn group_norm(
     beta: &Tensor,
     relu: bool,
 ) -> Result<Tensor> {
-    let (n, c, h, w) = x.dims4()?;
-    if num_groups == 0 || c % num_groups != 0 {
-        bail!("group_norm: num_groups ({num_groups}) must divide num_channels ({c})")
-    }
     match kernels {
         Kernels::Stock => {
+            let (n, c, h, w) = x.dims4()?;
+            if num_groups == 0 || c % num_groups != 0 {
+                bail!("group_norm: num_groups ({num_groups}) must divide num_channels ({c})")
+            }
             let xs = x.reshape((n, num_groups, (c / num_groups) * h * w))?;
             let mean = xs.mean_keepdim(D::Minus1)?;
             let centred = xs.broadcast_sub(&mean)?;
@@ -99,7 +104,8 @@ pub fn avg_pool(
 }
 
 /// Space-to-depth by `block`: [N,C,H,W] → [N, C·block², H/block, W/block], channel order
-/// (dy, dx, c) as in the official `SpaceToDepth` (permute 0,3,5,1,2,4).
+/// (dy, dx, c) as in the official `SpaceToDepth` (permute 0,3,5,1,2,4). Zsel returns the
+/// same values channels-last, [N, H/block, W/block, C·block²].
 pub fn space_to_depth(kernels: Kernels, x: &Tensor, block: usize) -> Result<Tensor> {
     let (n, c, h, w) = x.dims4()?;
     if block == 0 || h % block != 0 || w % block != 0 {
@@ -112,6 +118,23 @@ pub fn space_to_depth(kernels: Kernels, x: &Tensor, block: usize) -> Result<Tens
             .contiguous()?
             .reshape((n, c * block * block, h / block, w / block)),
         Kernels::Zsel => zsel_kernels::space_to_depth(x, block),
+    }
+}
+
+/// `relu(a + b)`, the residual join of a BasicBlock (one fused pass for Zsel).
+pub fn add_relu(kernels: Kernels, a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    match kernels {
+        Kernels::Stock => (a + b)?.relu(),
+        Kernels::Zsel => zsel_kernels::add_relu(a, b),
+    }
+}
+
+/// Brings an activation of these kernels' layout to NCHW (a copy for Zsel, a no-op for Stock),
+/// e.g. before flattening in PyTorch's (C, H, W) order.
+pub fn to_nchw(kernels: Kernels, x: &Tensor) -> Result<Tensor> {
+    match kernels {
+        Kernels::Stock => Ok(x.clone()),
+        Kernels::Zsel => zsel_kernels::to_nchw(x),
     }
 }
 
