@@ -12,8 +12,8 @@ use zsel_msgs::vocab::ObjectCategory;
 
 /// Side (pixels) of a sketch goal image.
 pub const SKETCH_SIZE: u32 = 128;
-/// Percentage of drawings (by hashed key_id) that go to the train split.
-pub const SKETCH_TRAIN_PERCENT: u64 = 80;
+/// Share of each category's drawings that go to the train split.
+pub const SKETCH_TRAIN_SHARE: f32 = 0.8;
 
 /// One human drawing: its id and strokes as polylines in the drawing's own pixel coordinates.
 #[derive(Clone, Debug, PartialEq)]
@@ -24,21 +24,35 @@ pub struct Sketch {
     pub key_id: String,
     /// Strokes, each a polyline of (x, y) points.
     pub strokes: Vec<Vec<[f32; 2]>>,
+    /// Which split the drawing belongs to (see [`assign_splits`]).
+    pub split: GoalSplit,
 }
 
-impl Sketch {
-    /// Which split this drawing belongs to.
-    pub fn split(&self) -> GoalSplit {
-        sketch_split(&self.key_id)
-    }
-}
-
-/// The split of a drawing, decided by a stable hash of its key_id (about 80/20 train/test).
-pub fn sketch_split(key_id: &str) -> GoalSplit {
-    if super::stable_hash(key_id.as_bytes()) % 100 < SKETCH_TRAIN_PERCENT {
-        GoalSplit::Train
-    } else {
-        GoalSplit::Test
+/// Splits each category's drawings 80/20 by drawing id: ordered by a stable hash of `key_id`,
+/// the first 80 % (rounded, leaving at least one) are train, the rest test. The same files
+/// always give the same split.
+pub fn assign_splits(sketches: &mut [Sketch]) {
+    for category in ObjectCategory::ALL {
+        let mut order: Vec<usize> = (0..sketches.len())
+            .filter(|&i| sketches[i].category == category)
+            .collect();
+        order.sort_by_key(|&i| {
+            (
+                super::stable_hash(sketches[i].key_id.as_bytes()),
+                sketches[i].key_id.clone(),
+            )
+        });
+        let n = order.len();
+        let train = ((n as f32 * SKETCH_TRAIN_SHARE).round() as usize)
+            .min(n.saturating_sub(1))
+            .max(1.min(n));
+        for (rank, &i) in order.iter().enumerate() {
+            sketches[i].split = if rank < train {
+                GoalSplit::Train
+            } else {
+                GoalSplit::Test
+            };
+        }
     }
 }
 
@@ -92,6 +106,7 @@ impl SketchBank {
                 );
             }
         }
+        assign_splits(&mut sketches);
         Ok(SketchBank { sketches })
     }
 
@@ -104,7 +119,7 @@ impl SketchBank {
     pub fn drawings(&self, category: ObjectCategory, split: GoalSplit) -> Vec<&Sketch> {
         self.sketches
             .iter()
-            .filter(|s| s.category == category && s.split() == split)
+            .filter(|s| s.category == category && s.split == split)
             .collect()
     }
 
@@ -162,6 +177,7 @@ fn parse_ndjson(file: &Path, category: ObjectCategory) -> Result<Vec<Sketch>> {
             category,
             key_id: raw.key_id,
             strokes,
+            split: GoalSplit::Train,
         });
     }
     Ok(out)
@@ -302,8 +318,44 @@ mod tests {
             );
             assert!(train.is_disjoint(&test), "{c}");
             let share = train.len() as f32 / (train.len() + test.len()) as f32;
-            assert!((0.6..0.95).contains(&share), "{c}: train share {share}");
+            assert!((0.75..0.85).contains(&share), "{c}: train share {share}");
         }
+    }
+
+    #[test]
+    fn split_is_80_20_by_id_whatever_the_file_order() {
+        let make = |ids: &[u32]| -> Vec<Sketch> {
+            ids.iter()
+                .map(|i| Sketch {
+                    category: ObjectCategory::Tv,
+                    key_id: format!("{i}"),
+                    strokes: vec![vec![[0.0, 0.0]]],
+                    split: GoalSplit::Train,
+                })
+                .collect()
+        };
+        let mut a = make(&(0..10).collect::<Vec<_>>());
+        let mut b = make(&(0..10).rev().collect::<Vec<_>>());
+        assign_splits(&mut a);
+        assign_splits(&mut b);
+        let test_ids = |v: &[Sketch]| {
+            let mut t: Vec<String> = v
+                .iter()
+                .filter(|s| s.split == GoalSplit::Test)
+                .map(|s| s.key_id.clone())
+                .collect();
+            t.sort();
+            t
+        };
+        assert_eq!(test_ids(&a).len(), 2);
+        assert_eq!(test_ids(&a), test_ids(&b));
+        let mut two = make(&[1, 2]);
+        assign_splits(&mut two);
+        assert_eq!(
+            test_ids(&two).len(),
+            1,
+            "a category of two keeps one held out"
+        );
     }
 
     #[test]
