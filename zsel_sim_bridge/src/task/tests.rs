@@ -171,6 +171,44 @@ fn objectnav_region_cells_see_the_object_in_the_renderer() {
 }
 
 #[test]
+fn generated_datasets_survive_a_file_round_trip() {
+    let ds = dataset(TaskKind::ObjectNav, 6);
+    let path = std::env::temp_dir().join(format!("zsel_gen_{}.json.gz", std::process::id()));
+    ds.save(&path).unwrap();
+    assert_eq!(Dataset::load(&path).unwrap(), ds);
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn oracle_copes_with_actuation_noise() {
+    use crate::motion::{ActuationNoise, MotionConfig};
+    let ds = dataset(TaskKind::ImageNav, 12);
+    let motion = MotionConfig {
+        noise: Some(ActuationNoise::locobot()),
+        ..MotionConfig::default()
+    };
+    let config = EnvConfig {
+        camera: CameraConfig::with_size(16, 16),
+        motion,
+        ..EnvConfig::default()
+    };
+    let mut env = Env::new(config, worlds(), 9).unwrap();
+    let mut successes = 0;
+    for ep in &ds.episodes {
+        env.reset_frame(ep).unwrap();
+        while env.is_running() {
+            let a = env.oracle_action().unwrap();
+            env.step_frame(a).unwrap();
+        }
+        successes += env.result().unwrap().success as usize;
+    }
+    assert!(
+        successes >= 11,
+        "{successes}/12 noisy oracle episodes succeeded"
+    );
+}
+
+#[test]
 fn episode_without_path_or_goal_is_an_error() {
     let mut ep = dataset(TaskKind::ImageNav, 1).episodes[0].clone();
     let world = worlds().get(ep.scene_seed);
