@@ -2,7 +2,7 @@
 //! tv speech and music, toilet flush and refill, chair creaks and knocks, bed spring creaks and
 //! twangs, couch cushion thumps and fabric rustle, potted-plant leaf rustle and water drips.
 
-use super::dsp::{attack_decay, gaussian, hann, Biquad};
+use super::dsp::{attack_decay, gaussian, hann, rms, Biquad};
 use rand::Rng;
 use std::f32::consts::PI;
 use zsel_msgs::vocab::ObjectCategory;
@@ -46,11 +46,16 @@ fn tv(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
     let mut t = secs(rng.random_range(0.0..0.3), rate);
     while t < n {
         let len = secs(rng.random_range(1.0..3.0), rate);
+        // Each programme segment at its own loudness (RMS), so speech is as loud as music.
+        let mut segment = vec![0f32; len + secs(0.5, rate)];
         if rng.random_bool(0.65) {
-            speech(out, t, len, f0, rate, rng);
+            speech(&mut segment, 0, len, f0, rate, rng);
         } else {
-            music(out, t, len, tempo, rate, rng);
+            music(&mut segment, 0, len, tempo, rate, rng);
         }
+        let level = rng.random_range(0.1..0.2) / rms(&segment).max(1e-6);
+        segment.iter_mut().for_each(|x| *x *= level);
+        add(out, t, segment.len(), |i| segment[i]);
         t += len + secs(rng.random_range(0.05..0.3), rate);
     }
     let mut hiss = Biquad::highpass(4000.0, 0.7, rate);
@@ -268,7 +273,7 @@ fn chair(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
                 rates,
                 res * rng.random_range(0.9..1.1),
                 rng.random_range(12.0..25.0),
-                0.4,
+                1.2,
                 rate,
                 rng,
             );
@@ -277,7 +282,8 @@ fn chair(out: &mut [f32], rate: f32, rng: &mut impl Rng) {
             let len = secs(0.08, rate);
             add(out, t, len, |i| {
                 let ts = i as f32 / rate;
-                attack_decay(ts, 0.001, 0.02) * ((2.0 * PI * f * ts).sin() + 0.3 * gaussian(rng))
+                0.4 * attack_decay(ts, 0.001, 0.02)
+                    * ((2.0 * PI * f * ts).sin() + 0.3 * gaussian(rng))
             });
         }
         t += secs(rng.random_range(0.3..1.5), rate);
