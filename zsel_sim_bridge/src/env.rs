@@ -71,6 +71,9 @@ pub struct StepInfo {
     pub reward: f32,
     /// The episode ended (STOP or step limit).
     pub done: bool,
+    /// It ended by the step limit rather than STOP (a value-bootstrapping trainer treats the
+    /// two differently).
+    pub truncated: bool,
     /// The move was blocked.
     pub collided: bool,
     /// Measures after the step.
@@ -338,6 +341,7 @@ impl Env {
         Ok(StepInfo {
             reward,
             done,
+            truncated: done && !stopped,
             collided: moved.collided,
             state: run.state,
             pose: run.pose,
@@ -578,6 +582,7 @@ mod tests {
             );
             prev = info.state.distance_to_goal;
             assert_eq!(info.done, k == 5);
+            assert_eq!(info.truncated, k == 5);
             assert!(info.state.view_angle.is_none(), "room goals have no view");
         }
         let r = env.result().unwrap();

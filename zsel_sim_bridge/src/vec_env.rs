@@ -59,6 +59,7 @@ struct Slot {
     finished: Option<EpisodeMetrics>,
     reward: f32,
     done: bool,
+    truncated: bool,
     collided: bool,
 }
 
@@ -113,6 +114,7 @@ impl VecEnv {
                 finished: None,
                 reward: 0.0,
                 done: false,
+                truncated: false,
                 collided: false,
             });
         }
@@ -168,6 +170,7 @@ impl VecEnv {
             let info = slot.env.step(actions[i], reborrow(&mut out))?;
             slot.reward = info.reward;
             slot.done = info.done;
+            slot.truncated = info.truncated;
             slot.collided = info.collided;
             if info.done {
                 slot.finished = slot.env.result();
@@ -247,6 +250,11 @@ impl VecEnv {
     /// Which environments' episodes ended on the last step (and were reset).
     pub fn dones(&self) -> Vec<bool> {
         self.slots.iter().map(|s| s.done).collect()
+    }
+
+    /// Which environments' episodes ended on the last step by the step limit, not STOP.
+    pub fn truncated(&self) -> Vec<bool> {
+        self.slots.iter().map(|s| s.truncated).collect()
     }
 
     /// Which environments' last move was blocked.
@@ -467,7 +475,10 @@ mod tests {
         seen.insert(v.episode(0).unwrap().episode_id.clone());
         for _ in 0..6 {
             v.step(&[Action::Stop]).unwrap();
-            assert!(v.dones()[0]);
+            assert!(
+                v.dones()[0] && !v.truncated()[0],
+                "STOP ends the episode without truncation"
+            );
             seen.insert(v.episode(0).unwrap().episode_id.clone());
         }
         assert_eq!(seen.len(), 3);
