@@ -13,10 +13,11 @@ use candle_core::{bail, Result, Tensor, D};
 #[non_exhaustive]
 pub enum Kernels {
     /// Candle's own tensor ops (with autograd).
-    #[default]
     Stock,
     /// zsel_kernels: channels-last AVX-512 custom ops with their own backward passes (f32, CPU);
-    /// activations are `[N, H, W, C]` between `space_to_depth` and `to_nchw`.
+    /// activations are `[N, H, W, C]` between `space_to_depth` and `to_nchw`. The default: it
+    /// matches Stock numerically (tests in zsel_kernels) and runs several times faster.
+    #[default]
     Zsel,
 }
 
@@ -97,10 +98,53 @@ pub fn avg_pool(
             let padded = x
                 .pad_with_zeros(2, padding, padding)?
                 .pad_with_zeros(3, padding, padding)?;
-            padded.avg_pool2d_with_stride(kernel, stride)
+            if kernel == stride {
+                return padded.avg_pool2d_with_stride(kernel, stride);
+            }
+            // Candle has no avg-pool backward for overlapping windows: sum the k×k strided
+            // taps instead (narrow/reshape are differentiable).
+            let (_, _, hp, wp) = padded.dims4()?;
+            if kernel == 0 || stride == 0 || hp < kernel || wp < kernel {
+                bail!(
+                    "avg_pool: kernel {kernel} / stride {stride} do not fit input {:?}",
+                    x.dims()
+                )
+            }
+            let (ho, wo) = ((hp - kernel) / stride + 1, (wp - kernel) / stride + 1);
+            let mut sum: Option<Tensor> = None;
+            for dy in 0..kernel {
+                let rows = strided(&padded, 2, dy, ho, stride)?;
+                for dx in 0..kernel {
+                    let tap = strided(&rows, 3, dx, wo, stride)?;
+                    sum = Some(match sum {
+                        Some(s) => (s + tap)?,
+                        None => tap,
+                    });
+                }
+            }
+            sum.expect("kernel > 0") / (kernel * kernel) as f64
         }
         Kernels::Zsel => zsel_kernels::avg_pool2d(x, kernel, stride, padding),
     }
+}
+
+/// Elements `start, start + stride, ...` (`count` of them) of dimension `dim`, differentiably.
+fn strided(x: &Tensor, dim: usize, start: usize, count: usize, stride: usize) -> Result<Tensor> {
+    let need = start + count * stride;
+    let have = x.dim(dim)?;
+    let x = if have < need {
+        x.pad_with_zeros(dim, 0, need - have)?
+    } else {
+        x.clone()
+    };
+    let window = x.narrow(dim, start, count * stride)?;
+    let mut split = window.dims().to_vec();
+    split[dim] = count;
+    split.insert(dim + 1, stride);
+    window
+        .reshape(split)?
+        .narrow(dim + 1, 0, 1)?
+        .squeeze(dim + 1)
 }
 
 /// Space-to-depth by `block`: [N,C,H,W] → [N, C·block², H/block, W/block], channel order
@@ -202,6 +246,50 @@ mod tests {
             (v[0] - 4.0 / 9.0).abs() < 1e-6 && (v[3] - 1.0).abs() < 1e-6,
             "{v:?}"
         );
+        Ok(())
+    }
+
+    #[test]
+    fn overlapping_avg_pool_matches_candle_and_has_a_gradient() -> Result<()> {
+        let dev = Device::Cpu;
+        for (h, w) in [(8, 8), (7, 5), (4, 6)] {
+            let x = candle_core::Var::from_tensor(&Tensor::rand(-1f32, 1., (2, 3, h, w), &dev)?)?;
+            let ours = avg_pool(Kernels::Stock, &x, 3, 2, 1)?;
+            let reference = x
+                .pad_with_zeros(2, 1, 1)?
+                .pad_with_zeros(3, 1, 1)?
+                .avg_pool2d_with_stride(3, 2)?;
+            assert_eq!(ours.dims(), reference.dims());
+            let diff = (&ours - &reference)?
+                .abs()?
+                .flatten_all()?
+                .max(0)?
+                .to_scalar::<f32>()?;
+            assert!(diff < 1e-6, "{h}x{w}: {diff}");
+            // d(sum)/dx = (windows covering the pixel along y) × (along x) / 9.
+            let grads = ours.sum_all()?.backward()?;
+            let g = grads
+                .get(&x)
+                .expect("gradient")
+                .get(1)?
+                .get(2)?
+                .to_vec2::<f32>()?;
+            let (ho, wo) = (reference.dim(2)?, reference.dim(3)?);
+            let cover = |p: usize, n: usize| {
+                (0..n)
+                    .filter(|o| 2 * o <= p + 1 && p + 1 < 2 * o + 3)
+                    .count()
+            };
+            for (y, row) in g.iter().enumerate() {
+                for (xi, v) in row.iter().enumerate() {
+                    let expected = (cover(y, ho) * cover(xi, wo)) as f32 / 9.0;
+                    assert!(
+                        (v - expected).abs() < 1e-6,
+                        "{h}x{w} grad at ({y},{xi}): {v} vs {expected}"
+                    );
+                }
+            }
+        }
         Ok(())
     }
 }

@@ -37,7 +37,7 @@ impl ResNet9Config {
             num_groups: 16,
             flat_size: 512,
             input_scale: 1.0 / 255.0,
-            kernels: Kernels::Stock,
+            kernels: Kernels::Zsel,
         }
     }
 
@@ -118,6 +118,7 @@ struct BasicBlock {
     conv2: Conv,
     gn2: GroupNorm,
     downsample: Option<Downsample>,
+    kernels: Kernels,
 }
 
 impl BasicBlock {
@@ -146,6 +147,7 @@ impl BasicBlock {
             conv2: Conv::new(planes, planes, 3, 1, k, vb.pp("conv2"))?,
             gn2: GroupNorm::new(groups, planes, k, vb.pp("gn2"))?,
             downsample,
+            kernels: k,
         })
     }
 
@@ -156,7 +158,7 @@ impl BasicBlock {
         };
         let out = self.gn1.forward(&self.conv1.forward(x)?, true)?;
         let out = self.gn2.forward(&self.conv2.forward(&out)?, false)?;
-        (out + identity)?.relu()
+        ops::add_relu(self.kernels, &out, &identity)
     }
 }
 
@@ -328,6 +330,49 @@ mod tests {
         let (net, _) = build(c);
         let x = Tensor::zeros((1, 1, 64, 64), DType::F32, &Device::Cpu)?;
         assert_eq!(net.forward(&x)?.dims(), &[1, 512]);
+        Ok(())
+    }
+
+    #[test]
+    fn every_kernel_set_computes_the_same_features_and_gradients() -> Result<()> {
+        let dev = Device::Cpu;
+        let x = Tensor::rand(0f32, 255., (2, 3, 64, 64), &dev)?;
+        let run = |kernels: Kernels| -> Result<(Vec<f32>, Vec<f32>)> {
+            let config = ResNet9Config {
+                resolution: 64,
+                kernels,
+                ..ResNet9Config::reference()
+            };
+            let vm = VarMap::new();
+            let net = ResNet9::new(config, seeded_var_builder(&vm, 12, &dev))?;
+            let y = net.forward(&x)?;
+            let grads = y.sqr()?.sum_all()?.backward()?;
+            let w = vm.data().lock().unwrap()["layer3.conv1.weight"]
+                .as_tensor()
+                .clone();
+            let g = grads
+                .get(&w)
+                .expect("conv weight gradient")
+                .flatten_all()?
+                .to_vec1::<f32>()?;
+            Ok((y.flatten_all()?.to_vec1::<f32>()?, g))
+        };
+        let (y0, g0) = run(Kernels::Stock)?;
+        for &k in Kernels::ALL {
+            let (y, g) = run(k)?;
+            for (name, a, b) in [("features", &y0, &y), ("gradient", &g0, &g)] {
+                let scale = a.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+                let err = a
+                    .iter()
+                    .zip(b.iter())
+                    .fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+                assert!(
+                    err / scale <= 1e-4,
+                    "{} {name}: max error {err} of {scale}",
+                    k.name()
+                );
+            }
+        }
         Ok(())
     }
 

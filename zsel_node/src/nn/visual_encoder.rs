@@ -67,4 +67,68 @@ mod tests {
         );
         Ok(())
     }
+
+    #[test]
+    fn trains_with_adamw_and_leaves_input_statistics_to_update() -> Result<()> {
+        use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let config = ResNet9Config {
+            resolution: 32,
+            base_planes: 8,
+            num_groups: 4,
+            flat_size: 64,
+            ..ResNet9Config::reference()
+        };
+        let enc = VisualEncoder::new(config, 16, seeded_var_builder(&vm, 4, &dev))?;
+        // Host-drawn data, so the test is deterministic.
+        let uniform =
+            |shape: (usize, usize, usize, usize), up: f64, name: &str| -> Result<Tensor> {
+                let s = candle_core::Shape::from(shape);
+                let v =
+                    crate::nn::init::draw(&s, candle_nn::Init::Uniform { lo: 0.0, up }, 1, name);
+                Tensor::from_vec(v, s, &dev)
+            };
+        let x = uniform((4, 3, 32, 32), 255.0, "x")?;
+        let target = uniform((4, 16, 1, 1), 1.0, "t")?.reshape((4, 16))?;
+        enc.backbone().update_input_statistics(&x)?;
+        let loss = |enc: &VisualEncoder| -> Result<Tensor> {
+            (enc.forward(&x)? - &target)?.sqr()?.mean_all()
+        };
+        let grads = loss(&enc)?.backward()?;
+        for (name, var) in vm.data().lock().unwrap().iter() {
+            let has = grads.get(var.as_tensor()).is_some();
+            assert_eq!(
+                has,
+                !name.starts_with("backbone.normalize."),
+                "gradient presence for {name}"
+            );
+        }
+        let stats_before = vm.data().lock().unwrap()["backbone.normalize.mean"]
+            .as_tensor()
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        let mut opt = AdamW::new(
+            vm.all_vars(),
+            ParamsAdamW {
+                lr: 1e-2,
+                ..Default::default()
+            },
+        )?;
+        let first = loss(&enc)?.to_scalar::<f32>()?;
+        for _ in 0..20 {
+            opt.backward_step(&loss(&enc)?)?;
+        }
+        let last = loss(&enc)?.to_scalar::<f32>()?;
+        assert!(last < 0.7 * first, "loss {first} -> {last}");
+        let stats_after = vm.data().lock().unwrap()["backbone.normalize.mean"]
+            .as_tensor()
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        assert_eq!(
+            stats_before, stats_after,
+            "the optimiser must not move the input statistics"
+        );
+        Ok(())
+    }
 }
