@@ -614,6 +614,32 @@ mod tests {
     }
 
     #[test]
+    fn image_goal_is_the_view_from_the_goal_pose() {
+        let ep = &episodes(TaskKind::ImageNav, 1)[0];
+        let EpisodeGoal::Pose { position } = ep.goal else {
+            unreachable!()
+        };
+        let mut env = Env::new(small(EnvConfig::training()), worlds(), 8).unwrap();
+        for _ in 0..3 {
+            let GoalData::Image(img) = env.reset_frame(ep).unwrap().1 else {
+                panic!("imagenav gives an image")
+            };
+            let pose = Pose {
+                position,
+                heading: env.goal_heading().unwrap(),
+            };
+            let view = env
+                .world()
+                .unwrap()
+                .renderer
+                .render_frame(env.camera(), &pose);
+            assert_eq!(img.as_raw(), &view.rgb);
+            // A goal view looks at something: not one flat colour.
+            assert!(img.pixels().any(|p| p != img.get_pixel(0, 0)));
+        }
+    }
+
+    #[test]
     fn goal_views_are_fixed_for_evaluation_and_drawn_anew_for_training() {
         let ep = &episodes(TaskKind::ViewNav, 1)[0];
         let mut eval = Env::new(small(EnvConfig::default()), worlds(), 4).unwrap();
