@@ -1,7 +1,11 @@
 //! ResNet9 speed with stock candle ops against zsel_kernels, side by side in one run: forward
 //! latency at batch 1, forward throughput at batch 16 and training throughput at batch 32
 //! (forward + backward + AdamW) at 128×128 and 64×64, plus the ratio of each pair.
-//! Runs on RAYON_NUM_THREADS threads (2 unless set). Prints `BENCH <name> <value> <unit>` lines.
+//! Runs on RAYON_NUM_THREADS threads (2 unless set). Each implementation runs in a child process
+//! so each gets its own thread-pool settings: stock candle its defaults, zsel the recommended
+//! `CANDLE_NUM_THREADS=1` (our kernels use rayon; candle's spinning pool would compete with it).
+//! Zsel trains with `zsel_kernels::AdamW`, stock with `candle_nn::AdamW` (same update).
+//! Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
 
@@ -70,20 +74,20 @@ fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
         net.forward(&x16)?;
         Ok(())
     })?;
-    let x32 = batch(32, res)?;
-    let vars: Vec<Var> = vm.all_vars();
-    let mut opt = AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr: 1e-4,
-            ..Default::default()
-        },
-    )?;
-    let train = time_median(min.min(3), budget, || {
-        let loss = net.forward(&x32)?.sqr()?.mean_all()?;
-        opt.backward_step(&loss)?;
-        Ok(())
-    });
+    let params = ParamsAdamW {
+        lr: 1e-4,
+        ..Default::default()
+    };
+    let train = match kernels {
+        Kernels::Zsel => train_step_time(
+            &net,
+            zsel_kernels::AdamW::new(vm.all_vars(), params)?,
+            res,
+            min,
+            budget,
+        ),
+        _ => train_step_time(&net, AdamW::new(vm.all_vars(), params)?, res, min, budget),
+    };
     let train_b32_ips = match train {
         Ok(t) => Some(32.0 / t),
         Err(e) => {
@@ -102,6 +106,22 @@ fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
     })
 }
 
+/// Seconds per training step at batch 32: forward, loss, backward and the optimizer update.
+fn train_step_time(
+    net: &ResNet9,
+    mut opt: impl Optimizer,
+    res: usize,
+    min: usize,
+    budget: Duration,
+) -> Result<f64> {
+    let x32 = batch(32, res)?;
+    time_median(min.min(3), budget, || {
+        let loss = net.forward(&x32)?.sqr()?.mean_all()?;
+        opt.backward_step(&loss)?;
+        Ok(())
+    })
+}
+
 /// Checks the two implementations agree on the benchmark network before timing them.
 fn agreement(res: usize) -> Result<f32> {
     let x = batch(2, res)?;
@@ -117,6 +137,45 @@ fn agreement(res: usize) -> Result<f32> {
     Ok(diff / scale.max(1e-12))
 }
 
+/// Runs one implementation in a child process (each with its own thread-pool settings) and
+/// parses the figures it prints.
+fn run_child(kernels: Kernels) -> Result<Vec<(usize, Figures)>> {
+    let mut cmd = std::process::Command::new(std::env::current_exe()?);
+    cmd.env(CHILD_ENV, kernels.name());
+    if kernels == Kernels::Zsel && std::env::var("CANDLE_NUM_THREADS").is_err() {
+        // Our kernels run on rayon; candle's own spinning pool is then best kept to the caller
+        // thread (the recommended setting for processes using Kernels::Zsel).
+        cmd.env("CANDLE_NUM_THREADS", "1");
+    }
+    let out = cmd.output()?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{} child failed: {}",
+        kernels.name(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprint!("{}", String::from_utf8_lossy(&out.stderr));
+    let mut figs = Vec::new();
+    for line in String::from_utf8(out.stdout)?.lines() {
+        let v: Vec<&str> = line.split_whitespace().collect();
+        if let [res, b1, b16, train] = v[..] {
+            let train: f64 = train.parse()?;
+            figs.push((
+                res.parse()?,
+                Figures {
+                    fwd_b1_ms: b1.parse()?,
+                    fwd_b16_ips: b16.parse()?,
+                    train_b32_ips: train.is_finite().then_some(train),
+                },
+            ));
+        }
+    }
+    Ok(figs)
+}
+
+const CHILD_ENV: &str = "ZSEL_KERNELS_BENCH_CHILD";
+const RESOLUTIONS: [usize; 2] = [128, 64];
+
 fn main() -> Result<()> {
     if std::env::var("RAYON_NUM_THREADS").is_err() {
         std::env::set_var("RAYON_NUM_THREADS", "2");
@@ -125,42 +184,60 @@ fn main() -> Result<()> {
         .parse()
         .context("RAYON_NUM_THREADS")?;
     let quick = std::env::var("ZSEL_BENCH_QUICK").is_ok();
+    if let Ok(name) = std::env::var(CHILD_ENV) {
+        let kernels = *Kernels::ALL
+            .iter()
+            .find(|k| k.name() == name)
+            .context("unknown kernels")?;
+        for res in RESOLUTIONS {
+            let f = measure(kernels, res, quick)?;
+            println!(
+                "{res} {} {} {}",
+                f.fwd_b1_ms,
+                f.fwd_b16_ips,
+                f.train_b32_ips.unwrap_or(f64::NAN)
+            );
+        }
+        return Ok(());
+    }
     println!("BENCH kernels.threads {threads} threads");
     println!(
         "BENCH kernels.avx512 {} bool",
         zsel_kernels::has_avx512() as u8
     );
-    for res in [128usize, 64] {
+    for res in RESOLUTIONS {
         println!(
             "BENCH kernels.resnet9.agreement.{res} {:.2e} rel_err",
             agreement(res)?
         );
-        // ZSEL_BENCH_SKIP_STOCK=1 times only ours (for profiling); ratios then read NaN.
-        let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
-            Figures {
-                fwd_b1_ms: f64::NAN,
-                fwd_b16_ips: f64::NAN,
-                train_b32_ips: None,
-            }
-        } else {
-            measure(Kernels::Stock, res, quick)?
-        };
-        let zsel = measure(Kernels::Zsel, res, quick)?;
+    }
+    // ZSEL_BENCH_SKIP_STOCK=1 times only ours (for profiling); ratios then read NaN.
+    let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
+        Vec::new()
+    } else {
+        run_child(Kernels::Stock)?
+    };
+    let zsel = run_child(Kernels::Zsel)?;
+    let nan = Figures {
+        fwd_b1_ms: f64::NAN,
+        fwd_b16_ips: f64::NAN,
+        train_b32_ips: None,
+    };
+    for (res, z) in &zsel {
+        let s = stock
+            .iter()
+            .find(|(r, _)| r == res)
+            .map(|(_, f)| f)
+            .unwrap_or(&nan);
         let pr = |what: &str, unit: &str, s: f64, z: f64, lower_is_better: bool| {
             println!("BENCH kernels.resnet9.{what}.{res}.stock {s:.3} {unit}");
             println!("BENCH kernels.resnet9.{what}.{res}.zsel {z:.3} {unit}");
             let ratio = if lower_is_better { s / z } else { z / s };
             println!("BENCH kernels.resnet9.{what}.{res}.speedup {ratio:.2} x");
         };
-        pr("fwd.b1", "ms", stock.fwd_b1_ms, zsel.fwd_b1_ms, true);
-        pr(
-            "fwd.b16",
-            "img/s",
-            stock.fwd_b16_ips,
-            zsel.fwd_b16_ips,
-            false,
-        );
-        match (stock.train_b32_ips, zsel.train_b32_ips) {
+        pr("fwd.b1", "ms", s.fwd_b1_ms, z.fwd_b1_ms, true);
+        pr("fwd.b16", "img/s", s.fwd_b16_ips, z.fwd_b16_ips, false);
+        match (s.train_b32_ips, z.train_b32_ips) {
             (Some(s), Some(z)) => pr("train.b32", "img/s", s, z, false),
             (s, z) => {
                 for (name, v) in [("stock", s), ("zsel", z)] {

@@ -33,12 +33,10 @@ impl CustomOp2 for AddReluOp {
     ) -> Result<(CpuStorage, Shape)> {
         let (a, d) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let (b, _) = nhwc_contiguous(f32_data(s2, self.name())?, l2, self.name())?;
-        let mut y = vec![0f32; d.len()];
+        let mut y = crate::layout::uninit_vec(d.len());
         crate::par::chunks_mut(&mut y, CHUNK, |i, out| {
-            let (a, b) = (&a[i * CHUNK..], &b[i * CHUNK..]);
-            for (j, o) in out.iter_mut().enumerate() {
-                *o = (a[j] + b[j]).max(0.0);
-            }
+            let lo = i * CHUNK;
+            crate::vecops::add_relu(&a[lo..lo + out.len()], &b[lo..lo + out.len()], out);
         });
         Ok((CpuStorage::F32(y), Shape::from((d.n, d.h, d.w, d.c))))
     }
@@ -52,19 +50,20 @@ impl CustomOp2 for AddReluOp {
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let name = "zsel-add-relu-bwd";
         let d = nhwc_dims(a)?;
-        let y = with_f32(res, name, |v, l| {
-            Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
-        })?;
-        let dx = with_f32(grad, name, |gv, gl| {
-            let (dy, _) = nhwc_contiguous(gv, gl, name)?;
-            let mut dx = vec![0f32; d.len()];
-            crate::par::chunks_mut(&mut dx, CHUNK, |i, out| {
-                let (g, y) = (&dy[i * CHUNK..], &y[i * CHUNK..]);
-                for (j, o) in out.iter_mut().enumerate() {
-                    *o = if y[j] > 0.0 { g[j] } else { 0.0 };
+        let dx = with_f32(res, name, |yv, yl| {
+            let (y, _) = nhwc_contiguous(yv, yl, name)?;
+            with_f32(grad, name, |gv, gl| {
+                let (dy, dd) = nhwc_contiguous(gv, gl, name)?;
+                if dd != d {
+                    bail!("{name}: gradient shape {dd:?} does not match the output {d:?}")
                 }
-            });
-            Ok(dx)
+                let mut dx = crate::layout::uninit_vec(d.len());
+                crate::par::chunks_mut(&mut dx, CHUNK, |i, out| {
+                    let lo = i * CHUNK;
+                    crate::vecops::relu_grad(&dy[lo..lo + out.len()], &y[lo..lo + out.len()], out);
+                });
+                Ok(dx)
+            })
         })?;
         let t = nhwc_tensor(dx, d)?;
         Ok((Some(t.clone()), Some(t)))

@@ -196,9 +196,9 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         });
         let w_rows: Vec<usize> = (0..g.cout).map(|co| co * k).collect();
         let c_rows: Vec<usize> = (0..g.cout).map(|co| co * m_pad).collect();
-        let mut yt = vec![0f32; g.cout * m_pad];
+        let mut yt = crate::layout::uninit_vec(g.cout * m_pad);
         row_gemm(w, &w_rows, &[0], k, &packed, &ps, &mut yt, &c_rows);
-        let mut y = vec![0f32; m * g.cout];
+        let mut y = crate::layout::uninit_vec(m * g.cout);
         for (co, row) in yt.chunks(m_pad).enumerate() {
             for (pix, &v) in row[..m].iter().enumerate() {
                 y[pix * g.cout + co] = v;
@@ -217,7 +217,7 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         }
     });
     let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
-    let mut y = vec![0f32; m * cout_pad];
+    let mut y = crate::layout::uninit_vec(m * cout_pad);
     row_gemm(&xpad, &a_rows, &taps, cin, &packed, &ps, &mut y, &c_rows);
     compact_channels(y, m, cout_pad, g.cout)
 }
@@ -279,7 +279,13 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     );
     let (hq, wq) = (ho + (lo_h + hi_h) as usize, wo + (lo_w + hi_w) as usize);
     let cin_pad = round16(cin);
-    let mut dx = vec![0f32; n * h * wd * cin_pad];
+    // Pixels of a parity class without taps get no contribution and must read zero.
+    let covered = classes.len() == g.stride.min(h) * g.stride.min(wd);
+    let mut dx = if covered {
+        crate::layout::uninit_vec(n * h * wd * cin_pad)
+    } else {
+        vec![0f32; n * h * wd * cin_pad]
+    };
     for cl in &classes {
         let taps: Vec<usize> = cl
             .taps
@@ -352,7 +358,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let groups: Vec<(usize, usize, usize)> = (0..khw)
         .map(|t| (t * cin, ((t / g.kw) * wp + t % g.kw) * cin, cin))
         .collect();
-    let mut cbuf = vec![0f32; khw * cin * cout_pad];
+    let mut cbuf = crate::layout::uninit_vec(khw * cin * cout_pad);
     pixel_gemm(
         &xpad, &k_base, &groups, &dyp, cout_pad, cout_pad, &mut cbuf, cout_pad,
     );
@@ -378,49 +384,4 @@ fn compact_channels(v: Vec<f32>, rows: usize, c_pad: usize, c: usize) -> Vec<f32
         out[r * c..(r + 1) * c].copy_from_slice(&v[r * c_pad..r * c_pad + c]);
     }
     out
-}
-
-#[cfg(test)]
-mod tmp_timing {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn timing() {
-        for &(n, cin, cout, k, s, side) in &[
-            (16usize, 48usize, 32usize, 1usize, 1usize, 32usize),
-            (16, 32, 32, 3, 1, 32),
-            (16, 64, 128, 3, 2, 16),
-            (16, 256, 256, 3, 1, 4),
-        ] {
-            let g = ConvGeom {
-                x: Nhwc {
-                    n,
-                    h: side,
-                    w: side,
-                    c: cin,
-                },
-                cout,
-                kh: k,
-                kw: k,
-                stride: s,
-                pad: k / 2,
-            };
-            let x: Vec<f32> = (0..g.x.len()).map(|i| (i % 7) as f32).collect();
-            let w: Vec<f32> = (0..cout * cin * k * k).map(|i| (i % 5) as f32).collect();
-            let dy: Vec<f32> = (0..g.y().len()).map(|i| (i % 3) as f32).collect();
-            let flop = 2.0 * (g.y().len() * cin * k * k) as f64;
-            for _ in 0..2 {
-                let t = std::time::Instant::now();
-                let _ = forward(&x, &w, g);
-                let f = t.elapsed().as_secs_f64();
-                let t = std::time::Instant::now();
-                let _ = backward_input(&dy, &w, g);
-                let bi = t.elapsed().as_secs_f64();
-                let t = std::time::Instant::now();
-                let _ = backward_weight(&x, &dy, g);
-                let bw = t.elapsed().as_secs_f64();
-                eprintln!("{n} {cin}->{cout} k{k} s{s} {side}: fwd {:.1} bwd_in {:.1} bwd_w {:.1} GFLOP/s", flop / f * 1e-9, flop / bi * 1e-9, flop / bw * 1e-9);
-            }
-        }
-    }
 }

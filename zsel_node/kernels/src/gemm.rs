@@ -42,7 +42,8 @@ pub fn pack_b(
     f: impl Fn(usize, usize) -> f32 + Sync,
 ) -> (Vec<f32>, Vec<Panel>) {
     let ps = panels(n_pad, k);
-    let mut buf = vec![0f32; k * n_pad];
+    // Every entry is written below (padded columns get f's value too).
+    let mut buf = crate::layout::uninit_vec(k * n_pad);
     let base = SharedMut(buf.as_mut_ptr());
     crate::par::for_each(ps.len(), |i| {
         let p = ps[i];

@@ -61,27 +61,41 @@ fn chunks(d: Nhwc) -> Vec<(usize, usize, usize)> {
     out
 }
 
-/// Per-channel sums of `f(pixel slice)` over each chunk, reduced per image: `[n][c]`.
+/// Per-channel accumulators `(acc1, acc2)` of `f(image, pixel, acc1, acc2)` over every pixel,
+/// computed per chunk in parallel and reduced per image: `[n] → ([c], [c])`.
 fn channel_sums(
     d: Nhwc,
     parts: &[(usize, usize, usize)],
-    f: impl Fn(usize, usize, &mut [f32]) + Sync,
-) -> Vec<Vec<f32>> {
-    let partial: Vec<(usize, Vec<f32>)> = crate::par::map(parts.len(), |i| {
-        let (n, p0, p1) = parts[i];
-        let mut acc = vec![0f32; d.c];
-        for p in p0..p1 {
-            f(n, n * d.h * d.w + p, &mut acc);
-        }
-        (n, acc)
-    });
-    let mut out = vec![vec![0f32; d.c]; d.n];
-    for (n, acc) in partial {
-        for (o, a) in out[n].iter_mut().zip(acc) {
-            *o += a;
-        }
+    f: impl Fn(usize, usize, &mut [f32], &mut [f32]) + Sync,
+) -> Vec<(Vec<f32>, Vec<f32>)> {
+    let partial: Vec<(usize, Vec<f32>, Vec<f32>)> =
+        crate::par::map_sized(parts.len(), d.len(), |i| {
+            let (n, p0, p1) = parts[i];
+            let (mut a1, mut a2) = (vec![0f32; d.c], vec![0f32; d.c]);
+            for p in p0..p1 {
+                f(n, n * d.h * d.w + p, &mut a1, &mut a2);
+            }
+            (n, a1, a2)
+        });
+    let mut out = vec![(vec![0f32; d.c], vec![0f32; d.c]); d.n];
+    for (n, a1, a2) in partial {
+        crate::vecops::add_assign(&mut out[n].0, &a1);
+        crate::vecops::add_assign(&mut out[n].1, &a2);
     }
     out
+}
+
+/// Per-(image, channel) arrays of a per-(image, group) value, for row-wise loops.
+fn per_channel(
+    v: &[(f32, f32)],
+    groups: usize,
+    d: Nhwc,
+    pick: impl Fn((f32, f32)) -> f32,
+) -> Vec<f32> {
+    let cpg = d.c / groups;
+    (0..d.n * d.c)
+        .map(|i| pick(v[(i / d.c) * groups + (i % d.c) / cpg]))
+        .collect()
 }
 
 impl CustomOp3 for GroupNormOp {
@@ -103,62 +117,53 @@ impl CustomOp3 for GroupNormOp {
         let gamma = crate::layout::contiguous(f32_data(s2, name)?, l2);
         let beta = crate::layout::contiguous(f32_data(s3, name)?, l3);
         let (c, g) = (d.c, self.groups);
-        let cpg = c / g;
-        let count = (cpg * d.h * d.w) as f64;
+        let (cpg, hw) = (c / g, d.h * d.w);
         let parts = chunks(d);
-        let sums = channel_sums(d, &parts, |_, pix, acc| {
-            for (a, v) in acc.iter_mut().zip(&x[pix * c..(pix + 1) * c]) {
-                *a += v;
-            }
-        });
-        let group_mean = |sums: &[f32], grp: usize| -> f64 {
-            sums[grp * cpg..(grp + 1) * cpg]
-                .iter()
-                .map(|&v| v as f64)
-                .sum::<f64>()
-                / count
-        };
-        let means: Vec<Vec<f32>> = sums
-            .iter()
-            .map(|s| (0..c).map(|ch| group_mean(s, ch / cpg) as f32).collect())
-            .collect();
-        let sq = channel_sums(d, &parts, |n, pix, acc| {
-            let m = &means[n];
-            for ((a, v), mu) in acc.iter_mut().zip(&x[pix * c..(pix + 1) * c]).zip(m) {
-                let t = v - mu;
-                *a += t * t;
-            }
+        // One pass: sums of x − k and (x − k)² per channel, k = the image's first pixel, then
+        // channels are merged into groups with the parallel-variance formula in f64.
+        let sums = channel_sums(d, &parts, |n, pix, s1, s2| {
+            let k = &x[n * hw * c..n * hw * c + c];
+            crate::vecops::acc_shifted(&x[pix * c..(pix + 1) * c], k, s1, s2);
         });
         let mut stats = Vec::with_capacity(d.n * g);
         let mut scale = vec![0f32; d.n * c];
         let mut shift = vec![0f32; d.n * c];
-        for n in 0..d.n {
+        let hwf = hw as f64;
+        for (n, (s1, s2)) in sums.iter().enumerate() {
             for grp in 0..g {
-                let var = group_mean(&sq[n], grp);
-                let mean = means[n][grp * cpg];
-                let rstd = (1.0 / (var + self.eps as f64).sqrt()) as f32;
-                stats.push((mean, rstd));
-                for ch in grp * cpg..(grp + 1) * cpg {
-                    scale[n * c + ch] = gamma[ch] * rstd;
-                    shift[n * c + ch] = beta[ch] - mean * gamma[ch] * rstd;
+                let chans = grp * cpg..(grp + 1) * cpg;
+                let mean_c: Vec<f64> = chans
+                    .clone()
+                    .map(|ch| x[n * hw * c + ch] as f64 + s1[ch] as f64 / hwf)
+                    .collect();
+                let mean = mean_c.iter().sum::<f64>() / cpg as f64;
+                let m2: f64 = chans
+                    .clone()
+                    .zip(&mean_c)
+                    .map(|(ch, &mc)| {
+                        let own = s2[ch] as f64 - (s1[ch] as f64).powi(2) / hwf;
+                        own.max(0.0) + hwf * (mc - mean).powi(2)
+                    })
+                    .sum();
+                let var = m2 / (cpg as f64 * hwf);
+                let rstd = 1.0 / (var + self.eps as f64).sqrt();
+                stats.push((mean as f32, rstd as f32));
+                for ch in chans {
+                    let sc = gamma[ch] as f64 * rstd;
+                    scale[n * c + ch] = sc as f32;
+                    shift[n * c + ch] = (beta[ch] as f64 - mean * sc) as f32;
                 }
             }
         }
         *self.stats.lock().expect("stats lock") = stats;
-        let mut y = vec![0f32; d.len()];
+        let mut y = crate::layout::uninit_vec(d.len());
         let relu = self.relu;
-        let hw = d.h * d.w;
         crate::par::chunks_mut(&mut y, c * 64, |i, out| {
-            let pix0 = i * 64;
             for (k, o) in out.chunks_mut(c).enumerate() {
-                let pix = pix0 + k;
+                let pix = i * 64 + k;
                 let n = pix / hw;
                 let (sc, sh) = (&scale[n * c..(n + 1) * c], &shift[n * c..(n + 1) * c]);
-                let xs = &x[pix * c..(pix + 1) * c];
-                for j in 0..c {
-                    let v = xs[j] * sc[j] + sh[j];
-                    o[j] = if relu { v.max(0.0) } else { v };
-                }
+                crate::vecops::affine(&x[pix * c..(pix + 1) * c], sc, sh, o, relu);
             }
         });
         Ok((CpuStorage::F32(y), Shape::from((d.n, d.h, d.w, d.c))))
@@ -175,77 +180,82 @@ impl CustomOp3 for GroupNormOp {
         let name = "zsel-group-norm-bwd";
         let stats = self.stats.lock().expect("stats lock").clone();
         let gamma_v: Vec<f32> = gamma.to_vec1()?;
-        let xv = with_f32(x, name, |v, l| {
-            Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
-        })?;
-        let yv = with_f32(res, name, |v, l| {
-            Ok(nhwc_contiguous(v, l, name)?.0.into_owned())
-        })?;
         let d = nhwc_dims(x)?;
         if stats.len() != d.n * self.groups {
             bail!("{name}: forward statistics missing")
         }
         let (c, cpg, hw) = (d.c, d.c / self.groups, d.h * d.w);
         let relu = self.relu;
-        let (dxv, dgamma, dbeta) = with_f32(grad, name, |gv, gl| {
-            let (dy, dyd) = nhwc_contiguous(gv, gl, name)?;
-            if dyd != d {
-                bail!("{name}: gradient shape {dyd:?} does not match the input {d:?}")
-            }
-            let mean_rstd = |n: usize, ch: usize| stats[n * self.groups + ch / cpg];
-            let parts = chunks(d);
-            // Σ g and Σ g·x̂ per (image, channel), with g the gradient through the optional ReLU.
-            let sa = channel_sums(d, &parts, |_, pix, acc| {
-                for j in 0..c {
-                    let i = pix * c + j;
-                    if !relu || yv[i] > 0.0 {
-                        acc[j] += dy[i];
+        let mean = per_channel(&stats, self.groups, d, |s| s.0);
+        let rstd = per_channel(&stats, self.groups, d, |s| s.1);
+        let (dxv, dgamma, dbeta) = with_f32(x, name, |xv, xl| {
+            let (xv, _) = nhwc_contiguous(xv, xl, name)?;
+            with_f32(res, name, |yv, yl| {
+                let (yv, _) = nhwc_contiguous(yv, yl, name)?;
+                with_f32(grad, name, |gv, gl| {
+                    let (dy, dyd) = nhwc_contiguous(gv, gl, name)?;
+                    if dyd != d {
+                        bail!("{name}: gradient shape {dyd:?} does not match the input {d:?}")
                     }
-                }
-            });
-            let sb = channel_sums(d, &parts, |n, pix, acc| {
-                for j in 0..c {
-                    let i = pix * c + j;
-                    if !relu || yv[i] > 0.0 {
-                        let (m, r) = mean_rstd(n, j);
-                        acc[j] += dy[i] * (xv[i] - m) * r;
+                    let row = |pix: usize| pix * c..(pix + 1) * c;
+                    // Σ g and Σ g·x̂ per (image, channel), g the gradient through the ReLU.
+                    let parts = chunks(d);
+                    let sums = channel_sums(d, &parts, |n, pix, sa, sb| {
+                        let r = row(pix);
+                        let nc = n * c..(n + 1) * c;
+                        crate::vecops::gn_bwd_sums(
+                            &xv[r.clone()],
+                            &yv[r.clone()],
+                            &dy[r],
+                            &mean[nc.clone()],
+                            &rstd[nc],
+                            relu,
+                            sa,
+                            sb,
+                        );
+                    });
+                    let mut dgamma = vec![0f32; c];
+                    let mut dbeta = vec![0f32; c];
+                    let (mut ca, mut cb) = (vec![0f32; d.n * c], vec![0f32; d.n * c]);
+                    let count = (cpg * hw) as f64;
+                    for (n, (sa, sb)) in sums.iter().enumerate() {
+                        crate::vecops::add_assign(&mut dbeta, sa);
+                        crate::vecops::add_assign(&mut dgamma, sb);
+                        for grp in 0..self.groups {
+                            let (mut a, mut b) = (0f64, 0f64);
+                            for j in grp * cpg..(grp + 1) * cpg {
+                                a += gamma_v[j] as f64 * sa[j] as f64;
+                                b += gamma_v[j] as f64 * sb[j] as f64;
+                            }
+                            for j in grp * cpg..(grp + 1) * cpg {
+                                ca[n * c + j] = (a / count) as f32;
+                                cb[n * c + j] = (b / count) as f32;
+                            }
+                        }
                     }
-                }
-            });
-            let mut dgamma = vec![0f32; c];
-            let mut dbeta = vec![0f32; c];
-            let mut coef = vec![(0f32, 0f32); d.n * self.groups];
-            let count = (cpg * hw) as f64;
-            for n in 0..d.n {
-                for j in 0..c {
-                    dbeta[j] += sa[n][j];
-                    dgamma[j] += sb[n][j];
-                }
-                for grp in 0..self.groups {
-                    let (mut a, mut b) = (0f64, 0f64);
-                    for j in grp * cpg..(grp + 1) * cpg {
-                        a += (gamma_v[j] * sa[n][j]) as f64;
-                        b += (gamma_v[j] * sb[n][j]) as f64;
-                    }
-                    coef[n * self.groups + grp] = ((a / count) as f32, (b / count) as f32);
-                }
-            }
-            let mut dx = vec![0f32; d.len()];
-            crate::par::chunks_mut(&mut dx, c * 64, |i, out| {
-                for (k, o) in out.chunks_mut(c).enumerate() {
-                    let pix = i * 64 + k;
-                    let n = pix / hw;
-                    for j in 0..c {
-                        let idx = pix * c + j;
-                        let (m, r) = mean_rstd(n, j);
-                        let (ca, cb) = coef[n * self.groups + j / cpg];
-                        let gval = if !relu || yv[idx] > 0.0 { dy[idx] } else { 0.0 };
-                        let xhat = (xv[idx] - m) * r;
-                        o[j] = r * (gamma_v[j] * gval - ca - xhat * cb);
-                    }
-                }
-            });
-            Ok((dx, dgamma, dbeta))
+                    let mut dx = crate::layout::uninit_vec(d.len());
+                    crate::par::chunks_mut(&mut dx, c * 64, |i, out| {
+                        for (k, o) in out.chunks_mut(c).enumerate() {
+                            let pix = i * 64 + k;
+                            let n = pix / hw;
+                            let (r, nc) = (row(pix), n * c..(n + 1) * c);
+                            crate::vecops::gn_bwd_dx(
+                                &xv[r.clone()],
+                                &yv[r.clone()],
+                                &dy[r],
+                                &mean[nc.clone()],
+                                &rstd[nc.clone()],
+                                &gamma_v,
+                                &ca[nc.clone()],
+                                &cb[nc],
+                                relu,
+                                o,
+                            );
+                        }
+                    });
+                    Ok((dx, dgamma, dbeta))
+                })
+            })
         })?;
         let dx = if x.track_op() {
             Some(nhwc_tensor(dxv, d)?)

@@ -196,6 +196,21 @@ unsafe impl Send for SharedMut {}
 // SAFETY: as above.
 unsafe impl Sync for SharedMut {}
 
+/// A vector of `n` floats whose contents the caller overwrites completely before reading
+/// (skips zeroing large output buffers). Filled with zeros in debug builds.
+pub fn uninit_vec(n: usize) -> Vec<f32> {
+    if cfg!(debug_assertions) {
+        return vec![0f32; n];
+    }
+    let mut v = Vec::with_capacity(n);
+    // SAFETY: f32 has no invalid bit patterns; callers write every element before reading.
+    #[allow(clippy::uninit_vec)]
+    unsafe {
+        v.set_len(n)
+    };
+    v
+}
+
 /// Rounds up to a multiple of 16 (SIMD column blocks).
 pub fn round16(x: usize) -> usize {
     x.div_ceil(16) * 16

@@ -16,6 +16,7 @@ mod microkernel;
 mod par;
 mod pool;
 mod space_to_depth;
+mod vecops;
 
 pub use adamw::AdamW;
 pub use add_relu::add_relu;

@@ -39,13 +39,17 @@ pub struct PixelTile<'a> {
     pub accumulate: bool,
 }
 
-/// Whether the AVX-512 tiles can run on this CPU (checked once).
+/// Whether the AVX-512 code paths run: the CPU has AVX-512F and `ZSEL_KERNELS_NO_AVX512` is
+/// unset (set it to test or use the portable paths). Checked once.
 pub fn has_avx512() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         use std::sync::OnceLock;
         static HAS: OnceLock<bool> = OnceLock::new();
-        *HAS.get_or_init(|| is_x86_feature_detected!("avx512f"))
+        *HAS.get_or_init(|| {
+            is_x86_feature_detected!("avx512f")
+                && std::env::var_os("ZSEL_KERNELS_NO_AVX512").is_none()
+        })
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -243,6 +247,84 @@ mod avx512 {
                             acc[r][v]
                         };
                         _mm512_storeu_ps(p, s);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                ((i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) >> 20) as f32 / 4096.0
+                    - 0.5
+            })
+            .collect()
+    }
+
+    /// The dispatching tiles (AVX-512 on this CPU when present) agree with the portable loops,
+    /// for every tile shape, partial row counts and accumulation.
+    #[test]
+    fn dispatched_tiles_match_portable_loops() {
+        for (nv, mr) in [(4, 6), (2, 12), (1, 12)] {
+            let nb = nv * LANES;
+            let (kc, taps) = (37, [0usize, 5, 91]);
+            let a = data(500, 1);
+            let b = data(taps.len() * kc * nb, 2);
+            let a_rows: Vec<usize> = (0..mr).map(|r| r * 9).collect();
+            let c_rows: Vec<usize> = (0..mr).map(|r| r * (nb + 3)).collect();
+            for rows in [mr, mr - 1] {
+                for accumulate in [false, true] {
+                    let t = RowTile {
+                        a: &a,
+                        a_rows: &a_rows,
+                        taps: &taps,
+                        kc,
+                        b: &b,
+                        ldb: nb,
+                        c_rows: &c_rows,
+                        rows,
+                        accumulate,
+                    };
+                    let (mut c1, mut c2) = (data(mr * (nb + 3), 3), data(mr * (nb + 3), 3));
+                    // SAFETY: every offset above lies inside a, b and c.
+                    unsafe {
+                        row_tile(&t, nv, c1.as_mut_ptr());
+                        row_tile_scalar(&t, nv, c2.as_mut_ptr());
+                    }
+                    for (x, y) in c1.iter().zip(&c2) {
+                        assert!(
+                            (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                            "row tile {nv}x{mr}: {x} vs {y}"
+                        );
+                    }
+                    let k_base: Vec<usize> = (0..50).map(|k| k * 7).collect();
+                    let pt = PixelTile {
+                        a: &a,
+                        k_base: &k_base,
+                        a_off: 3,
+                        b: &b,
+                        ldb: nb,
+                        ldc: nb + 3,
+                        rows,
+                        accumulate,
+                    };
+                    let (mut c1, mut c2) = (data(mr * (nb + 3), 4), data(mr * (nb + 3), 4));
+                    // SAFETY: as above (a has slack past the last k_base + a_off + mr).
+                    unsafe {
+                        pixel_tile(&pt, nv, mr, c1.as_mut_ptr());
+                        pixel_tile_scalar(&pt, nv, c2.as_mut_ptr());
+                    }
+                    for (x, y) in c1.iter().zip(&c2) {
+                        assert!(
+                            (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                            "pixel tile {nv}x{mr}: {x} vs {y}"
+                        );
                     }
                 }
             }

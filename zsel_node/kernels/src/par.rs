@@ -41,8 +41,18 @@ pub fn threads() -> usize {
     }
 }
 
-/// `(0..n).map(f).collect()` computed on the pool.
-pub fn map<T: Send + Default + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+/// Below this many floats of work a loop runs on the calling thread: waking the pool costs more.
+const PARALLEL_MIN_WORK: usize = 1 << 15;
+
+/// `(0..n).map(f).collect()` computed on the pool when `work` (floats touched) is large enough.
+pub fn map_sized<T: Send + Default + Clone>(
+    n: usize,
+    work: usize,
+    f: impl Fn(usize) -> T + Sync,
+) -> Vec<T> {
+    if work < PARALLEL_MIN_WORK {
+        return (0..n).map(f).collect();
+    }
     let mut out = vec![T::default(); n];
     let p = out.as_mut_ptr() as usize;
     for_each(n, |i| {
@@ -52,9 +62,14 @@ pub fn map<T: Send + Default + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -
     out
 }
 
-/// Calls `f(chunk_index, chunk)` for consecutive `chunk`-sized pieces of `buf` on the pool.
+/// Calls `f(chunk_index, chunk)` for consecutive `chunk`-sized pieces of `buf` on the pool
+/// (on the calling thread for small buffers).
 pub fn chunks_mut(buf: &mut [f32], chunk: usize, f: impl Fn(usize, &mut [f32]) + Sync) {
     let (len, chunk) = (buf.len(), chunk.max(1));
+    if len < PARALLEL_MIN_WORK {
+        buf.chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
+        return;
+    }
     let p = SharedMut(buf.as_mut_ptr());
     for_each(len.div_ceil(chunk), |i| {
         let lo = i * chunk;
