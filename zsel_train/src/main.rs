@@ -1,1 +1,39 @@
-fn main() {}
+//! `zsel_train`: command-line entry of the offline trainer (see `zsel_train --help`).
+
+use clap::Parser;
+use zsel_train::cli::{Cli, Command};
+use zsel_train::pipeline;
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("zsel_train: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    pipeline::set_threads(cli.threads)?;
+    let kernels = pipeline::kernels(cli.kernels);
+    match cli.command {
+        Command::Run(a) => pipeline::run_all(&a, kernels),
+        Command::Pretrain(a) => pipeline::run_pretrain(&a, kernels),
+        Command::Imitate(a) => pipeline::run_imitation(&a, kernels),
+        Command::Ppo(a) => pipeline::run_ppo(&a, kernels),
+        Command::Distill(a) => pipeline::run_distill(&a, kernels),
+        Command::Eval {
+            model,
+            scenes,
+            episodes,
+            seeds,
+            tasks,
+            out,
+            sample,
+        } => pipeline::run_eval(
+            &model, &scenes, episodes, seeds, &tasks, &out, sample, kernels,
+        ),
+        Command::Export { run_dir, out, f16 } => pipeline::run_export(&run_dir, &out, f16, kernels),
+        Command::Curves { run_dir } => pipeline::redraw_curves(&run_dir),
+        Command::Status { run_dir } => pipeline::print_status(&run_dir),
+    }
+}

@@ -1,0 +1,61 @@
+# Recipe of models/zsel-default: `zsel_train run --recipe params/train/zsel-default.yaml`.
+# Budget: a 2-core CPU, a few hours, stops at any moment (every stage resumes from its
+# checkpoint). Encoders are pretrained offline on rendered views, then frozen; the policy is
+# warm-started by imitation of the oracle (DAgger) and fine-tuned by PPO with the view reward.
+seed: 1
+resolution: 64          # encoder input; 128 is the paper's, 64 is what stock candle affords on 2 cores
+base_planes: 32
+train_scenes:
+  split: train
+
+pretrain:
+  places_per_scene: 48
+  steps: 3000
+  batch: 24             # pairs (48 views) per step
+  lr: 1.0e-3
+  temperature: 0.1
+  positive_radius_m: 0.5
+  positive_heading_deg: 30
+  semantic_weight: 1.0
+  checkpoint_every_s: 240
+
+imitation:
+  num_envs: 8
+  steps_per_round: 40000
+  rounds: 4
+  beta: 0.5
+  epochs_per_round: 4
+  seq_len: 64
+  batch: 16
+  lr: 1.0e-3
+  value_loss_coef: 0.05
+  max_buffer_steps: 200000
+  checkpoint_every_s: 240
+
+# PPO as in the official ZER config (config/imagenav/eval_ppo_imagenav_rgb.yaml).
+ppo:
+  num_envs: 8
+  num_steps: 128
+  ppo_epoch: 2
+  num_mini_batch: 2
+  clip: 0.2
+  value_loss_coef: 0.5
+  entropy_coef: 0.01
+  lr: 2.5e-4
+  eps: 1.0e-5
+  max_grad_norm: 0.2
+  gamma: 0.99
+  lambda: 0.95
+  total_env_steps: 2000000
+  reward_window: 50
+  checkpoint_every_s: 240
+
+distill:
+  views_per_scene: 64
+  label_steps: 2000
+  image_steps: 1500
+  batch: 32
+  lr: 1.0e-3
+  negatives_per_positive: 1
+  min_visible_fraction: 0.01
+  checkpoint_every_s: 240

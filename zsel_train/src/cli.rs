@@ -1,0 +1,118 @@
+//! The command line of `zsel_train`: one subcommand per stage, `run` for the whole recipe, `eval`,
+//! `export`, `curves` and `status`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// The offline trainer of zsel.
+#[derive(Parser, Debug)]
+#[command(name = "zsel_train", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+    /// Worker threads for the simulator and the tensor ops (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// Encoder kernels: candle's stock ops or zsel's own.
+    #[arg(long, global = true, value_enum, default_value_t = KernelChoice::Stock)]
+    pub kernels: KernelChoice,
+}
+
+/// Which implementation the encoders' hot ops use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum KernelChoice {
+    /// Stock candle ops.
+    Stock,
+    /// zsel_kernels custom ops.
+    Zsel,
+}
+
+/// Where a stage runs and whether it continues.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// The recipe (params/train/*.yaml).
+    #[arg(long, default_value = "params/train/zsel-default.yaml")]
+    pub recipe: PathBuf,
+    /// The run folder: checkpoints, logs, curves and the current model of every stage.
+    #[arg(long, default_value = "runs/zsel-default")]
+    pub run_dir: PathBuf,
+    /// Continue from the stage's checkpoint instead of starting it anew.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Scenes to evaluate on: a split or an explicit seed range.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// `train`, `val` or `test`.
+    #[arg(long, default_value = "test", conflicts_with = "scene_seeds")]
+    pub split: String,
+    /// Explicit scene seeds `FIRST..LAST` (exclusive), e.g. 900000..900050, instead of a split.
+    #[arg(long)]
+    pub scene_seeds: Option<String>,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Every stage of the recipe in order (each resumes where it stopped with --resume).
+    Run(RunArgs),
+    /// Stage 1: pretrain the observation / image-goal encoder on rendered views.
+    Pretrain(RunArgs),
+    /// Stage 2: imitation warm start of the policy (behaviour cloning + DAgger).
+    Imitate(RunArgs),
+    /// Stage 3: PPO over frozen embeddings with the view reward.
+    Ppo(RunArgs),
+    /// Stage 4: distil the label, sketch, audio and edgemap goal encoders.
+    Distill(RunArgs),
+    /// Success and SPL per task and modality, with random and oracle agents.
+    Eval {
+        /// The model folder to evaluate.
+        #[arg(long, default_value = "models/zsel-default")]
+        model: PathBuf,
+        /// Scenes.
+        #[command(flatten)]
+        scenes: SceneArgs,
+        /// Episodes per task/modality cell and seed.
+        #[arg(long, default_value_t = 50)]
+        episodes: usize,
+        /// Evaluation seeds (mean ± std over them).
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Only these tasks (imagenav, objectnav, roomnav, viewnav); default all.
+        #[arg(long, value_delimiter = ',')]
+        tasks: Vec<String>,
+        /// Output stem: writes STEM.md and STEM.json.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// Sample actions instead of taking the most probable one.
+        #[arg(long)]
+        sample: bool,
+    },
+    /// Copy the run's current model into a model folder with manifest and provenance.
+    Export {
+        /// The run folder.
+        #[arg(long, default_value = "runs/zsel-default")]
+        run_dir: PathBuf,
+        /// The model folder to write.
+        #[arg(long, default_value = "models/zsel-default")]
+        out: PathBuf,
+        /// Store weights in f16.
+        #[arg(long)]
+        f16: bool,
+    },
+    /// Redraw a stage's learning curves from its CSV log.
+    Curves {
+        /// The run folder.
+        #[arg(long, default_value = "runs/zsel-default")]
+        run_dir: PathBuf,
+    },
+    /// Show how far each stage of a run is.
+    Status {
+        /// The run folder.
+        #[arg(long, default_value = "runs/zsel-default")]
+        run_dir: PathBuf,
+    },
+}

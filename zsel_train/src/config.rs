@@ -1,0 +1,297 @@
+//! The training recipe, read from a YAML file (params/train/*.yaml): one section per stage.
+//! Unknown fields are errors, so a typo never silently falls back to a default.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+/// The whole recipe.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Master seed; every stage derives its own streams from it.
+    pub seed: u64,
+    /// Square input resolution of the image encoders (the manifest records it).
+    pub resolution: usize,
+    /// ResNet9 base width (32 is the reference).
+    #[serde(default = "default_base_planes")]
+    pub base_planes: usize,
+    /// Training scenes (never the test split).
+    pub train_scenes: SceneSet,
+    /// Offline encoder pretraining on rendered views.
+    pub pretrain: PretrainConfig,
+    /// Imitation-learning warm start of the policy from the oracle follower.
+    pub imitation: ImitationConfig,
+    /// PPO fine-tuning of the policy over frozen embeddings.
+    pub ppo: PpoConfig,
+    /// Goal-encoder distillation (paper Eq. 3).
+    pub distill: DistillConfig,
+}
+
+fn default_base_planes() -> usize {
+    32
+}
+
+/// A set of scenes: a named split, optionally narrowed to a count, or an explicit seed range.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSet {
+    /// `train`, `val` or `test`.
+    #[serde(default)]
+    pub split: Option<String>,
+    /// Use only the first `count` scenes of the split.
+    #[serde(default)]
+    pub count: Option<usize>,
+    /// Explicit scene seeds `[first, last)` instead of a split.
+    #[serde(default)]
+    pub seeds: Option<[u64; 2]>,
+}
+
+/// Stage 1: encoder pretraining.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PretrainConfig {
+    /// Navigable places sampled per scene for the view dataset.
+    pub places_per_scene: usize,
+    /// Optimiser steps.
+    pub steps: u64,
+    /// Pairs per batch (each pair = 2 views).
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Temperature of the view-matching InfoNCE loss.
+    pub temperature: f32,
+    /// Positive pairs: the second view is within this distance (m) ...
+    pub positive_radius_m: f32,
+    /// ... and this heading difference (degrees) of the first.
+    pub positive_heading_deg: f32,
+    /// Weights of the semantic losses (visible categories, room type) next to view matching.
+    pub semantic_weight: f32,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+}
+
+/// Stage 2: behaviour cloning with DAgger rounds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImitationConfig {
+    /// Parallel environments for data collection.
+    pub num_envs: usize,
+    /// Env steps collected per DAgger round.
+    pub steps_per_round: u64,
+    /// DAgger rounds; round 0 follows the oracle, later rounds the learner with oracle labels.
+    pub rounds: usize,
+    /// Probability of executing the oracle's action in rounds ≥ 1 (decays by half per round).
+    pub beta: f32,
+    /// Training epochs over the aggregated data per round.
+    pub epochs_per_round: usize,
+    /// Sequence length of BPTT chunks.
+    pub seq_len: usize,
+    /// Sequences per batch.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Weight of the critic's regression to the returns (small: a large value loss through the
+    /// shared GRU drowns the imitation signal).
+    pub value_loss_coef: f32,
+    /// Keep at most this many steps of aggregated data (oldest dropped first).
+    pub max_buffer_steps: usize,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+}
+
+/// Stage 3: PPO (official ZER values in params/train/zsel-default.yaml).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Parallel environments (a multiple of `num_mini_batch`).
+    pub num_envs: usize,
+    /// Rollout length.
+    pub num_steps: usize,
+    /// Epochs per update.
+    pub ppo_epoch: usize,
+    /// Recurrent minibatches per epoch, split by environment.
+    pub num_mini_batch: usize,
+    /// Clip range.
+    pub clip: f32,
+    /// Value loss weight.
+    pub value_loss_coef: f32,
+    /// Entropy bonus weight.
+    pub entropy_coef: f32,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Adam epsilon.
+    pub eps: f64,
+    /// Gradient-norm clip.
+    pub max_grad_norm: f32,
+    /// Discount.
+    pub gamma: f32,
+    /// GAE lambda.
+    pub lambda: f32,
+    /// Total env steps of the stage.
+    pub total_env_steps: u64,
+    /// Episodes in the moving window for reward / success / SPL.
+    pub reward_window: usize,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+}
+
+/// Stage 4: goal-encoder distillation.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DistillConfig {
+    /// Views sampled per training scene.
+    pub views_per_scene: usize,
+    /// Optimiser steps for the label MLP.
+    pub label_steps: u64,
+    /// Optimiser steps for each ResNet9 encoder (sketch, audio, edgemap).
+    pub image_steps: u64,
+    /// Batch size.
+    pub batch: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Negatives per positive.
+    pub negatives_per_positive: usize,
+    /// A category counts as visible when it covers at least this fraction of the view.
+    pub min_visible_fraction: f32,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+}
+
+impl TrainConfig {
+    /// Reads and checks a recipe file; errors name the file (and serde's line and field).
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading recipe {}", path.display()))?;
+        let cfg: TrainConfig =
+            serde_yaml::from_str(&text).with_context(|| format!("recipe {}", path.display()))?;
+        cfg.validate()
+            .with_context(|| format!("recipe {}", path.display()))?;
+        Ok(cfg)
+    }
+
+    /// Checks values that serde cannot: ranges and divisibility.
+    pub fn validate(&self) -> Result<()> {
+        if self.resolution < 32 || self.resolution % 16 != 0 {
+            bail!(
+                "resolution: {} must be a multiple of 16 and at least 32",
+                self.resolution
+            );
+        }
+        self.train_scenes.validate("train_scenes")?;
+        if self.train_scenes.split.as_deref() == Some("test") {
+            bail!("train_scenes.split: training on the test split is not allowed");
+        }
+        let p = &self.ppo;
+        if p.num_mini_batch == 0 || p.num_envs % p.num_mini_batch != 0 {
+            bail!(
+                "ppo.num_envs ({}) must be a multiple of ppo.num_mini_batch ({})",
+                p.num_envs,
+                p.num_mini_batch
+            );
+        }
+        if p.num_steps == 0 || p.ppo_epoch == 0 {
+            bail!("ppo.num_steps and ppo.ppo_epoch must be positive");
+        }
+        if !(0.0..=1.0).contains(&p.gamma) || !(0.0..=1.0).contains(&p.lambda) {
+            bail!(
+                "ppo.gamma ({}) and ppo.lambda ({}) must lie in [0, 1]",
+                p.gamma,
+                p.lambda
+            );
+        }
+        let i = &self.imitation;
+        if i.num_envs == 0 || i.seq_len == 0 || i.batch == 0 {
+            bail!("imitation.num_envs, seq_len and batch must be positive");
+        }
+        if !(0.0..=1.0).contains(&i.beta) {
+            bail!("imitation.beta ({}) must lie in [0, 1]", i.beta);
+        }
+        if self.pretrain.batch < 2 {
+            bail!(
+                "pretrain.batch ({}) must be at least 2 (InfoNCE needs negatives)",
+                self.pretrain.batch
+            );
+        }
+        if self.distill.batch == 0 {
+            bail!("distill.batch must be positive");
+        }
+        Ok(())
+    }
+}
+
+impl SceneSet {
+    /// Checks that exactly one of `split` / `seeds` is given.
+    pub fn validate(&self, field: &str) -> Result<()> {
+        match (&self.split, &self.seeds) {
+            (Some(s), None) => {
+                if !["train", "val", "test"].contains(&s.as_str()) {
+                    bail!("{field}.split: unknown split {s:?}; known: train, val, test");
+                }
+            }
+            (None, Some([a, b])) => {
+                if a >= b {
+                    bail!("{field}.seeds: empty range [{a}, {b})");
+                }
+            }
+            _ => bail!("{field}: give exactly one of split or seeds"),
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recipe() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../params/train/zsel-default.yaml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn shipped_recipe_parses_and_validates() {
+        let cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
+        cfg.validate().unwrap();
+        // The official ZER PPO values.
+        assert_eq!(
+            (cfg.ppo.num_steps, cfg.ppo.ppo_epoch, cfg.ppo.num_mini_batch),
+            (128, 2, 2)
+        );
+        assert_eq!(
+            (cfg.ppo.clip, cfg.ppo.entropy_coef, cfg.ppo.max_grad_norm),
+            (0.2, 0.01, 0.2)
+        );
+    }
+
+    #[test]
+    fn typos_and_bad_values_are_errors() {
+        let bad = recipe().replace("num_mini_batch:", "num_mini_batches:");
+        let err = serde_yaml::from_str::<TrainConfig>(&bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("num_mini_batches"), "{err}");
+        let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
+        cfg.ppo.num_envs = 3;
+        assert!(cfg.validate().unwrap_err().to_string().contains("num_envs"));
+        let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
+        cfg.train_scenes = SceneSet {
+            split: Some("test".into()),
+            count: None,
+            seeds: None,
+        };
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("test split"));
+        let err = TrainConfig::load(Path::new("/nonexistent/recipe.yaml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("/nonexistent/recipe.yaml"), "{err}");
+    }
+}

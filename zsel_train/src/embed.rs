@@ -1,0 +1,80 @@
+//! Frozen embeddings: RGB batches (HWC bytes, as the simulator renders them) to the encoders'
+//! NCHW f32 input, and chunked no-grad encoding to flat `N × 128` host vectors for caching.
+
+use anyhow::{bail, Result};
+use candle_core::{Device, Tensor};
+
+/// `n` HWC RGB images of side `res` → a `[n, 3, res, res]` f32 tensor of pixel values 0..255.
+pub fn hwc_to_nchw(images: &[u8], n: usize, res: usize, device: &Device) -> Result<Tensor> {
+    let len = res * res * 3;
+    if images.len() != n * len {
+        bail!(
+            "image batch: {} bytes for {n} images of {res}×{res}×3",
+            images.len()
+        );
+    }
+    let plane = res * res;
+    let mut out = vec![0f32; n * len];
+    for i in 0..n {
+        let src = &images[i * len..(i + 1) * len];
+        let dst = &mut out[i * len..(i + 1) * len];
+        for p in 0..plane {
+            dst[p] = src[3 * p] as f32;
+            dst[plane + p] = src[3 * p + 1] as f32;
+            dst[2 * plane + p] = src[3 * p + 2] as f32;
+        }
+    }
+    Ok(Tensor::from_vec(out, (n, 3, res, res), device)?)
+}
+
+/// Runs `forward` over `n` images in chunks of `chunk`, without gradients, and returns the
+/// embeddings as one flat host vector `n × dim`.
+pub fn encode_images(
+    forward: &dyn Fn(&Tensor) -> candle_core::Result<Tensor>,
+    images: &[u8],
+    n: usize,
+    res: usize,
+    chunk: usize,
+    device: &Device,
+) -> Result<Vec<f32>> {
+    let len = res * res * 3;
+    let chunk = chunk.max(1);
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < n {
+        let m = chunk.min(n - start);
+        let x = hwc_to_nchw(&images[start * len..(start + m) * len], m, res, device)?;
+        let y = forward(&x)?.detach();
+        out.extend(y.flatten_all()?.to_vec1::<f32>()?);
+        start += m;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_are_split_in_order() {
+        // One 2×2 image whose pixel p has (r, g, b) = (p, 10 + p, 20 + p).
+        let img: Vec<u8> = (0..4u8).flat_map(|p| [p, 10 + p, 20 + p]).collect();
+        let t = hwc_to_nchw(&img, 1, 2, &Device::Cpu).unwrap();
+        let v: Vec<f32> = t.flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(
+            v,
+            vec![0., 1., 2., 3., 10., 11., 12., 13., 20., 21., 22., 23.]
+        );
+        assert!(hwc_to_nchw(&img, 2, 2, &Device::Cpu).is_err());
+    }
+
+    #[test]
+    fn chunked_encoding_equals_one_batch() {
+        let img: Vec<u8> = (0..5 * 4 * 3).map(|i| (i * 7 % 256) as u8).collect();
+        let f = |x: &Tensor| x.flatten_from(1)?.sum_keepdim(1);
+        let a = encode_images(&f, &img, 5, 2, 2, &Device::Cpu).unwrap();
+        let b = encode_images(&f, &img, 5, 2, 5, &Device::Cpu).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 5);
+    }
+}

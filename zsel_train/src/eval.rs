@@ -1,0 +1,478 @@
+//! Evaluation on houses never trained on: Success and SPL per task and goal modality (ImageNav per
+//! difficulty; ObjectNav label, sketch, audio; RoomNav label; ViewNav edgemap), for the agent with
+//! the modality's encoder plugged into the frozen policy (zero-shot for every modality but the
+//! image), a uniformly random agent (floor) and the oracle follower (ceiling), over several
+//! seeds. Episodes are generated deterministically from (scene set, task, seed, index), so any
+//! scene range can be evaluated and the same command gives the same episodes.
+
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use zsel_msgs::{Action, GoalModality};
+use zsel_node::frame::{Frame, PixelEncoding};
+use zsel_node::goal::{AudioClip, Goal, GoalEncoder};
+use zsel_node::nn::{Policy, VisualEncoder};
+use zsel_sim_bridge::env::{Env, EnvConfig};
+use zsel_sim_bridge::goal::{GoalData, GoalSampling, GoalSplit};
+use zsel_sim_bridge::metrics::EpisodeMetrics;
+use zsel_sim_bridge::nav::NavConfig;
+use zsel_sim_bridge::render::{CameraConfig, FrameMut};
+use zsel_sim_bridge::scene::{mix64, SceneSplit};
+use zsel_sim_bridge::task::{
+    generate_episode, Difficulty, Episode, GeneratorConfig, TaskKind, WorldCache,
+};
+
+use crate::collect::{argmax, sample_logits};
+use crate::embed::encode_images;
+use crate::report::{AgentKind, ResultRow, SeedResult};
+
+/// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EvalCell {
+    /// Task.
+    pub task: TaskKind,
+    /// Goal modality.
+    pub modality: GoalModality,
+    /// Difficulty bin (ImageNav); `None` mixes the bins.
+    pub difficulty: Option<Difficulty>,
+}
+
+impl EvalCell {
+    /// Difficulty name for the table (`all` when mixed).
+    pub fn difficulty_name(&self) -> &'static str {
+        self.difficulty.map(|d| d.name()).unwrap_or("all")
+    }
+}
+
+/// Every cell of the paper's table, restricted to `tasks` when not empty.
+pub fn default_cells(tasks: &[String]) -> Result<Vec<EvalCell>> {
+    let mut cells = Vec::new();
+    for d in Difficulty::ALL {
+        cells.push(EvalCell {
+            task: TaskKind::ImageNav,
+            modality: GoalModality::Image,
+            difficulty: Some(d),
+        });
+    }
+    for m in [
+        GoalModality::Label,
+        GoalModality::Sketch,
+        GoalModality::Audio,
+    ] {
+        cells.push(EvalCell {
+            task: TaskKind::ObjectNav,
+            modality: m,
+            difficulty: None,
+        });
+    }
+    cells.push(EvalCell {
+        task: TaskKind::RoomNav,
+        modality: GoalModality::Label,
+        difficulty: None,
+    });
+    cells.push(EvalCell {
+        task: TaskKind::ViewNav,
+        modality: GoalModality::Edgemap,
+        difficulty: None,
+    });
+    if tasks.is_empty() {
+        return Ok(cells);
+    }
+    let wanted: Vec<TaskKind> = tasks
+        .iter()
+        .map(|t| TaskKind::parse(t).map_err(|e| anyhow::anyhow!("--tasks: {e}")))
+        .collect::<Result<_>>()?;
+    Ok(cells
+        .into_iter()
+        .filter(|c| wanted.contains(&c.task))
+        .collect())
+}
+
+/// The scenes evaluated, as seeds.
+#[derive(Clone, Debug)]
+pub struct SceneSet {
+    /// Scene seeds.
+    pub seeds: Vec<u64>,
+    /// How they were given (for the report).
+    pub description: String,
+}
+
+impl SceneSet {
+    /// Parses `--split` / `--scene-seeds FIRST..LAST`; `limit` keeps only the first scenes.
+    pub fn parse(split: &str, range: Option<&str>, limit: Option<usize>) -> Result<Self> {
+        let (seeds, description): (Vec<u64>, String) = match range {
+            Some(r) => {
+                let (a, b) = r
+                    .split_once("..")
+                    .with_context(|| format!("--scene-seeds {r:?}: expected FIRST..LAST"))?;
+                let a: u64 = a
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("--scene-seeds {r:?}: bad first seed"))?;
+                let b: u64 = b
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("--scene-seeds {r:?}: bad last seed"))?;
+                if a >= b {
+                    bail!("--scene-seeds {r:?}: empty range");
+                }
+                ((a..b).collect(), format!("scene seeds {a}..{b}"))
+            }
+            None => {
+                let s = SceneSplit::parse(split).map_err(|e| anyhow::anyhow!("--split: {e}"))?;
+                (
+                    zsel_sim_bridge::scene::scene_seeds(s).collect(),
+                    format!("{} split", s.name()),
+                )
+            }
+        };
+        let seeds = match limit {
+            Some(n) if n < seeds.len() => seeds[..n].to_vec(),
+            _ => seeds,
+        };
+        Ok(SceneSet {
+            description: format!("{description} ({} houses)", seeds.len()),
+            seeds,
+        })
+    }
+}
+
+/// The frozen agent being evaluated.
+pub struct EvalAgent<'a> {
+    /// f_O.
+    pub observation: &'a VisualEncoder,
+    /// π.
+    pub policy: &'a Policy,
+    /// The goal encoder of the evaluated modality.
+    pub goal_encoder: &'a dyn GoalEncoder,
+    /// Sample actions (true) or take the most probable (false).
+    pub sample: bool,
+}
+
+/// Episodes of a cell for one evaluation seed: `count` of them spread over the scene set.
+pub fn cell_episodes(
+    cell: &EvalCell,
+    scenes: &SceneSet,
+    seed: u64,
+    count: usize,
+    worlds: &WorldCache,
+) -> Result<Vec<Episode>> {
+    let config = GeneratorConfig {
+        difficulty: cell.difficulty,
+        ..GeneratorConfig::default()
+    };
+    let split = scenes
+        .seeds
+        .first()
+        .and_then(|s| SceneSplit::of_seed(*s))
+        .unwrap_or(SceneSplit::Test);
+    (0..count)
+        .into_par_iter()
+        .map(|k| {
+            let mut last = None;
+            for attempt in 0..8u64 {
+                let pick =
+                    mix64(seed.wrapping_mul(1_000_003) ^ (k as u64) ^ (attempt << 40)) as usize;
+                let house = scenes.seeds[pick % scenes.seeds.len()];
+                let world = worlds.get(house);
+                let index = 1_000_000 * seed as usize + 1000 * attempt as usize + k;
+                match generate_episode(&world, cell.task, split, index, &config) {
+                    Ok(e) => return Ok(e),
+                    Err(e) => last = Some(e),
+                }
+            }
+            Err(anyhow::anyhow!(
+                "no {} episode {k}: {}",
+                cell.task,
+                last.map(|e| e.to_string()).unwrap_or_default()
+            ))
+        })
+        .collect()
+}
+
+/// Converts a simulator goal into the node's goal type.
+pub fn to_node_goal(g: &GoalData) -> Result<Goal<'static>> {
+    Ok(match g {
+        GoalData::Image(img) => Goal::Image(Frame::packed(
+            img.width(),
+            img.height(),
+            PixelEncoding::Rgb8,
+            img.as_raw().clone(),
+        )?),
+        GoalData::Sketch(img) => Goal::Sketch(Frame::packed(
+            img.width(),
+            img.height(),
+            PixelEncoding::Mono8,
+            img.as_raw().clone(),
+        )?),
+        GoalData::Edgemap(img) => Goal::Edgemap(Frame::packed(
+            img.width(),
+            img.height(),
+            PixelEncoding::Mono8,
+            img.as_raw().clone(),
+        )?),
+        GoalData::Label(l) => Goal::Label(l.name().to_string()),
+        GoalData::Audio(a) => Goal::Audio(AudioClip {
+            samples: a.samples.clone(),
+            sample_rate: a.sample_rate,
+        }),
+    })
+}
+
+/// Runs `episodes` with `agent` (None = random or oracle by `kind`), `batch` at a time.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episodes(
+    kind: AgentKind,
+    agent: Option<&EvalAgent<'_>>,
+    cell: &EvalCell,
+    episodes: &[Episode],
+    worlds: Arc<WorldCache>,
+    res: usize,
+    batch: usize,
+    seed: u64,
+) -> Result<Vec<EpisodeMetrics>> {
+    let config = EnvConfig {
+        camera: CameraConfig::with_size(res, res),
+        sampling: GoalSampling::Fixed,
+        goal_split: GoalSplit::Test,
+        modality: Some(cell.modality),
+        ..EnvConfig::default()
+    };
+    let mut results = Vec::with_capacity(episodes.len());
+    let len = res * res * 3;
+    let dev = Device::Cpu;
+    for (chunk_i, chunk) in episodes.chunks(batch.max(1)).enumerate() {
+        let n = chunk.len();
+        let mut envs: Vec<Env> = (0..n)
+            .map(|i| {
+                Env::new(
+                    config,
+                    worlds.clone(),
+                    mix64(seed ^ (chunk_i * 1000 + i) as u64),
+                )
+            })
+            .collect::<Result<_>>()?;
+        let mut obs = vec![0u8; n * len];
+        let goals: Vec<GoalData> = envs
+            .par_iter_mut()
+            .zip(obs.par_chunks_mut(len))
+            .zip(chunk.par_iter())
+            .map(|((env, o), ep)| {
+                env.reset(
+                    ep,
+                    FrameMut {
+                        rgb: o,
+                        depth: None,
+                        semantic: None,
+                    },
+                )
+            })
+            .collect::<Result<_>>()?;
+        let mut rng = StdRng::seed_from_u64(mix64(seed ^ 0xa11 ^ chunk_i as u64));
+        let (goal_emb, mut hidden) = match agent {
+            Some(a) => {
+                let inputs: Vec<Tensor> = goals
+                    .iter()
+                    .map(|g| a.goal_encoder.prepare(&to_node_goal(g)?))
+                    .collect::<Result<_>>()?;
+                let emb = a
+                    .goal_encoder
+                    .forward(&Tensor::stack(&inputs, 0)?)?
+                    .detach();
+                (Some(emb), Some(a.policy.zero_state(n, &dev)?))
+            }
+            None => (None, None),
+        };
+        let mut prev = vec![0u32; n];
+        let mut masks = vec![0f32; n];
+        let mut done = vec![false; n];
+        while done.iter().any(|d| !d) {
+            let actions: Vec<Action> = match (kind, agent) {
+                (AgentKind::Oracle, _) => envs
+                    .iter()
+                    .map(|e| e.oracle_action().unwrap_or(Action::Stop))
+                    .collect(),
+                (AgentKind::Random, _) => (0..n)
+                    .map(|_| Action::ALL[rng.random_range(0..4)])
+                    .collect(),
+                (AgentKind::Zsel, Some(a)) => {
+                    let o = encode_images(&|x| a.observation.forward(x), &obs, n, res, 32, &dev)?;
+                    let e = a.observation.embedding_size();
+                    let out = a.policy.forward_step(
+                        &Tensor::from_vec(o, (n, e), &dev)?,
+                        goal_emb.as_ref().expect("agent has a goal embedding"),
+                        &Tensor::from_slice(&prev, n, &dev)?,
+                        &Tensor::from_slice(&masks, n, &dev)?,
+                        hidden.as_ref().expect("agent has a hidden state"),
+                    )?;
+                    hidden = Some(out.hidden.detach());
+                    let logits: Vec<Vec<f32>> = out.logits.to_vec2()?;
+                    logits
+                        .iter()
+                        .map(|l| {
+                            Action::ALL[if a.sample {
+                                sample_logits(l, &mut rng).0
+                            } else {
+                                argmax(l)
+                            }]
+                        })
+                        .collect()
+                }
+                (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
+            };
+            envs.par_iter_mut()
+                .zip(obs.par_chunks_mut(len))
+                .zip(actions.par_iter())
+                .zip(done.par_iter_mut())
+                .map(|(((env, o), a), d)| {
+                    if !*d {
+                        let info = env.step(
+                            *a,
+                            FrameMut {
+                                rgb: o,
+                                depth: None,
+                                semantic: None,
+                            },
+                        )?;
+                        *d = info.done;
+                    }
+                    Ok(())
+                })
+                .collect::<Result<Vec<()>>>()?;
+            prev = actions.iter().map(|a| a.id() as u32).collect();
+            masks = vec![1.0; n];
+        }
+        for (env, ep) in envs.iter().zip(chunk) {
+            results.push(
+                env.result()
+                    .with_context(|| format!("episode {} has no result", ep.episode_id))?,
+            );
+        }
+    }
+    Ok(results)
+}
+
+/// Success rate and mean SPL of finished episodes, as a seed's result.
+pub fn summarize(seed: u64, metrics: &[EpisodeMetrics]) -> SeedResult {
+    let n = metrics.len().max(1) as f64;
+    SeedResult {
+        seed,
+        episodes: metrics.len(),
+        success: metrics.iter().filter(|m| m.success).count() as f64 / n,
+        spl: metrics.iter().map(|m| m.spl as f64).sum::<f64>() / n,
+    }
+}
+
+/// Evaluates every cell for every agent kind with `agent_for(modality)` giving the ZSEL agent.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate<'a>(
+    cells: &[EvalCell],
+    scenes: &SceneSet,
+    episodes: usize,
+    seeds: u64,
+    res: usize,
+    agent_for: &dyn Fn(GoalModality) -> Result<Option<EvalAgent<'a>>>,
+    log: &dyn Fn(&str),
+) -> Result<Vec<ResultRow>> {
+    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
+    let mut rows = Vec::new();
+    for cell in cells {
+        let agent = agent_for(cell.modality)?;
+        for kind in [AgentKind::Zsel, AgentKind::Random, AgentKind::Oracle] {
+            if kind == AgentKind::Zsel && agent.is_none() {
+                log(&format!(
+                    "{} {}: no {} encoder in the model; skipped",
+                    cell.task, cell.modality, cell.modality
+                ));
+                continue;
+            }
+            let mut per_seed = Vec::new();
+            for s in 0..seeds {
+                let eps = cell_episodes(cell, scenes, s, episodes, &worlds)?;
+                let m = run_episodes(
+                    kind,
+                    agent.as_ref(),
+                    cell,
+                    &eps,
+                    worlds.clone(),
+                    res,
+                    16,
+                    mix64(s ^ 0xe7a1),
+                )?;
+                per_seed.push(summarize(s, &m));
+            }
+            let row = ResultRow::from_seeds(
+                cell.task.name(),
+                cell.modality.name(),
+                cell.difficulty_name(),
+                kind,
+                per_seed,
+            );
+            log(&format!(
+                "{} {} {} {}: success {:.1} ± {:.1} %, SPL {:.1} ± {:.1} %",
+                row.task,
+                row.modality,
+                row.difficulty,
+                kind.name(),
+                100.0 * row.success,
+                100.0 * row.success_std,
+                100.0 * row.spl,
+                100.0 * row.spl_std
+            ));
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn oracle_succeeds_and_random_mostly_fails_on_test_houses() {
+        let scenes = SceneSet::parse("test", None, Some(3)).unwrap();
+        let worlds = Arc::new(WorldCache::new(NavConfig::default(), 8));
+        let cell = EvalCell {
+            task: TaskKind::ObjectNav,
+            modality: GoalModality::Label,
+            difficulty: None,
+        };
+        let eps = cell_episodes(&cell, &scenes, 0, 4, &worlds).unwrap();
+        assert!(eps.iter().all(|e| scenes.seeds.contains(&e.scene_seed)));
+        // Same seed, same episodes.
+        assert_eq!(eps, cell_episodes(&cell, &scenes, 0, 4, &worlds).unwrap());
+        let oracle = run_episodes(
+            AgentKind::Oracle,
+            None,
+            &cell,
+            &eps,
+            worlds.clone(),
+            32,
+            4,
+            1,
+        )
+        .unwrap();
+        assert_eq!(summarize(0, &oracle).success, 1.0);
+        let random = run_episodes(AgentKind::Random, None, &cell, &eps, worlds, 32, 4, 1).unwrap();
+        assert!(summarize(0, &random).success <= 0.5);
+    }
+
+    #[test]
+    fn scene_sets_and_task_filters_parse_or_explain() {
+        let s = SceneSet::parse("test", Some("2000000..2000005"), None).unwrap();
+        assert_eq!(s.seeds.len(), 5);
+        assert!(SceneSet::parse("test", Some("5..5"), None).is_err());
+        assert!(SceneSet::parse("nope", None, None)
+            .unwrap_err()
+            .to_string()
+            .contains("--split"));
+        assert_eq!(default_cells(&[]).unwrap().len(), 8);
+        assert_eq!(default_cells(&["objectnav".into()]).unwrap().len(), 3);
+        assert!(default_cells(&["flynav".into()]).is_err());
+    }
+}

@@ -1,0 +1,30 @@
+//! zsel_train: the offline trainer. Pretrains the encoders on rendered views, warm-starts the
+//! GRU policy by imitation of the oracle, fine-tunes it with PPO (view reward, view augmentation)
+//! over frozen embeddings, distils one goal encoder per modality, evaluates zero-shot transfer,
+//! and exports the shipped weights. Every stage checkpoints atomically and resumes.
+
+pub mod checkpoint;
+pub mod cli;
+pub mod collect;
+pub mod config;
+pub mod csv_log;
+pub mod curves;
+pub mod distill;
+pub mod distill_data;
+pub mod embed;
+pub mod envs;
+pub mod eval;
+pub mod font5x7;
+pub mod imitation;
+pub mod optim;
+pub mod pipeline;
+pub mod ppo;
+pub mod pretrain;
+pub mod progress;
+pub mod report;
+pub mod rollout;
+pub mod sim_envs;
+pub mod sim_views;
+pub mod stage;
+pub mod train_imitation;
+pub mod train_ppo;

@@ -1,0 +1,672 @@
+//! The stages wired to the simulator and the agent's model files: each stage loads the run's
+//! current model (`<run>/model/`, a normal model folder), trains its part with checkpoints in
+//! `<run>/<stage>/`, and writes the model back; `run` chains them; `export` copies the model
+//! with its provenance into `models/`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+use zsel_msgs::GoalModality;
+use zsel_node::model_files::{Manifest, Model, Part, Storage, MANIFEST_FILE};
+use zsel_node::nn::{Kernels, VisualEncoder};
+use zsel_sim_bridge::goal::SketchBank;
+use zsel_sim_bridge::scene::{scene_seeds, SceneSplit};
+
+use crate::checkpoint::{load, load_varmap};
+use crate::cli::{KernelChoice, RunArgs, SceneArgs};
+use crate::collect::FrozenEncoders;
+use crate::config::{SceneSet as SceneSetConfig, TrainConfig};
+use crate::curves::plot_csv;
+use crate::distill::{distill_panels, train_distill};
+use crate::distill_data::{retrieval, BankPairs};
+use crate::embed::encode_images;
+use crate::eval::{default_cells, evaluate, EvalAgent, SceneSet};
+use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
+use crate::progress::timestamp;
+use crate::report::EvalReport;
+use crate::sim_envs::SimTrainEnvs;
+use crate::sim_views::{view_bank, Houses, SimViewPairs};
+use crate::stage::StageDir;
+use crate::train_imitation::{imitation_panels, train_imitation, ImitationState};
+use crate::train_ppo::{ppo_panels, train_ppo, PpoState};
+
+/// Houses used by the offline stages (pretraining, distillation) when the recipe gives no count.
+pub const DEFAULT_OFFLINE_HOUSES: usize = 200;
+/// Held-out houses of the retrieval test.
+pub const RETRIEVAL_HOUSES: usize = 20;
+
+/// Sizes the global thread pool (rayon, also used by candle's CPU ops).
+pub fn set_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(n) = threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("setting up the thread pool")?;
+    }
+    Ok(())
+}
+
+/// The kernels chosen on the command line.
+pub fn kernels(choice: KernelChoice) -> Kernels {
+    match choice {
+        KernelChoice::Stock => Kernels::Stock,
+        KernelChoice::Zsel => Kernels::Zsel,
+    }
+}
+
+fn log(msg: &str) {
+    eprintln!("[{}] {msg}", timestamp());
+}
+
+/// The run's current model folder.
+pub fn model_dir(run_dir: &Path) -> PathBuf {
+    run_dir.join("model")
+}
+
+/// Which stages a run has finished, kept in `<run>/stages.json`.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct StagesDone {
+    /// Stage names in the order they finished.
+    pub done: Vec<String>,
+}
+
+fn stages_path(run_dir: &Path) -> PathBuf {
+    run_dir.join("stages.json")
+}
+
+/// Reads the finished stages (none for a new run).
+pub fn stages_done(run_dir: &Path) -> Result<StagesDone> {
+    let p = stages_path(run_dir);
+    if !p.exists() {
+        return Ok(StagesDone::default());
+    }
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
+}
+
+fn mark_done(run_dir: &Path, stage: &str) -> Result<()> {
+    let mut s = stages_done(run_dir)?;
+    if !s.done.iter().any(|d| d == stage) {
+        s.done.push(stage.to_string());
+    }
+    let p = stages_path(run_dir);
+    let tmp = p.with_extension("json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&s)?)?;
+    std::fs::rename(&tmp, &p)?;
+    Ok(())
+}
+
+/// Loads the run's model, or initialises one from the recipe for a new run.
+pub fn load_or_init_model(run_dir: &Path, cfg: &TrainConfig, kernels: Kernels) -> Result<Model> {
+    let dir = model_dir(run_dir);
+    if dir.join(MANIFEST_FILE).exists() {
+        let m = Model::load(&dir, kernels, &Device::Cpu)?;
+        if m.manifest.architecture.resolution != cfg.resolution {
+            bail!(
+                "run model {} is at resolution {}, the recipe asks for {}",
+                dir.display(),
+                m.manifest.architecture.resolution,
+                cfg.resolution
+            );
+        }
+        return Ok(m);
+    }
+    let mut manifest = Manifest::reference(cfg.resolution);
+    manifest.architecture.base_planes = cfg.base_planes;
+    manifest.architecture.num_groups = (cfg.base_planes / 2).max(1);
+    let model = Model::init(manifest, cfg.seed, kernels, &Device::Cpu)?;
+    model.save(&dir)?;
+    Ok(model)
+}
+
+fn save_model(model: &Model, run_dir: &Path) -> Result<()> {
+    model.save(&model_dir(run_dir))
+}
+
+/// Training houses of the recipe, at most `default_count` unless the recipe says how many.
+pub fn train_houses(set: &SceneSetConfig, default_count: usize) -> Result<Vec<u64>> {
+    let seeds: Vec<u64> = match (&set.split, &set.seeds) {
+        (Some(s), None) => {
+            let split =
+                SceneSplit::parse(s).map_err(|e| anyhow::anyhow!("train_scenes.split: {e}"))?;
+            if split == SceneSplit::Test {
+                bail!("train_scenes: training on the test split is not allowed");
+            }
+            scene_seeds(split)
+                .take(set.count.unwrap_or(default_count))
+                .collect()
+        }
+        (None, Some([a, b])) => (*a..*b).take(set.count.unwrap_or(usize::MAX)).collect(),
+        _ => bail!("train_scenes: give exactly one of split or seeds"),
+    };
+    if let Some(s) = seeds
+        .iter()
+        .find(|s| SceneSplit::of_seed(**s) == Some(SceneSplit::Test))
+    {
+        bail!("train_scenes: scene {s} belongs to the test split");
+    }
+    Ok(seeds)
+}
+
+fn guard_fresh(dir: &StageDir, resume: bool) -> Result<()> {
+    if !resume && dir.checkpoint().exists() {
+        bail!(
+            "{} already has a checkpoint; pass --resume to continue it, or delete the folder to start over",
+            dir.dir().display()
+        );
+    }
+    Ok(())
+}
+
+/// Visual encoder sharing `part`'s variables (a goal-image part built as a `VisualEncoder`).
+fn visual_over(vars: &candle_nn::VarMap, model: &Model, kernels: Kernels) -> Result<VisualEncoder> {
+    let vb = zsel_node::nn::seeded_var_builder(vars, 0, &Device::Cpu);
+    Ok(VisualEncoder::new(
+        model.manifest.architecture.resnet9(kernels),
+        model.manifest.architecture.embedding_size,
+        vb,
+    )?)
+}
+
+fn copy_vars(from: &candle_nn::VarMap, to: &candle_nn::VarMap) -> Result<()> {
+    let src = from.data().lock().expect("VarMap lock poisoned");
+    let dst = to.data().lock().expect("VarMap lock poisoned");
+    for (k, v) in dst.iter() {
+        let s = src
+            .get(k)
+            .with_context(|| format!("copying weights: source lacks {k}"))?;
+        v.set(s.as_tensor())?;
+    }
+    Ok(())
+}
+
+/// Stage 1.
+pub fn run_pretrain(args: &RunArgs, kernels: Kernels) -> Result<()> {
+    let cfg = TrainConfig::load(&args.recipe)?;
+    let dir = StageDir::new(&args.run_dir, "pretrain");
+    guard_fresh(&dir, args.resume)?;
+    let model = load_or_init_model(&args.run_dir, &cfg, kernels)?;
+    let houses = train_houses(&cfg.train_scenes, DEFAULT_OFFLINE_HOUSES)?;
+    log(&format!(
+        "pretrain: generating {} training houses",
+        houses.len()
+    ));
+    let t = Instant::now();
+    let houses = Houses::generate(&houses)?;
+    log(&format!(
+        "pretrain: houses ready in {:.1} s",
+        t.elapsed().as_secs_f64()
+    ));
+    let p = &cfg.pretrain;
+    let mut source = SimViewPairs::new(
+        houses,
+        cfg.resolution,
+        p.positive_radius_m,
+        p.positive_heading_deg,
+        0.01,
+        cfg.seed ^ 0x9e,
+    )?;
+    let state = train_pretrain(
+        &mut source,
+        &model.observation.net,
+        &model.observation.vars,
+        p,
+        &dir,
+        args.resume,
+        cfg.seed,
+    )?;
+    if state.step >= p.steps {
+        // f_G^I starts as a copy of the pretrained encoder, and so do the sketch and edgemap
+        // students (same architecture); all of them are frozen or distilled later.
+        for m in [
+            GoalModality::Image,
+            GoalModality::Sketch,
+            GoalModality::Edgemap,
+        ] {
+            if let Some(part) = model.goal_encoders.get(&m) {
+                copy_vars(&model.observation.vars, &part.vars)?;
+            }
+        }
+        save_model(&model, &args.run_dir)?;
+        mark_done(&args.run_dir, "pretrain")?;
+    }
+    Ok(())
+}
+
+fn with_frozen<R>(
+    model: &Model,
+    kernels: Kernels,
+    f: impl FnOnce(&FrozenEncoders<'_>) -> Result<R>,
+) -> Result<R> {
+    let goal_part = model
+        .goal_encoders
+        .get(&GoalModality::Image)
+        .context("the model has no image-goal encoder")?;
+    let goal_visual = visual_over(&goal_part.vars, model, kernels)?;
+    let obs = |x: &Tensor| model.observation.net.forward(x);
+    let goal = |x: &Tensor| goal_visual.forward(x);
+    f(&FrozenEncoders {
+        observation: &obs,
+        goal: &goal,
+    })
+}
+
+/// Stage 2.
+pub fn run_imitation(args: &RunArgs, kernels: Kernels) -> Result<()> {
+    let cfg = TrainConfig::load(&args.recipe)?;
+    let dir = StageDir::new(&args.run_dir, "imitation");
+    guard_fresh(&dir, args.resume)?;
+    let model = load_or_init_model(&args.run_dir, &cfg, kernels)?;
+    let houses = train_houses(&cfg.train_scenes, DEFAULT_OFFLINE_HOUSES)?;
+    let envs = SimTrainEnvs::new(
+        cfg.imitation.num_envs,
+        houses,
+        cfg.resolution,
+        cfg.seed ^ 0x1a1,
+    )?;
+    let state: ImitationState = with_frozen(&model, kernels, |enc| {
+        train_imitation(
+            envs,
+            enc,
+            &model.policy,
+            &cfg.imitation,
+            &dir,
+            args.resume,
+            cfg.seed,
+        )
+    })?;
+    if state.rounds >= cfg.imitation.rounds {
+        save_model(&model, &args.run_dir)?;
+        mark_done(&args.run_dir, "imitation")?;
+    }
+    Ok(())
+}
+
+/// Stage 3.
+pub fn run_ppo(args: &RunArgs, kernels: Kernels) -> Result<()> {
+    let cfg = TrainConfig::load(&args.recipe)?;
+    let dir = StageDir::new(&args.run_dir, "ppo");
+    guard_fresh(&dir, args.resume)?;
+    let model = load_or_init_model(&args.run_dir, &cfg, kernels)?;
+    let houses = train_houses(&cfg.train_scenes, DEFAULT_OFFLINE_HOUSES)?;
+    let envs = SimTrainEnvs::new(cfg.ppo.num_envs, houses, cfg.resolution, cfg.seed ^ 0x990)?;
+    let state: PpoState = with_frozen(&model, kernels, |enc| {
+        train_ppo(
+            envs,
+            enc,
+            &model.policy,
+            &cfg.ppo,
+            &dir,
+            args.resume,
+            cfg.seed,
+        )
+    })?;
+    if state.done {
+        save_model(&model, &args.run_dir)?;
+        mark_done(&args.run_dir, "ppo")?;
+    }
+    Ok(())
+}
+
+/// The distilled modalities, in training order (cheapest first).
+pub const DISTILLED: [GoalModality; 4] = [
+    GoalModality::Label,
+    GoalModality::Edgemap,
+    GoalModality::Sketch,
+    GoalModality::Audio,
+];
+
+/// Retrieval accuracy of one modality on held-out houses.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RetrievalResult {
+    /// Modality.
+    pub modality: String,
+    /// Top-1 accuracy (goal → a matching view).
+    pub top1: f64,
+    /// Accuracy of a random pick.
+    pub chance: f64,
+    /// Queries asked.
+    pub queries: usize,
+    /// Held-out views searched.
+    pub views: usize,
+}
+
+/// Stage 4 (and the retrieval test on test houses).
+pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
+    let cfg = TrainConfig::load(&args.recipe)?;
+    let model = load_or_init_model(&args.run_dir, &cfg, kernels)?;
+    let d = &cfg.distill;
+    let res = cfg.resolution;
+    let houses = Houses::generate(&train_houses(&cfg.train_scenes, DEFAULT_OFFLINE_HOUSES)?)?;
+    let views = view_bank(&houses, res, d.views_per_scene, cfg.seed ^ 0xd1)?;
+    drop(houses);
+    let goal_part = model
+        .goal_encoders
+        .get(&GoalModality::Image)
+        .context("the model has no image-goal encoder")?;
+    let target_net = visual_over(&goal_part.vars, &model, kernels)?;
+    let embed_views = |views: &[crate::sim_views::LabelledView]| -> Result<Vec<Vec<f32>>> {
+        let mut rgb = Vec::with_capacity(views.len() * res * res * 3);
+        for v in views {
+            rgb.extend_from_slice(&v.rgb);
+        }
+        let flat = encode_images(
+            &|x| target_net.forward(x),
+            &rgb,
+            views.len(),
+            res,
+            32,
+            &Device::Cpu,
+        )?;
+        Ok(flat
+            .chunks(flat.len() / views.len().max(1))
+            .map(|c| c.to_vec())
+            .collect())
+    };
+    log(&format!(
+        "distill: {} training views; embedding them with f_G^I",
+        views.len()
+    ));
+    let targets = embed_views(&views)?;
+    let sketches = SketchBank::load_default().ok();
+    for m in DISTILLED {
+        let Some(part) = model.goal_encoders.get(&m) else {
+            continue;
+        };
+        if m == GoalModality::Sketch && sketches.is_none() {
+            log("distill: no sketch drawings found; the sketch encoder is skipped");
+            continue;
+        }
+        let dir = StageDir::new(&args.run_dir, &format!("distill_{}", m.name()));
+        guard_fresh(&dir, args.resume)?;
+        let steps = if m == GoalModality::Label {
+            d.label_steps
+        } else {
+            d.image_steps
+        };
+        let mut source = BankPairs {
+            modality: m,
+            views: &views,
+            targets: &targets,
+            encoder: part.net.as_ref(),
+            sketches: sketches.as_ref(),
+            negatives_per_positive: d.negatives_per_positive,
+            min_fraction: d.min_visible_fraction,
+            res,
+            rng: rand::SeedableRng::seed_from_u64(cfg.seed ^ m as u64),
+        };
+        let state = train_distill(
+            m.name(),
+            &mut source,
+            part.net.as_ref(),
+            &part.vars,
+            steps,
+            d.batch,
+            d.lr,
+            d.checkpoint_every_s,
+            &dir,
+            args.resume,
+        )?;
+        if state.step >= steps {
+            save_model(&model, &args.run_dir)?;
+            mark_done(&args.run_dir, &format!("distill_{}", m.name()))?;
+        }
+    }
+    // Retrieval on held-out test houses.
+    let test: Vec<u64> = scene_seeds(SceneSplit::Test)
+        .take(RETRIEVAL_HOUSES)
+        .collect();
+    let test_views = view_bank(&Houses::generate(&test)?, res, 20, cfg.seed ^ 0x7e57)?;
+    let test_emb = embed_views(&test_views)?;
+    let mut results = Vec::new();
+    for m in DISTILLED {
+        let Some(part) = model.goal_encoders.get(&m) else {
+            continue;
+        };
+        if m == GoalModality::Sketch && sketches.is_none() {
+            continue;
+        }
+        let (top1, chance, queries) = retrieval(
+            m,
+            part.net.as_ref(),
+            &test_views,
+            &test_emb,
+            120,
+            d.min_visible_fraction,
+            sketches.as_ref(),
+            res,
+            7,
+        )?;
+        log(&format!(
+            "retrieval {}: top-1 {:.1}% (chance {:.1}%, {queries} queries)",
+            m.name(),
+            100.0 * top1,
+            100.0 * chance
+        ));
+        results.push(RetrievalResult {
+            modality: m.name().into(),
+            top1,
+            chance,
+            queries,
+            views: test_views.len(),
+        });
+    }
+    let out = args.run_dir.join("retrieval.json");
+    std::fs::write(&out, serde_json::to_string_pretty(&results)?)
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+/// Every stage in order, skipping finished ones.
+pub fn run_all(args: &RunArgs, kernels: Kernels) -> Result<()> {
+    let done = stages_done(&args.run_dir)?.done;
+    let is_done = |s: &str| done.iter().any(|d| d == s);
+    if !is_done("pretrain") {
+        run_pretrain(args, kernels)?;
+    }
+    if !is_done("imitation") {
+        run_imitation(args, kernels)?;
+    }
+    if !is_done("ppo") {
+        run_ppo(args, kernels)?;
+    }
+    run_distill(args, kernels)?;
+    redraw_curves(&args.run_dir)?;
+    Ok(())
+}
+
+/// The run's model with the newest weights of unfinished stages laid over it: the PPO (else
+/// imitation) checkpoint's policy, the pretraining checkpoint's encoder when pretraining is
+/// unfinished, each distillation checkpoint's student.
+pub fn newest_model(run_dir: &Path, kernels: Kernels) -> Result<(Model, Vec<String>)> {
+    let dir = model_dir(run_dir);
+    let model = Model::load(&dir, kernels, &Device::Cpu)
+        .with_context(|| format!("loading the run's model {}", dir.display()))?;
+    let mut notes = Vec::new();
+    let done = stages_done(run_dir)?.done;
+    let pre = StageDir::new(run_dir, "pretrain").checkpoint();
+    if !done.iter().any(|d| d == "pretrain") && pre.exists() {
+        let (t, s): (_, PretrainState) = load(&pre)?;
+        load_varmap(&model.observation.vars, &t, "encoder.", &pre)?;
+        if let Some(p) = model.goal_encoders.get(&GoalModality::Image) {
+            load_varmap(&p.vars, &t, "encoder.", &pre)?;
+        }
+        notes.push(format!(
+            "encoders from the unfinished pretraining checkpoint (step {})",
+            s.step
+        ));
+    }
+    for stage in ["ppo", "imitation"] {
+        let c = StageDir::new(run_dir, stage).checkpoint();
+        if c.exists() {
+            let (t, _): (_, serde_json::Value) = load(&c)?;
+            load_varmap(&model.policy.vars, &t, "policy.", &c)?;
+            notes.push(format!("policy from the {stage} checkpoint"));
+            break;
+        }
+    }
+    for m in DISTILLED {
+        let c = StageDir::new(run_dir, &format!("distill_{}", m.name())).checkpoint();
+        if let (true, Some(p)) = (c.exists(), model.goal_encoders.get(&m)) {
+            let (t, _): (_, serde_json::Value) = load(&c)?;
+            load_varmap(&p.vars, &t, "encoder.", &c)?;
+        }
+    }
+    Ok((model, notes))
+}
+
+/// Writes the newest model of a run into `out` with provenance.
+pub fn run_export(run_dir: &Path, out: &Path, f16: bool, kernels: Kernels) -> Result<()> {
+    let (mut model, notes) = newest_model(run_dir, kernels)?;
+    let mut steps = 0u64;
+    let mut metrics = std::collections::BTreeMap::new();
+    if let Ok(Some(s)) = crate::train_ppo::ppo_checkpoint_state(&StageDir::new(run_dir, "ppo")) {
+        steps += s.env_steps;
+        metrics.insert("ppo_updates".to_string(), s.update as f64);
+        metrics.insert("ppo_env_steps".to_string(), s.env_steps as f64);
+        metrics.insert("ppo_hours".to_string(), s.wall_s / 3600.0);
+    }
+    let imit = StageDir::new(run_dir, "imitation").checkpoint();
+    if imit.exists() {
+        let (_, s): (std::collections::HashMap<String, Tensor>, ImitationState) = load(&imit)?;
+        steps += s.env_steps;
+        metrics.insert("imitation_rounds".to_string(), s.rounds as f64);
+        metrics.insert("imitation_env_steps".to_string(), s.env_steps as f64);
+        metrics.insert("imitation_hours".to_string(), s.wall_s / 3600.0);
+    }
+    let pre = StageDir::new(run_dir, "pretrain").checkpoint();
+    if pre.exists() {
+        let (_, s): (std::collections::HashMap<String, Tensor>, PretrainState) = load(&pre)?;
+        metrics.insert("pretrain_steps".to_string(), s.step as f64);
+        metrics.insert("pretrain_images".to_string(), s.images as f64);
+        metrics.insert("pretrain_hours".to_string(), s.wall_s / 3600.0);
+    }
+    model.manifest.provenance.recipe =
+        "params/train/zsel-default.yaml (see MODEL_CARD.md)".to_string();
+    model.manifest.provenance.steps = steps;
+    model.manifest.provenance.metrics = metrics;
+    model.manifest.provenance.notes = format!(
+        "exported from {} by zsel_train export; {}",
+        run_dir.display(),
+        notes.join("; ")
+    );
+    model.manifest.storage = if f16 { Storage::F16 } else { Storage::F32 };
+    model.save(out)?;
+    log(&format!(
+        "exported {} to {}",
+        run_dir.display(),
+        out.display()
+    ));
+    Ok(())
+}
+
+/// Redraws every stage's curves.
+pub fn redraw_curves(run_dir: &Path) -> Result<()> {
+    let mut stages: Vec<(String, Vec<crate::curves::Panel>, &str)> = vec![
+        ("pretrain".into(), pretrain_panels(), "step"),
+        ("imitation".into(), imitation_panels(), "env_steps"),
+        ("ppo".into(), ppo_panels(), "env_steps"),
+    ];
+    for m in DISTILLED {
+        stages.push((format!("distill_{}", m.name()), distill_panels(), "step"));
+    }
+    for (name, panels, x) in stages {
+        let dir = StageDir::new(run_dir, &name);
+        if dir.csv().exists() {
+            plot_csv(&dir.csv(), x, &panels, &dir.curves())?;
+            log(&format!("wrote {}", dir.curves().display()));
+        }
+    }
+    Ok(())
+}
+
+/// Prints each stage's progress.
+pub fn print_status(run_dir: &Path) -> Result<()> {
+    println!(
+        "run {}: finished stages {:?}",
+        run_dir.display(),
+        stages_done(run_dir)?.done
+    );
+    let pre = StageDir::new(run_dir, "pretrain").checkpoint();
+    if pre.exists() {
+        let (_, s): (std::collections::HashMap<String, Tensor>, PretrainState) = load(&pre)?;
+        println!(
+            "pretrain: step {} ({} images, {:.2} h)",
+            s.step,
+            s.images,
+            s.wall_s / 3600.0
+        );
+    }
+    let imit = StageDir::new(run_dir, "imitation").checkpoint();
+    if imit.exists() {
+        let (_, s): (std::collections::HashMap<String, Tensor>, ImitationState) = load(&imit)?;
+        println!(
+            "imitation: {} rounds ({} env steps, {:.2} h)",
+            s.rounds,
+            s.env_steps,
+            s.wall_s / 3600.0
+        );
+    }
+    if let Some(s) = crate::train_ppo::ppo_checkpoint_state(&StageDir::new(run_dir, "ppo"))? {
+        println!(
+            "ppo: update {} ({} env steps, {} episodes, {:.2} h)",
+            s.update,
+            s.env_steps,
+            s.episodes,
+            s.wall_s / 3600.0
+        );
+    }
+    Ok(())
+}
+
+/// `zsel_train eval`.
+#[allow(clippy::too_many_arguments)]
+pub fn run_eval(
+    model_path: &Path,
+    scenes: &SceneArgs,
+    episodes: usize,
+    seeds: u64,
+    tasks: &[String],
+    out: &Path,
+    sample: bool,
+    kernels: Kernels,
+) -> Result<()> {
+    let model = Model::load(model_path, kernels, &Device::Cpu)?;
+    let set = SceneSet::parse(&scenes.split, scenes.scene_seeds.as_deref(), None)?;
+    if scenes.scene_seeds.is_none() && scenes.split == "train" {
+        log("warning: evaluating on training houses");
+    }
+    let cells = default_cells(tasks)?;
+    let res = model.manifest.architecture.resolution;
+    let agent_for =
+        |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
+            Ok(model.goal_encoders.get(&m).map(
+                |p: &Part<Box<dyn zsel_node::goal::GoalEncoder>>| EvalAgent {
+                    observation: &model.observation.net,
+                    policy: &model.policy.net,
+                    goal_encoder: p.net.as_ref(),
+                    sample,
+                },
+            ))
+        };
+    let rows = evaluate(&cells, &set, episodes, seeds, res, &agent_for, &log)?;
+    let report = EvalReport {
+        scenes: set.description.clone(),
+        weights: model_path.display().to_string(),
+        rows,
+    };
+    report.write(out)?;
+    log(&format!(
+        "wrote {} and {}",
+        out.with_extension("md").display(),
+        out.with_extension("json").display()
+    ));
+    Ok(())
+}

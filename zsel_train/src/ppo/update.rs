@@ -1,0 +1,188 @@
+//! One PPO update (habitat-baselines `PPO.update`): `ppo_epoch` passes over the rollout, each split
+//! into recurrent minibatches by environment; the policy re-runs each sequence from its stored
+//! start state, and every minibatch takes one clipped-gradient Adam step.
+
+use anyhow::Result;
+use candle_core::{Device, Tensor};
+use rand::Rng;
+use zsel_node::nn::Policy;
+
+use crate::optim::{clip_grad_norm, Adam};
+use crate::ppo::loss::{ppo_loss, PpoBatch, PpoCoefficients};
+use crate::rollout::{RecurrentMinibatch, RolloutStorage};
+
+/// Settings of an update.
+#[derive(Clone, Copy, Debug)]
+pub struct UpdateSettings {
+    /// Loss coefficients.
+    pub coefficients: PpoCoefficients,
+    /// Passes over the rollout.
+    pub ppo_epoch: usize,
+    /// Minibatches per pass.
+    pub num_mini_batch: usize,
+    /// Gradient-norm clip.
+    pub max_grad_norm: f32,
+}
+
+/// Means over the minibatches of an update.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UpdateStats {
+    /// Clipped surrogate loss.
+    pub action_loss: f64,
+    /// Value loss.
+    pub value_loss: f64,
+    /// Policy entropy.
+    pub entropy: f64,
+    /// Fraction of clipped ratios.
+    pub clip_fraction: f64,
+    /// KL estimate.
+    pub approx_kl: f64,
+    /// Gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// The minibatch's sequence inputs as tensors: (obs, goal, prev, masks, hidden0).
+pub fn minibatch_inputs(
+    mb: &RecurrentMinibatch,
+    embed: usize,
+    layers: usize,
+    hidden: usize,
+) -> Result<[Tensor; 5]> {
+    let dev = Device::Cpu;
+    let (t, n) = (mb.num_steps, mb.num_envs);
+    Ok([
+        Tensor::from_slice(&mb.obs, (t, n, embed), &dev)?,
+        Tensor::from_slice(&mb.goal, (t, n, embed), &dev)?,
+        Tensor::from_slice(&mb.prev_actions, (t, n), &dev)?,
+        Tensor::from_slice(&mb.masks, (t, n), &dev)?,
+        Tensor::from_slice(&mb.hidden0, (layers, n, hidden), &dev)?,
+    ])
+}
+
+/// Runs the update on a full rollout whose returns are computed.
+pub fn ppo_update(
+    policy: &Policy,
+    opt: &mut Adam,
+    storage: &RolloutStorage,
+    s: &UpdateSettings,
+    rng: &mut impl Rng,
+) -> Result<UpdateStats> {
+    let shape = storage.shape();
+    let vars = opt.vars();
+    let mut stats = UpdateStats::default();
+    let mut count = 0.0;
+    let dev = Device::Cpu;
+    for _ in 0..s.ppo_epoch {
+        for mb in storage.recurrent_minibatches(s.num_mini_batch, rng)? {
+            let [obs, goal, prev, masks, h0] =
+                minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
+            let out = policy.forward_sequence(&obs, &goal, &prev, &masks, &h0)?;
+            let b = mb.num_steps * mb.num_envs;
+            let logits = out.logits.reshape((b, ()))?;
+            let values = out.values.reshape(b)?;
+            let loss = ppo_loss(
+                &PpoBatch {
+                    logits: &logits,
+                    values: &values,
+                    actions: &Tensor::from_slice(&mb.actions, b, &dev)?,
+                    old_log_probs: &Tensor::from_slice(&mb.old_log_probs, b, &dev)?,
+                    old_values: &Tensor::from_slice(&mb.old_values, b, &dev)?,
+                    returns: &Tensor::from_slice(&mb.returns, b, &dev)?,
+                    advantages: &Tensor::from_slice(&mb.advantages, b, &dev)?,
+                },
+                &s.coefficients,
+            )?;
+            let mut grads = loss.total.backward()?;
+            let norm = clip_grad_norm(&vars, &mut grads, s.max_grad_norm)?;
+            opt.step(&grads)?;
+            stats.action_loss += loss.action_loss as f64;
+            stats.value_loss += loss.value_loss as f64;
+            stats.entropy += loss.entropy as f64;
+            stats.clip_fraction += loss.clip_fraction as f64;
+            stats.approx_kl += loss.approx_kl as f64;
+            stats.grad_norm += norm as f64;
+            count += 1.0;
+        }
+    }
+    if count > 0.0 {
+        stats.action_loss /= count;
+        stats.value_loss /= count;
+        stats.entropy /= count;
+        stats.clip_fraction /= count;
+        stats.approx_kl /= count;
+        stats.grad_norm /= count;
+    }
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::collect::{Acting, Collector, FrozenEncoders};
+    use crate::envs::toy::ToyEnvs;
+    use crate::imitation::tests::{named_vars, tiny_nets};
+    use crate::optim::AdamConfig;
+    use crate::rollout::RolloutShape;
+    use rand::SeedableRng;
+
+    #[test]
+    fn ppo_improves_the_return_on_the_toy_task() {
+        let (enc, policy, vars) = tiny_nets();
+        let f = |x: &Tensor| enc.forward(x);
+        let frozen = FrozenEncoders {
+            observation: &f,
+            goal: &f,
+        };
+        let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 9), &frozen, 16, 2, 16, 2, 16).unwrap();
+        let shape = RolloutShape {
+            num_steps: 32,
+            num_envs: 4,
+            obs_dim: 16,
+            goal_dim: 16,
+            hidden_layers: 2,
+            hidden_size: 16,
+        };
+        let mut st = RolloutStorage::new(shape).unwrap();
+        col.start(&mut st).unwrap();
+        let mut opt = Adam::new(
+            named_vars(&vars),
+            AdamConfig {
+                lr: 1e-2,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let settings = UpdateSettings {
+            coefficients: PpoCoefficients {
+                clip: 0.2,
+                value_loss_coef: 0.5,
+                entropy_coef: 0.01,
+                clipped_value_loss: true,
+            },
+            ppo_epoch: 4,
+            num_mini_batch: 2,
+            max_grad_norm: 0.5,
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let mut first = None;
+        for _ in 0..25 {
+            col.collect(&mut st, &policy, &frozen, Acting::Sample)
+                .unwrap();
+            let mean_reward = st.rewards().iter().sum::<f32>() / st.rewards().len() as f32;
+            first.get_or_insert(mean_reward);
+            let boot = col.bootstrap_values(&policy).unwrap();
+            st.compute_returns(&boot, 0.9, 0.95).unwrap();
+            let stats = ppo_update(&policy, &mut opt, &st, &settings, &mut rng).unwrap();
+            assert!(stats.grad_norm.is_finite() && stats.entropy > 0.0);
+            st.after_update();
+        }
+        col.collect(&mut st, &policy, &frozen, Acting::Sample)
+            .unwrap();
+        let last = st.rewards().iter().sum::<f32>() / st.rewards().len() as f32;
+        let first = first.unwrap();
+        assert!(
+            first < 0.45 && last > 0.7,
+            "mean step reward {first} -> {last}"
+        );
+    }
+}

@@ -1,0 +1,525 @@
+//! Rollout storage for recurrent PPO over frozen embeddings: `num_steps` steps of `num_envs`
+//! environments, time-major, plus the recurrent minibatch split by environment that
+//! habitat-baselines' `recurrent_generator` does (whole sequences per env, hidden state at start).
+
+use anyhow::{bail, Result};
+use rand::seq::SliceRandom;
+use rand::Rng;
+
+use crate::ppo::gae::gae;
+
+/// Sizes of a rollout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RolloutShape {
+    /// Steps per environment per rollout (128 in the official config).
+    pub num_steps: usize,
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Observation-embedding width (f_O output, 128).
+    pub obs_dim: usize,
+    /// Goal-embedding width (f_G output, 128).
+    pub goal_dim: usize,
+    /// GRU layers (2).
+    pub hidden_layers: usize,
+    /// GRU hidden size (128).
+    pub hidden_size: usize,
+}
+
+impl RolloutShape {
+    fn hidden_len(&self) -> usize {
+        self.hidden_layers * self.num_envs * self.hidden_size
+    }
+}
+
+/// What the policy saw and did at one step, for every environment (rows of `num_envs`).
+#[derive(Clone, Debug)]
+pub struct StepRecord<'a> {
+    /// Action taken per env.
+    pub actions: &'a [u32],
+    /// Log-probability of that action under the acting policy.
+    pub log_probs: &'a [f32],
+    /// Value estimate of the state the action was taken in.
+    pub values: &'a [f32],
+    /// Reward received after the action.
+    pub rewards: &'a [f32],
+    /// GRU state after the step, layer-major `[layer][env][h]`.
+    pub hidden_after: &'a [f32],
+    /// The next observation's embedding per env (a fresh episode's first one after a done).
+    pub next_obs: &'a [f32],
+    /// The next goal embedding per env.
+    pub next_goal: &'a [f32],
+    /// The action id each env just executed (the policy's next previous action; the policy
+    /// ignores it where the next mask is 0).
+    pub next_prev_actions: &'a [u32],
+    /// 0.0 where the episode ended with this action, else 1.0.
+    pub next_masks: &'a [f32],
+}
+
+/// The storage; `insert` fills it step by step, `compute_returns` finishes it.
+pub struct RolloutStorage {
+    shape: RolloutShape,
+    obs: Vec<f32>,
+    goal: Vec<f32>,
+    prev_actions: Vec<u32>,
+    masks: Vec<f32>,
+    hidden_first: Vec<f32>,
+    hidden_last: Vec<f32>,
+    actions: Vec<u32>,
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    step: usize,
+}
+
+/// One recurrent minibatch: complete `num_steps` sequences of a subset of environments,
+/// time-major (`t * num_envs + j`), with the GRU state at the first step.
+#[derive(Clone, Debug)]
+pub struct RecurrentMinibatch {
+    /// Which storage environments these sequences are, in batch order.
+    pub env_indices: Vec<usize>,
+    /// Sequence length.
+    pub num_steps: usize,
+    /// Environments in this batch.
+    pub num_envs: usize,
+    /// Observation embeddings, `T * n * obs_dim`.
+    pub obs: Vec<f32>,
+    /// Goal embeddings, `T * n * goal_dim`.
+    pub goal: Vec<f32>,
+    /// Previous-action indices, `T * n`.
+    pub prev_actions: Vec<u32>,
+    /// Episode-start masks, `T * n`.
+    pub masks: Vec<f32>,
+    /// GRU state before step 0, `layers * n * hidden`.
+    pub hidden0: Vec<f32>,
+    /// Actions taken, `T * n`.
+    pub actions: Vec<u32>,
+    /// Log-probabilities under the acting policy.
+    pub old_log_probs: Vec<f32>,
+    /// Value predictions of the acting policy.
+    pub old_values: Vec<f32>,
+    /// GAE returns.
+    pub returns: Vec<f32>,
+    /// GAE advantages.
+    pub advantages: Vec<f32>,
+}
+
+impl RolloutStorage {
+    /// Empty storage of this shape.
+    pub fn new(shape: RolloutShape) -> Result<Self> {
+        let RolloutShape {
+            num_steps: t,
+            num_envs: n,
+            obs_dim,
+            goal_dim,
+            ..
+        } = shape;
+        if t == 0
+            || n == 0
+            || obs_dim == 0
+            || goal_dim == 0
+            || shape.hidden_layers == 0
+            || shape.hidden_size == 0
+        {
+            bail!("rollout shape must have no zero size: {shape:?}");
+        }
+        Ok(RolloutStorage {
+            shape,
+            obs: vec![0.0; (t + 1) * n * obs_dim],
+            goal: vec![0.0; (t + 1) * n * goal_dim],
+            prev_actions: vec![0; (t + 1) * n],
+            masks: vec![0.0; (t + 1) * n],
+            hidden_first: vec![0.0; shape.hidden_len()],
+            hidden_last: vec![0.0; shape.hidden_len()],
+            actions: vec![0; t * n],
+            log_probs: vec![0.0; t * n],
+            values: vec![0.0; (t + 1) * n],
+            rewards: vec![0.0; t * n],
+            advantages: vec![0.0; t * n],
+            returns: vec![0.0; t * n],
+            step: 0,
+        })
+    }
+
+    /// The shape it was made with.
+    pub fn shape(&self) -> RolloutShape {
+        self.shape
+    }
+
+    /// Steps inserted since the last `after_update`.
+    pub fn step(&self) -> usize {
+        self.step
+    }
+
+    /// Sets the first row (observations, goals, previous actions, masks, GRU state) before the
+    /// first rollout; later rollouts start from the previous rollout's last row.
+    pub fn set_first(
+        &mut self,
+        obs: &[f32],
+        goal: &[f32],
+        prev_actions: &[u32],
+        masks: &[f32],
+        hidden: &[f32],
+    ) -> Result<()> {
+        let n = self.shape.num_envs;
+        check_len("obs", obs.len(), n * self.shape.obs_dim)?;
+        check_len("goal", goal.len(), n * self.shape.goal_dim)?;
+        check_len("prev_actions", prev_actions.len(), n)?;
+        check_len("masks", masks.len(), n)?;
+        check_len("hidden", hidden.len(), self.shape.hidden_len())?;
+        self.obs[..obs.len()].copy_from_slice(obs);
+        self.goal[..goal.len()].copy_from_slice(goal);
+        self.prev_actions[..n].copy_from_slice(prev_actions);
+        self.masks[..n].copy_from_slice(masks);
+        self.hidden_first.copy_from_slice(hidden);
+        self.hidden_last.copy_from_slice(hidden);
+        self.step = 0;
+        Ok(())
+    }
+
+    /// The policy inputs at the current step: (obs, goal, prev_actions, masks, hidden).
+    pub fn current_inputs(&self) -> (&[f32], &[f32], &[u32], &[f32], &[f32]) {
+        let (n, t) = (self.shape.num_envs, self.step);
+        let (od, gd) = (self.shape.obs_dim, self.shape.goal_dim);
+        (
+            &self.obs[t * n * od..(t + 1) * n * od],
+            &self.goal[t * n * gd..(t + 1) * n * gd],
+            &self.prev_actions[t * n..(t + 1) * n],
+            &self.masks[t * n..(t + 1) * n],
+            &self.hidden_last,
+        )
+    }
+
+    /// Appends one step for every environment.
+    pub fn insert(&mut self, rec: &StepRecord<'_>) -> Result<()> {
+        let RolloutShape {
+            num_steps,
+            num_envs: n,
+            obs_dim,
+            goal_dim,
+            ..
+        } = self.shape;
+        if self.step >= num_steps {
+            bail!("rollout storage is full ({num_steps} steps); call after_update first");
+        }
+        check_len("actions", rec.actions.len(), n)?;
+        check_len("log_probs", rec.log_probs.len(), n)?;
+        check_len("values", rec.values.len(), n)?;
+        check_len("rewards", rec.rewards.len(), n)?;
+        check_len(
+            "hidden_after",
+            rec.hidden_after.len(),
+            self.shape.hidden_len(),
+        )?;
+        check_len("next_obs", rec.next_obs.len(), n * obs_dim)?;
+        check_len("next_goal", rec.next_goal.len(), n * goal_dim)?;
+        check_len("next_prev_actions", rec.next_prev_actions.len(), n)?;
+        check_len("next_masks", rec.next_masks.len(), n)?;
+        let t = self.step;
+        self.actions[t * n..(t + 1) * n].copy_from_slice(rec.actions);
+        self.log_probs[t * n..(t + 1) * n].copy_from_slice(rec.log_probs);
+        self.values[t * n..(t + 1) * n].copy_from_slice(rec.values);
+        self.rewards[t * n..(t + 1) * n].copy_from_slice(rec.rewards);
+        let t1 = t + 1;
+        self.obs[t1 * n * obs_dim..(t1 + 1) * n * obs_dim].copy_from_slice(rec.next_obs);
+        self.goal[t1 * n * goal_dim..(t1 + 1) * n * goal_dim].copy_from_slice(rec.next_goal);
+        self.prev_actions[t1 * n..(t1 + 1) * n].copy_from_slice(rec.next_prev_actions);
+        self.masks[t1 * n..(t1 + 1) * n].copy_from_slice(rec.next_masks);
+        self.hidden_last.copy_from_slice(rec.hidden_after);
+        self.step += 1;
+        Ok(())
+    }
+
+    /// GAE over the full rollout, given the bootstrap values of the last observations.
+    pub fn compute_returns(&mut self, next_values: &[f32], gamma: f32, lambda: f32) -> Result<()> {
+        let RolloutShape {
+            num_steps,
+            num_envs: n,
+            ..
+        } = self.shape;
+        if self.step != num_steps {
+            bail!(
+                "compute_returns needs a full rollout: {} of {num_steps} steps inserted",
+                self.step
+            );
+        }
+        check_len("next_values", next_values.len(), n)?;
+        self.values[num_steps * n..].copy_from_slice(next_values);
+        let (adv, ret) = gae(
+            &self.rewards,
+            &self.values,
+            &self.masks[n..],
+            n,
+            gamma,
+            lambda,
+        )?;
+        self.advantages = adv;
+        self.returns = ret;
+        Ok(())
+    }
+
+    /// Advantages of the last `compute_returns`, time-major.
+    pub fn advantages(&self) -> &[f32] {
+        &self.advantages
+    }
+
+    /// Returns of the last `compute_returns`, time-major.
+    pub fn returns(&self) -> &[f32] {
+        &self.returns
+    }
+
+    /// Rewards of the current rollout, time-major.
+    pub fn rewards(&self) -> &[f32] {
+        &self.rewards
+    }
+
+    /// Splits the environments into `num_mini_batch` random groups and returns each group's
+    /// full sequences (habitat-baselines' recurrent generator). `num_envs` must divide evenly.
+    pub fn recurrent_minibatches(
+        &self,
+        num_mini_batch: usize,
+        rng: &mut impl Rng,
+    ) -> Result<Vec<RecurrentMinibatch>> {
+        let RolloutShape {
+            num_steps: t_len,
+            num_envs: n,
+            obs_dim,
+            goal_dim,
+            hidden_layers,
+            hidden_size,
+        } = self.shape;
+        if num_mini_batch == 0 || n % num_mini_batch != 0 {
+            bail!(
+                "num_envs ({n}) must be a positive multiple of num_mini_batch ({num_mini_batch})"
+            );
+        }
+        if self.step != t_len {
+            bail!(
+                "minibatches need a full rollout: {} of {t_len} steps inserted",
+                self.step
+            );
+        }
+        let per_batch = n / num_mini_batch;
+        let mut perm: Vec<usize> = (0..n).collect();
+        perm.shuffle(rng);
+        let mut out = Vec::with_capacity(num_mini_batch);
+        for chunk in perm.chunks(per_batch) {
+            let m = chunk.len();
+            let mut mb = RecurrentMinibatch {
+                env_indices: chunk.to_vec(),
+                num_steps: t_len,
+                num_envs: m,
+                obs: Vec::with_capacity(t_len * m * obs_dim),
+                goal: Vec::with_capacity(t_len * m * goal_dim),
+                prev_actions: Vec::with_capacity(t_len * m),
+                masks: Vec::with_capacity(t_len * m),
+                hidden0: Vec::with_capacity(hidden_layers * m * hidden_size),
+                actions: Vec::with_capacity(t_len * m),
+                old_log_probs: Vec::with_capacity(t_len * m),
+                old_values: Vec::with_capacity(t_len * m),
+                returns: Vec::with_capacity(t_len * m),
+                advantages: Vec::with_capacity(t_len * m),
+            };
+            for t in 0..t_len {
+                for &e in chunk {
+                    let i = t * n + e;
+                    mb.obs
+                        .extend_from_slice(&self.obs[i * obs_dim..(i + 1) * obs_dim]);
+                    mb.goal
+                        .extend_from_slice(&self.goal[i * goal_dim..(i + 1) * goal_dim]);
+                    mb.prev_actions.push(self.prev_actions[i]);
+                    mb.masks.push(self.masks[i]);
+                    mb.actions.push(self.actions[i]);
+                    mb.old_log_probs.push(self.log_probs[i]);
+                    mb.old_values.push(self.values[i]);
+                    mb.returns.push(self.returns[i]);
+                    mb.advantages.push(self.advantages[i]);
+                }
+            }
+            for l in 0..hidden_layers {
+                for &e in chunk {
+                    let start = (l * n + e) * hidden_size;
+                    mb.hidden0
+                        .extend_from_slice(&self.hidden_first[start..start + hidden_size]);
+                }
+            }
+            out.push(mb);
+        }
+        Ok(out)
+    }
+
+    /// Starts the next rollout from the last row of this one.
+    pub fn after_update(&mut self) {
+        let RolloutShape {
+            num_steps: t,
+            num_envs: n,
+            obs_dim,
+            goal_dim,
+            ..
+        } = self.shape;
+        let last = self.step.min(t);
+        self.obs
+            .copy_within(last * n * obs_dim..(last + 1) * n * obs_dim, 0);
+        self.goal
+            .copy_within(last * n * goal_dim..(last + 1) * n * goal_dim, 0);
+        self.prev_actions.copy_within(last * n..(last + 1) * n, 0);
+        self.masks.copy_within(last * n..(last + 1) * n, 0);
+        self.hidden_first.copy_from_slice(&self.hidden_last);
+        self.step = 0;
+    }
+}
+
+fn check_len(what: &str, got: usize, want: usize) -> Result<()> {
+    if got != want {
+        bail!("rollout {what}: length {got}, expected {want}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn shape() -> RolloutShape {
+        RolloutShape {
+            num_steps: 3,
+            num_envs: 4,
+            obs_dim: 2,
+            goal_dim: 1,
+            hidden_layers: 2,
+            hidden_size: 2,
+        }
+    }
+
+    /// Fills a storage where every value encodes (t, e) so that slices can be checked.
+    fn filled() -> RolloutStorage {
+        let s = shape();
+        let mut st = RolloutStorage::new(s).unwrap();
+        let n = s.num_envs;
+        let hidden: Vec<f32> = (0..s.hidden_len()).map(|i| i as f32).collect();
+        let obs0: Vec<f32> = (0..n * 2).map(|i| (i / 2) as f32).collect();
+        st.set_first(&obs0, &vec![0.0; n], &vec![0; n], &vec![0.0; n], &hidden)
+            .unwrap();
+        for t in 0..s.num_steps {
+            let code = |e: usize| (100 * (t + 1) + e) as f32;
+            let actions: Vec<u32> = (0..n).map(|e| ((t + e) % 4) as u32).collect();
+            let log_probs: Vec<f32> = (0..n).map(|e| -code(e)).collect();
+            let values: Vec<f32> = (0..n).map(|e| code(e) + 0.5).collect();
+            let rewards: Vec<f32> = (0..n).map(|e| code(e) * 0.01).collect();
+            let next_obs: Vec<f32> = (0..n * 2).map(|i| code(i / 2)).collect();
+            let next_goal: Vec<f32> = (0..n).map(code).collect();
+            let prev: Vec<u32> = actions.iter().map(|a| a + 1).collect();
+            let masks: Vec<f32> = (0..n)
+                .map(|e| if (t + e) % 3 == 0 { 0.0 } else { 1.0 })
+                .collect();
+            let hidden_after: Vec<f32> = (0..s.hidden_len()).map(|i| code(i) * 10.0).collect();
+            st.insert(&StepRecord {
+                actions: &actions,
+                log_probs: &log_probs,
+                values: &values,
+                rewards: &rewards,
+                hidden_after: &hidden_after,
+                next_obs: &next_obs,
+                next_goal: &next_goal,
+                next_prev_actions: &prev,
+                next_masks: &masks,
+            })
+            .unwrap();
+        }
+        st.compute_returns(&vec![1.0; n], 0.99, 0.95).unwrap();
+        st
+    }
+
+    #[test]
+    fn minibatches_cover_every_env_once_with_its_own_sequence() {
+        let st = filled();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mbs = st.recurrent_minibatches(2, &mut rng).unwrap();
+        assert_eq!(mbs.len(), 2);
+        let mut seen: Vec<usize> = mbs.iter().flat_map(|m| m.env_indices.clone()).collect();
+        seen.sort();
+        assert_eq!(seen, vec![0, 1, 2, 3]);
+        let n = st.shape.num_envs;
+        for mb in &mbs {
+            assert_eq!(mb.num_envs, 2);
+            for t in 0..mb.num_steps {
+                for (j, &e) in mb.env_indices.iter().enumerate() {
+                    let k = t * mb.num_envs + j;
+                    let i = t * n + e;
+                    assert_eq!(mb.actions[k], st.actions[i]);
+                    assert_eq!(mb.old_log_probs[k], st.log_probs[i]);
+                    assert_eq!(mb.advantages[k], st.advantages[i]);
+                    assert_eq!(mb.returns[k], st.returns[i]);
+                    assert_eq!(mb.masks[k], st.masks[i]);
+                    assert_eq!(&mb.obs[k * 2..k * 2 + 2], &st.obs[i * 2..i * 2 + 2]);
+                }
+            }
+            // Hidden state at the sequence start is the env's own, per layer.
+            for l in 0..2 {
+                for (j, &e) in mb.env_indices.iter().enumerate() {
+                    let got = &mb.hidden0[(l * 2 + j) * 2..(l * 2 + j) * 2 + 2];
+                    let want = &st.hidden_first[(l * n + e) * 2..(l * n + e) * 2 + 2];
+                    assert_eq!(got, want);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn uneven_split_and_partial_rollout_are_errors() {
+        let st = filled();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        assert!(st.recurrent_minibatches(3, &mut rng).is_err());
+        let fresh = RolloutStorage::new(shape()).unwrap();
+        assert!(fresh.recurrent_minibatches(2, &mut rng).is_err());
+    }
+
+    #[test]
+    fn after_update_carries_last_row_and_hidden() {
+        let mut st = filled();
+        let n = st.shape.num_envs;
+        let last_obs = st.obs[3 * n * 2..4 * n * 2].to_vec();
+        let last_masks = st.masks[3 * n..4 * n].to_vec();
+        let last_hidden = st.hidden_last.clone();
+        st.after_update();
+        let (obs, _, _, masks, hidden) = st.current_inputs();
+        assert_eq!(obs, &last_obs[..]);
+        assert_eq!(masks, &last_masks[..]);
+        assert_eq!(hidden, &last_hidden[..]);
+        assert_eq!(st.hidden_first, last_hidden);
+        assert_eq!(st.step(), 0);
+    }
+
+    #[test]
+    fn insert_past_capacity_and_bad_lengths_are_errors() {
+        let mut st = filled();
+        let n = 4;
+        let z = vec![0.0f32; 64];
+        let a = vec![0u32; n];
+        let rec = StepRecord {
+            actions: &a,
+            log_probs: &z[..n],
+            values: &z[..n],
+            rewards: &z[..n],
+            hidden_after: &z[..16],
+            next_obs: &z[..8],
+            next_goal: &z[..4],
+            next_prev_actions: &a,
+            next_masks: &z[..n],
+        };
+        assert!(st.insert(&rec).unwrap_err().to_string().contains("full"));
+        st.after_update();
+        let bad = StepRecord {
+            next_obs: &z[..7],
+            ..rec.clone()
+        };
+        assert!(st
+            .insert(&bad)
+            .unwrap_err()
+            .to_string()
+            .contains("next_obs"));
+        assert!(st.insert(&rec).is_ok());
+    }
+}

@@ -1,0 +1,257 @@
+//! The simulator's environments behind the trainer's `TrainEnvs`: N `Env`s stepped in parallel
+//! (rayon), observations rendered straight into one contiguous buffer, and every finished
+//! episode replaced at once by a freshly generated ImageNav episode in a random training house,
+//! its goal view drawn anew (view augmentation). The oracle's labels turn to face the goal view
+//! before STOP, which is what the view reward pays for.
+
+use std::sync::Arc;
+
+use anyhow::{bail, Result};
+use rayon::prelude::*;
+use zsel_msgs::Action;
+use zsel_sim_bridge::env::{Env, EnvConfig};
+use zsel_sim_bridge::goal::GoalData;
+use zsel_sim_bridge::nav::NavConfig;
+use zsel_sim_bridge::render::{CameraConfig, FrameMut};
+use zsel_sim_bridge::scene::{mix64, wrap_angle, SceneSplit, SimRng};
+use zsel_sim_bridge::task::{generate_episode, GeneratorConfig, TaskKind, WorldCache};
+
+use crate::envs::{EpisodeEnd, StepResult, TrainEnvs};
+
+/// Within this angle (degrees) of the goal view the oracle label is STOP rather than a turn.
+pub const ORACLE_VIEW_TOLERANCE_DEG: f32 = 15.0;
+
+struct Slot {
+    env: Env,
+    rng: SimRng,
+}
+
+/// N ImageNav training environments over a fixed set of houses.
+pub struct SimTrainEnvs {
+    slots: Vec<Slot>,
+    worlds: Arc<WorldCache>,
+    houses: Arc<Vec<u64>>,
+    res: usize,
+    obs: Vec<u8>,
+    goals: Vec<u8>,
+    generator: GeneratorConfig,
+}
+
+/// Starts a fresh training episode in `slot`, writing its first observation and goal image.
+fn new_episode(
+    slot: &mut Slot,
+    worlds: &WorldCache,
+    houses: &[u64],
+    gen: &GeneratorConfig,
+    obs: &mut [u8],
+    goal: &mut [u8],
+) -> Result<()> {
+    let mut last_err = None;
+    for _ in 0..20 {
+        let seed = houses[slot.rng.below(houses.len())];
+        let world = worlds.get(seed);
+        let index = (slot.rng.next_u64() % 1_000_000_000) as usize;
+        let episode =
+            match generate_episode(&world, TaskKind::ImageNav, SceneSplit::Train, index, gen) {
+                Ok(e) => e,
+                Err(e) => {
+                    last_err = Some(anyhow::Error::from(e));
+                    continue;
+                }
+            };
+        let g = slot.env.reset(
+            &episode,
+            FrameMut {
+                rgb: obs,
+                depth: None,
+                semantic: None,
+            },
+        )?;
+        match g {
+            GoalData::Image(img) if img.as_raw().len() == goal.len() => {
+                goal.copy_from_slice(img.as_raw());
+                return Ok(());
+            }
+            GoalData::Image(img) => bail!(
+                "goal image of {} bytes, expected {}",
+                img.as_raw().len(),
+                goal.len()
+            ),
+            other => bail!(
+                "training episodes need image goals, got {:?}",
+                other.modality()
+            ),
+        }
+    }
+    Err(last_err.unwrap_or_else(|| anyhow::anyhow!("no training episode could be generated")))
+}
+
+/// The oracle action, turning toward the goal view instead of stopping when more than
+/// [`ORACLE_VIEW_TOLERANCE_DEG`] off.
+pub fn oracle_with_view(env: &Env) -> Action {
+    let a = env.oracle_action().unwrap_or(Action::Stop);
+    if a != Action::Stop {
+        return a;
+    }
+    match (env.goal_heading(), env.pose()) {
+        (Some(goal), Some(pose)) => {
+            let d = wrap_angle(goal - pose.heading);
+            if d > ORACLE_VIEW_TOLERANCE_DEG.to_radians() {
+                Action::TurnLeft
+            } else if d < -ORACLE_VIEW_TOLERANCE_DEG.to_radians() {
+                Action::TurnRight
+            } else {
+                Action::Stop
+            }
+        }
+        _ => a,
+    }
+}
+
+impl SimTrainEnvs {
+    /// `n` environments at side `res` drawing episodes from `houses` (training scene seeds).
+    pub fn new(n: usize, houses: Vec<u64>, res: usize, seed: u64) -> Result<Self> {
+        if n == 0 || houses.is_empty() {
+            bail!(
+                "training environments need at least one env ({n}) and one house ({})",
+                houses.len()
+            );
+        }
+        if let Some(h) = houses
+            .iter()
+            .find(|h| SceneSplit::of_seed(**h) != Some(SceneSplit::Train))
+        {
+            bail!("scene {h} is not a training scene");
+        }
+        let config = EnvConfig {
+            camera: CameraConfig::with_size(res, res),
+            ..EnvConfig::training()
+        };
+        let worlds = Arc::new(WorldCache::new(NavConfig::default(), houses.len()));
+        let mut slots = Vec::with_capacity(n);
+        for i in 0..n {
+            let s = mix64(seed ^ (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            slots.push(Slot {
+                env: Env::new(config, worlds.clone(), s)?,
+                rng: SimRng::new(s ^ 0xe9150de),
+            });
+        }
+        let len = res * res * 3;
+        let mut envs = SimTrainEnvs {
+            slots,
+            worlds,
+            houses: Arc::new(houses),
+            res,
+            obs: vec![0; n * len],
+            goals: vec![0; n * len],
+            generator: GeneratorConfig::default(),
+        };
+        let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
+        envs.slots
+            .par_iter_mut()
+            .zip(envs.obs.par_chunks_mut(len))
+            .zip(envs.goals.par_chunks_mut(len))
+            .map(|((slot, o), g)| new_episode(slot, &worlds, &houses, &gen, o, g))
+            .collect::<Result<Vec<()>>>()?;
+        Ok(envs)
+    }
+}
+
+impl TrainEnvs for SimTrainEnvs {
+    fn num_envs(&self) -> usize {
+        self.slots.len()
+    }
+
+    fn resolution(&self) -> usize {
+        self.res
+    }
+
+    fn observations(&self) -> &[u8] {
+        &self.obs
+    }
+
+    fn goal_images(&self) -> &[u8] {
+        &self.goals
+    }
+
+    fn oracle_actions(&mut self) -> Result<Vec<Action>> {
+        Ok(self
+            .slots
+            .par_iter()
+            .map(|s| oracle_with_view(&s.env))
+            .collect())
+    }
+
+    fn step(&mut self, actions: &[Action]) -> Result<Vec<StepResult>> {
+        if actions.len() != self.slots.len() {
+            bail!(
+                "{} actions for {} environments",
+                actions.len(),
+                self.slots.len()
+            );
+        }
+        let len = self.res * self.res * 3;
+        let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
+        self.slots
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(len))
+            .zip(self.goals.par_chunks_mut(len))
+            .zip(actions.par_iter())
+            .map(|(((slot, o), g), a)| {
+                let info = slot.env.step(
+                    *a,
+                    FrameMut {
+                        rgb: o,
+                        depth: None,
+                        semantic: None,
+                    },
+                )?;
+                let mut end = None;
+                if info.done {
+                    if let Some(m) = slot.env.result() {
+                        end = Some(EpisodeEnd {
+                            success: m.success,
+                            spl: m.spl,
+                            soft_spl: m.soft_spl,
+                            steps: m.steps,
+                            distance_to_goal: m.distance_to_goal,
+                        });
+                    }
+                    new_episode(slot, &worlds, &houses, &gen, o, g)?;
+                }
+                Ok(StepResult {
+                    reward: info.reward,
+                    done: info.done,
+                    end,
+                })
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zsel_sim_bridge::scene::scene_seeds;
+
+    #[test]
+    fn the_view_oracle_solves_training_episodes() {
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let mut envs = SimTrainEnvs::new(3, houses, 32, 4).unwrap();
+        assert!(envs.observations().iter().any(|p| *p != 0));
+        let mut ends = Vec::new();
+        for _ in 0..400 {
+            let a = envs.oracle_actions().unwrap();
+            for r in envs.step(&a).unwrap() {
+                ends.extend(r.end);
+            }
+            if ends.len() >= 6 {
+                break;
+            }
+        }
+        assert!(ends.len() >= 6, "{} episodes ended", ends.len());
+        let success = ends.iter().filter(|e| e.success).count();
+        assert_eq!(success, ends.len(), "{ends:?}");
+        assert!(SimTrainEnvs::new(1, vec![scene_seeds(SceneSplit::Test).start], 32, 1).is_err());
+    }
+}

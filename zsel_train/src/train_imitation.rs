@@ -1,0 +1,214 @@
+//! The imitation warm-start stage (DAgger): round 0 follows the oracle, later rounds execute the
+//! learner's own samples (the oracle's with probability β/2^(r−1)) while recording the oracle's
+//! labels; after each round the policy is trained on the aggregated data. A checkpoint is taken
+//! after every round (the aggregated data is not saved: a resumed round collects afresh).
+
+use std::time::Instant;
+
+use anyhow::Result;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use zsel_node::model_files::Part;
+use zsel_node::nn::Policy;
+
+use crate::checkpoint::{load, load_varmap, save_atomic, trainable_vars, varmap_tensors};
+use crate::collect::{Acting, Collector, FrozenEncoders};
+use crate::config::ImitationConfig;
+use crate::csv_log::CsvLog;
+use crate::curves::{plot_csv, Panel};
+use crate::envs::TrainEnvs;
+use crate::imitation::{imitation_update, ImitationBuffer, ImitationSettings};
+use crate::optim::{Adam, AdamConfig};
+use crate::progress::Progress;
+use crate::rollout::{RolloutShape, RolloutStorage};
+use crate::stage::StageDir;
+
+/// Progress of the stage, saved in its checkpoint.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct ImitationState {
+    /// Rounds completed.
+    pub rounds: usize,
+    /// Env steps collected in completed rounds.
+    pub env_steps: u64,
+    /// Seconds of training so far, over all sessions.
+    pub wall_s: f64,
+}
+
+/// The CSV columns of the imitation log (one row per round).
+pub const IMITATION_COLUMNS: &[&str] = &[
+    "env_steps",
+    "round",
+    "beta",
+    "success",
+    "spl",
+    "episode_length",
+    "cross_entropy",
+    "accuracy",
+    "value_loss",
+    "buffer_steps",
+    "steps_per_s",
+    "wall_s",
+];
+
+/// The learning-curve panels of the imitation log.
+pub fn imitation_panels() -> Vec<Panel> {
+    vec![
+        Panel::new("success and SPL while collecting", &["success", "spl"]),
+        Panel::new("oracle-label accuracy", &["accuracy"]),
+        Panel::new("cross-entropy", &["cross_entropy"]),
+        Panel::new("beta (oracle share)", &["beta"]),
+    ]
+}
+
+/// The oracle-execution probability of round `r`.
+pub fn round_beta(cfg: &ImitationConfig, r: usize) -> f32 {
+    if r == 0 {
+        1.0
+    } else {
+        cfg.beta * 0.5f32.powi(r as i32 - 1)
+    }
+}
+
+/// Runs (or resumes) the stage until `cfg.rounds` rounds are done.
+pub fn train_imitation<E: TrainEnvs>(
+    envs: E,
+    enc: &FrozenEncoders<'_>,
+    policy: &Part<Policy>,
+    cfg: &ImitationConfig,
+    dir: &StageDir,
+    resume: bool,
+    seed: u64,
+) -> Result<ImitationState> {
+    let pc = *policy.net.config();
+    let mut opt = Adam::new(
+        trainable_vars(&policy.vars),
+        AdamConfig {
+            lr: cfg.lr,
+            ..Default::default()
+        },
+    )?;
+    let ckpt = dir.checkpoint();
+    let resumed = resume && ckpt.exists();
+    let mut state = ImitationState::default();
+    if resumed {
+        let (tensors, s): (_, ImitationState) = load(&ckpt)?;
+        load_varmap(&policy.vars, &tensors, "policy.", &ckpt)?;
+        opt.load_state(&tensors, "adam.")?;
+        state = s;
+    }
+    if state.rounds >= cfg.rounds {
+        return Ok(state);
+    }
+    let mut log = CsvLog::open(
+        &dir.csv(),
+        IMITATION_COLUMNS,
+        resumed.then_some(state.env_steps as f64),
+    )?;
+    let n = envs.num_envs();
+    let mut collector = Collector::new(
+        envs,
+        enc,
+        pc.embedding_size,
+        pc.num_layers,
+        pc.hidden_size,
+        seed ^ (state.rounds as u64) << 20,
+        200,
+    )?;
+    let shape = RolloutShape {
+        num_steps: cfg.seq_len,
+        num_envs: n,
+        obs_dim: pc.embedding_size,
+        goal_dim: pc.embedding_size,
+        hidden_layers: pc.num_layers,
+        hidden_size: pc.hidden_size,
+    };
+    let num_mini_batch = (n / cfg.batch.max(1)).max(1);
+    let num_mini_batch = if n % num_mini_batch == 0 {
+        num_mini_batch
+    } else {
+        1
+    };
+    let settings = ImitationSettings {
+        epochs: cfg.epochs_per_round,
+        num_mini_batch,
+        value_loss_coef: cfg.value_loss_coef,
+        max_grad_norm: 1.0,
+    };
+    let mut buffer = ImitationBuffer::new(cfg.max_buffer_steps);
+    let mut rng = StdRng::seed_from_u64(seed.wrapping_add(state.rounds as u64));
+    let total_steps = cfg.steps_per_round * cfg.rounds as u64;
+    let mut progress = Progress::new("imitation", state.env_steps, total_steps, 60.0);
+    if resumed {
+        progress.println(&format!(
+            "resumed after round {} ({} env steps)",
+            state.rounds, state.env_steps
+        ));
+    }
+    let mut storage = RolloutStorage::new(shape)?;
+    collector.start(&mut storage)?;
+    while state.rounds < cfg.rounds {
+        let beta = round_beta(cfg, state.rounds);
+        let t0 = Instant::now();
+        let mut collected = 0u64;
+        let window_before = collector.window.total;
+        while collected < cfg.steps_per_round {
+            let timing =
+                collector.collect(&mut storage, &policy.net, enc, Acting::OracleMix { beta })?;
+            let boot = collector.bootstrap_values(&policy.net)?;
+            storage.compute_returns(&boot, 0.99, 0.95)?;
+            collected += timing.env_steps;
+            let mut next = RolloutStorage::new(shape)?;
+            collector.start(&mut next)?;
+            buffer.push(std::mem::replace(&mut storage, next));
+            let (_, success, spl, _) = collector.window.means();
+            progress.update(
+                state.env_steps + collected,
+                &format!(
+                    "round {} beta {beta:.2} success {:.1}% spl {:.1}%",
+                    state.rounds,
+                    100.0 * success,
+                    100.0 * spl
+                ),
+            );
+        }
+        let collect_s = t0.elapsed().as_secs_f64();
+        let stats = imitation_update(&policy.net, &mut opt, &buffer, &settings, &mut rng)?;
+        let dt = t0.elapsed().as_secs_f64();
+        state.rounds += 1;
+        state.env_steps += collected;
+        state.wall_s += dt;
+        let (_, success, spl, len) = collector.window.means();
+        let finished = collector.window.total - window_before;
+        log.append(&[
+            state.env_steps as f64,
+            state.rounds as f64,
+            beta as f64,
+            success,
+            spl,
+            len,
+            stats.cross_entropy,
+            stats.accuracy,
+            stats.value_loss,
+            buffer.steps() as f64,
+            collected as f64 / collect_s.max(1e-9),
+            state.wall_s,
+        ])?;
+        progress.println(&format!(
+            "round {} done: {finished} episodes, accuracy {:.1}%, cross-entropy {:.3}, {:.0} s",
+            state.rounds,
+            100.0 * stats.accuracy,
+            stats.cross_entropy,
+            dt
+        ));
+        let mut tensors = varmap_tensors(&policy.vars, "policy.");
+        tensors.extend(opt.state_tensors("adam.")?);
+        save_atomic(&ckpt, &tensors, &state)?;
+        plot_csv(&dir.csv(), "env_steps", &imitation_panels(), &dir.curves())?;
+    }
+    progress.finish(&format!(
+        "{} rounds, {} env steps",
+        state.rounds, state.env_steps
+    ));
+    Ok(state)
+}
