@@ -102,11 +102,12 @@ impl RoomGrid {
     /// Room id at a point ([`NO_ROOM`] outside the grid or the rooms).
     #[inline(always)]
     pub fn at(&self, x: f32, y: f32) -> u8 {
-        let ix = ((x - self.origin.x) * self.inv_cell) as i32;
-        let iy = ((y - self.origin.y) * self.inv_cell) as i32;
-        if x < self.origin.x || y < self.origin.y || ix >= self.nx || iy >= self.ny {
+        let fx = (x - self.origin.x) * self.inv_cell;
+        let fy = (y - self.origin.y) * self.inv_cell;
+        // Also false for NaN.
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f32 && fy < self.ny as f32) {
             return NO_ROOM;
         }
-        self.ids[(iy * self.nx + ix) as usize]
+        self.ids[fy as usize * self.nx as usize + fx as usize]
     }
 }

@@ -7,7 +7,7 @@
 
 use super::{Camera, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
 use crate::scene::{
-    Footprint, Material, Pose, Rect, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL,
+    Footprint, Pose, Rect, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL,
 };
 use glam::Vec2;
 
@@ -15,7 +15,13 @@ use glam::Vec2;
 const MAX_HITS: usize = 48;
 /// Light direction on the floor plane for side faces.
 const LIGHT: Vec2 = Vec2::new(0.6, 0.8);
-const FALLBACK: Material = Material::plain([128, 128, 128]);
+const FALLBACK: Shader = Shader {
+    pattern: crate::scene::Pattern::Plain,
+    base: [128.0, 128.0, 128.0],
+    accent: [128.0, 128.0, 128.0],
+    scale: 1.0,
+    inv_scale: 1.0,
+};
 
 /// A prism in render form.
 #[derive(Clone, Copy, Debug)]
@@ -278,19 +284,51 @@ fn falloff(t: f32) -> f32 {
     1.0 / (1.0 + 0.012 * t * t)
 }
 
+/// Block scratch views: packed RGB (0x00BBGGRR) per pixel, depth, semantics.
 struct Out<'a, const DEPTH: bool, const SEM: bool> {
-    rgb: &'a mut [u8],
+    rgb: &'a mut [u32],
     depth: &'a mut [f32],
     sem: &'a mut [SemanticPixel],
 }
 
+/// Scales the three 8-bit channels of a packed texel by `kf / 256` (kf ≤ 256) with two
+/// multiplies (red and blue together, then green).
+#[inline(always)]
+fn shade_packed(texel: u32, kf: u32) -> u32 {
+    let rb = ((texel & 0x00FF_00FF) * kf >> 8) & 0x00FF_00FF;
+    let g = ((texel & 0x0000_FF00) * kf >> 8) & 0x0000_FF00;
+    rb | g
+}
+
+/// Packs float channels in 0..=255 (clamped).
+#[inline(always)]
+fn pack_rgb(c: [f32; 3], k: f32) -> u32 {
+    (c[0] * k) as u8 as u32 | ((c[1] * k) as u8 as u32) << 8 | ((c[2] * k) as u8 as u32) << 16
+}
+
 impl<const DEPTH: bool, const SEM: bool> Out<'_, DEPTH, SEM> {
+    /// Writes a packed texel scaled by `k` ∈ [0, 1].
+    #[inline(always)]
+    fn put_packed(&mut self, idx: usize, texel: u32, k: f32, depth: f32, sp: SemanticPixel) {
+        self.put_shaded(idx, texel, (k * 256.0) as u32, depth, sp);
+    }
+
+    /// Writes a packed texel scaled by `kf / 256` (kf ≤ 256).
+    #[inline(always)]
+    fn put_shaded(&mut self, idx: usize, texel: u32, kf: u32, depth: f32, sp: SemanticPixel) {
+        self.rgb[idx] = shade_packed(texel, kf.min(256));
+        if DEPTH {
+            self.depth[idx] = depth;
+        }
+        if SEM {
+            self.sem[idx] = sp;
+        }
+    }
+
+    /// Writes a float colour scaled by `k`.
     #[inline(always)]
     fn put(&mut self, idx: usize, c: [f32; 3], k: f32, depth: f32, sp: SemanticPixel) {
-        let px = &mut self.rgb[idx * 3..idx * 3 + 3];
-        px[0] = (c[0] * k) as u8;
-        px[1] = (c[1] * k) as u8;
-        px[2] = (c[2] * k) as u8;
+        self.rgb[idx] = pack_rgb(c, k);
         if DEPTH {
             self.depth[idx] = depth;
         }
@@ -305,11 +343,106 @@ fn row_of(v: f32, tan_v: f32, half_h: f32) -> f32 {
     (1.0 - v / tan_v) * half_h - 0.5
 }
 
+/// Smallest integer ≥ x, clamped to [lo, hi] (no libm call; saturates on huge values).
+#[inline(always)]
+fn ceil_clamped(x: f32, lo: i32, hi: i32) -> i32 {
+    let i = x as i32;
+    (i + (x > i as f32) as i32).clamp(lo, hi)
+}
+
+/// Largest integer ≤ x, clamped to [lo, hi].
+#[inline(always)]
+fn floor_clamped(x: f32, lo: i32, hi: i32) -> i32 {
+    let i = x as i32;
+    (i - (x < i as f32) as i32).clamp(lo, hi)
+}
+
+/// Per-column coverage: which rows already hold the nearest surface.
+struct Coverage {
+    mask: [u64; super::MAX_HEIGHT / 64],
+    filled: usize,
+}
+
+impl Coverage {
+    /// Claims `row` if still free.
+    #[inline(always)]
+    fn claim(&mut self, row: usize) -> bool {
+        let bit = 1u64 << (row & 63);
+        let w = &mut self.mask[row >> 6];
+        if *w & bit != 0 {
+            return false;
+        }
+        *w |= bit;
+        self.filled += 1;
+        true
+    }
+
+    #[inline(always)]
+    fn is_free(&self, row: usize) -> bool {
+        self.mask[row >> 6] & (1u64 << (row & 63)) == 0
+    }
+}
+
 /// Renders every column of the frame.
 pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     r: &Renderer,
     cam: &Camera,
     pose: &Pose,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+    sem: &mut [SemanticPixel],
+) {
+    let h = cam.height();
+    SCRATCH.with(|cell| {
+        let mut scratch = cell.borrow_mut();
+        scratch.ensure(h);
+        let Scratch {
+            rgb: s_rgb,
+            depth: s_depth,
+            sem: s_sem,
+        } = &mut *scratch;
+        let mut out = Out::<DEPTH, SEM> {
+            rgb: s_rgb,
+            depth: s_depth,
+            sem: s_sem,
+        };
+        render_blocks::<DEPTH, SEM>(r, cam, pose, &mut out, rgb, depth, sem);
+    });
+}
+
+/// Columns are rendered in blocks of this many into a small row-major scratch that stays in
+/// L1 cache, then copied out row by row (writing the frame column by column directly
+/// thrashes the cache with strided stores).
+const BLOCK: usize = 8;
+
+/// Per-thread scratch for one block of columns.
+#[derive(Default)]
+struct Scratch {
+    rgb: Vec<u32>,
+    depth: Vec<f32>,
+    sem: Vec<SemanticPixel>,
+}
+
+impl Scratch {
+    fn ensure(&mut self, h: usize) {
+        if self.depth.len() < h * BLOCK {
+            self.rgb.resize(h * BLOCK, 0);
+            self.depth.resize(h * BLOCK, 0.0);
+            self.sem.resize(h * BLOCK, SemanticPixel::default());
+        }
+    }
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+#[allow(clippy::too_many_arguments)]
+fn render_blocks<const DEPTH: bool, const SEM: bool>(
+    r: &Renderer,
+    cam: &Camera,
+    pose: &Pose,
+    out: &mut Out<'_, DEPTH, SEM>,
     rgb: &mut [u8],
     depth: &mut [f32],
     sem: &mut [SemanticPixel],
@@ -323,211 +456,251 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     let (s, c) = pose.heading.sin_cos();
     let fwd = Vec2::new(c, s);
     let right = Vec2::new(s, -c);
-    let mut out = Out::<DEPTH, SEM> { rgb, depth, sem };
-    let words = h.div_ceil(64);
     let mut hits = [Hit::default(); MAX_HITS];
     let last_row = h as i32 - 1;
-    // Rows below the horizon are floor candidates, above are ceiling.
+    // Rows below the horizon are floor candidates, above are ceiling; their distance and
+    // brightness depend on the row only.
     let first_floor_row = cam.row_v.iter().position(|&v| v < 0.0).unwrap_or(h);
-    for col in 0..w {
-        let d = fwd + right * cam.col_u[col];
-        let (n, t_term) = trace(r, o, d, &mut hits);
-        let mut mask = [0u64; super::MAX_HEIGHT / 64];
-        let mut filled = 0usize;
-        for hit in &hits[..n] {
-            if filled >= h {
-                break;
-            }
-            let p = &r.prisms[hit.prism as usize];
-            let t_in = hit.t_in;
-            let inside = t_in <= 1e-4;
-            let (material, room) = if p.material == ROOM_WALL {
-                let q = o + d * (t_in - 0.02).max(0.0);
-                let room = r.rooms.at(q.x, q.y);
-                (r.room_wall.get(room as usize).unwrap_or(&FALLBACK), room)
-            } else {
-                let room = if p.class == CLASS_WALL {
+    let mut row_t = [0f32; super::MAX_HEIGHT];
+    let mut row_k = [0f32; super::MAX_HEIGHT];
+    for row in 0..h {
+        let t = if row < first_floor_row {
+            (ceil - eye) * cam.inv_v[row]
+        } else {
+            -eye * cam.inv_v[row]
+        }
+        .min(1e3);
+        row_t[row] = t;
+        row_k[row] = if row < first_floor_row { 0.95 } else { 0.92 } * falloff(t);
+    }
+    let ceiling_plain = r.ceiling.pattern == crate::scene::Pattern::Plain;
+    let ceiling_packed = pack_rgb(r.ceiling.base, 1.0);
+    for c0 in (0..w).step_by(BLOCK) {
+        let bw = BLOCK.min(w - c0);
+        for lc in 0..bw {
+            let col = c0 + lc;
+            let d = fwd + right * cam.col_u[col];
+            let (n, t_term) = trace(r, o, d, &mut hits);
+            let mut cov = Coverage {
+                mask: [0u64; super::MAX_HEIGHT / 64],
+                filled: 0,
+            };
+            for hit in &hits[..n] {
+                if cov.filled >= h {
+                    break;
+                }
+                let p = &r.prisms[hit.prism as usize];
+                let t_in = hit.t_in;
+                let inside = t_in <= 1e-4;
+                let is_wall = p.class == CLASS_WALL;
+                let room = if is_wall {
                     let q = o + d * (t_in - 0.02).max(0.0);
                     r.rooms.at(q.x, q.y)
                 } else {
                     p.room
                 };
-                (&r.materials[p.material as usize], room)
-            };
-            let sp = SemanticPixel {
-                instance: p.instance,
-                class: p.class,
-                room,
-            };
-            let is_wall = p.class == CLASS_WALL;
-            if !inside {
-                let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
-                let k0 = light * falloff(t_in);
-                let ra = row_of((p.z1 - eye) / t_in, cam.tan_v, half_h)
-                    .ceil()
-                    .max(0.0) as i32;
-                let rb =
-                    (row_of((p.z0 - eye) / t_in, cam.tan_v, half_h).floor() as i32).min(last_row);
-                let u = if p.material == ROOM_WALL {
-                    let q = o + d * t_in;
-                    if hit.normal.x.abs() > hit.normal.y.abs() {
-                        q.y
-                    } else {
-                        q.x
-                    }
+                let material = if p.material == ROOM_WALL {
+                    r.room_wall.get(room as usize).unwrap_or(&FALLBACK)
                 } else {
-                    hit.u
+                    &r.materials[p.material as usize]
                 };
-                let mut tc = TexCoord {
-                    u,
-                    v: 0.0,
-                    width: hit.width,
-                    v_min: p.z0,
-                    v_max: p.z1,
+                let sp = SemanticPixel {
+                    instance: p.instance,
+                    class: p.class,
+                    room,
                 };
-                for row in ra..=rb {
-                    let row = row as usize;
-                    let bit = 1u64 << (row & 63);
-                    if mask[row >> 6] & bit != 0 {
-                        continue;
-                    }
-                    mask[row >> 6] |= bit;
-                    filled += 1;
-                    let z = eye + cam.row_v[row] * t_in;
-                    tc.v = z;
-                    let texel = material.texel(tc);
-                    let ao = if is_wall {
-                        (0.72 + z * 1.1).min(1.0) * (0.8 + (ceil - z) * 1.0).min(1.0)
+                if !inside {
+                    let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
+                    let k0 = light * falloff(t_in);
+                    let inv_t = 1.0 / t_in;
+                    let ra =
+                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32);
+                    let rb = floor_clamped(
+                        row_of((p.z0 - eye) * inv_t, cam.tan_v, half_h),
+                        -1,
+                        last_row,
+                    );
+                    let u = if p.material == ROOM_WALL {
+                        let q = o + d * t_in;
+                        if hit.normal.x.abs() > hit.normal.y.abs() {
+                            q.y
+                        } else {
+                            q.x
+                        }
                     } else {
-                        (0.78 + z * 0.9).min(1.0)
+                        hit.u
                     };
-                    out.put(row * w + col, texel, k0 * ao, t_in, sp);
+                    let mut tc = TexCoord {
+                        u,
+                        v: 0.0,
+                        width: hit.width,
+                        v_min: p.z0,
+                        v_max: p.z1,
+                    };
+                    if p.material == ROOM_WALL && (room as usize) < r.wall_tex.len() {
+                        // Room walls: one baked texture column, height → texel linear in the row.
+                        let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
+                        let top = texels.len() as i32 - 1;
+                        let j0 = eye * per_m;
+                        let dj = t_in * per_m;
+                        let kf = (k0 * 256.0) as u32;
+                        for row in ra..=rb {
+                            let row = row as usize;
+                            if !cov.claim(row) {
+                                continue;
+                            }
+                            let j = super::texture::floor_bounded(j0 + cam.row_v[row] * dj)
+                                .clamp(0, top);
+                            out.put_shaded(row * BLOCK + lc, texels[j as usize], kf, t_in, sp);
+                        }
+                    } else {
+                        for row in ra..=rb {
+                            let row = row as usize;
+                            if !cov.claim(row) {
+                                continue;
+                            }
+                            let z = eye + cam.row_v[row] * t_in;
+                            tc.v = z;
+                            let texel = material.texel(tc);
+                            let ao = if is_wall {
+                                (0.72 + z * 1.1).min(1.0) * (0.8 + (ceil - z) * 1.0).min(1.0)
+                            } else {
+                                (0.78 + z * 0.9).min(1.0)
+                            };
+                            out.put(row * BLOCK + lc, texel, k0 * ao, t_in, sp);
+                        }
+                    }
+                }
+                if p.z1 < eye {
+                    // Top face, seen from above between the back and front edges.
+                    let ra = ceil_clamped(
+                        row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h),
+                        0,
+                        h as i32,
+                    );
+                    let rb = if inside {
+                        last_row
+                    } else {
+                        floor_clamped(row_of((p.z1 - eye) / t_in, cam.tan_v, half_h), -1, last_row)
+                    };
+                    for row in ra..=rb {
+                        let row = row as usize;
+                        if !cov.claim(row) {
+                            continue;
+                        }
+                        let t = (p.z1 - eye) * cam.inv_v[row];
+                        let q = o + d * t;
+                        out.put(
+                            row * BLOCK + lc,
+                            material.top_texel(q.x, q.y),
+                            0.97 * falloff(t),
+                            t,
+                            sp,
+                        );
+                    }
+                } else if p.z0 > eye {
+                    // Underside, seen from below.
+                    let ra = if inside {
+                        0
+                    } else {
+                        ceil_clamped(row_of((p.z0 - eye) / t_in, cam.tan_v, half_h), 0, h as i32)
+                    };
+                    let rb = floor_clamped(
+                        row_of((p.z0 - eye) / hit.t_out, cam.tan_v, half_h),
+                        -1,
+                        last_row,
+                    );
+                    for row in ra..=rb {
+                        let row = row as usize;
+                        if !cov.claim(row) {
+                            continue;
+                        }
+                        let t = (p.z0 - eye) * cam.inv_v[row];
+                        let q = o + d * t;
+                        out.put(
+                            row * BLOCK + lc,
+                            material.top_texel(q.x, q.y),
+                            0.5 * falloff(t),
+                            t,
+                            sp,
+                        );
+                    }
                 }
             }
-            if p.z1 < eye {
-                // Top face, seen from above between the front and back edges.
-                let ra = row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h)
-                    .ceil()
-                    .max(0.0) as i32;
-                let rb = if inside {
-                    last_row
-                } else {
-                    (row_of((p.z1 - eye) / t_in, cam.tan_v, half_h).floor() as i32).min(last_row)
-                };
-                for row in ra..=rb {
-                    let row = row as usize;
-                    let bit = 1u64 << (row & 63);
-                    if mask[row >> 6] & bit != 0 {
-                        continue;
-                    }
-                    mask[row >> 6] |= bit;
-                    filled += 1;
-                    let t = (p.z1 - eye) * cam.inv_v[row];
-                    let q = o + d * t;
-                    out.put(
-                        row * w + col,
-                        material.top_texel(q.x, q.y),
-                        0.97 * falloff(t),
-                        t,
-                        sp,
-                    );
-                }
-            } else if p.z0 > eye {
-                // Underside, seen from below.
-                let ra = if inside {
-                    0
-                } else {
-                    row_of((p.z0 - eye) / t_in, cam.tan_v, half_h)
-                        .ceil()
-                        .max(0.0) as i32
-                };
-                let rb = (row_of((p.z0 - eye) / hit.t_out, cam.tan_v, half_h).floor() as i32)
-                    .min(last_row);
-                for row in ra..=rb {
-                    let row = row as usize;
-                    let bit = 1u64 << (row & 63);
-                    if mask[row >> 6] & bit != 0 {
-                        continue;
-                    }
-                    mask[row >> 6] |= bit;
-                    filled += 1;
-                    let t = (p.z0 - eye) * cam.inv_v[row];
-                    let q = o + d * t;
-                    out.put(
-                        row * w + col,
-                        material.top_texel(q.x, q.y),
-                        0.5 * falloff(t),
-                        t,
-                        sp,
-                    );
-                }
-            }
-        }
-        if filled >= h {
-            continue;
-        }
-        // Ceiling rows, darkened near the wall ahead.
-        for row in 0..first_floor_row {
-            let bit = 1u64 << (row & 63);
-            if mask[row >> 6] & bit != 0 {
+            if cov.filled >= h {
                 continue;
             }
-            let t = ((ceil - eye) * cam.inv_v[row]).min(1e3);
-            let q = o + d * t;
-            let room = r.rooms.at(q.x, q.y);
-            let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
-            let texel = r.ceiling.top_texel(q.x, q.y);
-            out.put(
-                row * w + col,
-                texel,
-                0.95 * falloff(t) * ao,
-                t,
-                SemanticPixel {
+            // Ceiling rows, darkened near the wall ahead.
+            for row in 0..first_floor_row {
+                if !cov.is_free(row) {
+                    continue;
+                }
+                let t = row_t[row];
+                let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
+                let (texel, room) = if ceiling_plain && !SEM {
+                    (ceiling_packed, NO_ROOM)
+                } else {
+                    let q = o + d * t;
+                    let c = r.ceiling.top_texel(q.x, q.y);
+                    (pack_rgb(c, 1.0), r.rooms.at(q.x, q.y))
+                };
+                let sp = SemanticPixel {
                     instance: 0,
                     class: CLASS_CEILING,
                     room,
-                },
-            );
-        }
-        // Floor rows from the bottom up, darkened just in front of whatever stands on the floor.
-        let mut contact = 0usize;
-        for row in (first_floor_row..h).rev() {
-            let bit = 1u64 << (row & 63);
-            if mask[row >> 6] & bit != 0 {
-                continue;
+                };
+                out.put_packed(row * BLOCK + lc, texel, row_k[row] * ao, t, sp);
             }
-            let t = (-eye * cam.inv_v[row]).min(1e3);
-            while contact < n
-                && (hits[contact].t_in < t || r.prisms[hits[contact].prism as usize].z0 > 0.02)
-            {
-                contact += 1;
+            // Floor rows from the bottom up, darkened just in front of whatever stands on the floor.
+            let mut contact = 0usize;
+            for row in (first_floor_row..h).rev() {
+                if !cov.is_free(row) {
+                    continue;
+                }
+                let t = row_t[row];
+                while contact < n
+                    && (hits[contact].t_in < t || r.prisms[hits[contact].prism as usize].z0 > 0.02)
+                {
+                    contact += 1;
+                }
+                let ct = if contact < n {
+                    hits[contact].t_in
+                } else {
+                    t_term
+                };
+                let ao = (0.6 + (ct - t) * 1.2).min(1.0);
+                let q = o + d * t;
+                let room = r.rooms.at(q.x, q.y);
+                let texel = match r.floor_tex.get(room as usize) {
+                    Some(tex) => tex.at(q.x, q.y),
+                    None => 0x0080_8080,
+                };
+                out.put_packed(
+                    row * BLOCK + lc,
+                    texel,
+                    row_k[row] * ao,
+                    t,
+                    SemanticPixel {
+                        instance: 0,
+                        class: CLASS_FLOOR,
+                        room,
+                    },
+                );
             }
-            let ct = if contact < n {
-                hits[contact].t_in
-            } else {
-                t_term
-            };
-            let ao = (0.6 + (ct - t) * 1.2).min(1.0);
-            let q = o + d * t;
-            let room = r.rooms.at(q.x, q.y);
-            let material = if room == NO_ROOM {
-                &FALLBACK
-            } else {
-                &r.room_floor[room as usize]
-            };
-            let texel = material.top_texel(q.x, q.y);
-            out.put(
-                row * w + col,
-                texel,
-                0.92 * falloff(t) * ao,
-                t,
-                SemanticPixel {
-                    instance: 0,
-                    class: CLASS_FLOOR,
-                    room,
-                },
-            );
         }
-        let _ = words;
+        // Copy the block out, one row segment at a time.
+        for row in 0..h {
+            let dst = row * w + c0;
+            let src = &out.rgb[row * BLOCK..row * BLOCK + bw];
+            for (px, &packed) in rgb[dst * 3..(dst + bw) * 3].chunks_exact_mut(3).zip(src) {
+                px.copy_from_slice(&packed.to_le_bytes()[..3]);
+            }
+            if DEPTH {
+                depth[dst..dst + bw].copy_from_slice(&out.depth[row * BLOCK..row * BLOCK + bw]);
+            }
+            if SEM {
+                sem[dst..dst + bw].copy_from_slice(&out.sem[row * BLOCK..row * BLOCK + bw]);
+            }
+        }
     }
 }

@@ -6,10 +6,12 @@
 
 mod accel;
 mod column;
+mod texture;
 
-use crate::scene::{Material, Pose, Scene, CLASS_WALL};
+use crate::scene::{Material, Pose, Scene, Shader, CLASS_WALL};
 use accel::{PrismGrid, RoomGrid};
 use column::RenderPrism;
+use texture::Texture;
 
 /// Semantic room id of pixels outside every room.
 pub const NO_ROOM: u8 = 255;
@@ -84,7 +86,13 @@ pub enum RenderError {
         width: usize,
         height: usize,
     },
+    /// The pose is not finite or lies absurdly far from the house.
+    #[error("pose {0:?} must be finite and within 10 km of the origin")]
+    Pose(Pose),
 }
+
+/// Largest |x|, |y| a rendered pose may have (keeps all texture coordinates in i32 range).
+pub(crate) const MAX_POSE_COORD: f32 = 1e4;
 
 /// A camera with its per-row and per-column ray tables precomputed.
 #[derive(Clone, Debug)]
@@ -230,12 +238,13 @@ impl Frame {
 #[derive(Clone, Debug)]
 pub struct Renderer {
     prisms: Vec<RenderPrism>,
-    materials: Vec<Material>,
+    materials: Vec<Shader>,
     grid: PrismGrid,
     rooms: RoomGrid,
-    room_floor: Vec<Material>,
-    room_wall: Vec<Material>,
-    ceiling: Material,
+    room_wall: Vec<Shader>,
+    floor_tex: Vec<Texture>,
+    wall_tex: Vec<Texture>,
+    ceiling: Shader,
     ceiling_height: f32,
 }
 
@@ -291,12 +300,21 @@ impl Renderer {
         let rooms = RoomGrid::build(scene);
         Renderer {
             prisms,
-            materials,
+            materials: materials.iter().map(Material::shader).collect(),
             grid,
             rooms,
-            room_floor: scene.rooms().iter().map(|r| r.floor).collect(),
-            room_wall: scene.rooms().iter().map(|r| r.wall).collect(),
-            ceiling: scene.spec().ceiling,
+            room_wall: scene.rooms().iter().map(|r| r.wall.shader()).collect(),
+            floor_tex: scene
+                .rooms()
+                .iter()
+                .map(|r| Texture::floor(&r.floor.shader()))
+                .collect(),
+            wall_tex: scene
+                .rooms()
+                .iter()
+                .map(|r| Texture::wall(&r.wall.shader(), ceiling_height))
+                .collect(),
+            ceiling: scene.spec().ceiling.shader(),
             ceiling_height,
         }
     }
@@ -346,6 +364,10 @@ impl Renderer {
         out: FrameMut<'_>,
     ) -> Result<(), RenderError> {
         Renderer::check(camera, &out)?;
+        let finite = pose.position.is_finite() && pose.heading.is_finite();
+        if !finite || pose.position.abs().max_element() > MAX_POSE_COORD {
+            return Err(RenderError::Pose(*pose));
+        }
         match (out.depth, out.semantic) {
             (Some(d), Some(s)) => {
                 column::render_columns::<true, true>(self, camera, pose, out.rgb, d, s)

@@ -63,6 +63,19 @@ pub struct TexCoord {
     pub v_max: f32,
 }
 
+/// Floor as an integer without a libm call (the baseline x86-64 target has no SSE4.1 round).
+#[inline(always)]
+fn ifloor(x: f32) -> i32 {
+    let i = x as i32;
+    i - (x < i as f32) as i32
+}
+
+/// Fractional part in [0, 1).
+#[inline(always)]
+fn fract(x: f32) -> f32 {
+    x - ifloor(x) as f32
+}
+
 #[inline(always)]
 fn hash2(i: i32, j: i32, salt: u32) -> f32 {
     let h = mix64(
@@ -117,32 +130,55 @@ impl Material {
         }
     }
 
+    /// The material with colours as floats and the inverse scale precomputed, for per-pixel use.
+    pub fn shader(&self) -> Shader {
+        let f = |c: [u8; 3]| [c[0] as f32, c[1] as f32, c[2] as f32];
+        Shader {
+            pattern: self.pattern,
+            base: f(self.base),
+            accent: f(self.accent),
+            scale: self.scale,
+            inv_scale: 1.0 / self.scale,
+        }
+    }
+
+    /// The unlit colour at `tc`, channels in 0..=255 as floats.
+    pub fn texel(&self, tc: TexCoord) -> [f32; 3] {
+        self.shader().texel(tc)
+    }
+}
+
+/// A [`Material`] prepared for per-pixel evaluation (float colours, inverse scale).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shader {
+    /// The pattern.
+    pub pattern: Pattern,
+    /// Main colour, 0..=255.
+    pub base: [f32; 3],
+    /// Second colour, 0..=255.
+    pub accent: [f32; 3],
+    /// Pattern period, metres.
+    pub scale: f32,
+    /// 1 / scale.
+    pub inv_scale: f32,
+}
+
+impl Shader {
     /// The unlit colour at `tc`, channels in 0..=255 as floats.
     #[inline(always)]
     pub fn texel(&self, tc: TexCoord) -> [f32; 3] {
-        let base = [
-            self.base[0] as f32,
-            self.base[1] as f32,
-            self.base[2] as f32,
-        ];
-        let accent = [
-            self.accent[0] as f32,
-            self.accent[1] as f32,
-            self.accent[2] as f32,
-        ];
+        let base = self.base;
+        let accent = self.accent;
         let s = self.scale;
+        let inv = self.inv_scale;
         match self.pattern {
             Pattern::Plain => base,
             Pattern::Speckle => {
-                let h = hash2(
-                    (tc.u * (1.0 / 0.03)).floor() as i32,
-                    (tc.v * (1.0 / 0.03)).floor() as i32,
-                    1,
-                );
+                let h = hash2(ifloor(tc.u * (1.0 / 0.03)), ifloor(tc.v * (1.0 / 0.03)), 1);
                 scaled(base, 0.9 + 0.2 * h)
             }
             Pattern::Stripes => {
-                let f = (tc.u / s).rem_euclid(1.0);
+                let f = fract(tc.u * inv);
                 if f < 0.5 {
                     base
                 } else {
@@ -151,7 +187,7 @@ impl Material {
             }
             Pattern::Wainscot => {
                 if tc.v < s {
-                    let f = (tc.u / 0.15).rem_euclid(1.0);
+                    let f = fract(tc.u * (1.0 / 0.15));
                     if f < 0.08 {
                         scaled(accent, 0.8)
                     } else {
@@ -164,17 +200,17 @@ impl Material {
                 }
             }
             Pattern::Tiles => {
-                let fu = (tc.u / s).rem_euclid(1.0);
-                let fv = (tc.v / s).rem_euclid(1.0);
+                let fu = fract(tc.u * inv);
+                let fv = fract(tc.v * inv);
                 if fu < 0.06 || fv < 0.06 {
                     accent
                 } else {
-                    let h = hash2((tc.u / s).floor() as i32, (tc.v / s).floor() as i32, 2);
+                    let h = hash2(ifloor(tc.u * inv), ifloor(tc.v * inv), 2);
                     scaled(base, 0.94 + 0.12 * h)
                 }
             }
             Pattern::Checker => {
-                let p = ((tc.u / s).floor() as i32 + (tc.v / s).floor() as i32) & 1;
+                let p = (ifloor(tc.u * inv) + ifloor(tc.v * inv)) & 1;
                 if p == 0 {
                     base
                 } else {
@@ -182,27 +218,24 @@ impl Material {
                 }
             }
             Pattern::Planks => {
-                let row = (tc.v / s).floor();
-                let fv = tc.v / s - row;
+                let row = ifloor(tc.v * inv) as f32;
+                let fv = tc.v * inv - row;
                 let len = s * 7.0;
+                let inv_len = inv * (1.0 / 7.0);
                 let shift = hash2(row as i32, 0, 3) * len;
-                let col = ((tc.u + shift) / len).floor();
-                let fu = (tc.u + shift) / len - col;
+                let col = ifloor((tc.u + shift) * inv_len) as f32;
+                let fu = (tc.u + shift) * inv_len - col;
                 if fv < 0.05 || fu < 0.008 {
                     scaled(base, 0.55)
                 } else {
                     let h = hash2(col as i32, row as i32, 4);
-                    let grain = hash2((tc.u * 40.0).floor() as i32, row as i32, 5);
+                    let grain = hash2(ifloor(tc.u * 40.0), row as i32, 5);
                     lerp3(scaled(base, 0.82 + 0.3 * h), accent, 0.15 * grain)
                 }
             }
             Pattern::Leaves => {
-                let h = hash2((tc.u / s).floor() as i32, (tc.v / s).floor() as i32, 6);
-                let h2 = hash2(
-                    (tc.u / (s * 0.5)).floor() as i32,
-                    (tc.v / (s * 0.5)).floor() as i32,
-                    7,
-                );
+                let h = hash2(ifloor(tc.u * inv), ifloor(tc.v * inv), 6);
+                let h2 = hash2(ifloor(tc.u * (inv * 2.0)), ifloor(tc.v * (inv * 2.0)), 7);
                 scaled(lerp3(base, accent, h), 0.75 + 0.45 * h2)
             }
             Pattern::Screen => {
@@ -224,8 +257,8 @@ impl Material {
                 }
             }
             Pattern::Panels => {
-                let n = (tc.width / 0.5).round().max(1.0);
-                let fu = (tc.u * n / tc.width.max(1e-3)).rem_euclid(1.0);
+                let n = ((tc.width * 2.0 + 0.5) as i32).max(1) as f32;
+                let fu = fract(tc.u * n / tc.width.max(1e-3));
                 let dv = tc.v - tc.v_min;
                 if fu < 0.03 || fu > 0.97 || dv < 0.04 || tc.v_max - tc.v < 0.03 {
                     scaled(base, 0.55)
@@ -238,12 +271,12 @@ impl Material {
                 }
             }
             Pattern::Books => {
-                let shelf = ((tc.v - tc.v_min) / s).floor();
-                let fv = (tc.v - tc.v_min) / s - shelf;
+                let shelf = ifloor((tc.v - tc.v_min) * inv) as f32;
+                let fv = (tc.v - tc.v_min) * inv - shelf;
                 if fv < 0.08 || tc.u < 0.03 || tc.u > tc.width - 0.03 || tc.v > tc.v_max - 0.04 {
                     base
                 } else {
-                    let book = (tc.u / 0.045).floor() as i32;
+                    let book = ifloor(tc.u * (1.0 / 0.045));
                     let h = hash2(book, shelf as i32, 8);
                     let top = 0.55 + 0.35 * hash2(book, shelf as i32, 9);
                     if fv > top || h > 0.9 {
@@ -257,17 +290,13 @@ impl Material {
     }
 }
 
-impl Material {
+impl Shader {
     /// The unlit colour of a horizontal face (object tops and undersides, floors) at world
     /// point (x, y); face-shaped patterns (screens, panels, books, panelling) show their base.
     #[inline(always)]
     pub fn top_texel(&self, x: f32, y: f32) -> [f32; 3] {
         match self.pattern {
-            Pattern::Screen | Pattern::Panels | Pattern::Books | Pattern::Wainscot => [
-                self.base[0] as f32,
-                self.base[1] as f32,
-                self.base[2] as f32,
-            ],
+            Pattern::Screen | Pattern::Panels | Pattern::Books | Pattern::Wainscot => self.base,
             _ => self.texel(TexCoord {
                 u: x,
                 v: y,
@@ -276,6 +305,13 @@ impl Material {
                 v_max: f32::INFINITY,
             }),
         }
+    }
+}
+
+impl Material {
+    /// The unlit colour of a horizontal face at world point (x, y) (see [`Shader::top_texel`]).
+    pub fn top_texel(&self, x: f32, y: f32) -> [f32; 3] {
+        self.shader().top_texel(x, y)
     }
 }
 

@@ -12,7 +12,7 @@ mod placement;
 mod rng;
 mod split;
 
-pub use appearance::{jitter_colour, room_materials, Material, Pattern, TexCoord};
+pub use appearance::{jitter_colour, room_materials, Material, Pattern, Shader, TexCoord};
 pub use file::SceneError;
 pub use furniture::{
     build_parts, ObjectKind, ObjectSpec, Part, CLASS_CEILING, CLASS_FLOOR, CLASS_VOID, CLASS_WALL,
@@ -283,12 +283,7 @@ fn generate_spec(seed: u64) -> SceneSpec {
     let wall_thickness = 0.1;
     let (rooms, doors) = layout::generate_layout(&mut rng.fork(1), ceiling_height);
     let mut look = rng.fork(2);
-    let ceiling = Material::new(
-        Pattern::Speckle,
-        jitter_colour(&mut look, [238, 236, 230], 0.03),
-        [0, 0, 0],
-        1.0,
-    );
+    let ceiling = Material::plain(jitter_colour(&mut look, [238, 236, 230], 0.03));
     let trim = Material::plain(*look.pick(&[
         [245, 245, 240],
         [120, 85, 55],

@@ -342,6 +342,11 @@ impl<'a> RoomFurnisher<'a> {
         {
             return false;
         }
+        // No sizeable pockets of free floor cut off by furniture (at most 0.25 m² in all).
+        let cut_off = (0..nx * ny).filter(|&k| free[k] && !seen[k]).count();
+        if cut_off as f32 * CELL * CELL > 0.25 {
+            return false;
+        }
         // Every goal object needs a reachable cell near it.
         self.objects
             .iter()
