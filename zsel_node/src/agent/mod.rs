@@ -1,16 +1,18 @@
 //! The plug & play agent (paper Eq. 4): a_t ~ π(f_O(o_t), f_G^M(g)). It composes the observation
 //! encoder, one goal encoder per modality and the policy; the goal embedding is computed once
 //! per `reset`, each `step` runs f_O and one GRU step. The same code serves the ROS node, bag
-//! playback, evaluation and tests.
+//! playback, evaluation and tests; `BatchAgent` steps many episodes at once.
+
+mod batch;
+
+pub use batch::BatchAgent;
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};
 use crate::model_files::Model;
-use crate::nn::categorical::probabilities;
-use crate::nn::{Kernels, Policy, SplitMix64, VisualEncoder, NUM_ACTIONS};
-use anyhow::{bail, Context, Result};
-use candle_core::{DType, Device, Tensor};
-use std::collections::HashMap;
+use crate::nn::{Kernels, Policy, VisualEncoder, NUM_ACTIONS};
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
 use std::path::Path;
 use zsel_msgs::{Action, GoalModality};
 
@@ -37,24 +39,9 @@ pub struct AgentStep {
     pub value: f32,
 }
 
-/// The current episode: its goal embedding and recurrent state.
-struct Episode {
-    modality: GoalModality,
-    goal: Tensor,
-    hidden: Tensor,
-    prev_action: Option<Action>,
-    steps: u64,
-}
-
-/// The runtime agent.
+/// The runtime agent for one episode at a time (a `BatchAgent` of one).
 pub struct Agent {
-    observation: VisualEncoder,
-    policy: Policy,
-    goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
-    episode: Option<Episode>,
-    selection: ActionSelection,
-    rng: SplitMix64,
-    device: Device,
+    inner: BatchAgent,
 }
 
 impl Agent {
@@ -64,32 +51,16 @@ impl Agent {
         policy: Policy,
         goal_encoders: impl IntoIterator<Item = Box<dyn GoalEncoder>>,
     ) -> Result<Self> {
-        if observation.embedding_size() != policy.config().embedding_size {
-            bail!(
-                "observation encoder gives {} features but the policy expects {}",
-                observation.embedding_size(),
-                policy.config().embedding_size
-            )
-        }
-        let goal_encoders = goal_encoders
-            .into_iter()
-            .map(|e| (e.modality(), e))
-            .collect();
         Ok(Agent {
-            observation,
-            policy,
-            goal_encoders,
-            episode: None,
-            selection: ActionSelection::Greedy,
-            rng: SplitMix64::new(0),
-            device: Device::Cpu,
+            inner: BatchAgent::new(observation, policy, goal_encoders, 1)?,
         })
     }
 
     /// An agent from every part of a loaded (or freshly initialised) model.
     pub fn from_model(model: Model) -> Result<Self> {
-        let encoders = model.goal_encoders.into_values().map(|p| p.net);
-        Agent::new(model.observation.net, model.policy.net, encoders)
+        Ok(Agent {
+            inner: BatchAgent::from_model(model, 1)?,
+        })
     }
 
     /// Loads a model directory (see `model_files`) into an agent.
@@ -105,48 +76,33 @@ impl Agent {
         &mut self,
         encoder: Box<dyn GoalEncoder>,
     ) -> Option<Box<dyn GoalEncoder>> {
-        self.goal_encoders.insert(encoder.modality(), encoder)
+        self.inner.set_goal_encoder(encoder)
     }
 
-    /// The modalities this agent can take goals in.
+    /// The modalities this agent can take goals in, sorted by name.
     pub fn modalities(&self) -> Vec<GoalModality> {
-        let mut m: Vec<_> = self.goal_encoders.keys().copied().collect();
-        m.sort_by_key(|m| m.name());
-        m
+        self.inner.modalities()
     }
 
     /// Switches between greedy and seeded sampling (takes effect on the next step).
     pub fn set_selection(&mut self, selection: ActionSelection) {
-        if let ActionSelection::Sample { seed } = selection {
-            self.rng = SplitMix64::new(seed);
-        }
-        self.selection = selection;
+        self.inner.set_selection(selection)
     }
 
     /// The current selection.
     pub fn selection(&self) -> ActionSelection {
-        self.selection
+        self.inner.selection()
     }
 
     /// The model resolution frames are resized to.
     pub fn resolution(&self) -> usize {
-        self.observation.backbone().config().resolution
+        self.inner.resolution()
     }
 
     /// Starts an episode towards `goal`: encodes it once with its modality's encoder and clears
     /// the recurrent state. On error the previous episode is left as it was.
     pub fn reset(&mut self, goal: &Goal) -> Result<()> {
-        let modality = goal.modality();
-        let Some(encoder) = self.goal_encoders.get(&modality) else {
-            bail!(
-                "this agent has no {modality} goal encoder (it has: {:?})",
-                self.modalities()
-            )
-        };
-        let embedding = encoder
-            .encode(goal)
-            .with_context(|| format!("encoding the {modality} goal"))?;
-        self.reset_with_embedding(modality, embedding)
+        self.inner.reset(0, goal)
     }
 
     /// Starts an episode from a precomputed goal embedding [1, E] or [E] (e.g. cached).
@@ -155,104 +111,29 @@ impl Agent {
         modality: GoalModality,
         embedding: Tensor,
     ) -> Result<()> {
-        let e = self.policy.config().embedding_size;
-        let goal = match embedding.dims() {
-            [n] if *n == e => embedding.unsqueeze(0)?,
-            [1, n] if *n == e => embedding,
-            d => bail!("goal embedding must be [1, {e}], got {d:?}"),
-        };
-        let values = goal.flatten_all()?.to_vec1::<f32>()?;
-        if values.iter().any(|v| !v.is_finite()) {
-            bail!("goal embedding holds non-finite values")
-        }
-        let hidden = self.policy.zero_state(1, &self.device)?;
-        self.episode = Some(Episode {
-            modality,
-            goal: goal.detach(),
-            hidden,
-            prev_action: None,
-            steps: 0,
-        });
-        Ok(())
+        self.inner.reset_with_embedding(0, modality, embedding)
     }
 
     /// The modality of the current goal, if an episode is running.
     pub fn goal_modality(&self) -> Option<GoalModality> {
-        self.episode.as_ref().map(|e| e.modality)
+        self.inner.goal_modality(0)
     }
 
     /// The cached goal embedding [1, E] of the current episode.
     pub fn goal_embedding(&self) -> Option<&Tensor> {
-        self.episode.as_ref().map(|e| &e.goal)
+        self.inner.goal_embedding(0)
     }
 
     /// Steps taken in the current episode.
     pub fn episode_steps(&self) -> u64 {
-        self.episode.as_ref().map_or(0, |e| e.steps)
+        self.inner.episode_steps(0)
     }
 
     /// One decision: frame → f_O → GRU step → action, probabilities and value. On error the
     /// episode state is unchanged.
     pub fn step(&mut self, frame: &Frame) -> Result<AgentStep> {
-        let Some(episode) = self.episode.as_ref() else {
-            bail!("step called before reset(goal)")
-        };
-        let r = self.resolution();
-        let pixels = frame.to_tensor(r, &self.device)?.unsqueeze(0)?;
-        let obs = self.observation.forward(&pixels)?;
-        let (prev, mask) = match episode.prev_action {
-            Some(a) => (a.id() as u32, 1f32),
-            None => (0, 0f32),
-        };
-        let out = self.policy.forward_step(
-            &obs,
-            &episode.goal,
-            &Tensor::new(&[prev], &self.device)?,
-            &Tensor::new(&[mask], &self.device)?,
-            &episode.hidden,
-        )?;
-        let probs_vec = probabilities(&out.logits)?
-            .squeeze(0)?
-            .to_dtype(DType::F32)?
-            .to_vec1::<f32>()?;
-        let value = out.values.to_vec1::<f32>()?[0];
-        if probs_vec.iter().any(|p| !p.is_finite()) || !value.is_finite() {
-            bail!("the policy produced non-finite outputs (probabilities {probs_vec:?}, value {value})")
-        }
-        let mut probabilities = [0f32; NUM_ACTIONS];
-        probabilities.copy_from_slice(&probs_vec);
-        let id = match self.selection {
-            ActionSelection::Greedy => argmax(&probabilities),
-            ActionSelection::Sample { .. } => sample(&probabilities, self.rng.next_f64() as f32),
-        };
-        let action = Action::from_id(id as u8).expect("policy has exactly one output per action");
-        let episode = self.episode.as_mut().expect("checked above");
-        episode.hidden = out.hidden;
-        episode.prev_action = Some(action);
-        episode.steps += 1;
-        Ok(AgentStep {
-            action,
-            probabilities,
-            value,
-        })
+        Ok(self.inner.step(std::slice::from_ref(frame))?.remove(0))
     }
-}
-
-fn argmax(p: &[f32]) -> usize {
-    (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
-}
-
-/// Inverse-CDF draw with `u` in [0, 1).
-fn sample(p: &[f32], u: f32) -> usize {
-    let total: f32 = p.iter().sum();
-    let mut acc = 0.0;
-    for (i, &pi) in p.iter().enumerate() {
-        acc += pi / total;
-        if u < acc {
-            return i;
-        }
-    }
-    p.len() - 1
 }
 
 #[cfg(test)]
@@ -261,6 +142,8 @@ mod tests {
     use crate::frame::PixelEncoding;
     use crate::goal::AudioClip;
     use crate::model_files::Manifest;
+    use crate::nn::SplitMix64;
+    use candle_core::DType;
 
     fn agent() -> Agent {
         let model = Model::init(Manifest::reference(64), 21, Kernels::Stock, &Device::Cpu).unwrap();
@@ -419,15 +302,5 @@ mod tests {
     fn the_agent_can_move_to_another_thread() {
         fn assert_send<T: Send + 'static>() {}
         assert_send::<Agent>();
-    }
-
-    #[test]
-    fn sample_and_argmax_follow_the_distribution() {
-        let p = [0.1, 0.6, 0.2, 0.1];
-        assert_eq!(argmax(&p), 1);
-        assert_eq!(sample(&p, 0.05), 0);
-        assert_eq!(sample(&p, 0.65), 1);
-        assert_eq!(sample(&p, 0.75), 2);
-        assert_eq!(sample(&p, 0.999), 3);
     }
 }

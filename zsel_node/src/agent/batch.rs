@@ -1,0 +1,367 @@
+//! The batched runtime: N independent episodes stepped together, one f_O batch and one GRU step
+//! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
+//! single-episode `Agent` is a batch of one.
+
+use super::{ActionSelection, AgentStep};
+use crate::frame::{frames_to_batch, Frame};
+use crate::goal::{Goal, GoalEncoder};
+use crate::model_files::Model;
+use crate::nn::categorical::probabilities;
+use crate::nn::{Policy, SplitMix64, VisualEncoder, NUM_ACTIONS};
+use anyhow::{bail, Context, Result};
+use candle_core::{DType, Device, Tensor};
+use std::collections::HashMap;
+use zsel_msgs::{Action, GoalModality};
+
+/// One environment's episode: its cached goal embedding and recurrent state.
+struct Episode {
+    modality: GoalModality,
+    goal: Tensor,
+    hidden: Tensor,
+    prev_action: Option<Action>,
+    steps: u64,
+}
+
+/// N plug & play episodes sharing f_O, the goal encoders and π.
+pub struct BatchAgent {
+    observation: VisualEncoder,
+    policy: Policy,
+    goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
+    episodes: Vec<Option<Episode>>,
+    selection: ActionSelection,
+    rng: SplitMix64,
+    device: Device,
+}
+
+impl BatchAgent {
+    /// Composes `num_envs` episodes' worth of agent from the networks (greedy selection).
+    pub fn new(
+        observation: VisualEncoder,
+        policy: Policy,
+        goal_encoders: impl IntoIterator<Item = Box<dyn GoalEncoder>>,
+        num_envs: usize,
+    ) -> Result<Self> {
+        if num_envs == 0 {
+            bail!("a batch agent needs at least one environment")
+        }
+        if observation.embedding_size() != policy.config().embedding_size {
+            bail!(
+                "observation encoder gives {} features but the policy expects {}",
+                observation.embedding_size(),
+                policy.config().embedding_size
+            )
+        }
+        Ok(BatchAgent {
+            observation,
+            policy,
+            goal_encoders: goal_encoders
+                .into_iter()
+                .map(|e| (e.modality(), e))
+                .collect(),
+            episodes: (0..num_envs).map(|_| None).collect(),
+            selection: ActionSelection::Greedy,
+            rng: SplitMix64::new(0),
+            device: Device::Cpu,
+        })
+    }
+
+    /// A batch agent from every part of a model.
+    pub fn from_model(model: Model, num_envs: usize) -> Result<Self> {
+        let encoders = model.goal_encoders.into_values().map(|p| p.net);
+        BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)
+    }
+
+    /// Number of environments.
+    pub fn num_envs(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Plugs in (or replaces) one modality's encoder; returns the replaced one.
+    pub fn set_goal_encoder(
+        &mut self,
+        encoder: Box<dyn GoalEncoder>,
+    ) -> Option<Box<dyn GoalEncoder>> {
+        self.goal_encoders.insert(encoder.modality(), encoder)
+    }
+
+    /// The modalities goals can be given in, sorted by name.
+    pub fn modalities(&self) -> Vec<GoalModality> {
+        let mut m: Vec<_> = self.goal_encoders.keys().copied().collect();
+        m.sort_by_key(|m| m.name());
+        m
+    }
+
+    /// Switches between greedy and seeded sampling (re-seeds the sampler).
+    pub fn set_selection(&mut self, selection: ActionSelection) {
+        if let ActionSelection::Sample { seed } = selection {
+            self.rng = SplitMix64::new(seed);
+        }
+        self.selection = selection;
+    }
+
+    /// The current selection.
+    pub fn selection(&self) -> ActionSelection {
+        self.selection
+    }
+
+    /// The resolution frames are resized to.
+    pub fn resolution(&self) -> usize {
+        self.observation.backbone().config().resolution
+    }
+
+    fn check_env(&self, env: usize) -> Result<()> {
+        if env >= self.episodes.len() {
+            bail!(
+                "environment {env} out of range (the batch has {})",
+                self.episodes.len()
+            )
+        }
+        Ok(())
+    }
+
+    /// Starts environment `env`'s episode towards `goal` (encoded once, here). On error the
+    /// previous episode is left as it was.
+    pub fn reset(&mut self, env: usize, goal: &Goal) -> Result<()> {
+        self.check_env(env)?;
+        let modality = goal.modality();
+        let Some(encoder) = self.goal_encoders.get(&modality) else {
+            bail!(
+                "this agent has no {modality} goal encoder (it has: {:?})",
+                self.modalities()
+            )
+        };
+        let embedding = encoder
+            .encode(goal)
+            .with_context(|| format!("encoding the {modality} goal"))?;
+        self.reset_with_embedding(env, modality, embedding)
+    }
+
+    /// Starts `env`'s episode from a precomputed goal embedding [1, E] or [E].
+    pub fn reset_with_embedding(
+        &mut self,
+        env: usize,
+        modality: GoalModality,
+        embedding: Tensor,
+    ) -> Result<()> {
+        self.check_env(env)?;
+        let e = self.policy.config().embedding_size;
+        let goal = match embedding.dims() {
+            [n] if *n == e => embedding.unsqueeze(0)?,
+            [1, n] if *n == e => embedding,
+            d => bail!("goal embedding must be [1, {e}], got {d:?}"),
+        };
+        if goal
+            .flatten_all()?
+            .to_vec1::<f32>()?
+            .iter()
+            .any(|v| !v.is_finite())
+        {
+            bail!("goal embedding holds non-finite values")
+        }
+        let hidden = self.policy.zero_state(1, &self.device)?;
+        self.episodes[env] = Some(Episode {
+            modality,
+            goal: goal.detach(),
+            hidden,
+            prev_action: None,
+            steps: 0,
+        });
+        Ok(())
+    }
+
+    /// The modality of `env`'s goal, if its episode is running.
+    pub fn goal_modality(&self, env: usize) -> Option<GoalModality> {
+        self.episodes.get(env)?.as_ref().map(|e| e.modality)
+    }
+
+    /// `env`'s cached goal embedding [1, E].
+    pub fn goal_embedding(&self, env: usize) -> Option<&Tensor> {
+        self.episodes.get(env)?.as_ref().map(|e| &e.goal)
+    }
+
+    /// Steps taken in `env`'s episode.
+    pub fn episode_steps(&self, env: usize) -> u64 {
+        self.episodes
+            .get(env)
+            .and_then(|e| e.as_ref())
+            .map_or(0, |e| e.steps)
+    }
+
+    /// One decision for every environment: `frames[i]` is env i's observation. Every env must
+    /// have been reset. On error no episode changes.
+    pub fn step(&mut self, frames: &[Frame]) -> Result<Vec<AgentStep>> {
+        let n = self.episodes.len();
+        if frames.len() != n {
+            bail!(
+                "step needs one frame per environment: got {}, the batch has {n}",
+                frames.len()
+            )
+        }
+        let mut episodes = Vec::with_capacity(n);
+        for (i, e) in self.episodes.iter().enumerate() {
+            match e {
+                Some(e) => episodes.push(e),
+                None => bail!("step called before reset(goal) for environment {i}"),
+            }
+        }
+        let pixels = frames_to_batch(frames, self.resolution(), &self.device)?;
+        let obs = self.observation.forward(&pixels)?;
+        let goals = Tensor::cat(&episodes.iter().map(|e| &e.goal).collect::<Vec<_>>(), 0)?;
+        let hidden = Tensor::cat(&episodes.iter().map(|e| &e.hidden).collect::<Vec<_>>(), 1)?;
+        let prev: Vec<u32> = episodes
+            .iter()
+            .map(|e| e.prev_action.map_or(0, |a| a.id() as u32))
+            .collect();
+        let masks: Vec<f32> = episodes
+            .iter()
+            .map(|e| if e.prev_action.is_some() { 1.0 } else { 0.0 })
+            .collect();
+        let out = self.policy.forward_step(
+            &obs,
+            &goals,
+            &Tensor::new(prev.as_slice(), &self.device)?,
+            &Tensor::new(masks.as_slice(), &self.device)?,
+            &hidden,
+        )?;
+        let probs = probabilities(&out.logits)?
+            .to_dtype(DType::F32)?
+            .to_vec2::<f32>()?;
+        let values = out.values.to_vec1::<f32>()?;
+        if probs
+            .iter()
+            .flatten()
+            .chain(values.iter())
+            .any(|v| !v.is_finite())
+        {
+            bail!("the policy produced non-finite outputs (probabilities {probs:?}, values {values:?})")
+        }
+        let mut steps = Vec::with_capacity(n);
+        for (i, p) in probs.iter().enumerate() {
+            let mut probabilities = [0f32; NUM_ACTIONS];
+            probabilities.copy_from_slice(p);
+            let id = match self.selection {
+                ActionSelection::Greedy => argmax(&probabilities),
+                ActionSelection::Sample { .. } => {
+                    sample(&probabilities, self.rng.next_f64() as f32)
+                }
+            };
+            let action = Action::from_id(id as u8).expect("the policy has one output per action");
+            steps.push(AgentStep {
+                action,
+                probabilities,
+                value: values[i],
+            });
+        }
+        for (i, (slot, s)) in self.episodes.iter_mut().zip(&steps).enumerate() {
+            let e = slot.as_mut().expect("checked above");
+            e.hidden = out.hidden.narrow(1, i, 1)?;
+            e.prev_action = Some(s.action);
+            e.steps += 1;
+        }
+        Ok(steps)
+    }
+}
+
+fn argmax(p: &[f32]) -> usize {
+    (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
+}
+
+/// Inverse-CDF draw with `u` in [0, 1).
+fn sample(p: &[f32], u: f32) -> usize {
+    let total: f32 = p.iter().sum();
+    let mut acc = 0.0;
+    for (i, &pi) in p.iter().enumerate() {
+        acc += pi / total;
+        if u < acc {
+            return i;
+        }
+    }
+    p.len() - 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::Agent;
+    use crate::frame::PixelEncoding;
+    use crate::model_files::Manifest;
+    use crate::nn::Kernels;
+
+    fn model() -> Model {
+        Model::init(Manifest::reference(64), 21, Kernels::Stock, &Device::Cpu).unwrap()
+    }
+
+    fn frame(seed: u64) -> Frame<'static> {
+        let mut rng = SplitMix64::new(seed);
+        let rgb: Vec<u8> = (0..64 * 48 * 3)
+            .map(|_| (rng.next_u64() % 256) as u8)
+            .collect();
+        Frame::packed(64, 48, PixelEncoding::Rgb8, rgb).unwrap()
+    }
+
+    #[test]
+    fn a_batch_equals_independent_single_agents() -> Result<()> {
+        let goals = [
+            Goal::Label("bed".into()),
+            Goal::Image(frame(9)),
+            Goal::Label("office".into()),
+        ];
+        let mut batch = BatchAgent::from_model(model(), 3)?;
+        let mut singles: Vec<Agent> = (0..3)
+            .map(|_| Agent::from_model(model()).unwrap())
+            .collect();
+        for (i, g) in goals.iter().enumerate() {
+            batch.reset(i, g)?;
+            singles[i].reset(g)?;
+        }
+        for t in 0..4u64 {
+            // Env 1 restarts mid-way: only its state is cleared.
+            if t == 2 {
+                batch.reset(1, &goals[1])?;
+                singles[1].reset(&goals[1])?;
+            }
+            let frames: Vec<Frame> = (0..3).map(|i| frame(10 * t + i)).collect();
+            let got = batch.step(&frames)?;
+            for i in 0..3 {
+                let want = singles[i].step(&frames[i])?;
+                assert_eq!(want.action, got[i].action, "t {t} env {i}");
+                for (a, b) in want.probabilities.iter().zip(got[i].probabilities) {
+                    assert!((a - b).abs() < 1e-5, "t {t} env {i}: {a} vs {b}");
+                }
+                assert!((want.value - got[i].value).abs() < 1e-4, "t {t} env {i}");
+            }
+        }
+        assert_eq!(batch.episode_steps(1), 2);
+        Ok(())
+    }
+
+    #[test]
+    fn batch_misuse_is_an_error() -> Result<()> {
+        let mut batch = BatchAgent::from_model(model(), 2)?;
+        assert!(BatchAgent::from_model(model(), 0).is_err());
+        batch.reset(0, &Goal::Label("tv".into()))?;
+        let err = batch.step(&[frame(1), frame(2)]).unwrap_err().to_string();
+        assert!(err.contains("environment 1"), "{err}");
+        assert!(batch
+            .step(&[frame(1)])
+            .unwrap_err()
+            .to_string()
+            .contains("got 1"));
+        assert!(batch
+            .reset(5, &Goal::Label("tv".into()))
+            .unwrap_err()
+            .to_string()
+            .contains("5"));
+        Ok(())
+    }
+
+    #[test]
+    fn sample_and_argmax_follow_the_distribution() {
+        let p = [0.1, 0.6, 0.2, 0.1];
+        assert_eq!(argmax(&p), 1);
+        assert_eq!(sample(&p, 0.05), 0);
+        assert_eq!(sample(&p, 0.65), 1);
+        assert_eq!(sample(&p, 0.75), 2);
+        assert_eq!(sample(&p, 0.999), 3);
+    }
+}
