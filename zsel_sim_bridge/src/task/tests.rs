@@ -268,3 +268,22 @@ fn episode_without_path_or_goal_is_an_error() {
         .to_string()
         .contains("reset"));
 }
+
+#[test]
+fn world_targets_are_shared_between_generation_and_reset() {
+    let ds = dataset(TaskKind::ImageNav, 1);
+    let world = worlds().get(ds.episodes[0].scene_seed);
+    let a = world.target(&ds.episodes[0].goal).unwrap();
+    let b = world.target(&ds.episodes[0].goal).unwrap();
+    assert!(
+        Arc::ptr_eq(&a, &b),
+        "a just-resolved goal position is reused"
+    );
+    let room = EpisodeGoal::Room {
+        room_type: world.scene.rooms()[0].room_type,
+    };
+    assert!(Arc::ptr_eq(
+        &world.target(&room).unwrap(),
+        &world.target(&room).unwrap()
+    ));
+}

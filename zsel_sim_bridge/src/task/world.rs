@@ -23,7 +23,13 @@ pub struct World {
     pub occlusion: OcclusionMap,
     /// Resolved category and room-type goals (at most 12 per house), reused by every episode.
     region_targets: Mutex<HashMap<String, Arc<GoalTarget>>>,
+    /// The last few resolved goal positions, so an episode generated and then reset at once
+    /// computes its distance field once.
+    pose_targets: Mutex<VecDeque<Arc<GoalTarget>>>,
 }
+
+/// Goal positions remembered per house.
+const POSE_TARGETS_KEPT: usize = 8;
 
 impl World {
     /// Generates the house of `seed` and prepares it.
@@ -42,16 +48,35 @@ impl World {
             grid,
             occlusion,
             region_targets: Mutex::new(HashMap::new()),
+            pose_targets: Mutex::new(VecDeque::new()),
         }
     }
 }
 
 impl World {
     /// The goal resolved in this house: category and room-type goals are computed once per
-    /// house and shared; a goal position is resolved anew (it is rarely asked for twice).
+    /// house and shared; the last few goal positions are remembered.
     pub fn target(&self, goal: &EpisodeGoal) -> Result<Arc<GoalTarget>, TargetError> {
         let key = match goal {
-            EpisodeGoal::Pose { .. } => return GoalTarget::resolve(self, goal).map(Arc::new),
+            EpisodeGoal::Pose { .. } => {
+                let recent = self
+                    .pose_targets
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .iter()
+                    .find(|t| t.goal == *goal)
+                    .cloned();
+                if let Some(t) = recent {
+                    return Ok(t);
+                }
+                let target = Arc::new(GoalTarget::resolve(self, goal)?);
+                let mut kept = self.pose_targets.lock().unwrap_or_else(|e| e.into_inner());
+                kept.push_back(target.clone());
+                while kept.len() > POSE_TARGETS_KEPT {
+                    kept.pop_front();
+                }
+                return Ok(target);
+            }
             EpisodeGoal::Object { category } => format!("object/{}", category.name()),
             EpisodeGoal::Room { room_type } => format!("room/{}", room_type.name()),
         };
