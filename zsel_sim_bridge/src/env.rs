@@ -711,6 +711,26 @@ mod tests {
         .unwrap();
         let room = &episodes(TaskKind::RoomNav, 1)[0];
         let e = env.reset_frame(room).unwrap_err().to_string();
+        // Every modality a task lists is one the environment can give.
+        for task in TaskKind::ALL {
+            let ep = &episodes(task, 1)[0];
+            for &m in task.modalities() {
+                let mut env = Env::new(
+                    small(EnvConfig {
+                        modality: Some(m),
+                        ..EnvConfig::default()
+                    }),
+                    worlds(),
+                    5,
+                )
+                .unwrap();
+                assert_eq!(
+                    env.reset_frame(ep).unwrap().1.modality(),
+                    m,
+                    "{task} as {m}"
+                );
+            }
+        }
         assert!(
             e.contains("cannot be given as sketch") && e.contains(&room.episode_id),
             "{e}"

@@ -80,7 +80,6 @@ impl TaskKind {
                 GoalModality::Label,
                 GoalModality::Sketch,
                 GoalModality::Audio,
-                GoalModality::Image,
             ],
             TaskKind::RoomNav => &[GoalModality::Label],
         }
