@@ -137,6 +137,29 @@ fn agreement(res: usize) -> Result<f32> {
     Ok(diff / scale.max(1e-12))
 }
 
+/// `ZSEL_BENCH_PROFILE=fwd1|fwd16|train` (with `ZSEL_BENCH_RES`, default 128): repeats that
+/// one zsel workload for 10 s, for running under a profiler. Prints nothing.
+fn profile_loop(what: &str) -> Result<()> {
+    let res: usize = std::env::var("ZSEL_BENCH_RES").map_or(Ok(128), |r| r.parse())?;
+    let (net, vm) = network(Kernels::Zsel, res)?;
+    let n = match what {
+        "fwd1" => 1,
+        "fwd16" => 16,
+        "train" => 32,
+        other => anyhow::bail!("ZSEL_BENCH_PROFILE must be fwd1, fwd16 or train, got {other}"),
+    };
+    let x = batch(n, res)?;
+    let mut opt = zsel_kernels::AdamW::new(vm.all_vars(), ParamsAdamW::default())?;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(10) {
+        let y = net.forward(&x)?;
+        if what == "train" {
+            opt.backward_step(&y.sqr()?.mean_all()?)?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs one implementation in a child process (each with its own thread-pool settings) and
 /// parses the figures it prints.
 fn run_child(kernels: Kernels) -> Result<Vec<(usize, Figures)>> {
@@ -184,6 +207,9 @@ fn main() -> Result<()> {
         .parse()
         .context("RAYON_NUM_THREADS")?;
     let quick = std::env::var("ZSEL_BENCH_QUICK").is_ok();
+    if let Ok(what) = std::env::var("ZSEL_BENCH_PROFILE") {
+        return profile_loop(&what);
+    }
     if let Ok(name) = std::env::var(CHILD_ENV) {
         let kernels = *Kernels::ALL
             .iter()

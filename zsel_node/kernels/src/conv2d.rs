@@ -120,24 +120,18 @@ impl CustomOp2 for Conv2dOp {
                 )
             }
             let dx = if x.track_op() {
-                let wv = with_f32(
-                    w,
-                    name,
-                    |wv, wl| Ok(layout::contiguous(wv, wl).into_owned()),
-                )?;
-                Some(layout::nhwc_tensor(backward_input(&dy, &wv, g), g.x)?)
+                let dx = with_f32(w, name, |wv, wl| {
+                    Ok(backward_input(&dy, &layout::contiguous(wv, wl), g))
+                })?;
+                Some(layout::nhwc_tensor(dx, g.x)?)
             } else {
                 None
             };
             let dw = if w.track_op() {
-                let xv = with_f32(x, name, |xv, xl| {
-                    Ok(nhwc_contiguous(xv, xl, name)?.0.into_owned())
+                let dw = with_f32(x, name, |xv, xl| {
+                    Ok(backward_weight(&nhwc_contiguous(xv, xl, name)?.0, &dy, g))
                 })?;
-                Some(Tensor::from_vec(
-                    backward_weight(&xv, &dy, g),
-                    w.shape(),
-                    &Device::Cpu,
-                )?)
+                Some(Tensor::from_vec(dw, w.shape(), &Device::Cpu)?)
             } else {
                 None
             };
@@ -206,20 +200,49 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         }
         return y;
     }
-    let (packed, ps) = crate::gemm::pack_b_rows(k, cout_pad, |j, col| {
-        if j < g.cout {
-            let row = &w[j * k..(j + 1) * k];
-            for ci in 0..cin {
-                for t in 0..khw {
-                    col.set(t * cin + ci, row[ci * khw + t]);
-                }
-            }
-        }
-    });
+    let (packed, ps) = pack_weights(w, g.cout, cin, khw);
     let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
     let mut y = crate::layout::uninit_vec(m * cout_pad);
     row_gemm(&xpad, &a_rows, &taps, cin, &packed, &ps, &mut y, &c_rows);
     compact_channels(y, m, cout_pad, g.cout)
+}
+
+/// Packs OIHW weights as the B operand of the forward GEMM: row `t·cin + ci`, column `co`.
+/// Loops run channel-outer so both the reads (9 consecutive taps of one weight row) and the
+/// writes (one panel row per tap) stay sequential.
+fn pack_weights(
+    w: &[f32],
+    cout: usize,
+    cin: usize,
+    khw: usize,
+) -> (Vec<f32>, Vec<crate::gemm::Panel>) {
+    let k = khw * cin;
+    let cout_pad = round16(cout);
+    let ps = crate::gemm::panels(cout_pad, k);
+    let mut buf = crate::layout::uninit_vec(k * cout_pad);
+    let base = crate::layout::SharedMut(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
+        let p = ps[i];
+        let nb = p.nv * crate::microkernel::LANES;
+        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
+        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
+        for ci in 0..cin {
+            for j in 0..nb {
+                let co = p.c0 + j;
+                if co < cout {
+                    let taps = &w[(co * cin + ci) * khw..(co * cin + ci + 1) * khw];
+                    for (t, &v) in taps.iter().enumerate() {
+                        dst[(t * cin + ci) * nb + j] = v;
+                    }
+                } else {
+                    for t in 0..khw {
+                        dst[(t * cin + ci) * nb + j] = 0.0;
+                    }
+                }
+            }
+        }
+    });
+    (buf, ps)
 }
 
 /// Input gradient: NHWC `dy` (output dims), OIHW `w` → NHWC gradient of the input.

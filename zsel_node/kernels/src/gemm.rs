@@ -45,7 +45,7 @@ pub fn pack_b(
     // Every entry is written below (padded columns get f's value too).
     let mut buf = crate::layout::uninit_vec(k * n_pad);
     let base = SharedMut(buf.as_mut_ptr());
-    crate::par::for_each(ps.len(), |i| {
+    crate::par::for_each_sized(ps.len(), k * n_pad, |i| {
         let p = ps[i];
         let nb = p.nv * LANES;
         // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
@@ -90,7 +90,7 @@ pub fn pack_b_rows(
     let ps = panels(n_pad, k);
     let mut buf = vec![0f32; k * n_pad];
     let base = SharedMut(buf.as_mut_ptr());
-    crate::par::for_each(n_pad.div_ceil(LANES), |blk| {
+    crate::par::for_each_sized(n_pad.div_ceil(LANES), k * n_pad, |blk| {
         for col in blk * LANES..(blk + 1) * LANES {
             let Some(p) = ps.iter().find(|p| col < p.c0 + p.nv * LANES) else {
                 continue;

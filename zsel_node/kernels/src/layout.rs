@@ -146,15 +146,25 @@ pub fn pad_nhwc(
 ) -> Vec<f32> {
     let hp = d.h + top + bottom;
     let wp = d.w + left + right;
-    let mut out = vec![0f32; d.n * hp * wp * d.c + slack];
-    let row = d.w * d.c;
+    // Only the border (and slack) is zeroed; the interior is copied over.
+    let mut out = uninit_vec(d.n * hp * wp * d.c + slack);
+    let (row, prow) = (d.w * d.c, wp * d.c);
     for n in 0..d.n {
-        for y in 0..d.h {
-            let s = (n * d.h + y) * row;
-            let t = ((n * hp + y + top) * wp + left) * d.c;
-            out[t..t + row].copy_from_slice(&src[s..s + row]);
+        for y in 0..hp {
+            let t = (n * hp + y) * prow;
+            let dst = &mut out[t..t + prow];
+            if y < top || y >= top + d.h {
+                dst.fill(0.0);
+            } else {
+                let s = (n * d.h + y - top) * row;
+                dst[..left * d.c].fill(0.0);
+                dst[left * d.c..left * d.c + row].copy_from_slice(&src[s..s + row]);
+                dst[left * d.c + row..].fill(0.0);
+            }
         }
     }
+    let len = out.len();
+    out[len - slack..].fill(0.0);
     out
 }
 

@@ -32,6 +32,15 @@ pub fn for_each(n: usize, f: impl Fn(usize) + Sync) {
     }
 }
 
+/// [`for_each`] when `work` (floats touched) is worth waking the pool for, else inline.
+pub fn for_each_sized(n: usize, work: usize, f: impl Fn(usize) + Sync) {
+    if work < PARALLEL_MIN_WORK {
+        (0..n).for_each(f);
+    } else {
+        for_each(n, f);
+    }
+}
+
 /// Threads that [`for_each`] spreads work over.
 pub fn threads() -> usize {
     if use_rayon() {

@@ -54,15 +54,34 @@ impl CustomOp1 for SpaceToDepthOp {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (x, d) = nchw_as_nhwc(f32_data(s, self.name())?, l, self.name())?;
         let b = self.b;
+        let data = f32_data(s, self.name())?;
+        let out_shape = |d: Nhwc| Shape::from((d.n, d.h / b, d.w / b, d.c * b * b));
+        if let Some((start, _)) = l.contiguous_offsets() {
+            // The usual case, a contiguous NCHW image: read its rows once, straight into place.
+            let d = crate::layout::nchw_dims(l, self.name())?;
+            let x = &data[start..start + d.len()];
+            let (ho, wo, c) = (d.h / b, d.w / b, d.c);
+            let out_row = wo * b * b * c;
+            let mut out = crate::layout::uninit_vec(d.len());
+            crate::par::chunks_mut(&mut out, out_row, |row, o| {
+                let (n, y) = (row / ho, row % ho);
+                for dy in 0..b {
+                    for ch in 0..c {
+                        let src = &x[((n * c + ch) * d.h + y * b + dy) * d.w..][..d.w];
+                        for (ix, &v) in src.iter().enumerate() {
+                            o[(ix / b) * b * b * c + (dy * b + ix % b) * c + ch] = v;
+                        }
+                    }
+                }
+            });
+            return Ok((CpuStorage::F32(out), out_shape(d)));
+        }
+        let (x, d) = nchw_as_nhwc(data, l, self.name())?;
         let mut big = x.into_owned();
         let mut out = vec![0f32; d.len()];
         shuffle(&mut big, &mut out, d, b, true);
-        Ok((
-            CpuStorage::F32(out),
-            Shape::from((d.n, d.h / b, d.w / b, d.c * b * b)),
-        ))
+        Ok((CpuStorage::F32(out), out_shape(d)))
     }
 
     fn bwd(&self, x: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {

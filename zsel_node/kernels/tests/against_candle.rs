@@ -219,6 +219,13 @@ fn space_to_depth_matches_reference_reshape() {
             &[x],
             &mut rng,
             |zsel, t| {
+                // Odd cases feed a non-contiguous view (the op's gather path).
+                let x = if case % 2 == 1 {
+                    t[0].transpose(2, 3)?.contiguous()?.transpose(2, 3)?
+                } else {
+                    t[0].clone()
+                };
+                let t = [x];
                 if zsel {
                     to_nchw(&space_to_depth(&t[0], 4)?)
                 } else {
