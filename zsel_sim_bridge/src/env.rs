@@ -2,6 +2,7 @@
 //! `reset(episode)` gives the first observation and the goal, `step(action)` moves the agent and
 //! returns reward, done, collision and the measures; the finished episode's metrics follow.
 
+use crate::goal::audio::{cut_clip, loudness_gain, real_toilet_clip, AudioClip};
 use crate::goal::{
     audio_goal, edgemap_goal, goal_view_heading, image_goal, EdgeParams, GoalData, GoalSampling,
     GoalSplit, SketchBank,
@@ -17,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, OnceLock};
-use zsel_msgs::vocab::{Action, GoalLabel, GoalModality};
+use zsel_msgs::vocab::{Action, GoalLabel, GoalModality, ObjectCategory};
 
 /// How an environment observes, moves, pays and draws goals.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,6 +35,10 @@ pub struct EnvConfig {
     pub goal_split: GoalSplit,
     /// The modality goals are given in; `None` takes the task's default.
     pub modality: Option<GoalModality>,
+    /// Audio goals from the one real recording (toilet only; a held-out synthetic-to-real test)
+    /// instead of the synthesized clips; other categories are then an error.
+    #[serde(default)]
+    pub real_audio: bool,
     /// Edge detector settings of edgemap goals.
     #[serde(skip, default)]
     pub edges: EdgeParams,
@@ -48,6 +53,7 @@ impl Default for EnvConfig {
             sampling: GoalSampling::Fixed,
             goal_split: GoalSplit::Test,
             modality: None,
+            real_audio: false,
             edges: EdgeParams::default(),
         }
     }
@@ -114,6 +120,14 @@ fn sketch_bank() -> Result<&'static SketchBank> {
     BANK.get_or_init(|| SketchBank::load_default().map_err(|e| format!("{e:#}")))
         .as_ref()
         .map_err(|e| anyhow!("loading sketch goals: {e}"))
+}
+
+/// The real toilet recording at unit loudness, decoded once per process.
+fn real_toilet_source() -> Result<&'static AudioClip> {
+    static CLIP: OnceLock<std::result::Result<AudioClip, String>> = OnceLock::new();
+    CLIP.get_or_init(|| real_toilet_clip(1.0).map_err(|e| format!("{e:#}")))
+        .as_ref()
+        .map_err(|e| anyhow!("loading the real audio clip: {e}"))
 }
 
 impl Env {
@@ -278,6 +292,12 @@ impl Env {
             }
             (GoalModality::Sketch, EpisodeGoal::Object { category }) => {
                 GoalData::Sketch(sketch_bank()?.goal(category, self.config.goal_split, rng)?)
+            }
+            (GoalModality::Audio, EpisodeGoal::Object { category }) if self.config.real_audio => {
+                if category != ObjectCategory::Toilet {
+                    bail!("episode {id}: no real recording of a {category}; only toilet has one");
+                }
+                GoalData::Audio(cut_clip(real_toilet_source()?, 0, loudness_gain(distance)))
             }
             (GoalModality::Audio, EpisodeGoal::Object { category }) => {
                 GoalData::Audio(audio_goal(category, self.config.goal_split, distance, rng))
@@ -661,6 +681,41 @@ mod tests {
         };
         train.reset_frame(ep).unwrap();
         assert_ne!(h1, train.goal_heading().unwrap());
+    }
+
+    #[test]
+    fn real_audio_goals_are_the_recording_for_toilets_only() {
+        let config = small(EnvConfig {
+            modality: Some(GoalModality::Audio),
+            real_audio: true,
+            ..EnvConfig::default()
+        });
+        let mut env = Env::new(config, worlds(), 5).unwrap();
+        let (mut toilet, mut other) = (0, 0);
+        for ep in &episodes(TaskKind::ObjectNav, 12) {
+            let EpisodeGoal::Object { category } = ep.goal else {
+                unreachable!()
+            };
+            match env.reset_frame(ep) {
+                Ok((_, GoalData::Audio(clip))) => {
+                    assert_eq!(category, ObjectCategory::Toilet);
+                    assert_eq!(
+                        clip,
+                        crate::goal::audio::real_toilet_clip(ep.geodesic_distance).unwrap()
+                    );
+                    toilet += 1;
+                }
+                Err(e) => {
+                    assert!(e.to_string().contains("no real recording"), "{e}");
+                    other += 1;
+                }
+                Ok(_) => unreachable!(),
+            }
+        }
+        assert!(
+            toilet >= 1 && other >= 1,
+            "{toilet} toilet, {other} other episodes"
+        );
     }
 
     #[test]
