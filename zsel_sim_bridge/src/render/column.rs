@@ -284,11 +284,50 @@ fn falloff(t: f32) -> f32 {
     1.0 / (1.0 + 0.012 * t * t)
 }
 
-/// Block scratch views: packed RGB (0x00BBGGRR) per pixel, depth, semantics.
-struct Out<'a, const DEPTH: bool, const SEM: bool> {
-    rgb: &'a mut [u32],
-    depth: &'a mut [f32],
-    sem: &'a mut [SemanticPixel],
+/// Rooms along one ray: `ends[k]` is where the k-th stretch ends and `rooms[k]` the room
+/// over it (rooms tile the house, so stretches follow each other); replaces a grid lookup
+/// per floor and ceiling pixel by a pointer walk.
+struct RoomSpans {
+    ends: [f32; MAX_ROOM_SPANS],
+    rooms: [u8; MAX_ROOM_SPANS],
+    n: usize,
+}
+
+/// Most room stretches a ray keeps (later ones fall back to the room grid).
+const MAX_ROOM_SPANS: usize = 16;
+
+impl RoomSpans {
+    fn along(r: &Renderer, o: Vec2, d: Vec2) -> RoomSpans {
+        let mut spans = RoomSpans {
+            ends: [0.0; MAX_ROOM_SPANS],
+            rooms: [NO_ROOM; MAX_ROOM_SPANS],
+            n: 0,
+        };
+        let mut starts = [0f32; MAX_ROOM_SPANS];
+        let inv = Vec2::new(1.0 / d.x, 1.0 / d.y);
+        for (id, rect) in r.room_rects.iter().enumerate() {
+            let a = (rect.min - o) * inv;
+            let b = (rect.max - o) * inv;
+            let t0 = a.min(b).max_element().max(0.0);
+            let t1 = a.max(b).min_element();
+            if !(t1 > t0) || spans.n == MAX_ROOM_SPANS {
+                continue;
+            }
+            // Insert sorted by start.
+            let mut k = spans.n;
+            while k > 0 && starts[k - 1] > t0 {
+                starts[k] = starts[k - 1];
+                spans.ends[k] = spans.ends[k - 1];
+                spans.rooms[k] = spans.rooms[k - 1];
+                k -= 1;
+            }
+            starts[k] = t0;
+            spans.ends[k] = t1;
+            spans.rooms[k] = id as u8;
+            spans.n += 1;
+        }
+        spans
+    }
 }
 
 /// Scales the three 8-bit channels of a packed texel by `kf / 256` (kf ≤ 256) with two
@@ -304,38 +343,6 @@ fn shade_packed(texel: u32, kf: u32) -> u32 {
 #[inline(always)]
 fn pack_rgb(c: [f32; 3], k: f32) -> u32 {
     (c[0] * k) as u8 as u32 | ((c[1] * k) as u8 as u32) << 8 | ((c[2] * k) as u8 as u32) << 16
-}
-
-impl<const DEPTH: bool, const SEM: bool> Out<'_, DEPTH, SEM> {
-    /// Writes a packed texel scaled by `k` ∈ [0, 1].
-    #[inline(always)]
-    fn put_packed(&mut self, idx: usize, texel: u32, k: f32, depth: f32, sp: SemanticPixel) {
-        self.put_shaded(idx, texel, (k * 256.0) as u32, depth, sp);
-    }
-
-    /// Writes a packed texel scaled by `kf / 256` (kf ≤ 256).
-    #[inline(always)]
-    fn put_shaded(&mut self, idx: usize, texel: u32, kf: u32, depth: f32, sp: SemanticPixel) {
-        self.rgb[idx] = shade_packed(texel, kf.min(256));
-        if DEPTH {
-            self.depth[idx] = depth;
-        }
-        if SEM {
-            self.sem[idx] = sp;
-        }
-    }
-
-    /// Writes a float colour scaled by `k`.
-    #[inline(always)]
-    fn put(&mut self, idx: usize, c: [f32; 3], k: f32, depth: f32, sp: SemanticPixel) {
-        self.rgb[idx] = pack_rgb(c, k);
-        if DEPTH {
-            self.depth[idx] = depth;
-        }
-        if SEM {
-            self.sem[idx] = sp;
-        }
-    }
 }
 
 #[inline(always)]
@@ -363,24 +370,57 @@ struct Coverage {
     filled: usize,
 }
 
-impl Coverage {
-    /// Claims `row` if still free.
-    #[inline(always)]
-    fn claim(&mut self, row: usize) -> bool {
-        let bit = 1u64 << (row & 63);
-        let w = &mut self.mask[row >> 6];
-        if *w & bit != 0 {
-            return false;
-        }
-        *w |= bit;
-        self.filled += 1;
-        true
-    }
+/// Most row runs one span can be split into (spans in front cut it; word boundaries too).
+const MAX_RUNS: usize = 96;
 
+impl Coverage {
+    /// Claims the still-free rows of `lo..hi` and lists them as runs `(start, end)`; returns
+    /// how many runs there are.
     #[inline(always)]
-    fn is_free(&self, row: usize) -> bool {
-        self.mask[row >> 6] & (1u64 << (row & 63)) == 0
+    fn take_runs(&mut self, lo: usize, hi: usize, runs: &mut [(usize, usize); MAX_RUNS]) -> usize {
+        let mut n = 0;
+        let mut row = lo;
+        while row < hi && n < MAX_RUNS {
+            let wi = row >> 6;
+            let bit = row & 63;
+            let free = !self.mask[wi] >> bit;
+            if free == 0 {
+                row = (wi + 1) << 6;
+                continue;
+            }
+            row += free.trailing_zeros() as usize;
+            if row >= hi {
+                break;
+            }
+            let bit = row & 63;
+            let taken = self.mask[row >> 6] >> bit;
+            let len = if taken == 0 {
+                64 - bit
+            } else {
+                taken.trailing_zeros() as usize
+            };
+            let end = (row + len).min(hi);
+            let count = end - row;
+            let bits = if count == 64 {
+                u64::MAX
+            } else {
+                ((1u64 << count) - 1) << bit
+            };
+            self.mask[row >> 6] |= bits;
+            self.filled += count;
+            runs[n] = (row, end);
+            n += 1;
+            row = end;
+        }
+        n
     }
+}
+
+/// One column of the block scratch.
+struct ColumnOut<'a> {
+    rgb: &'a mut [u32],
+    depth: &'a mut [f32],
+    sem: &'a mut [SemanticPixel],
 }
 
 /// Renders every column of the frame.
@@ -396,22 +436,12 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     SCRATCH.with(|cell| {
         let mut scratch = cell.borrow_mut();
         scratch.ensure(h);
-        let Scratch {
-            rgb: s_rgb,
-            depth: s_depth,
-            sem: s_sem,
-        } = &mut *scratch;
-        let mut out = Out::<DEPTH, SEM> {
-            rgb: s_rgb,
-            depth: s_depth,
-            sem: s_sem,
-        };
-        render_blocks::<DEPTH, SEM>(r, cam, pose, &mut out, rgb, depth, sem);
+        render_blocks::<DEPTH, SEM>(r, cam, pose, &mut scratch, rgb, depth, sem);
     });
 }
 
-/// Columns are rendered in blocks of this many into a small row-major scratch that stays in
-/// L1 cache, then copied out row by row (writing the frame column by column directly
+/// Columns are rendered in blocks of this many into a small column-major scratch that stays
+/// in L1 cache, then copied out row by row (writing the frame column by column directly
 /// thrashes the cache with strided stores).
 const BLOCK: usize = 8;
 
@@ -442,7 +472,7 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
     r: &Renderer,
     cam: &Camera,
     pose: &Pose,
-    out: &mut Out<'_, DEPTH, SEM>,
+    scratch: &mut Scratch,
     rgb: &mut [u8],
     depth: &mut [f32],
     sem: &mut [SemanticPixel],
@@ -457,6 +487,7 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
     let fwd = Vec2::new(c, s);
     let right = Vec2::new(s, -c);
     let mut hits = [Hit::default(); MAX_HITS];
+    let mut runs = [(0usize, 0usize); MAX_RUNS];
     let last_row = h as i32 - 1;
     // Rows below the horizon are floor candidates, above are ceiling; their distance and
     // brightness depend on the row only.
@@ -475,11 +506,21 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
     }
     let ceiling_plain = r.ceiling.pattern == crate::scene::Pattern::Plain;
     let ceiling_packed = pack_rgb(r.ceiling.base, 1.0);
+    let sem_of = |instance: u16, class: u8, room: u8| SemanticPixel {
+        instance,
+        class,
+        room,
+    };
     for c0 in (0..w).step_by(BLOCK) {
         let bw = BLOCK.min(w - c0);
         for lc in 0..bw {
-            let col = c0 + lc;
-            let d = fwd + right * cam.col_u[col];
+            let col_index = c0 + lc;
+            let col = ColumnOut {
+                rgb: &mut scratch.rgb[lc * h..(lc + 1) * h],
+                depth: &mut scratch.depth[lc * h..(lc + 1) * h],
+                sem: &mut scratch.sem[lc * h..(lc + 1) * h],
+            };
+            let d = fwd + right * cam.col_u[col_index];
             let (n, t_term) = trace(r, o, d, &mut hits);
             let mut cov = Coverage {
                 mask: [0u64; super::MAX_HEIGHT / 64],
@@ -504,22 +545,22 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                 } else {
                     &r.materials[p.material as usize]
                 };
-                let sp = SemanticPixel {
-                    instance: p.instance,
-                    class: p.class,
-                    room,
-                };
+                let sp = sem_of(p.instance, p.class, room);
                 if !inside {
                     let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
                     let k0 = light * falloff(t_in);
+                    let kf0 = (k0 * 256.0) as u32;
                     let inv_t = 1.0 / t_in;
                     let ra =
-                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32);
-                    let rb = floor_clamped(
+                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32)
+                            as usize;
+                    let rb = (floor_clamped(
                         row_of((p.z0 - eye) * inv_t, cam.tan_v, half_h),
                         -1,
                         last_row,
-                    );
+                    ) + 1) as usize;
+                    let nr = cov.take_runs(ra, rb, &mut runs);
+                    let room_wall = p.material == ROOM_WALL && (room as usize) < r.wall_tex.len();
                     let u = if p.material == ROOM_WALL {
                         let q = o + d * t_in;
                         if hit.normal.x.abs() > hit.normal.y.abs() {
@@ -530,49 +571,50 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                     } else {
                         hit.u
                     };
-                    let mut tc = TexCoord {
-                        u,
-                        v: 0.0,
-                        width: hit.width,
-                        v_min: p.z0,
-                        v_max: p.z1,
-                    };
-                    if p.material == ROOM_WALL && (room as usize) < r.wall_tex.len() {
-                        // Room walls: one baked texture column, height → texel linear in the row.
-                        let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
-                        let top = texels.len() as i32 - 1;
-                        let j0 = eye * per_m;
-                        let dj = t_in * per_m;
-                        let kf = (k0 * 256.0) as u32;
-                        for row in ra..=rb {
-                            let row = row as usize;
-                            if !cov.claim(row) {
-                                continue;
+                    for &(r0, r1) in &runs[..nr] {
+                        let rgb_run = &mut col.rgb[r0..r1];
+                        let depth_run = &mut col.depth[r0..r1];
+                        let sem_run = &mut col.sem[r0..r1];
+                        let v_run = &cam.row_v[r0..r1];
+                        if room_wall {
+                            // Room walls: one baked texture column, height → texel linear in the row.
+                            let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
+                            let top = texels.len() as i32 - 1;
+                            let (j0, dj) = (eye * per_m, t_in * per_m);
+                            for (k, px) in rgb_run.iter_mut().enumerate() {
+                                let j =
+                                    super::texture::floor_bounded(j0 + v_run[k] * dj).clamp(0, top);
+                                *px = shade_packed(texels[j as usize], kf0.min(256));
                             }
-                            let j = super::texture::floor_bounded(j0 + cam.row_v[row] * dj)
-                                .clamp(0, top);
-                            out.put_shaded(row * BLOCK + lc, texels[j as usize], kf, t_in, sp);
-                        }
-                    } else {
-                        for row in ra..=rb {
-                            let row = row as usize;
-                            if !cov.claim(row) {
-                                continue;
-                            }
-                            let z = eye + cam.row_v[row] * t_in;
-                            tc.v = z;
-                            let texel = material.texel(tc);
-                            let ao = if is_wall {
-                                (0.72 + z * 1.1).min(1.0) * (0.8 + (ceil - z) * 1.0).min(1.0)
-                            } else {
-                                (0.78 + z * 0.9).min(1.0)
+                        } else {
+                            let mut tc = TexCoord {
+                                u,
+                                v: 0.0,
+                                width: hit.width,
+                                v_min: p.z0,
+                                v_max: p.z1,
                             };
-                            out.put(row * BLOCK + lc, texel, k0 * ao, t_in, sp);
+                            for (k, px) in rgb_run.iter_mut().enumerate() {
+                                let z = eye + v_run[k] * t_in;
+                                tc.v = z;
+                                let ao = if is_wall {
+                                    (0.72 + z * 1.1).min(1.0) * (0.8 + (ceil - z) * 1.0).min(1.0)
+                                } else {
+                                    (0.78 + z * 0.9).min(1.0)
+                                };
+                                *px = pack_rgb(material.texel(tc), k0 * ao);
+                            }
+                        }
+                        if DEPTH {
+                            depth_run.fill(t_in);
+                        }
+                        if SEM {
+                            sem_run.fill(sp);
                         }
                     }
                 }
-                if p.z1 < eye {
-                    // Top face, seen from above between the back and front edges.
+                // Top face (seen from above) or underside (from below) between the edges.
+                let (z_face, k_face, ra, rb) = if p.z1 < eye {
                     let ra = ceil_clamped(
                         row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h),
                         0,
@@ -583,23 +625,8 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                     } else {
                         floor_clamped(row_of((p.z1 - eye) / t_in, cam.tan_v, half_h), -1, last_row)
                     };
-                    for row in ra..=rb {
-                        let row = row as usize;
-                        if !cov.claim(row) {
-                            continue;
-                        }
-                        let t = (p.z1 - eye) * cam.inv_v[row];
-                        let q = o + d * t;
-                        out.put(
-                            row * BLOCK + lc,
-                            material.top_texel(q.x, q.y),
-                            0.97 * falloff(t),
-                            t,
-                            sp,
-                        );
-                    }
+                    (p.z1, 0.97, ra, rb)
                 } else if p.z0 > eye {
-                    // Underside, seen from below.
                     let ra = if inside {
                         0
                     } else {
@@ -610,96 +637,116 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                         -1,
                         last_row,
                     );
-                    for row in ra..=rb {
-                        let row = row as usize;
-                        if !cov.claim(row) {
-                            continue;
-                        }
-                        let t = (p.z0 - eye) * cam.inv_v[row];
+                    (p.z0, 0.5, ra, rb)
+                } else {
+                    continue;
+                };
+                let nr = cov.take_runs(ra as usize, (rb + 1).max(0) as usize, &mut runs);
+                for &(r0, r1) in &runs[..nr] {
+                    for row in r0..r1 {
+                        let t = (z_face - eye) * cam.inv_v[row];
                         let q = o + d * t;
-                        out.put(
-                            row * BLOCK + lc,
-                            material.top_texel(q.x, q.y),
-                            0.5 * falloff(t),
-                            t,
-                            sp,
-                        );
+                        col.rgb[row] = pack_rgb(material.top_texel(q.x, q.y), k_face * falloff(t));
+                        if DEPTH {
+                            col.depth[row] = t;
+                        }
+                    }
+                    if SEM {
+                        col.sem[r0..r1].fill(sp);
                     }
                 }
             }
             if cov.filled >= h {
                 continue;
             }
-            // Ceiling rows, darkened near the wall ahead.
-            for row in 0..first_floor_row {
-                if !cov.is_free(row) {
-                    continue;
+            let spans = RoomSpans::along(r, o, d);
+            let room_at = |t: f32, k: &mut usize| -> u8 {
+                while *k < spans.n && spans.ends[*k] <= t {
+                    *k += 1;
                 }
-                let t = row_t[row];
-                let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
-                let (texel, room) = if ceiling_plain && !SEM {
-                    (ceiling_packed, NO_ROOM)
+                if *k < spans.n {
+                    spans.rooms[*k]
                 } else {
                     let q = o + d * t;
-                    let c = r.ceiling.top_texel(q.x, q.y);
-                    (pack_rgb(c, 1.0), r.rooms.at(q.x, q.y))
-                };
-                let sp = SemanticPixel {
-                    instance: 0,
-                    class: CLASS_CEILING,
-                    room,
-                };
-                out.put_packed(row * BLOCK + lc, texel, row_k[row] * ao, t, sp);
+                    r.rooms.at(q.x, q.y)
+                }
+            };
+            // Ceiling rows, darkened near the wall ahead.
+            let mut ceiling_span = 0usize;
+            let nr = cov.take_runs(0, first_floor_row, &mut runs);
+            for &(r0, r1) in &runs[..nr] {
+                for row in r0..r1 {
+                    let t = row_t[row];
+                    let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
+                    let texel = if ceiling_plain {
+                        ceiling_packed
+                    } else {
+                        let q = o + d * t;
+                        pack_rgb(r.ceiling.top_texel(q.x, q.y), 1.0)
+                    };
+                    col.rgb[row] = shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32);
+                    if DEPTH {
+                        col.depth[row] = t;
+                    }
+                    if SEM {
+                        col.sem[row] = sem_of(0, CLASS_CEILING, room_at(t, &mut ceiling_span));
+                    }
+                }
             }
             // Floor rows from the bottom up, darkened just in front of whatever stands on the floor.
             let mut contact = 0usize;
-            for row in (first_floor_row..h).rev() {
-                if !cov.is_free(row) {
-                    continue;
+            let mut floor_span = 0usize;
+            let nr = cov.take_runs(first_floor_row, h, &mut runs);
+            for &(r0, r1) in runs[..nr].iter().rev() {
+                for row in (r0..r1).rev() {
+                    let t = row_t[row];
+                    while contact < n
+                        && (hits[contact].t_in < t
+                            || r.prisms[hits[contact].prism as usize].z0 > 0.02)
+                    {
+                        contact += 1;
+                    }
+                    let ct = if contact < n {
+                        hits[contact].t_in
+                    } else {
+                        t_term
+                    };
+                    let ao = (0.6 + (ct - t) * 1.2).min(1.0);
+                    let q = o + d * t;
+                    let room = room_at(t, &mut floor_span);
+                    let texel = match r.floor_tex.get(room as usize) {
+                        Some(tex) => tex.at(q.x, q.y),
+                        None => 0x0080_8080,
+                    };
+                    col.rgb[row] = shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32);
+                    if DEPTH {
+                        col.depth[row] = t;
+                    }
+                    if SEM {
+                        col.sem[row] = sem_of(0, CLASS_FLOOR, room);
+                    }
                 }
-                let t = row_t[row];
-                while contact < n
-                    && (hits[contact].t_in < t || r.prisms[hits[contact].prism as usize].z0 > 0.02)
-                {
-                    contact += 1;
-                }
-                let ct = if contact < n {
-                    hits[contact].t_in
-                } else {
-                    t_term
-                };
-                let ao = (0.6 + (ct - t) * 1.2).min(1.0);
-                let q = o + d * t;
-                let room = r.rooms.at(q.x, q.y);
-                let texel = match r.floor_tex.get(room as usize) {
-                    Some(tex) => tex.at(q.x, q.y),
-                    None => 0x0080_8080,
-                };
-                out.put_packed(
-                    row * BLOCK + lc,
-                    texel,
-                    row_k[row] * ao,
-                    t,
-                    SemanticPixel {
-                        instance: 0,
-                        class: CLASS_FLOOR,
-                        room,
-                    },
-                );
             }
         }
-        // Copy the block out, one row segment at a time.
+        // Copy the block out (column-major scratch → row-major frame), one row at a time.
         for row in 0..h {
             let dst = row * w + c0;
-            let src = &out.rgb[row * BLOCK..row * BLOCK + bw];
-            for (px, &packed) in rgb[dst * 3..(dst + bw) * 3].chunks_exact_mut(3).zip(src) {
-                px.copy_from_slice(&packed.to_le_bytes()[..3]);
+            let dst_rgb = &mut rgb[dst * 3..(dst + bw) * 3];
+            for lc in 0..bw {
+                let b = scratch.rgb[lc * h + row].to_le_bytes();
+                dst_rgb[lc * 3] = b[0];
+                dst_rgb[lc * 3 + 1] = b[1];
+                dst_rgb[lc * 3 + 2] = b[2];
             }
             if DEPTH {
-                depth[dst..dst + bw].copy_from_slice(&out.depth[row * BLOCK..row * BLOCK + bw]);
+                for (lc, v) in depth[dst..dst + bw].iter_mut().enumerate() {
+                    *v = scratch.depth[lc * h + row];
+                }
             }
             if SEM {
-                sem[dst..dst + bw].copy_from_slice(&out.sem[row * BLOCK..row * BLOCK + bw]);
+                for (lc, v) in sem[dst..dst + bw].iter_mut().enumerate() {
+                    *v = scratch.sem[lc * h + row];
+                }
             }
         }
     }

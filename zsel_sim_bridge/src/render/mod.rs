@@ -244,6 +244,7 @@ pub struct Renderer {
     room_wall: Vec<Shader>,
     floor_tex: Vec<Texture>,
     wall_tex: Vec<Texture>,
+    room_rects: Vec<crate::scene::Rect>,
     ceiling: Shader,
     ceiling_height: f32,
 }
@@ -304,6 +305,7 @@ impl Renderer {
             grid,
             rooms,
             room_wall: scene.rooms().iter().map(|r| r.wall.shader()).collect(),
+            room_rects: scene.rooms().iter().map(|r| r.rect).collect(),
             floor_tex: scene
                 .rooms()
                 .iter()
