@@ -75,6 +75,16 @@ def read_rosbags(bag):
     return topics, messages
 
 
+# rmw enum numbers, as Humble's rosbag2 writes the policies (Jazzy writes the names).
+RELIABILITY = {1: "reliable", 2: "best_effort"}
+DURABILITY = {1: "transient_local", 2: "volatile"}
+
+
+def policy(value, numbers):
+    """A QoS policy as its name, whether written as a number or a name."""
+    return numbers.get(value, f"unknown {value!r}") if isinstance(value, int) else str(value)
+
+
 def read_mcap(bag):
     """(topics, messages) as the mcap reader with the ros2 decoder sees them."""
     from mcap.reader import make_reader
@@ -99,7 +109,7 @@ def read_mcap(bag):
                 "type": schema.name,
                 "count": summary.statistics.channel_message_counts.get(cid, 0),
                 "encoding": channel.message_encoding,
-                "qos": [(str(p["reliability"]), str(p["durability"]), p["depth"]) for p in profiles],
+                "qos": [(policy(p["reliability"], RELIABILITY), policy(p["durability"], DURABILITY), p["depth"]) for p in profiles],
             }
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             messages.append((channel.topic, schema.name, message.log_time, plain(decoded)))
@@ -111,7 +121,6 @@ def main():
     expected = json.loads(expected_path.read_text())
     topics, messages = {"rosbags": read_rosbags, "mcap": read_mcap}[mode](bag)
 
-    names = {"rosbags": {1: "reliable", 2: "best_effort"}, "mcap": {}}
     for name, want in expected["topics"].items():
         got = topics.get(name)
         if got is None:
