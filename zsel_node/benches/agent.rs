@@ -109,6 +109,28 @@ fn run_child(threads: usize) -> Result<()> {
             );
         }
 
+        let policy = &model.policy.net;
+        let obs = Tensor::zeros((1, 128), candle_core::DType::F32, &Device::Cpu)?;
+        let prev = Tensor::new(&[1u32], &Device::Cpu)?;
+        let mask = Tensor::new(&[1f32], &Device::Cpu)?;
+        let hidden = policy.zero_state(1, &Device::Cpu)?;
+        let mut s = time_ms(
+            || {
+                let out = policy.forward_step(&obs, &obs, &prev, &mask, &hidden)?;
+                out.logits.to_vec2::<f32>()?;
+                Ok(())
+            },
+            WARMUP,
+            STEPS,
+        )?;
+        if kernels == Kernels::Stock {
+            // The policy uses no encoder kernels: one line is enough.
+            println!(
+                "BENCH policy.step.{t}.p50 {:.3} ms",
+                percentile(&mut s, 0.5)
+            );
+        }
+
         let batch = Tensor::stack(&vec![frame.to_tensor(128, &Device::Cpu)?; 16], 0)?;
         let encoder = &model.observation.net;
         let s = time_ms(

@@ -75,8 +75,9 @@ fn mel_to_hz(m: f32) -> f32 {
     700.0 * (10f32.powf(m / 2595.0) - 1.0)
 }
 
-/// In-place iterative radix-2 FFT of (re, im); the length must be a power of two.
-fn fft(re: &mut [f32], im: &mut [f32]) {
+/// In-place iterative radix-2 FFT of (re, im) with precomputed twiddles `tw` (`twiddles(n)`);
+/// the length must be a power of two.
+fn fft(re: &mut [f32], im: &mut [f32], tw: &[(f32, f32)]) {
     let n = re.len();
     let mut j = 0;
     for i in 1..n {
@@ -93,11 +94,10 @@ fn fft(re: &mut [f32], im: &mut [f32]) {
     }
     let mut len = 2;
     while len <= n {
-        let ang = -std::f64::consts::TAU / len as f64;
+        let step = n / len;
         for start in (0..n).step_by(len) {
             for k in 0..len / 2 {
-                let (s, c) = (ang * k as f64).sin_cos();
-                let (c, s) = (c as f32, s as f32);
+                let (c, s) = tw[k * step];
                 let (a, b) = (start + k, start + k + len / 2);
                 let tr = re[b] * c - im[b] * s;
                 let ti = re[b] * s + im[b] * c;
@@ -109,6 +109,16 @@ fn fft(re: &mut [f32], im: &mut [f32]) {
         }
         len <<= 1;
     }
+}
+
+/// (cos, sin) of −2πk/n for k < n/2.
+fn twiddles(n: usize) -> Vec<(f32, f32)> {
+    (0..n / 2)
+        .map(|k| {
+            let (s, c) = (-std::f64::consts::TAU * k as f64 / n as f64).sin_cos();
+            (c as f32, s as f32)
+        })
+        .collect()
 }
 
 /// Power mel spectrogram: `n_mels` rows (low to high frequency) × frames.
@@ -151,13 +161,14 @@ pub fn mel_power(
     let mut out = vec![vec![0f32; frames]; n_mels];
     let (mut re, mut im) = (vec![0f32; n_fft], vec![0f32; n_fft]);
     let mut power = vec![0f32; bins];
+    let tw = twiddles(n_fft);
     for f in 0..frames {
         re.iter_mut().for_each(|v| *v = 0.0);
         im.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..win {
             re[i] = samples[f * hop + i] * hann[i];
         }
-        fft(&mut re, &mut im);
+        fft(&mut re, &mut im, &tw);
         for b in 0..bins {
             power[b] = re[b] * re[b] + im[b] * im[b];
         }
@@ -237,13 +248,13 @@ mod tests {
     fn fft_of_an_impulse_is_flat_and_of_a_cosine_is_two_peaks() {
         let (mut re, mut im) = (vec![0f32; 8], vec![0f32; 8]);
         re[0] = 1.0;
-        fft(&mut re, &mut im);
+        fft(&mut re, &mut im, &twiddles(8));
         assert!(re.iter().all(|v| (v - 1.0).abs() < 1e-6) && im.iter().all(|v| v.abs() < 1e-6));
         let mut re: Vec<f32> = (0..16)
             .map(|i| (std::f32::consts::TAU * 3.0 * i as f32 / 16.0).cos())
             .collect();
         let mut im = vec![0f32; 16];
-        fft(&mut re, &mut im);
+        fft(&mut re, &mut im, &twiddles(16));
         assert!((re[3] - 8.0).abs() < 1e-4 && (re[13] - 8.0).abs() < 1e-4 && re[5].abs() < 1e-4);
     }
 
