@@ -28,7 +28,7 @@ fn workload(houses: usize, poses_per_house: usize) -> Workload {
         let grid = OccupancyGrid::from_scene(&scene, &NavConfig::default());
         for _ in 0..poses_per_house {
             let p = grid.sample_navigable(&mut rng).expect("navigable house");
-            poses.push((h, Pose { position: p, heading: rng.uniform(-3.1416, 3.1416) }));
+            poses.push((h, Pose { position: p, heading: rng.uniform(-std::f32::consts::PI, std::f32::consts::PI) }));
         }
         renderers.push(Renderer::new(&scene));
     }

@@ -18,8 +18,11 @@ pub struct DistanceField {
     is_source: Vec<bool>,
 }
 
-/// The 16 moves: (di, dj, length in cells, cells that must also be free).
-const MOVES: [(i64, i64, f32, [(i64, i64); 2]); 16] = {
+/// A grid move: (di, dj, length in cells, cells that must also be free).
+type Move = (i64, i64, f32, [(i64, i64); 2]);
+
+/// The 16 moves.
+const MOVES: [Move; 16] = {
     const S2: f32 = std::f32::consts::SQRT_2;
     const S5: f32 = 2.236_068;
     [

@@ -215,7 +215,7 @@ fn oracle_reaches_random_goals_with_high_spl() {
             }
             let mut pose = Pose {
                 position: start,
-                heading: rng.uniform(-3.14, 3.14),
+                heading: rng.uniform(-std::f32::consts::PI, std::f32::consts::PI),
             };
             let mut travelled = 0.0;
             let mut stopped = false;

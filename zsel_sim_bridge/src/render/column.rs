@@ -310,7 +310,7 @@ impl RoomSpans {
             let b = (rect.max - o) * inv;
             let t0 = a.min(b).max_element().max(0.0);
             let t1 = a.max(b).min_element();
-            if !(t1 > t0) || spans.n == MAX_ROOM_SPANS {
+            if t1.is_nan() || t1 <= t0 || spans.n == MAX_ROOM_SPANS {
                 continue;
             }
             // Insert sorted by start.
@@ -334,8 +334,8 @@ impl RoomSpans {
 /// multiplies (red and blue together, then green).
 #[inline(always)]
 fn shade_packed(texel: u32, kf: u32) -> u32 {
-    let rb = ((texel & 0x00FF_00FF) * kf >> 8) & 0x00FF_00FF;
-    let g = ((texel & 0x0000_FF00) * kf >> 8) & 0x0000_FF00;
+    let rb = (((texel & 0x00FF_00FF) * kf) >> 8) & 0x00FF_00FF;
+    let g = (((texel & 0x0000_FF00) * kf) >> 8) & 0x0000_FF00;
     rb | g
 }
 

@@ -260,7 +260,7 @@ impl Shader {
                 let n = ((tc.width * 2.0 + 0.5) as i32).max(1) as f32;
                 let fu = fract(tc.u * n / tc.width.max(1e-3));
                 let dv = tc.v - tc.v_min;
-                if fu < 0.03 || fu > 0.97 || dv < 0.04 || tc.v_max - tc.v < 0.03 {
+                if !(0.03..=0.97).contains(&fu) || dv < 0.04 || tc.v_max - tc.v < 0.03 {
                     scaled(base, 0.55)
                 } else if (fu - 0.85).abs() < 0.03
                     && (tc.v - (tc.v_min + tc.v_max) * 0.5).abs() < 0.06

@@ -304,6 +304,9 @@ fn generate_spec(seed: u64) -> SceneSpec {
     }
 }
 
+/// Wall lines: (vertical, line position in mm) → (position, intervals along the line).
+type WallLines = std::collections::BTreeMap<(bool, i64), (f32, Vec<(f32, f32)>)>;
+
 /// Wall pieces along every room edge (shared edges once), cut at doors, with lintels over
 /// doors and door jambs in the trim material.
 fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
@@ -311,8 +314,7 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
     let ceiling = spec.ceiling_height;
     let key = |x: f32| (x * 1000.0).round() as i64;
     // (vertical, line) -> intervals along the line.
-    let mut lines: std::collections::BTreeMap<(bool, i64), (f32, Vec<(f32, f32)>)> =
-        Default::default();
+    let mut lines: WallLines = Default::default();
     for r in &spec.rooms {
         let (a, b) = (r.rect.min, r.rect.max);
         for (vertical, line, lo, hi) in [
@@ -372,12 +374,11 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
             .doors
             .iter()
             .filter(|d| {
-                let on = if vertical {
+                if vertical {
                     key(d.a.x) == key(*line) && key(d.b.x) == key(*line)
                 } else {
                     key(d.a.y) == key(*line) && key(d.b.y) == key(*line)
-                };
-                on
+                }
             })
             .map(|d| {
                 let (p, q) = if vertical {

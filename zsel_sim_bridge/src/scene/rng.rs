@@ -18,7 +18,7 @@ impl SimRng {
     /// A stream determined entirely by `seed`.
     pub fn new(seed: u64) -> SimRng {
         SimRng {
-            state: mix64(seed ^ 0x5EED_0F_2E5E_1u64),
+            state: mix64(seed ^ 0x5EE_D0F2_E5E1_u64),
         }
     }
 
@@ -54,7 +54,7 @@ impl SimRng {
     /// Uniform integer in [0, n); `n` must be positive.
     pub fn below(&mut self, n: usize) -> usize {
         debug_assert!(n > 0);
-        ((self.next_u64() >> 32) * n as u64 >> 32) as usize
+        (((self.next_u64() >> 32) * n as u64) >> 32) as usize
     }
 
     /// Uniform integer in [lo, hi] inclusive.

@@ -80,7 +80,8 @@ fn scene_round_trips_through_json_and_yaml_files() {
 #[test]
 fn bad_scene_files_name_the_file_and_field() {
     let good: serde_json::Value = serde_json::from_str(&Scene::generate(3).to_json()).unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (
             Box::new(|v| v["objects"][2]["kind"] = "spaceship".into()),
             "objects[2]",
