@@ -560,6 +560,32 @@ mod tests {
     }
 
     #[test]
+    fn init_is_reproducible_and_parts_differ() -> Result<()> {
+        let dev = Device::Cpu;
+        let weight = |m: &Model, part: &str| -> Result<Vec<f32>> {
+            let vars = match part {
+                "observation" => &m.observation.vars,
+                _ => &m.goal_encoders[&GoalModality::Image].vars,
+            };
+            let t = vars.data().lock().unwrap()["backbone.layer1.conv1.weight"]
+                .as_tensor()
+                .clone();
+            Ok(t.flatten_all()?.to_vec1::<f32>()?)
+        };
+        let a = Model::init(small_manifest(), 5, Kernels::Stock, &dev)?;
+        let b = Model::init(small_manifest(), 5, Kernels::Stock, &dev)?;
+        let c = Model::init(small_manifest(), 6, Kernels::Stock, &dev)?;
+        assert_eq!(weight(&a, "observation")?, weight(&b, "observation")?);
+        assert_ne!(weight(&a, "observation")?, weight(&c, "observation")?);
+        assert_ne!(
+            weight(&a, "observation")?,
+            weight(&a, "image")?,
+            "f_O and f_G^I start apart"
+        );
+        Ok(())
+    }
+
+    #[test]
     fn f16_storage_loads_close_to_f32() -> Result<()> {
         let dev = Device::Cpu;
         let dir = tmpdir("f16");
