@@ -1,10 +1,11 @@
 //! zsel_sim_snapshot: writes PNGs for people to look at — for one house, a camera frame facing
 //! each of the six goal categories (RGB, and an RGB | depth | semantics panel) and a top-down
-//! map with an oracle path to a goal. No ROS needed.
+//! map with an oracle path to a goal, and a view across each room. No ROS needed.
 //!
 //! Usage: zsel_sim_snapshot [--out DIR] [--seed N] [--size PIXELS] [--maps K]
 
 use anyhow::{bail, Context};
+use glam::Vec2;
 use std::path::PathBuf;
 use zsel_msgs::vocab::{Action, ObjectCategory};
 use zsel_sim_bridge::export::{
@@ -187,6 +188,36 @@ fn main() -> anyhow::Result<()> {
         pose = step(&grid, pose, a, &motion, &mut rng).pose;
         path.push(pose.position);
         steps += 1;
+    }
+    // One view per room, from the navigable point nearest a corner, looking across the room.
+    let renderer = Renderer::new(&scene);
+    for room in scene.rooms() {
+        let r = room.rect.expanded(-0.3);
+        let corners = [
+            r.min,
+            r.max,
+            Vec2::new(r.min.x, r.max.y),
+            Vec2::new(r.max.x, r.min.y),
+        ];
+        let Some(p) = corners.iter().find_map(|&c| {
+            grid.snap_to_navigable(c, 1.0)
+                .filter(|p| room.rect.contains(*p))
+        }) else {
+            continue;
+        };
+        let to = room.rect.center() - p;
+        let pose = Pose {
+            position: p,
+            heading: to.y.atan2(to.x),
+        };
+        let f = renderer.render_frame(&cam, &pose);
+        let path = args.out.join(format!(
+            "room_{}_{}.png",
+            room.id,
+            room.room_type.name().replace(' ', "_")
+        ));
+        write_rgb_png(&path, f.width, f.height, &f.rgb)?;
+        println!("{}", path.display());
     }
     let mut map = TopDownMap::new(&scene, Some(&grid), 40.0);
     if let Some(geo) = grid

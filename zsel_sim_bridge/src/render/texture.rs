@@ -55,9 +55,11 @@ impl Texture {
             Pattern::Checker => (2.0 * s, 5, 2.0 * s, 32),
             Pattern::Planks => (14.0 * s, 7, 8.0 * s, 64),
             // Face-shaped patterns have no meaning on a floor: their base colour.
-            Pattern::Wainscot | Pattern::Screen | Pattern::Panels | Pattern::Books => {
-                (1.0, 0, 1.0, 1)
-            }
+            Pattern::Wainscot
+            | Pattern::Screen
+            | Pattern::Panels
+            | Pattern::Books
+            | Pattern::Window => (1.0, 0, 1.0, 1),
         };
         Texture::bake(pu, lw, pv, h, true, |u, v| shader.top_texel(u, v))
     }
@@ -75,7 +77,7 @@ impl Texture {
             Pattern::Checker => (2.0 * s, 5),
             Pattern::Planks => (14.0 * s, 7),
             Pattern::Wainscot => (0.15, 4),
-            Pattern::Screen | Pattern::Panels | Pattern::Books => (1.0, 0),
+            Pattern::Screen | Pattern::Panels | Pattern::Books | Pattern::Window => (1.0, 0),
         };
         let h = (ceiling / 0.015).ceil() as i32;
         let w = 1i32 << log2_w;

@@ -32,6 +32,8 @@ pub enum Pattern {
     Panels,
     /// Bookshelf: wooden boards every `scale` metres with coloured book spines between.
     Books,
+    /// A window: sky-coloured panes (base, lighter toward the top) in an accent frame.
+    Window,
 }
 
 /// A surface material: pattern, two colours and the pattern's scale.
@@ -238,6 +240,21 @@ impl Shader {
                 let h2 = hash2(ifloor(tc.u * (inv * 2.0)), ifloor(tc.v * (inv * 2.0)), 7);
                 scaled(lerp3(base, accent, h), 0.75 + 0.45 * h2)
             }
+            Pattern::Window => {
+                let frame = 0.06;
+                let mid = (tc.u - tc.width * 0.5).abs() < 0.025;
+                if tc.u < frame
+                    || tc.u > tc.width - frame
+                    || tc.v < tc.v_min + frame
+                    || tc.v > tc.v_max - frame
+                    || mid
+                {
+                    accent
+                } else {
+                    let t = (tc.v - tc.v_min) / (tc.v_max - tc.v_min).max(1e-3);
+                    scaled(base, 0.85 + 0.25 * t)
+                }
+            }
             Pattern::Screen => {
                 let bezel = 0.035;
                 if tc.u < bezel
@@ -297,6 +314,7 @@ impl Shader {
     pub fn top_texel(&self, x: f32, y: f32) -> [f32; 3] {
         match self.pattern {
             Pattern::Screen | Pattern::Panels | Pattern::Books | Pattern::Wainscot => self.base,
+            Pattern::Window => self.accent,
             _ => self.texel(TexCoord {
                 u: x,
                 v: y,

@@ -330,6 +330,11 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
                 .push((lo, hi));
         }
     }
+    let mut house = spec.rooms[0].rect;
+    for r in &spec.rooms {
+        house = house.union(&r.rect);
+    }
+    let window = Material::new(Pattern::Window, [180, 208, 235], spec.trim.base, 1.0);
     let mut walls = Vec::new();
     let mut push_box = |vertical: bool,
                         line: f32,
@@ -390,6 +395,7 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
             })
             .collect();
         gaps.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut pieces: Vec<(f32, f32)> = Vec::new();
         for (lo, hi) in merged {
             let mut start = lo - t * 0.5;
             let end = hi + t * 0.5;
@@ -398,6 +404,7 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
                     continue;
                 }
                 push_box(vertical, *line, start, g0, t, (0.0, ceiling), None);
+                pieces.push((start, g0));
                 if gh < ceiling - 1e-3 {
                     push_box(vertical, *line, g0, g1, t, (gh, ceiling), None);
                     push_box(
@@ -431,6 +438,40 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
                 start = g1;
             }
             push_box(vertical, *line, start, end, t, (0.0, ceiling), None);
+            pieces.push((start, end));
+        }
+        // Windows on outer walls, placed from the spec alone (no file field needed).
+        let outer = if vertical {
+            key(*line) == key(house.min.x) || key(*line) == key(house.max.x)
+        } else {
+            key(*line) == key(house.min.y) || key(*line) == key(house.max.y)
+        };
+        if outer {
+            for (a, b) in pieces {
+                let h = mix64(
+                    spec.seed
+                        ^ (key(*line) as u64).wrapping_mul(31)
+                        ^ (key(a) as u64).wrapping_mul(1_000_003),
+                );
+                let len = b - a;
+                if len < 2.0 || h % 4 == 0 {
+                    continue;
+                }
+                let f = ((h >> 8) & 0xFFFF) as f32 / 65535.0;
+                let width = (0.8 + 0.7 * f).min(len - 1.0);
+                let c = (a + b) * 0.5;
+                let sill = 0.85 + 0.15 * (((h >> 24) & 0xFF) as f32 / 255.0);
+                let top = (sill + 1.1).min(ceiling - 0.3);
+                push_box(
+                    vertical,
+                    *line,
+                    c - width * 0.5,
+                    c + width * 0.5,
+                    t + 0.03,
+                    (sill, top),
+                    Some(window),
+                );
+            }
         }
     }
     walls
