@@ -454,7 +454,7 @@ fn build_walls(spec: &SceneSpec) -> Vec<Wall> {
                         ^ (key(a) as u64).wrapping_mul(1_000_003),
                 );
                 let len = b - a;
-                if len < 2.0 || h % 4 == 0 {
+                if len < 2.0 || h.is_multiple_of(4) {
                     continue;
                 }
                 let f = ((h >> 8) & 0xFFFF) as f32 / 65535.0;
