@@ -7,10 +7,11 @@ resolution: 64          # encoder input; 128 is the paper's, 64 is what stock ca
 base_planes: 32
 train_scenes:
   split: train
+  count: 200             # the first 200 training houses (of 100,000)
 
 pretrain:
   places_per_scene: 48
-  steps: 3000
+  steps: 1500
   batch: 24             # pairs (48 views) per step
   lr: 1.0e-3
   temperature: 0.1
@@ -46,14 +47,14 @@ ppo:
   max_grad_norm: 0.2
   gamma: 0.99
   lambda: 0.95
-  total_env_steps: 2000000
+  total_env_steps: 5000000   # open-ended: later sessions resume and continue
   reward_window: 50
   checkpoint_every_s: 240
 
 distill:
   views_per_scene: 64
-  label_steps: 2000
-  image_steps: 1500
+  label_steps: 1500
+  image_steps: 600
   batch: 32
   lr: 1.0e-3
   negatives_per_positive: 1

@@ -52,6 +52,9 @@ pub struct SceneArgs {
     /// Explicit scene seeds `FIRST..LAST` (exclusive), e.g. 900000..900050, instead of a split.
     #[arg(long)]
     pub scene_seeds: Option<String>,
+    /// Use only the first N houses of the split or range.
+    #[arg(long)]
+    pub max_houses: Option<usize>,
 }
 
 /// The subcommands.

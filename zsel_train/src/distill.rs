@@ -187,6 +187,7 @@ pub fn train_distill(
         save_atomic(&ckpt, &t, state)
     };
     let (mut sum, mut sp, mut sn, mut k) = (0.0f64, 0.0f64, 0.0f64, 0u32);
+    let (mut kp, mut kn) = (0u32, 0u32);
     let mut t_window = Instant::now();
     while state.step < steps {
         let t0 = Instant::now();
@@ -201,33 +202,24 @@ pub fn train_distill(
         sum += loss.to_scalar::<f32>()? as f64;
         if cp.is_finite() {
             sp += cp as f64;
+            kp += 1;
         }
         if cn.is_finite() {
             sn += cn as f64;
+            kn += 1;
         }
         k += 1;
         let due = timer.due();
         if k >= 20 || due || state.step == steps {
             let sps = (k as usize * batch) as f64 / t_window.elapsed().as_secs_f64().max(1e-9);
             let kk = k as f64;
-            log.append(&[
-                state.step as f64,
-                sum / kk,
-                sp / kk,
-                sn / kk,
-                sps,
-                state.wall_s,
-            ])?;
+            let (mp, mn) = (sp / kp.max(1) as f64, sn / kn.max(1) as f64);
+            log.append(&[state.step as f64, sum / kk, mp, mn, sps, state.wall_s])?;
             progress.update(
                 state.step,
-                &format!(
-                    "loss {:.3} cos+ {:.2} cos- {:.2}",
-                    sum / kk,
-                    sp / kk,
-                    sn / kk
-                ),
+                &format!("loss {:.3} cos+ {mp:.2} cos- {mn:.2}", sum / kk),
             );
-            (sum, sp, sn, k) = (0.0, 0.0, 0.0, 0);
+            (sum, sp, sn, k, kp, kn) = (0.0, 0.0, 0.0, 0, 0, 0);
             t_window = Instant::now();
         }
         if due {

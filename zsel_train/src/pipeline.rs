@@ -464,12 +464,20 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
     Ok(())
 }
 
-/// Every stage in order, skipping finished ones.
+/// Every stage in order (pretrain, distill, imitation, PPO), skipping finished ones.
 pub fn run_all(args: &RunArgs, kernels: Kernels) -> Result<()> {
     let done = stages_done(&args.run_dir)?.done;
     let is_done = |s: &str| done.iter().any(|d| d == s);
     if !is_done("pretrain") {
         run_pretrain(args, kernels)?;
+    }
+    // Distillation needs only the frozen f_G^I, so it runs before the policy stages: PPO last,
+    // open-ended, is the stage a stop most likely interrupts.
+    if !DISTILLED
+        .iter()
+        .all(|m| is_done(&format!("distill_{}", m.name())))
+    {
+        run_distill(args, kernels)?;
     }
     if !is_done("imitation") {
         run_imitation(args, kernels)?;
@@ -477,7 +485,6 @@ pub fn run_all(args: &RunArgs, kernels: Kernels) -> Result<()> {
     if !is_done("ppo") {
         run_ppo(args, kernels)?;
     }
-    run_distill(args, kernels)?;
     redraw_curves(&args.run_dir)?;
     Ok(())
 }
@@ -639,7 +646,12 @@ pub fn run_eval(
     kernels: Kernels,
 ) -> Result<()> {
     let model = Model::load(model_path, kernels, &Device::Cpu)?;
-    let set = SceneSet::parse(&scenes.split, scenes.scene_seeds.as_deref(), None)?;
+    let mut set = SceneSet::parse(
+        &scenes.split,
+        scenes.scene_seeds.as_deref(),
+        scenes.max_houses,
+    )?;
+    set.seeds = crate::sim_views::healthy_seeds(&set.seeds);
     if scenes.scene_seeds.is_none() && scenes.split == "train" {
         log("warning: evaluating on training houses");
     }

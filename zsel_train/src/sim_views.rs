@@ -23,21 +23,63 @@ pub struct Houses {
 }
 
 impl Houses {
-    /// Generates the houses of `seeds` in parallel.
+    /// Generates the houses of `seeds` in parallel; seeds whose generation fails (a simulator
+    /// bug) are skipped and named on stderr, so one bad house does not stop a run.
     pub fn generate(seeds: &[u64]) -> Result<Self> {
-        if seeds.is_empty() {
-            bail!("no scene seeds given");
+        let (worlds, bad) = generate_checked(seeds);
+        if !bad.is_empty() {
+            eprintln!(
+                "warning: skipped {} house(s) whose generation failed: {bad:?}",
+                bad.len()
+            );
         }
-        let nav = NavConfig::default();
-        let worlds: Vec<Arc<World>> = seeds
-            .par_iter()
-            .map(|s| Arc::new(World::generate(*s, &nav)))
-            .collect();
+        if worlds.is_empty() {
+            bail!("none of the {} scene seeds gave a house", seeds.len());
+        }
         if let Some(w) = worlds.iter().find(|w| w.grid.navigable_cells() == 0) {
             bail!("scene {} has no navigable cell", w.scene.seed());
         }
         Ok(Houses { worlds })
     }
+}
+
+/// Generates every seed's world, catching panics inside the simulator's generator: returns the
+/// worlds that were built and the seeds that failed.
+pub fn generate_checked(seeds: &[u64]) -> (Vec<Arc<World>>, Vec<u64>) {
+    let nav = NavConfig::default();
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let results: Vec<(u64, Option<Arc<World>>)> = seeds
+        .par_iter()
+        .map(|s| {
+            (
+                *s,
+                std::panic::catch_unwind(|| Arc::new(World::generate(*s, &nav))).ok(),
+            )
+        })
+        .collect();
+    std::panic::set_hook(hook);
+    let mut worlds = Vec::with_capacity(results.len());
+    let mut bad = Vec::new();
+    for (s, w) in results {
+        match w {
+            Some(w) => worlds.push(w),
+            None => bad.push(s),
+        }
+    }
+    (worlds, bad)
+}
+
+/// The seeds of `seeds` whose houses generate (see [`generate_checked`]).
+pub fn healthy_seeds(seeds: &[u64]) -> Vec<u64> {
+    let (worlds, bad) = generate_checked(seeds);
+    if !bad.is_empty() {
+        eprintln!(
+            "warning: skipped {} house(s) whose generation failed: {bad:?}",
+            bad.len()
+        );
+    }
+    worlds.iter().map(|w| w.scene.seed()).collect()
 }
 
 /// One rendered, labelled view.
