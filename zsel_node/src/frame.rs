@@ -72,13 +72,28 @@ impl PixelEncoding {
 }
 
 /// A validated image: `height` rows of `step` bytes, each starting with `width` pixels.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct Frame<'a> {
     width: u32,
     height: u32,
     step: u32,
     encoding: PixelEncoding,
     data: Cow<'a, [u8]>,
+}
+
+impl std::fmt::Debug for Frame<'_> {
+    /// Layout and size only: a frame's bytes would flood logs.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Frame({}x{} {}, step {}, {} bytes)",
+            self.width,
+            self.height,
+            self.encoding.name(),
+            self.step,
+            self.data.len()
+        )
+    }
 }
 
 impl<'a> Frame<'a> {
