@@ -74,6 +74,7 @@ fn offline_agent_playback_writes_and_prints_one_action_per_frame() {
     let dir = out_dir("agent");
     let input = dir.join("robot.mcap");
     let actions = dir.join("actions.mcap");
+    let rrd = dir.join("playback.rrd");
     robot_bag(&input);
     let out = Command::new(zsel_play())
         .args([
@@ -86,6 +87,8 @@ fn offline_agent_playback_writes_and_prints_one_action_per_frame() {
             "--out",
         ])
         .arg(&actions)
+        .arg("--rerun")
+        .arg(&rrd)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -123,6 +126,38 @@ fn offline_agent_playback_writes_and_prints_one_action_per_frame() {
         assert!((sum - 1.0).abs() < 1e-4, "probabilities sum to {sum}");
         assert_eq!(nav.action_name, nav.action().unwrap().name());
     }
+    check_rrd(
+        &rrd,
+        &[
+            "/camera",
+            "/goal/label",
+            "/policy/value",
+            "/policy/probs/STOP",
+            "/policy/action",
+        ],
+    );
+}
+
+/// Checks an .rrd with tests/python/check_rrd.py and the venv's rerun CLI (needs ZSEL_PYTHON).
+fn check_rrd(rrd: &Path, entities: &[&str]) {
+    let python = PathBuf::from(std::env::var_os("ZSEL_PYTHON").expect(
+        "ZSEL_PYTHON is not set: run scripts/test.sh, or scripts/setup_python.sh and export ZSEL_PYTHON=$PWD/.venv/bin/python",
+    ));
+    let cli = python.parent().unwrap().join("rerun");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
+    let out = Command::new(&python)
+        .arg(script)
+        .arg(&cli)
+        .arg(rrd)
+        .args(entities)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
 }
 
 #[test]
