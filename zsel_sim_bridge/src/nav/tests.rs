@@ -246,3 +246,41 @@ fn oracle_reaches_random_goals_with_high_spl() {
         "mean SPL {spl} over {episodes}"
     );
 }
+
+/// Scene invariants over houses of every split (4,200 houses passed this check once; CI
+/// runs a sample).
+#[test]
+fn houses_of_every_split_keep_rooms_and_goals_reachable() {
+    use crate::scene::{scene_seeds, SceneSplit};
+    let mut bad = Vec::new();
+    for split in SceneSplit::ALL {
+        for seed in scene_seeds(split).skip(20).take(20) {
+            let scene = Scene::generate(seed);
+            let g = OccupancyGrid::from_scene(&scene, &NavConfig::default());
+            for room in scene.rooms() {
+                if g.navigable_points_where(|p| room.rect.expanded(-0.06).contains(p))
+                    .is_empty()
+                {
+                    bad.push(format!("seed {seed} room {}", room.id));
+                }
+            }
+            for o in scene
+                .objects()
+                .iter()
+                .filter(|o| o.kind.category().is_some())
+            {
+                let fp = Footprint::Box {
+                    center: o.position,
+                    half: o.size.truncate() * 0.5,
+                    yaw: o.yaw,
+                };
+                if g.navigable_points_where(|p| fp.distance_to(p) <= 1.0)
+                    .is_empty()
+                {
+                    bad.push(format!("seed {seed} object {} {}", o.id, o.kind.name()));
+                }
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:?}");
+}

@@ -75,10 +75,18 @@ fn split_rooms(rng: &mut SimRng, footprint: Rect, n: usize) -> Vec<Rect> {
         } else {
             (r.min.y, r.height())
         };
-        let t = quantize(lo + len * rng.uniform(0.32, 0.68)).clamp(
+        // Both parts keep at least MIN_SIDE; quantizing can make the bounds cross on a room
+        // just long enough to split, then it is split in the middle.
+        let (t_lo, t_hi) = (
             quantize(lo + MIN_SIDE + 0.05),
             quantize(lo + len - MIN_SIDE - 0.05),
         );
+        let draw = quantize(lo + len * rng.uniform(0.32, 0.68));
+        let t = if t_lo <= t_hi {
+            draw.clamp(t_lo, t_hi)
+        } else {
+            quantize(lo + len * 0.5)
+        };
         let (a, b) = if split_x {
             (
                 Rect::new(r.min, Vec2::new(t, r.max.y)),
