@@ -84,13 +84,17 @@ fn best_view(
         };
         let f = renderer.render_frame(&cam, &pose);
         let frac = f.instance_fraction(o.id);
+        // Pixels of the object on the image border (left, right, bottom): it is cut off.
         let border = (0..64)
             .filter(|&i| {
-                f.semantic[i * 64].instance == o.id || f.semantic[i * 64 + 63].instance == o.id
+                let id = o.id;
+                f.semantic[i * 64].instance == id
+                    || f.semantic[i * 64 + 63].instance == id
+                    || f.semantic[63 * 64 + i].instance == id
             })
             .count() as f32
             / 64.0;
-        let score = frac - 0.5 * border;
+        let score = frac - 1.0 * border;
         if best.is_none_or(|(_, s)| score > s) {
             best = Some((pose, score));
         }
