@@ -4,7 +4,8 @@
 //! Runs on RAYON_NUM_THREADS threads (2 unless set). Each implementation runs in a child process
 //! so each gets its own thread-pool settings: stock candle its defaults, zsel the recommended
 //! `CANDLE_NUM_THREADS=1` (our kernels use rayon; candle's spinning pool would compete with it).
-//! Zsel trains with `zsel_kernels::AdamW`, stock with `candle_nn::AdamW` (same update).
+//! Zsel trains with `zsel_kernels::AdamW`, stock with `candle_nn::AdamW` (same update). Forward
+//! figures use plain weight tensors (as loaded from a model file), training uses `Var`s.
 //! Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
@@ -54,6 +55,25 @@ fn network(kernels: Kernels, res: usize) -> Result<(ResNet9, VarMap)> {
     Ok((net, vm))
 }
 
+/// The same network with its weights as plain tensors, as loaded from a model file for inference
+/// (zsel_kernels then keeps packed weights across calls).
+fn frozen(kernels: Kernels, res: usize, vm: &VarMap) -> Result<ResNet9> {
+    let tensors = vm
+        .data()
+        .lock()
+        .map_err(|_| anyhow::anyhow!("VarMap lock poisoned"))?
+        .iter()
+        .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
+        .collect::<Result<std::collections::HashMap<_, _>>>()?;
+    let config = ResNet9Config {
+        resolution: res,
+        kernels,
+        ..ResNet9Config::reference()
+    };
+    let vb = candle_nn::VarBuilder::from_tensors(tensors, candle_core::DType::F32, &Device::Cpu);
+    Ok(ResNet9::new(config, vb)?)
+}
+
 struct Figures {
     fwd_b1_ms: f64,
     fwd_b16_ips: f64,
@@ -62,16 +82,17 @@ struct Figures {
 
 fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
     let (net, vm) = network(kernels, res)?;
+    let inference = frozen(kernels, res, &vm)?;
     let budget = Duration::from_secs_f64(if quick { 0.2 } else { 2.0 });
     let min = if quick { 2 } else { 5 };
     let x1 = batch(1, res)?;
     let fwd_b1 = time_median(min, budget, || {
-        net.forward(&x1)?;
+        inference.forward(&x1)?;
         Ok(())
     })?;
     let x16 = batch(16, res)?;
     let fwd_b16 = time_median(min, budget, || {
-        net.forward(&x16)?;
+        inference.forward(&x16)?;
         Ok(())
     })?;
     let params = ParamsAdamW {
@@ -138,10 +159,16 @@ fn agreement(res: usize) -> Result<f32> {
 }
 
 /// `ZSEL_BENCH_PROFILE=fwd1|fwd16|train` (with `ZSEL_BENCH_RES`, default 128): repeats that
-/// one zsel workload for 10 s, for running under a profiler. Prints nothing.
+/// one zsel workload for 10 s, for running under a profiler; prints wall and CPU time per
+/// iteration to stderr.
 fn profile_loop(what: &str) -> Result<()> {
     let res: usize = std::env::var("ZSEL_BENCH_RES").map_or(Ok(128), |r| r.parse())?;
     let (net, vm) = network(Kernels::Zsel, res)?;
+    let net = if what == "train" {
+        net
+    } else {
+        frozen(Kernels::Zsel, res, &vm)?
+    };
     let n = match what {
         "fwd1" => 1,
         "fwd16" => 16,
@@ -150,14 +177,39 @@ fn profile_loop(what: &str) -> Result<()> {
     };
     let x = batch(n, res)?;
     let mut opt = zsel_kernels::AdamW::new(vm.all_vars(), ParamsAdamW::default())?;
-    let start = Instant::now();
+    let (start, cpu0, mut iters) = (Instant::now(), process_cpu_s(), 0usize);
     while start.elapsed() < Duration::from_secs(10) {
         let y = net.forward(&x)?;
         if what == "train" {
             opt.backward_step(&y.sqr()?.mean_all()?)?;
         }
+        iters += 1;
     }
+    // CPU seconds per iteration are robust to other processes sharing the cores.
+    eprintln!(
+        "profile {what} {res}: {iters} iterations, {:.3} ms wall, {:.3} ms cpu per iteration",
+        start.elapsed().as_secs_f64() * 1e3 / iters as f64,
+        (process_cpu_s() - cpu0) * 1e3 / iters as f64
+    );
     Ok(())
+}
+
+/// User + system CPU seconds of this process (all threads), from /proc/self/stat.
+fn process_cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    (tick(11) + tick(12)) / 100.0
 }
 
 /// Runs one implementation in a child process (each with its own thread-pool settings) and

@@ -74,12 +74,23 @@ impl ConvGeom {
 /// bias) → [N, Ho, Wo, Cout], differentiable in both; numerics match `Tensor::conv2d`.
 pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<Tensor> {
     ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
-    x.apply_op2(w, Conv2dOp { stride, padding })
+    // Weights that cannot change under us (not a Var, not computed) may keep their packing.
+    let cache_key =
+        (!w.is_variable() && !w.track_op() && crate::weight_cache::enabled()).then(|| w.id());
+    x.apply_op2(
+        w,
+        Conv2dOp {
+            stride,
+            padding,
+            cache_key,
+        },
+    )
 }
 
 struct Conv2dOp {
     stride: usize,
     padding: usize,
+    cache_key: Option<candle_core::TensorId>,
 }
 
 impl CustomOp2 for Conv2dOp {
@@ -97,7 +108,7 @@ impl CustomOp2 for Conv2dOp {
         let (x, xd) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let w = layout::contiguous(f32_data(s2, self.name())?, l2);
         let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
-        let y = forward(&x, &w, g);
+        let y = forward(&x, &w, g, self.cache_key);
         let yd = g.y();
         Ok((CpuStorage::F32(y), Shape::from((yd.n, yd.h, yd.w, yd.c))))
     }
@@ -140,12 +151,18 @@ impl CustomOp2 for Conv2dOp {
     }
 }
 
-/// Forward convolution: NHWC `x`, OIHW `w` → NHWC output.
+/// Forward convolution: NHWC `x`, OIHW `w` → NHWC output; packed weights are reused from the
+/// cache under `cache_key` when given.
 ///
 /// With fewer output pixels than output channels (small maps at batch 1) the GEMM is turned
 /// around — weights stream straight from OIHW as the broadcast operand and only the small patch
 /// matrix is packed — so no weight repacking is paid per call where it would dominate.
-pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+pub fn forward(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
     let Nhwc {
         n,
         h,
@@ -200,10 +217,15 @@ pub fn forward(x: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         }
         return y;
     }
-    let (packed, ps) = pack_weights(w, g.cout, cin, khw);
+    let pack = || pack_weights(w, g.cout, cin, khw);
+    let packed = match cache_key {
+        Some(id) => crate::weight_cache::get_or_pack(id, khw * cin * g.cout, w, pack),
+        None => std::sync::Arc::new(pack()),
+    };
+    let (packed, ps) = (&packed.0, &packed.1);
     let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
     let mut y = crate::layout::uninit_vec(m * cout_pad);
-    row_gemm(&xpad, &a_rows, &taps, cin, &packed, &ps, &mut y, &c_rows);
+    row_gemm(&xpad, &a_rows, &taps, cin, packed, ps, &mut y, &c_rows);
     compact_channels(y, m, cout_pad, g.cout)
 }
 

@@ -17,6 +17,7 @@ mod par;
 mod pool;
 mod space_to_depth;
 mod vecops;
+mod weight_cache;
 
 pub use adamw::AdamW;
 pub use add_relu::add_relu;

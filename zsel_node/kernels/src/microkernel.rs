@@ -161,6 +161,8 @@ unsafe fn pixel_tile_scalar(t: &PixelTile<'_>, nv: usize, c: *mut f32) {
 }
 
 #[cfg(target_arch = "x86_64")]
+// Indexed loops over the register-block arrays are the point here (they unroll into registers).
+#[allow(clippy::needless_range_loop)]
 mod avx512 {
     use super::{PixelTile, RowTile, LANES};
     use std::arch::x86_64::*;

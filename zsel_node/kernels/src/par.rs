@@ -23,10 +23,12 @@ pub fn for_each(n: usize, f: impl Fn(usize) + Sync) {
         (0..n).for_each(f);
     } else if use_rayon() {
         use rayon::prelude::*;
+        // `&f` is Send because f is Sync; `f` itself need not be Send.
+        let f = &f;
         (0..n)
             .into_par_iter()
             .with_max_len(n.div_ceil(8 * threads()).max(1))
-            .for_each(|i| f(i));
+            .for_each(f);
     } else {
         barrier_pool().execute_chunked(n, |r| r.for_each(&f));
     }

@@ -367,3 +367,25 @@ fn fused_adamw_matches_candle_nn_adamw() {
         "the parameters barely moved ({moved:e}), the test would not see a wrong update"
     );
 }
+
+/// Packed weights are cached for plain tensors; a weight tensor whose storage changes in place
+/// (a detached view of a Var that is then updated) must not be served stale packing.
+#[test]
+fn conv2d_weight_cache_follows_in_place_updates() {
+    let mut rng = Rng(23);
+    let x = rng.normal(&[2, 16, 9, 9]);
+    let (w0, w1) = (rng.normal(&[32, 16, 3, 3]), rng.normal(&[32, 16, 3, 3]));
+    let var = Var::from_tensor(&w0).unwrap();
+    let shared = var.as_detached_tensor();
+    let xs = to_nhwc(&x).unwrap();
+    let ours = |w: &Tensor| to_nchw(&conv2d(&xs, w, 1, 1).unwrap()).unwrap();
+    let stock = |w: &Tensor| stock_conv(&x, w, 1, 1).unwrap();
+    assert_close("cached conv, first call", &ours(&shared), &stock(&w0));
+    assert_close("cached conv, second call", &ours(&shared), &stock(&w0));
+    var.set(&w1).unwrap();
+    assert_close(
+        "cached conv after the weights changed",
+        &ours(&shared),
+        &stock(&w1),
+    );
+}
