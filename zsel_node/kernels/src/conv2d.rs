@@ -195,16 +195,7 @@ pub fn forward(
     if round16(m) < cout_pad {
         // Transposed: Yᵀ[co, pixel] = Σ_k W[co, k] · patch[k, pixel], k = ci·khw + t (OIHW order).
         let m_pad = round16(m);
-        let (packed, ps) = crate::gemm::pack_b_rows(k, m_pad, |j, col| {
-            if j < m {
-                for (t, &off) in taps.iter().enumerate() {
-                    let src = &xpad[a_rows[j] + off..a_rows[j] + off + cin];
-                    for (ci, &v) in src.iter().enumerate() {
-                        col.set(ci * khw + t, v);
-                    }
-                }
-            }
-        });
+        let (packed, ps) = pack_patches(&xpad, &a_rows, &taps, cin, m_pad);
         let w_rows: Vec<usize> = (0..g.cout).map(|co| co * k).collect();
         let c_rows: Vec<usize> = (0..g.cout).map(|co| co * m_pad).collect();
         let mut yt = crate::layout::uninit_vec(g.cout * m_pad);
@@ -227,6 +218,40 @@ pub fn forward(
     let mut y = crate::layout::uninit_vec(m * cout_pad);
     row_gemm(&xpad, &a_rows, &taps, cin, packed, ps, &mut y, &c_rows);
     compact_channels(y, m, cout_pad, g.cout)
+}
+
+/// Packs the patch matrix of the transposed forward GEMM: row `ci·khw + t`, column = output
+/// pixel `j` (value `xpad[a_rows[j] + taps[t] + ci]`), zero for padding columns `j ≥ m`. Rows are
+/// written contiguously; the reads gather from the few small input rows the pixels touch.
+fn pack_patches(
+    xpad: &[f32],
+    a_rows: &[usize],
+    taps: &[usize],
+    cin: usize,
+    m_pad: usize,
+) -> (Vec<f32>, Vec<crate::gemm::Panel>) {
+    let (m, khw) = (a_rows.len(), taps.len());
+    let k = khw * cin;
+    let ps = crate::gemm::panels(m_pad, k);
+    let mut buf = crate::layout::uninit_vec(k * m_pad);
+    let base = crate::layout::SharedMut(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), k * m_pad, |i| {
+        let p = ps[i];
+        let nb = p.nv * crate::microkernel::LANES;
+        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
+        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
+        let valid = m.saturating_sub(p.c0).min(nb);
+        for ci in 0..cin {
+            for (t, &off) in taps.iter().enumerate() {
+                let row = &mut dst[(ci * khw + t) * nb..(ci * khw + t + 1) * nb];
+                for (j, r) in row[..valid].iter_mut().enumerate() {
+                    *r = xpad[a_rows[p.c0 + j] + off + ci];
+                }
+                row[valid..].fill(0.0);
+            }
+        }
+    });
+    (buf, ps)
 }
 
 /// Packs OIHW weights as the B operand of the forward GEMM: row `t·cin + ci`, column `co`.

@@ -59,56 +59,6 @@ pub fn pack_b(
     (buf, ps)
 }
 
-/// Write access to one column of a packed B buffer (entries `kk · stride` from its start).
-pub struct Column {
-    ptr: *mut f32,
-    stride: usize,
-    k: usize,
-}
-
-impl Column {
-    /// Sets row `kk` of this column.
-    #[inline(always)]
-    pub fn set(&mut self, kk: usize, v: f32) {
-        assert!(
-            kk < self.k,
-            "packed column row {kk} out of range {}",
-            self.k
-        );
-        // SAFETY: kk < k keeps the write inside this column's entries of the buffer.
-        unsafe { *self.ptr.add(kk * self.stride) = v };
-    }
-}
-
-/// Packs B (`k` × `n_pad`) column by column: `fill(j, column)` sets the entries of column `j`
-/// (entries left unset stay zero); columns are filled in parallel.
-pub fn pack_b_rows(
-    k: usize,
-    n_pad: usize,
-    fill: impl Fn(usize, &mut Column) + Sync,
-) -> (Vec<f32>, Vec<Panel>) {
-    let ps = panels(n_pad, k);
-    let mut buf = vec![0f32; k * n_pad];
-    let base = SharedMut(buf.as_mut_ptr());
-    crate::par::for_each_sized(n_pad.div_ceil(LANES), k * n_pad, |blk| {
-        for col in blk * LANES..(blk + 1) * LANES {
-            let Some(p) = ps.iter().find(|p| col < p.c0 + p.nv * LANES) else {
-                continue;
-            };
-            let (nb, j) = (p.nv * LANES, col - p.c0);
-            // Column `col` owns buf[p.off + j + kk·nb] for kk < k: disjoint across columns.
-            // SAFETY: p.off + j is inside `buf` and the writes stay inside the panel.
-            let mut column = Column {
-                ptr: unsafe { base.get().add(p.off + j) },
-                stride: nb,
-                k,
-            };
-            fill(col, &mut column);
-        }
-    });
-    (buf, ps)
-}
-
 /// `C[c_rows[m] + j] = Σ_t Σ_i A[a_rows[m] + taps[t] + i] · B[t·kc + i, j]` for all rows `m` and
 /// packed columns `j`, tiles spread over the worker pool.
 #[allow(clippy::too_many_arguments)]

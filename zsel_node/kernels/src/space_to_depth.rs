@@ -66,11 +66,15 @@ impl CustomOp1 for SpaceToDepthOp {
             let mut out = crate::layout::uninit_vec(d.len());
             crate::par::chunks_mut(&mut out, out_row, |row, o| {
                 let (n, y) = (row / ho, row % ho);
-                for dy in 0..b {
-                    for ch in 0..c {
-                        let src = &x[((n * c + ch) * d.h + y * b + dy) * d.w..][..d.w];
-                        for (ix, &v) in src.iter().enumerate() {
-                            o[(ix / b) * b * b * c + (dy * b + ix % b) * c + ch] = v;
+                // Written in output order; the reads stay within b rows of each channel plane.
+                let mut i = 0;
+                for ox in 0..wo {
+                    for dy in 0..b {
+                        for dx in 0..b {
+                            for ch in 0..c {
+                                o[i] = x[((n * c + ch) * d.h + y * b + dy) * d.w + ox * b + dx];
+                                i += 1;
+                            }
                         }
                     }
                 }

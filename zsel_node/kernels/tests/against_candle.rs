@@ -149,6 +149,35 @@ fn conv2d_matches_candle_on_random_shapes() {
     }
 }
 
+/// The ResNet9 layer shapes at batch 1 and 2: small maps take the transposed GEMM (fewer pixels
+/// than output channels), large ones the direct one.
+#[test]
+fn conv2d_matches_candle_on_resnet9_shapes() {
+    let mut rng = Rng(31);
+    for n in [1, 2] {
+        for (cin, cout, k, s, side) in [
+            (48, 32, 1, 1, 8),
+            (64, 128, 3, 2, 8),
+            (128, 128, 3, 1, 4),
+            (128, 256, 3, 2, 4),
+            (256, 256, 3, 1, 2),
+            (256, 32, 3, 1, 2),
+            (64, 128, 1, 1, 4),
+        ] {
+            let x = rng.normal(&[n, cin, side, side]);
+            let wt = (rng.normal(&[cout, cin, k, k]) * 0.05).unwrap();
+            let what = format!("conv2d n{n} {cin}->{cout} {side}x{side} k{k} s{s}");
+            check(&what, &[x, wt], &mut rng, |zsel, t| {
+                if zsel {
+                    to_nchw(&conv2d(&to_nhwc(&t[0])?, &t[1], s, k / 2)?)
+                } else {
+                    stock_conv(&t[0], &t[1], s, k / 2)
+                }
+            });
+        }
+    }
+}
+
 #[test]
 fn group_norm_matches_candle_nn_with_and_without_relu() {
     let mut rng = Rng(42);
