@@ -279,6 +279,12 @@ fn main() -> Result<()> {
         return Ok(());
     }
     println!("BENCH kernels.threads {threads} threads");
+    // Other processes on the same cores slow every figure; the 1-minute load puts them in context.
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "BENCH kernels.loadavg_1min {} load",
+        load.split_whitespace().next().unwrap_or("NaN")
+    );
     println!(
         "BENCH kernels.avx512 {} bool",
         zsel_kernels::has_avx512() as u8
