@@ -100,6 +100,8 @@ struct Hit {
     /// Coordinate along the entry face, 0..width.
     u: f32,
     width: f32,
+    /// The prism stands on the floor (its front edge darkens the floor in front of it).
+    grounded: bool,
 }
 
 #[inline(always)]
@@ -239,6 +241,7 @@ fn trace(r: &Renderer, o: Vec2, d: Vec2, hits: &mut [Hit; MAX_HITS]) -> (usize, 
                 normal,
                 u,
                 width,
+                grounded: p.z0 <= 0.02,
             };
             // Sorted insert, keeping the nearest MAX_HITS.
             let mut k = n;
@@ -700,10 +703,7 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
             for &(r0, r1) in runs[..nr].iter().rev() {
                 for row in (r0..r1).rev() {
                     let t = row_t[row];
-                    while contact < n
-                        && (hits[contact].t_in < t
-                            || r.prisms[hits[contact].prism as usize].z0 > 0.02)
-                    {
+                    while contact < n && (hits[contact].t_in < t || !hits[contact].grounded) {
                         contact += 1;
                     }
                     let ct = if contact < n {
@@ -731,13 +731,15 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
         // Copy the block out (column-major scratch → row-major frame), one row at a time.
         for row in 0..h {
             let dst = row * w + c0;
+            // Four-byte stores, each spilling one byte into the next pixel, which is written
+            // next (the last pixel of the segment is written byte-wise).
             let dst_rgb = &mut rgb[dst * 3..(dst + bw) * 3];
-            for lc in 0..bw {
-                let b = scratch.rgb[lc * h + row].to_le_bytes();
-                dst_rgb[lc * 3] = b[0];
-                dst_rgb[lc * 3 + 1] = b[1];
-                dst_rgb[lc * 3 + 2] = b[2];
+            for lc in 0..bw - 1 {
+                dst_rgb[lc * 3..lc * 3 + 4]
+                    .copy_from_slice(&scratch.rgb[lc * h + row].to_le_bytes());
             }
+            let b = scratch.rgb[(bw - 1) * h + row].to_le_bytes();
+            dst_rgb[(bw - 1) * 3..bw * 3].copy_from_slice(&b[..3]);
             if DEPTH {
                 for (lc, v) in depth[dst..dst + bw].iter_mut().enumerate() {
                     *v = scratch.depth[lc * h + row];

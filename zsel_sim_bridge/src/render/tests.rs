@@ -155,8 +155,11 @@ fn any_resolution_and_wrong_buffers_are_errors() {
     assert!(err.to_string().contains("rgb buffer has 10"), "{err}");
     assert!(Camera::new(CameraConfig::with_size(0, 10)).is_err());
     let mut f = Frame::new(128, 128);
-    let err = r.render(&cam, &Pose::new(f32::NAN, 1.0, 0.0), f.as_mut()).unwrap_err();
+    let err = r
+        .render(&cam, &Pose::new(f32::NAN, 1.0, 0.0), f.as_mut())
+        .unwrap_err();
     assert!(matches!(err, RenderError::Pose(_)), "{err}");
     // A pose outside the house renders (floor and ceiling only) instead of failing.
-    r.render(&cam, &Pose::new(-50.0, -50.0, 0.3), f.as_mut()).unwrap();
+    r.render(&cam, &Pose::new(-50.0, -50.0, 0.3), f.as_mut())
+        .unwrap();
 }
