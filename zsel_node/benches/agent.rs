@@ -144,6 +144,11 @@ fn run_child(threads: usize) -> Result<()> {
             16.0 * 1e3 / mean
         );
     }
+    let mut s = time_ms(|| frame.to_rgb_chw(128).map(|_| ()), 5, 100)?;
+    println!(
+        "BENCH frame.convert.128x128.{t}.p50 {:.3} ms",
+        percentile(&mut s, 0.5)
+    );
     let camera = random_frame(640, 480, 2);
     let mut s = time_ms(|| camera.to_rgb_chw(128).map(|_| ()), 5, 100)?;
     println!(

@@ -213,6 +213,19 @@ impl<'a> Frame<'a> {
         let offsets = self.encoding.rgb_offsets();
         let plane = resolution * resolution;
         let mut out = vec![0f32; 3 * plane];
+        if side == resolution {
+            // Already the model's size (the simulator's case): crop and de-interleave only.
+            for y in 0..side {
+                let row = &self.data[(y0 + y) * self.step as usize + x0 * bpp..];
+                for x in 0..side {
+                    let px = &row[x * bpp..];
+                    for (c, &off) in offsets.iter().enumerate() {
+                        out[c * plane + y * side + x] = px[off] as f32;
+                    }
+                }
+            }
+            return Ok(out);
+        }
         let mut row_acc = vec![[0f32; 3]; resolution];
         for (oy, ytaps) in ys.iter().enumerate() {
             row_acc.iter_mut().for_each(|a| *a = [0.0; 3]);
@@ -373,6 +386,22 @@ mod tests {
         let up =
             Frame::packed(2, 2, PixelEncoding::Mono8, vec![0u8, 100, 0, 100])?.to_rgb_chw(8)?;
         assert!(up[0] < up[7] && up.iter().all(|v| (0.0..=100.0).contains(v)));
+        Ok(())
+    }
+
+    #[test]
+    fn a_frame_at_model_size_is_copied_exactly() -> Result<()> {
+        let (w, h) = (6u32, 4u32);
+        let px = pattern(w, h);
+        let out = Frame::packed(w, h, PixelEncoding::Rgb8, px.concat())?.to_rgb_chw(4)?;
+        // Centre crop of 4 columns starts at x = 1.
+        for y in 0..4usize {
+            for x in 0..4usize {
+                for c in 0..3 {
+                    assert_eq!(out[c * 16 + y * 4 + x], px[y * 6 + x + 1][c] as f32);
+                }
+            }
+        }
         Ok(())
     }
 
