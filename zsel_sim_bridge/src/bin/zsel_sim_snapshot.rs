@@ -1,6 +1,7 @@
 //! zsel_sim_snapshot: writes PNGs for people to look at — for one house, a camera frame facing
 //! each of the six goal categories (RGB, and an RGB | depth | semantics panel) and a top-down
-//! map with an oracle path to a goal, and a view across each room. No ROS needed.
+//! map with an oracle path to a goal, a view across each room, and the house's scene file
+//! (`scene.yaml`). No ROS needed.
 //!
 //! Usage: zsel_sim_snapshot [--out DIR] [--seed N] [--size PIXELS] [--maps K]
 
@@ -234,6 +235,9 @@ fn main() -> anyhow::Result<()> {
     map.draw_disc(goal.position, 0.15, [230, 30, 30]);
     map.draw_agent(&start_pose, [20, 160, 40]);
     map.draw_agent(&pose, [20, 90, 230]);
+    let scene_path = args.out.join("scene.yaml");
+    scene.save(&scene_path)?;
+    println!("{}", scene_path.display());
     let map_path = args.out.join("topdown.png");
     map.save_png(&map_path)?;
     println!(
