@@ -33,7 +33,7 @@ impl Spectrogram {
 /// count, or zero channels, is an error.
 pub(super) fn mono(samples: &[f32], channels: u16) -> Result<Vec<f32>, String> {
     let c = channels as usize;
-    if c == 0 || samples.len() % c != 0 {
+    if c == 0 || !samples.len().is_multiple_of(c) {
         return Err(format!(
             "{} samples do not split into {channels} channels",
             samples.len()

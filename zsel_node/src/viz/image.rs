@@ -44,7 +44,7 @@ impl VizImage<'_> {
     }
 
     /// The rerun image, rows repacked when `step` has padding.
-    pub(super) fn to_rerun(&self, entity: &str) -> Result<rerun::Image, VizError> {
+    pub(super) fn rerun_image(&self, entity: &str) -> Result<rerun::Image, VizError> {
         let (model, channels) = match self.encoding {
             "rgb8" => (rerun::ColorModel::RGB, 3),
             "bgr8" => (rerun::ColorModel::BGR, 3),

@@ -151,16 +151,16 @@ impl Viz {
 
     /// Logs the camera frame (`camera`).
     pub fn log_frame(&self, frame: &VizImage<'_>) -> Result<(), VizError> {
-        self.log("camera", &frame.to_rerun("camera")?)
+        self.log("camera", &frame.rerun_image("camera")?)
     }
 
     /// Logs a goal under `goal/<modality>`; a new goal clears nothing, each modality keeps its
     /// latest goal.
     pub fn log_goal(&self, goal: &VizGoal<'_>) -> Result<(), VizError> {
         match goal {
-            VizGoal::Image(img) => self.log("goal/image", &img.to_rerun("goal/image")?),
-            VizGoal::Sketch(img) => self.log("goal/sketch", &img.to_rerun("goal/sketch")?),
-            VizGoal::Edgemap(img) => self.log("goal/edgemap", &img.to_rerun("goal/edgemap")?),
+            VizGoal::Image(img) => self.log("goal/image", &img.rerun_image("goal/image")?),
+            VizGoal::Sketch(img) => self.log("goal/sketch", &img.rerun_image("goal/sketch")?),
+            VizGoal::Edgemap(img) => self.log("goal/edgemap", &img.rerun_image("goal/edgemap")?),
             VizGoal::Label(label) => self.log(
                 "goal/label",
                 &rerun::TextDocument::from_markdown(format!("# Goal: {label}")),
@@ -215,7 +215,7 @@ impl Viz {
     pub fn log_topdown(&self, topdown: &VizTopDown<'_>) -> Result<(), VizError> {
         self.log(
             "world/topdown/map",
-            &topdown.map.to_rerun("world/topdown/map")?,
+            &topdown.map.rerun_image("world/topdown/map")?,
         )?;
         let path: Vec<[f32; 2]> = topdown.trajectory.to_vec();
         self.log(

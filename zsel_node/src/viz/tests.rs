@@ -56,19 +56,19 @@ fn images_are_checked_and_repacked() {
         step: 8,
         data: &data,
     };
-    assert!(padded.to_rerun("camera").is_ok());
+    assert!(padded.rerun_image("camera").is_ok());
     let short = VizImage {
         data: &data[..10],
         ..padded
     };
     assert!(short
-        .to_rerun("camera")
+        .rerun_image("camera")
         .unwrap_err()
         .to_string()
         .contains("needs 14 bytes"));
     let narrow = VizImage { step: 5, ..padded };
     assert!(narrow
-        .to_rerun("camera")
+        .rerun_image("camera")
         .unwrap_err()
         .to_string()
         .contains("step 5"));
@@ -77,12 +77,12 @@ fn images_are_checked_and_repacked() {
         ..padded
     };
     assert!(yuv
-        .to_rerun("camera")
+        .rerun_image("camera")
         .unwrap_err()
         .to_string()
         .contains("yuv422"));
     let empty = VizImage { width: 0, ..padded };
-    assert!(empty.to_rerun("camera").is_err());
+    assert!(empty.rerun_image("camera").is_err());
 }
 
 #[test]

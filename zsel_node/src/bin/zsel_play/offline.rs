@@ -43,7 +43,7 @@ fn decode_goal(m: &BagMessage, modality: GoalModality) -> Result<GoalMessage> {
         GoalModality::Audio => {
             let clip: AudioClip = m.decode()?;
             let c = clip.channels.max(1) as usize;
-            if clip.samples.len() % c != 0 {
+            if !clip.samples.len().is_multiple_of(c) {
                 anyhow::bail!(
                     "{} samples do not split into {} channels",
                     clip.samples.len(),
