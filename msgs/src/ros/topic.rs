@@ -56,8 +56,11 @@ impl TopicNames {
         }
     }
 
-    fn ros_name(&self, name: &str) -> Result<Name> {
-        let resolved = self.resolve(name);
+    /// The fully resolved name handed to ros2-client. Always absolute: ros2-client prefixes a
+    /// relative name with the namespace and a `/`, which in the root namespace gives the
+    /// DDS topic `rt//name` that no ROS 2 peer uses.
+    pub fn ros_name(&self, name: &str) -> Result<Name> {
+        let resolved = self.absolute(&self.resolve(name));
         Name::parse(&resolved)
             .map_err(|e| anyhow!("bad topic name {resolved:?} (from {name:?}): {e:?}"))
     }
@@ -128,5 +131,19 @@ mod tests {
         assert_eq!(names.resolve("goal/label"), "spoken_goal");
         assert_eq!(names.resolve("action"), "action");
         assert_eq!(TopicNames::default().absolute("action"), "/action");
+    }
+
+    #[test]
+    fn dds_topic_names_follow_ros2_mangling() {
+        let node = ros2_client::NodeName::new("/", "n").unwrap();
+        let root = TopicNames::new("/", vec![]);
+        let dds = |names: &TopicNames, t: &str, node: &ros2_client::NodeName| {
+            names.ros_name(t).unwrap().to_dds_name("rt", node, "")
+        };
+        assert_eq!(dds(&root, "camera/image_raw", &node), "rt/camera/image_raw");
+        let ns = TopicNames::new("/robot1", vec![]);
+        let node = ros2_client::NodeName::new("/robot1", "n").unwrap();
+        assert_eq!(dds(&ns, "action", &node), "rt/robot1/action");
+        assert_eq!(dds(&ns, "/tf", &node), "rt/tf");
     }
 }
