@@ -3,8 +3,17 @@
 //! Activations are channels-last `[N, H, W, C]` f32 CPU tensors from `space_to_depth` (which
 //! takes the NCHW image) to `to_nchw` (before flattening), so a chain of these ops never
 //! transposes and candle's gradient accumulation only ever adds contiguous tensors. Weights stay
-//! in candle's OIHW layout. Every op is differentiable. Parallel on candle's CPU worker
-//! pool (`RAYON_NUM_THREADS` threads), AVX-512 where the CPU has it with a portable fallback.
+//! in candle's OIHW layout. Every op is differentiable and matches the stock candle op to 1e-4
+//! (tests/against_candle.rs); `AdamW` is a fused drop-in for `candle_nn::AdamW`.
+//!
+//! Convolutions are register-blocked AVX-512 GEMM tiles reading the padded input through row
+//! offsets (no im2col buffer); the input gradient splits strided convolutions into parity
+//! classes; small maps turn the GEMM around so weights need no packing. Work runs on rayon
+//! (`RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`,
+//! so candle's own spinning worker pool does not compete with rayon for the cores.
+//!
+//! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops), `ZSEL_KERNELS_POOL=candle`
+//! (candle's pool instead of rayon), `ZSEL_KERNELS_NO_WEIGHT_CACHE` (repack weights every call).
 
 mod adamw;
 mod add_relu;
