@@ -26,6 +26,17 @@ pub fn view_labels(v: &LabelledView, min_fraction: f32) -> Vec<GoalLabel> {
     out
 }
 
+/// The labels a view does not match at all: categories with no pixel in it, other room types.
+pub fn labels_absent(v: &LabelledView) -> Vec<GoalLabel> {
+    GoalLabel::all()
+        .into_iter()
+        .filter(|l| match l {
+            GoalLabel::Object(c) => !v.shows_any(*c),
+            GoalLabel::Room(r) => v.room != Some(*r),
+        })
+        .collect()
+}
+
 /// Makes a raw goal of `modality` that describes (`positive`) or does not describe view `v`;
 /// `None` when the view admits no such goal (e.g. no visible category for a positive sketch).
 pub fn make_goal(
@@ -45,7 +56,7 @@ pub fn make_goal(
         .collect();
     let hidden: Vec<ObjectCategory> = ObjectCategory::ALL
         .into_iter()
-        .filter(|c| !v.shows(*c, 0.0))
+        .filter(|c| !v.shows_any(*c))
         .collect();
     let pick_category = |rng: &mut StdRng| -> Option<ObjectCategory> {
         let pool = if positive { &visible } else { &hidden };
@@ -54,15 +65,7 @@ pub fn make_goal(
     Ok(match modality {
         GoalModality::Label => {
             let labels = view_labels(v, min_fraction);
-            let pool: Vec<GoalLabel> = if positive {
-                labels
-            } else {
-                let present = view_labels(v, 0.0);
-                GoalLabel::all()
-                    .into_iter()
-                    .filter(|l| !present.contains(l))
-                    .collect()
-            };
+            let pool: Vec<GoalLabel> = if positive { labels } else { labels_absent(v) };
             (!pool.is_empty()).then(|| GoalData::Label(pool[rng.random_range(0..pool.len())]))
         }
         GoalModality::Sketch => {
@@ -252,4 +255,94 @@ pub fn retrieval(
     }
     let (acc, chance) = retrieval_top1(&q_emb, view_embeddings, &relevant)?;
     Ok((acc, chance, q_emb.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zsel_msgs::RoomType;
+    use zsel_sim_bridge::scene::Pose;
+
+    fn view(fractions: [f32; 6], room: Option<RoomType>) -> LabelledView {
+        LabelledView {
+            scene_seed: 0,
+            pose: Pose::new(0.0, 0.0, 0.0),
+            rgb: vec![0; 32 * 32 * 3],
+            depth: vec![1.0; 32 * 32],
+            category_fraction: fractions,
+            room,
+        }
+    }
+
+    #[test]
+    fn positives_describe_the_view_and_negatives_do_not() {
+        // A bed covering 20 %, a sliver of chair (below the threshold), in a bedroom.
+        let v = view([0.2, 0.001, 0.0, 0.0, 0.0, 0.0], Some(RoomType::Bedroom));
+        let other = view([0.0; 6], Some(RoomType::Kitchen));
+        let mut rng = StdRng::seed_from_u64(1);
+        for _ in 0..50 {
+            let Some(GoalData::Label(p)) = make_goal(
+                GoalModality::Label,
+                &v,
+                &other,
+                true,
+                0.01,
+                GoalSplit::Train,
+                None,
+                32,
+                &mut rng,
+            )
+            .unwrap() else {
+                panic!("no positive label")
+            };
+            assert!(
+                p == GoalLabel::Object(ObjectCategory::Bed)
+                    || p == GoalLabel::Room(RoomType::Bedroom),
+                "{p}"
+            );
+            let Some(GoalData::Label(n)) = make_goal(
+                GoalModality::Label,
+                &v,
+                &other,
+                false,
+                0.01,
+                GoalSplit::Train,
+                None,
+                32,
+                &mut rng,
+            )
+            .unwrap() else {
+                panic!("no negative label")
+            };
+            // Neither the bed, the partly visible chair, nor the bedroom is a negative.
+            assert!(
+                ![
+                    GoalLabel::Object(ObjectCategory::Bed),
+                    GoalLabel::Object(ObjectCategory::Chair),
+                    GoalLabel::Room(RoomType::Bedroom)
+                ]
+                .contains(&n),
+                "{n}"
+            );
+        }
+        assert_eq!(labels_absent(&v).len(), 12 - 3);
+        // Audio negatives are of categories with no pixel in view.
+        let hits = (0..20)
+            .filter_map(|_| {
+                make_goal(
+                    GoalModality::Audio,
+                    &v,
+                    &other,
+                    false,
+                    0.01,
+                    GoalSplit::Train,
+                    None,
+                    32,
+                    &mut rng,
+                )
+                .unwrap()
+            })
+            .count();
+        assert_eq!(hits, 20);
+    }
 }

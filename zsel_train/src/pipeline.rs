@@ -386,6 +386,24 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
         }
         let dir = StageDir::new(&args.run_dir, &format!("distill_{}", m.name()));
         guard_fresh(&dir, args.resume)?;
+        if !dir.checkpoint().exists() {
+            // A fresh distillation starts from the recipe's init, whatever the model folder
+            // holds: image-like students from the pretrained encoder, the others from the seed.
+            match m {
+                GoalModality::Sketch | GoalModality::Edgemap => {
+                    copy_vars(&model.observation.vars, &part.vars)?
+                }
+                _ => {
+                    let fresh =
+                        Model::init(model.manifest.clone(), cfg.seed, kernels, &Device::Cpu)?;
+                    let init = fresh
+                        .goal_encoders
+                        .get(&m)
+                        .context("fresh model lacks the modality")?;
+                    copy_vars(&init.vars, &part.vars)?;
+                }
+            }
+        }
         let steps = if m == GoalModality::Label {
             d.label_steps
         } else {
@@ -681,4 +699,64 @@ pub fn run_eval(
         out.with_extension("json").display()
     ));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn training_houses_never_come_from_the_test_split() {
+        let set = SceneSetConfig {
+            split: Some("train".into()),
+            count: Some(3),
+            seeds: None,
+        };
+        let seeds = train_houses(&set, 10).unwrap();
+        assert!(!seeds.is_empty() && seeds.len() <= 3);
+        assert!(seeds
+            .iter()
+            .all(|s| SceneSplit::of_seed(*s) == Some(SceneSplit::Train)));
+        let test = SceneSetConfig {
+            split: Some("test".into()),
+            count: None,
+            seeds: None,
+        };
+        assert!(train_houses(&test, 10)
+            .unwrap_err()
+            .to_string()
+            .contains("test split"));
+        let t0 = scene_seeds(SceneSplit::Test).start;
+        let range = SceneSetConfig {
+            split: None,
+            count: None,
+            seeds: Some([t0, t0 + 2]),
+        };
+        assert!(train_houses(&range, 10)
+            .unwrap_err()
+            .to_string()
+            .contains("test split"));
+    }
+
+    #[test]
+    fn stage_markers_and_the_fresh_start_guard() {
+        let run = std::env::temp_dir().join(format!("zsel_pipeline_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&run);
+        std::fs::create_dir_all(&run).unwrap();
+        assert!(stages_done(&run).unwrap().done.is_empty());
+        mark_done(&run, "pretrain").unwrap();
+        mark_done(&run, "pretrain").unwrap();
+        mark_done(&run, "ppo").unwrap();
+        assert_eq!(stages_done(&run).unwrap().done, vec!["pretrain", "ppo"]);
+        let dir = StageDir::new(&run, "ppo");
+        assert!(guard_fresh(&dir, false).is_ok());
+        std::fs::create_dir_all(dir.dir()).unwrap();
+        std::fs::write(dir.checkpoint(), b"x").unwrap();
+        assert!(guard_fresh(&dir, false)
+            .unwrap_err()
+            .to_string()
+            .contains("--resume"));
+        assert!(guard_fresh(&dir, true).is_ok());
+        std::fs::remove_dir_all(&run).unwrap();
+    }
 }

@@ -104,6 +104,11 @@ impl LabelledView {
     pub fn shows(&self, category: ObjectCategory, min_fraction: f32) -> bool {
         self.category_fraction[category.index()] >= min_fraction
     }
+
+    /// Whether any pixel shows `category` (negatives must not even partly show it).
+    pub fn shows_any(&self, category: ObjectCategory) -> bool {
+        self.category_fraction[category.index()] > 0.0
+    }
 }
 
 /// Renders `pose` in `world` at side `res` with labels.
