@@ -210,10 +210,10 @@ impl Navigator {
 
     /// A camera frame arrived: while navigating (and enabled) the agent answers it.
     pub fn on_frame(&mut self, image: &Image, now: Instant) -> Output {
-        self.last_frame = Some(now);
+        let first = self.last_frame.replace(now).is_none();
         let was_silent = std::mem::replace(&mut self.camera_silent, false);
         if was_silent {
-            self.message = "camera frames are back".into();
+            self.message = if first { "camera frames arrive" } else { "camera frames are back" }.into();
         }
         if self.phase != Phase::Navigating || !self.enabled {
             self.frames_ignored += 1;
