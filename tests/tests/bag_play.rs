@@ -49,14 +49,17 @@ fn stamp(t: u64) -> Header {
 
 /// A robot-like bag: a label goal, then camera frames at 10 Hz under a namespace.
 fn robot_bag(path: &Path) {
+    robot_bag_with(path, true);
+}
+
+/// A robot-like bag, with or without a goal topic.
+fn robot_bag_with(path: &Path, goal: bool) {
     let mut bag = BagWriter::create(path).unwrap();
-    bag.write(
-        "/robot/goal/label",
-        &RosString::new("sofa"),
-        T0,
-        &Qos::LATCHED,
-    )
-    .unwrap();
+    if goal {
+        let label = RosString::new("sofa");
+        bag.write("/robot/goal/label", &label, T0, &Qos::LATCHED)
+            .unwrap();
+    }
     for i in 0..FRAMES {
         let t = T0 + 1_000_000 + i as u64 * 100_000_000;
         let data = (0..64 * 48 * 3)
@@ -158,6 +161,47 @@ fn check_rrd(rrd: &Path, entities: &[&str]) {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(out.status.success(), "{text}");
+}
+
+#[test]
+fn a_goal_from_the_command_line_drives_a_bag_without_goal_topics() {
+    let dir = out_dir("cli_goal");
+    let input = dir.join("camera_only.mcap");
+    let actions = dir.join("actions.mcap");
+    robot_bag_with(&input, false);
+    let run = |label: &str| {
+        Command::new(zsel_play())
+            .args([
+                "agent",
+                input.to_str().unwrap(),
+                "--init-seed",
+                "3",
+                "--resolution",
+                "64",
+            ])
+            .args(["--goal-label", label, "--out"])
+            .arg(&actions)
+            .output()
+            .unwrap()
+    };
+    let out = run("couch");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let n = BagReader::open(&actions)
+        .unwrap()
+        .topic("/robot/action")
+        .unwrap()
+        .message_count;
+    assert!(n >= 1 && n as usize <= FRAMES, "{n} actions\n{stdout}");
+    // An unknown label is refused, naming it.
+    let out = run("spaceship");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("spaceship"), "{stderr}");
 }
 
 #[test]

@@ -9,6 +9,7 @@ usage:
   zsel_play repair BAG OUT
   zsel_play agent BAG (--model DIR | --init-seed N) [--out ACTIONS.mcap] [--rerun connect|URL|FILE.rrd]
                  [--camera-topic camera/image_raw] [--sample SEED] [--resolution 128] [--with-inputs]
+                 [--goal-label TEXT | --goal-image FILE.png]   (a goal for bags without goal topics)
   zsel_play publish BAG [--rate 1.0] [--delay-ms 1000] [--topics a,b]
 ";
 
@@ -24,6 +25,10 @@ pub struct AgentOptions {
     pub camera_topic: String,
     pub sample_seed: Option<u64>,
     pub with_inputs: bool,
+    /// A goal given on the command line (for robot bags without goal topics).
+    pub goal_label: Option<String>,
+    /// A goal photo (PNG/JPEG file) given on the command line.
+    pub goal_image: Option<String>,
 }
 
 /// Options of `zsel_play publish`.
@@ -100,8 +105,13 @@ impl Command {
                         "--camera-topic" => o.camera_topic = value(name, &mut opts)?,
                         "--sample" => o.sample_seed = Some(number(name, &value(name, &mut opts)?)?),
                         "--with-inputs" => o.with_inputs = true,
+                        "--goal-label" => o.goal_label = Some(value(name, &mut opts)?),
+                        "--goal-image" => o.goal_image = Some(value(name, &mut opts)?),
                         other => bail!("unknown option {other:?} for `agent`\n{USAGE}"),
                     }
+                }
+                if o.goal_label.is_some() && o.goal_image.is_some() {
+                    bail!("give at most one of --goal-label and --goal-image");
                 }
                 if o.model.is_some() == o.init_seed.is_some() {
                     bail!("`agent` needs exactly one of --model DIR or --init-seed N (untrained weights)");

@@ -6,6 +6,7 @@
 //! zsel_play repair BAG OUT                     recover a cut bag's complete messages into OUT
 //! zsel_play agent  BAG (--model DIR | --init-seed N) [--out ACTIONS.mcap] [--rerun TARGET]
 //!                  [--camera-topic T] [--sample SEED] [--resolution R] [--with-inputs]
+//!                  [--goal-label TEXT | --goal-image FILE.png]
 //! zsel_play publish BAG [--rate R] [--delay-ms MS] [--topics a,b]   (feature "ros")
 //! ```
 //! A bag without footer (its recorder was killed) is read through recovery with a warning.

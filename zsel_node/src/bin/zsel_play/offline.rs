@@ -10,7 +10,7 @@ use zsel_msgs::std_msgs::String as RosString;
 use zsel_msgs::{Action, AudioClip, GoalModality, NavAction};
 use zsel_node::agent::{ActionSelection, Agent};
 use zsel_node::bag::{BagMessage, BagWriter, Qos};
-use zsel_node::frame::Frame;
+use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip as GoalAudio, Goal};
 use zsel_node::model_files::{Manifest, Model};
 use zsel_node::nn::Kernels;
@@ -141,6 +141,26 @@ pub fn run(o: &AgentOptions) -> Result<()> {
     let (mut episode, mut total_steps, mut actions, mut active) =
         (0u64, 0u64, 0u64, None::<GoalModality>);
     let mut start_time = None;
+    // A goal from the command line starts the first episode before any frame.
+    if let Some(label) = &o.goal_label {
+        agent
+            .reset(&Goal::Label(label.clone()))
+            .with_context(|| format!("--goal-label {label:?}"))?;
+        (active, episode) = (Some(GoalModality::Label), 1);
+        println!("goal label {label:?} from the command line (episode 1)");
+    }
+    if let Some(path) = &o.goal_image {
+        let img = image::open(path)
+            .with_context(|| format!("--goal-image {path}"))?
+            .to_rgb8();
+        let (w, h) = img.dimensions();
+        let frame = Frame::packed(w, h, PixelEncoding::Rgb8, img.into_raw())?;
+        agent
+            .reset(&Goal::Image(frame))
+            .with_context(|| format!("--goal-image {path}"))?;
+        (active, episode) = (Some(GoalModality::Image), 1);
+        println!("goal image {path} ({w}x{h}) from the command line (episode 1)");
+    }
     for message in input.messages {
         let m = message?;
         let t0 = *start_time.get_or_insert(m.log_time_ns);
