@@ -26,8 +26,8 @@ pub enum BagError {
     /// The file has no footer: its recorder stopped before `finish()` (killed, crashed, disk full).
     #[error(
         "{path}: the bag is unfinished ({size} bytes, no MCAP footer/summary): its recorder was \
-         stopped before finishing the file (process killed?); BagReader::recover (or `zsel_play \
-         --recover`) reads the complete messages it holds"
+         stopped before finishing the file (process killed?); BagReader::recover (or `zsel_play repair \
+         BAG OUT`) reads the complete messages it holds"
     )]
     Unfinished { path: PathBuf, size: u64 },
     /// A record inside the file is malformed.

@@ -120,9 +120,10 @@ fn info(path: &str) -> anyhow::Result<()> {
     println!("messages: {count}");
     if let Some((start, end)) = range {
         println!(
-            "duration: {:.3} s (start {:.9} s since epoch)",
+            "duration: {:.3} s (start {}.{:09} s since epoch)",
             (end - start) as f64 * 1e-9,
-            start as f64 * 1e-9
+            start / 1_000_000_000,
+            start % 1_000_000_000
         );
     }
     for t in &topics {
