@@ -44,12 +44,7 @@ fn main() -> Result<()> {
             let p = k / 2;
             let ho = (side + 2 * p - k) / s + 1;
             let flop = 2.0 * (n * ho * ho * cout * cin * k * k) as f64;
-            let xz = zsel_kernels::conv2d(
-                &x,
-                &Tensor::zeros((cin, cin, 1, 1), candle_core::DType::F32, &dev)?,
-                1,
-                0,
-            )?;
+            let xz = zsel_kernels::to_nhwc(&x)?;
             let zf = median(|| zsel_kernels::conv2d(&xz, &w, s, p).map(|_| ()))?;
             let sf = if only_zsel {
                 f64::NAN
@@ -57,19 +52,20 @@ fn main() -> Result<()> {
                 median(|| x.conv2d(&w, p, s, 1, 1).map(|_| ()))?
             };
             let (xv, wv) = (Var::from_tensor(&xz)?, Var::from_tensor(&w)?);
-            let y = zsel_kernels::conv2d(xv.as_tensor(), wv.as_tensor(), s, p)?;
-            let gy = Tensor::randn(0f32, 1., y.dims(), &dev)?;
-            // Forward + the backward of Σ y·gy, for the input gradient only and the weight only.
+            // Forward + backward of Σ y (candle seeds the root gradient with ones), for the
+            // input gradient only and the weight gradient only; includes candle's gradient
+            // accumulation (zeros + grad) for the one variable.
             let fbx = median(|| {
-                let y = zsel_kernels::conv2d(xv.as_tensor(), &w, s, p)?;
-                (y * &gy)?.sum_all()?.backward().map(|_| ())
+                zsel_kernels::conv2d(xv.as_tensor(), &w, s, p)?
+                    .backward()
+                    .map(|_| ())
             })?;
             let fbw = median(|| {
-                let y = zsel_kernels::conv2d(&xz, wv.as_tensor(), s, p)?;
-                (y * &gy)?.sum_all()?.backward().map(|_| ())
+                zsel_kernels::conv2d(&xz, wv.as_tensor(), s, p)?
+                    .backward()
+                    .map(|_| ())
             })?;
-            let mul = median(|| (&y * &gy)?.sum_all().map(|_| ()))?;
-            let (bx, bw) = (fbx - zf - mul, fbw - zf - mul);
+            let (bx, bw) = (fbx - zf, fbw - zf);
             let fb = zf + bx + bw;
             let b = n;
             println!(
@@ -100,12 +96,7 @@ fn main() -> Result<()> {
             tot[2] * 1e3
         );
         let x = Tensor::randn(0f32, 1., (n, 32, 32, 32), &dev)?;
-        let xz = zsel_kernels::conv2d(
-            &x,
-            &Tensor::zeros((32, 32, 1, 1), candle_core::DType::F32, &dev)?,
-            1,
-            0,
-        )?;
+        let xz = zsel_kernels::to_nhwc(&x)?;
         let g = Tensor::ones(32, candle_core::DType::F32, &dev)?;
         let t = median(|| zsel_kernels::group_norm(&xz, &g, &g, 16, 1e-5, true).map(|_| ()))?;
         println!("BENCH ops.gn_relu.32x32x32.b{n}.zsel {:.1} us", t * 1e6);

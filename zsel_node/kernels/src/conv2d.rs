@@ -432,15 +432,27 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     pixel_gemm(
         &xpad, &k_base, &groups, &dyp, cout_pad, cout_pad, &mut cbuf, cout_pad,
     );
-    let mut dw = vec![0f32; cout * cin * khw];
-    for t in 0..khw {
+    // (tap, ci) × co → OIHW, 16 output channels at a time so the 16 weight rows being
+    // written stay in L1 while every (ci, tap) pair is visited.
+    let mut dw = crate::layout::uninit_vec(cout * cin * khw);
+    let row_len = cin * khw;
+    let dp = crate::layout::SharedMut(dw.as_mut_ptr());
+    crate::par::for_each_sized(cout.div_ceil(16), cout * row_len, |blk| {
+        let co0 = blk * 16;
+        let co1 = (co0 + 16).min(cout);
+        // SAFETY: block blk owns weight rows co0..co1, disjoint from the other blocks.
+        let out = unsafe {
+            std::slice::from_raw_parts_mut(dp.get().add(co0 * row_len), (co1 - co0) * row_len)
+        };
         for ci in 0..cin {
-            let row = &cbuf[(t * cin + ci) * cout_pad..];
-            for co in 0..cout {
-                dw[(co * cin + ci) * khw + t] = row[co];
+            for t in 0..khw {
+                let src = &cbuf[(t * cin + ci) * cout_pad + co0..(t * cin + ci) * cout_pad + co1];
+                for (j, &v) in src.iter().enumerate() {
+                    out[j * row_len + ci * khw + t] = v;
+                }
             }
         }
-    }
+    });
     dw
 }
 
