@@ -342,6 +342,30 @@ fn shade_packed(texel: u32, kf: u32) -> u32 {
     rb | g
 }
 
+/// One run of room-wall pixels: texel row `floor(j0 + v·dj)` of the baked wall column,
+/// clamped to it, shaded by `kf / 256`. The floor is `floor_bounded`'s (coordinate offset by
+/// 2^20 before truncation), so the texel chosen is the same as a per-pixel `floor_bounded`.
+#[inline(always)]
+fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u32) {
+    const OFF: f32 = 1_048_576.0;
+    let Some(top) = texels.len().checked_sub(1) else {
+        return;
+    };
+    let hi = OFF + top as f32;
+    for (px, &v) in out.iter_mut().zip(v) {
+        // Clamping the shifted value to [2^20, 2^20 + top] before truncating equals
+        // clamping the truncated integer to [0, top] (both bounds are integers).
+        let y = (j0 + v * dj + OFF).max(OFF).min(hi);
+        // SAFETY: `y` is in [2^20, 2^20 + top] (max/min return a bound for NaN), so the
+        // truncation is exact and j is in 0..=top, inside `texels`.
+        let texel = unsafe {
+            let j = y.to_int_unchecked::<i32>() as usize - OFF as usize;
+            *texels.get_unchecked(j)
+        };
+        *px = shade_packed(texel, kf);
+    }
+}
+
 /// Packs float channels in 0..=255 (clamped).
 #[inline(always)]
 fn pack_rgb(c: [f32; 3], k: f32) -> u32 {
@@ -443,10 +467,10 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     });
 }
 
-/// Columns are rendered in blocks of this many into a small column-major scratch that stays
-/// in L1 cache, then copied out row by row (writing the frame column by column directly
-/// thrashes the cache with strided stores).
-const BLOCK: usize = 8;
+/// Columns are rendered in blocks of [`BLOCK`] into a small column-major scratch that stays
+/// in L1 cache, then transposed out (writing the frame column by column directly thrashes the
+/// cache with strided stores).
+use super::transpose::{self, BLOCK};
 
 /// Per-thread scratch for one block of columns.
 #[derive(Default)]
@@ -582,13 +606,14 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                         if room_wall {
                             // Room walls: one baked texture column, height → texel linear in the row.
                             let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
-                            let top = texels.len() as i32 - 1;
-                            let (j0, dj) = (eye * per_m, t_in * per_m);
-                            for (k, px) in rgb_run.iter_mut().enumerate() {
-                                let j =
-                                    super::texture::floor_bounded(j0 + v_run[k] * dj).clamp(0, top);
-                                *px = shade_packed(texels[j as usize], kf0.min(256));
-                            }
+                            wall_run(
+                                rgb_run,
+                                v_run,
+                                texels,
+                                eye * per_m,
+                                t_in * per_m,
+                                kf0.min(256),
+                            );
                         } else {
                             let mut tc = TexCoord {
                                 u,
@@ -728,28 +753,17 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                 }
             }
         }
-        // Copy the block out (column-major scratch → row-major frame), one row at a time.
-        for row in 0..h {
-            let dst = row * w + c0;
-            // Four-byte stores, each spilling one byte into the next pixel, which is written
-            // next (the last pixel of the segment is written byte-wise).
-            let dst_rgb = &mut rgb[dst * 3..(dst + bw) * 3];
-            for lc in 0..bw - 1 {
-                dst_rgb[lc * 3..lc * 3 + 4]
-                    .copy_from_slice(&scratch.rgb[lc * h + row].to_le_bytes());
-            }
-            let b = scratch.rgb[(bw - 1) * h + row].to_le_bytes();
-            dst_rgb[(bw - 1) * 3..bw * 3].copy_from_slice(&b[..3]);
-            if DEPTH {
-                for (lc, v) in depth[dst..dst + bw].iter_mut().enumerate() {
-                    *v = scratch.depth[lc * h + row];
-                }
-            }
-            if SEM {
-                for (lc, v) in sem[dst..dst + bw].iter_mut().enumerate() {
-                    *v = scratch.sem[lc * h + row];
-                }
-            }
-        }
+        transpose::copy_out::<DEPTH, SEM>(
+            &scratch.rgb,
+            &scratch.depth,
+            &scratch.sem,
+            h,
+            w,
+            c0,
+            bw,
+            rgb,
+            depth,
+            sem,
+        );
     }
 }

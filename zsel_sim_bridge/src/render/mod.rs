@@ -7,6 +7,7 @@
 mod accel;
 mod column;
 mod texture;
+mod transpose;
 
 use crate::scene::{Material, Pose, Scene, Shader, CLASS_WALL};
 use accel::{PrismGrid, RoomGrid};
