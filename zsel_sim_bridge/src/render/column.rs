@@ -352,7 +352,13 @@ fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u3
         return;
     };
     let hi = OFF + top as f32;
-    for (px, &v) in out.iter_mut().zip(v) {
+    let n = out.len().min(v.len());
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: n bounds both slices; SSE2 is part of x86-64.
+    let done = unsafe { wall_run_sse2(&mut out[..n], &v[..n], texels, j0, dj, kf) };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
+    for (px, &v) in out[done..n].iter_mut().zip(&v[done..n]) {
         // Clamping the shifted value to [2^20, 2^20 + top] before truncating equals
         // clamping the truncated integer to [0, top] (both bounds are integers).
         let y = (j0 + v * dj + OFF).max(OFF).min(hi);
@@ -364,6 +370,56 @@ fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u3
         };
         *px = shade_packed(texel, kf);
     }
+}
+
+/// [`wall_run`] four pixels at a time: the same float ops lane-wise (max/min pick the bound
+/// for NaN like `f32::max`/`min`), four scalar texel loads, and the shade as 16-bit lane
+/// multiplies (channel·kf ≤ 255·256 fits in 16 bits, so `(c·kf) >> 8` per channel equals
+/// [`shade_packed`]). Returns how many leading pixels it wrote (a multiple of 4).
+///
+/// # Safety
+/// `out` and `v` must have the same length, `texels` must be non-empty.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn wall_run_sse2(
+    out: &mut [u32],
+    v: &[f32],
+    texels: &[u32],
+    j0: f32,
+    dj: f32,
+    kf: u32,
+) -> usize {
+    use std::arch::x86_64::*;
+    const OFF: f32 = 1_048_576.0;
+    let n = out.len();
+    let hi = OFF + (texels.len() - 1) as f32;
+    let (vj0, vdj, voff, vhi) = (
+        _mm_set1_ps(j0),
+        _mm_set1_ps(dj),
+        _mm_set1_ps(OFF),
+        _mm_set1_ps(hi),
+    );
+    let ioff = _mm_set1_epi32(OFF as i32);
+    let vkf = _mm_set1_epi16(kf as i16);
+    let rgb_mask = _mm_set1_epi32(0x00FF_FFFF);
+    let zero = _mm_setzero_si128();
+    let mut i = 0;
+    while i + 4 <= n {
+        let vv = _mm_loadu_ps(v.as_ptr().add(i));
+        let y = _mm_add_ps(_mm_add_ps(vj0, _mm_mul_ps(vv, vdj)), voff);
+        let y = _mm_min_ps(_mm_max_ps(y, voff), vhi);
+        let j = _mm_sub_epi32(_mm_cvttps_epi32(y), ioff);
+        let mut idx = [0u32; 4];
+        _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, j);
+        let t = |k: usize| *texels.get_unchecked(idx[k] as usize) as i32;
+        let tex = _mm_setr_epi32(t(0), t(1), t(2), t(3));
+        let lo = _mm_srli_epi16(_mm_mullo_epi16(_mm_unpacklo_epi8(tex, zero), vkf), 8);
+        let hi = _mm_srli_epi16(_mm_mullo_epi16(_mm_unpackhi_epi8(tex, zero), vkf), 8);
+        let px = _mm_and_si128(_mm_packus_epi16(lo, hi), rgb_mask);
+        _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, px);
+        i += 4;
+    }
+    i
 }
 
 /// Packs float channels in 0..=255 (clamped).

@@ -34,15 +34,13 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool>(
             // SAFETY: rows row..row+4 of the BLOCK scratch columns and of frame columns
             // c0..c0+BLOCK are in bounds per the asserts above; SSE2 is part of x86-64.
             unsafe {
-                let mut tile = [0u32; 4 * BLOCK];
-                sse2::tile_rows(s_rgb.as_ptr(), h, row, tile.as_mut_ptr(), BLOCK);
-                for k in 0..4 {
-                    let dst = ((row + k) * w + c0) * 3;
-                    pack_rgb8(
-                        &tile[k * BLOCK..(k + 1) * BLOCK],
-                        &mut rgb[dst..dst + 3 * BLOCK],
-                    );
-                }
+                sse2::rgb_rows(
+                    s_rgb.as_ptr(),
+                    h,
+                    row,
+                    rgb.as_mut_ptr().add((row * w + c0) * 3),
+                    w * 3,
+                );
                 if DEPTH {
                     sse2::tile_rows(
                         s_depth.as_ptr() as *const u32,
@@ -85,29 +83,37 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool>(
     }
 }
 
-/// Packs eight 0x00BBGGRR words into 24 RGB bytes with three 8-byte stores.
-#[inline(always)]
-fn pack_rgb8(px: &[u32], out: &mut [u8]) {
-    let p: [u64; 8] = std::array::from_fn(|i| px[i] as u64 & 0x00FF_FFFF);
-    let w0 = p[0] | p[1] << 24 | p[2] << 48;
-    let w1 = p[2] >> 16 | p[3] << 8 | p[4] << 32 | p[5] << 56;
-    let w2 = p[5] >> 8 | p[6] << 16 | p[7] << 40;
-    out[0..8].copy_from_slice(&w0.to_le_bytes());
-    out[8..16].copy_from_slice(&w1.to_le_bytes());
-    out[16..24].copy_from_slice(&w2.to_le_bytes());
-}
-
 #[cfg(target_arch = "x86_64")]
 mod sse2 {
     use super::BLOCK;
     use std::arch::x86_64::*;
 
-    /// Transposes rows `row..row+4` of the BLOCK scratch columns (column `lc` at
-    /// `src + lc*h`) into 4 destination rows of BLOCK words, `dst_stride` words apart.
+    /// Rows `row..row+4` of scratch columns `half*4 .. half*4+4` (column `lc` at
+    /// `src + lc*h`), as four vectors of 4 words, one per row.
     ///
     /// # Safety
-    /// `src` must hold BLOCK columns of `h` words with `row + 4 <= h`; `dst` must be
-    /// writable for 4 rows of BLOCK words at stride `dst_stride`.
+    /// `src` must hold BLOCK columns of `h` words with `row + 4 <= h`.
+    #[inline(always)]
+    unsafe fn tile(src: *const u32, h: usize, row: usize, half: usize) -> [__m128i; 4] {
+        let col = |k: usize| _mm_loadu_si128(src.add((half * 4 + k) * h + row) as *const __m128i);
+        let (a, b, c, d) = (col(0), col(1), col(2), col(3));
+        let t0 = _mm_unpacklo_epi32(a, b);
+        let t1 = _mm_unpacklo_epi32(c, d);
+        let t2 = _mm_unpackhi_epi32(a, b);
+        let t3 = _mm_unpackhi_epi32(c, d);
+        [
+            _mm_unpacklo_epi64(t0, t1),
+            _mm_unpackhi_epi64(t0, t1),
+            _mm_unpacklo_epi64(t2, t3),
+            _mm_unpackhi_epi64(t2, t3),
+        ]
+    }
+
+    /// Transposes rows `row..row+4` of the BLOCK scratch columns into 4 destination rows of
+    /// BLOCK words, `dst_stride` words apart.
+    ///
+    /// # Safety
+    /// As [`tile`]; `dst` must be writable for 4 rows of BLOCK words at stride `dst_stride`.
     #[inline(always)]
     pub unsafe fn tile_rows(
         src: *const u32,
@@ -117,22 +123,49 @@ mod sse2 {
         dst_stride: usize,
     ) {
         for half in 0..BLOCK / 4 {
-            let col =
-                |k: usize| _mm_loadu_si128(src.add((half * 4 + k) * h + row) as *const __m128i);
-            let (a, b, c, d) = (col(0), col(1), col(2), col(3));
-            let t0 = _mm_unpacklo_epi32(a, b);
-            let t1 = _mm_unpacklo_epi32(c, d);
-            let t2 = _mm_unpackhi_epi32(a, b);
-            let t3 = _mm_unpackhi_epi32(c, d);
-            let rows = [
-                _mm_unpacklo_epi64(t0, t1),
-                _mm_unpackhi_epi64(t0, t1),
-                _mm_unpacklo_epi64(t2, t3),
-                _mm_unpackhi_epi64(t2, t3),
-            ];
-            for (k, r) in rows.iter().enumerate() {
+            for (k, r) in tile(src, h, row, half).iter().enumerate() {
                 _mm_storeu_si128(dst.add(k * dst_stride + half * 4) as *mut __m128i, *r);
             }
+        }
+    }
+
+    /// Four 0x00BBGGRR words → their 12 RGB bytes in the low 12 bytes of the result.
+    #[inline(always)]
+    unsafe fn pack12(p: __m128i) -> __m128i {
+        // Per 64-bit lane: p_even | p_odd << 24 (6 bytes).
+        let lo24 = _mm_set1_epi64x(0x00FF_FFFF);
+        let hi24 = _mm_set1_epi64x(0xFFFF_FF00_0000);
+        let six = _mm_or_si128(
+            _mm_and_si128(p, lo24),
+            _mm_and_si128(_mm_srli_epi64(p, 8), hi24),
+        );
+        // Close the 2-byte gap between the lanes.
+        let m0 = _mm_set_epi64x(0, 0xFFFF_FFFF_FFFF);
+        let m1 = _mm_set_epi64x(0xFFFF_FFFF, 0xFFFF_0000_0000_0000u64 as i64);
+        _mm_or_si128(
+            _mm_and_si128(six, m0),
+            _mm_and_si128(_mm_srli_si128(six, 2), m1),
+        )
+    }
+
+    /// Transposes rows `row..row+4` of the BLOCK scratch columns of packed RGB words into 4
+    /// rows of `3*BLOCK` bytes at `dst`, `dst_stride` bytes apart; writes nothing outside them.
+    ///
+    /// # Safety
+    /// As [`tile`]; `dst` must be writable for 4 rows of `3*BLOCK` bytes at `dst_stride`.
+    #[inline(always)]
+    pub unsafe fn rgb_rows(src: *const u32, h: usize, row: usize, dst: *mut u8, dst_stride: usize) {
+        const _: () = assert!(BLOCK == 8);
+        let left = tile(src, h, row, 0);
+        let right = tile(src, h, row, 1);
+        for k in 0..4 {
+            let d = dst.add(k * dst_stride);
+            // 16 bytes of which the last 4 are overwritten by the right half just after.
+            _mm_storeu_si128(d as *mut __m128i, pack12(left[k]));
+            let r = pack12(right[k]);
+            _mm_storel_epi64(d.add(12) as *mut __m128i, r);
+            let tail = _mm_cvtsi128_si32(_mm_srli_si128(r, 8));
+            (d.add(20) as *mut i32).write_unaligned(tail);
         }
     }
 }
