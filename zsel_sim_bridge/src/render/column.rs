@@ -333,6 +333,48 @@ impl RoomSpans {
     }
 }
 
+/// The room along a ray at increasing distances: caches the current stretch of
+/// [`RoomSpans`] so a lookup is one comparison until the distance passes its end; past the
+/// listed stretches every lookup goes to the room grid.
+struct RoomCursor<'a> {
+    spans: &'a RoomSpans,
+    k: usize,
+    /// Distance where the cached room stops applying (-inf: look up every time).
+    end: f32,
+    room: u8,
+}
+
+impl<'a> RoomCursor<'a> {
+    fn new(spans: &'a RoomSpans) -> Self {
+        RoomCursor {
+            spans,
+            k: 0,
+            end: f32::NEG_INFINITY,
+            room: NO_ROOM,
+        }
+    }
+
+    /// The room at distance `t` (not less than the previous call's); `grid` looks a distance
+    /// up in the room grid.
+    #[inline(always)]
+    fn at(&mut self, t: f32, grid: impl Fn(f32) -> u8) -> u8 {
+        if !(t < self.end) {
+            let s = self.spans;
+            while self.k < s.n && s.ends[self.k] <= t {
+                self.k += 1;
+            }
+            if self.k < s.n {
+                self.room = s.rooms[self.k];
+                self.end = s.ends[self.k];
+            } else {
+                self.room = grid(t);
+                self.end = f32::NEG_INFINITY;
+            }
+        }
+        self.room
+    }
+}
+
 /// Scales the three 8-bit channels of a packed texel by `kf / 256` (kf ≤ 256) with two
 /// multiplies (red and blue together, then green).
 #[inline(always)]
@@ -420,6 +462,103 @@ unsafe fn wall_run_sse2(
         i += 4;
     }
     i
+}
+
+/// One run of an object face or a material wall: height `z = eye + v·t_in` per row, the
+/// material's texel there, darkened near the floor (and, for walls, the ceiling) and lit by
+/// `k0`.
+struct FaceRun {
+    eye: f32,
+    t_in: f32,
+    ceil: f32,
+    k0: f32,
+}
+
+impl FaceRun {
+    /// The contact darkening at height `z`.
+    #[inline(always)]
+    fn ao<const WALL: bool>(&self, z: f32) -> f32 {
+        if WALL {
+            (0.72 + z * 1.1).min(1.0) * (0.8 + (self.ceil - z) * 1.0).min(1.0)
+        } else {
+            (0.78 + z * 0.9).min(1.0)
+        }
+    }
+
+    /// Fills `out` (rows with image-plane heights `v`); plain materials take a 4-wide path.
+    #[inline(always)]
+    fn fill<const WALL: bool>(
+        &self,
+        out: &mut [u32],
+        v: &[f32],
+        material: &Shader,
+        mut tc: TexCoord,
+    ) {
+        let n = out.len().min(v.len());
+        let (out, v) = (&mut out[..n], &v[..n]);
+        if material.pattern == crate::scene::Pattern::Plain {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: SSE2 is part of x86-64; the slices have equal lengths.
+            let done = unsafe { self.plain_sse2::<WALL>(out, v, material.base) };
+            #[cfg(not(target_arch = "x86_64"))]
+            let done = 0;
+            for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
+                let z = self.eye + v * self.t_in;
+                *px = pack_rgb(material.base, self.k0 * self.ao::<WALL>(z));
+            }
+            return;
+        }
+        for (px, &v) in out.iter_mut().zip(v) {
+            let z = self.eye + v * self.t_in;
+            tc.v = z;
+            *px = pack_rgb(material.texel(tc), self.k0 * self.ao::<WALL>(z));
+        }
+    }
+
+    /// The plain-colour case four rows at a time with the same float ops lane-wise
+    /// (`min`/`max` with the constant second, which is what SSE returns for NaN, as
+    /// `f32::min` and the saturating `as u8` do). Returns the rows written (a multiple of 4).
+    ///
+    /// # Safety
+    /// `out` and `v` must have the same length.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn plain_sse2<const WALL: bool>(
+        &self,
+        out: &mut [u32],
+        v: &[f32],
+        base: [f32; 3],
+    ) -> usize {
+        use std::arch::x86_64::*;
+        let n = out.len();
+        let c = _mm_set1_ps;
+        let (eye, t_in, one) = (c(self.eye), c(self.t_in), c(1.0));
+        let (zero, max8) = (_mm_setzero_ps(), c(255.0));
+        let mut i = 0;
+        while i + 4 <= n {
+            let z = _mm_add_ps(eye, _mm_mul_ps(_mm_loadu_ps(v.as_ptr().add(i)), t_in));
+            let ao = if WALL {
+                let a = _mm_min_ps(_mm_add_ps(c(0.72), _mm_mul_ps(z, c(1.1))), one);
+                let b = _mm_min_ps(
+                    _mm_add_ps(c(0.8), _mm_mul_ps(_mm_sub_ps(c(self.ceil), z), one)),
+                    one,
+                );
+                _mm_mul_ps(a, b)
+            } else {
+                _mm_min_ps(_mm_add_ps(c(0.78), _mm_mul_ps(z, c(0.9))), one)
+            };
+            let k = _mm_mul_ps(c(self.k0), ao);
+            let ch =
+                |b: f32| _mm_cvttps_epi32(_mm_min_ps(_mm_max_ps(_mm_mul_ps(c(b), k), zero), max8));
+            let px = _mm_or_si128(
+                _mm_or_si128(ch(base[0]), _mm_slli_epi32(ch(base[1]), 8)),
+                _mm_slli_epi32(ch(base[2]), 16),
+            );
+            _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, px);
+            i += 4;
+        }
+        i
+    }
 }
 
 /// Packs float channels in 0..=255 (clamped).
@@ -589,6 +728,14 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
     }
     let ceiling_plain = r.ceiling.pattern == crate::scene::Pattern::Plain;
     let ceiling_packed = pack_rgb(r.ceiling.base, 1.0);
+    // Floor and (plain) ceiling shading where no contact darkening applies (ao = 1).
+    let mut ceiling_row_rgb = [0u32; super::MAX_HEIGHT];
+    let mut floor_row_kf = [0u32; super::MAX_HEIGHT];
+    for row in 0..h {
+        let kf = ((row_k[row] * 1.0) * 256.0) as u32;
+        ceiling_row_rgb[row] = shade_packed(ceiling_packed, kf);
+        floor_row_kf[row] = kf;
+    }
     let sem_of = |instance: u16, class: u8, room: u8| SemanticPixel {
         instance,
         class,
@@ -671,22 +818,23 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                                 kf0.min(256),
                             );
                         } else {
-                            let mut tc = TexCoord {
+                            let tc = TexCoord {
                                 u,
                                 v: 0.0,
                                 width: hit.width,
                                 v_min: p.z0,
                                 v_max: p.z1,
                             };
-                            for (k, px) in rgb_run.iter_mut().enumerate() {
-                                let z = eye + v_run[k] * t_in;
-                                tc.v = z;
-                                let ao = if is_wall {
-                                    (0.72 + z * 1.1).min(1.0) * (0.8 + (ceil - z) * 1.0).min(1.0)
-                                } else {
-                                    (0.78 + z * 0.9).min(1.0)
-                                };
-                                *px = pack_rgb(material.texel(tc), k0 * ao);
+                            let face = FaceRun {
+                                eye,
+                                t_in,
+                                ceil,
+                                k0,
+                            };
+                            if is_wall {
+                                face.fill::<true>(rgb_run, v_run, material, tc);
+                            } else {
+                                face.fill::<false>(rgb_run, v_run, material, tc);
                             }
                         }
                         if DEPTH {
@@ -744,68 +892,84 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                 continue;
             }
             let spans = RoomSpans::along(r, o, d);
-            let room_at = |t: f32, k: &mut usize| -> u8 {
-                while *k < spans.n && spans.ends[*k] <= t {
-                    *k += 1;
-                }
-                if *k < spans.n {
-                    spans.rooms[*k]
-                } else {
-                    let q = o + d * t;
-                    r.rooms.at(q.x, q.y)
-                }
+            let grid_room = |t: f32| {
+                let q = o + d * t;
+                r.rooms.at(q.x, q.y)
             };
             // Ceiling rows, darkened near the wall ahead.
-            let mut ceiling_span = 0usize;
+            let mut ceiling_rooms = RoomCursor::new(&spans);
             let nr = cov.take_runs(0, first_floor_row, &mut runs);
             for &(r0, r1) in &runs[..nr] {
                 for row in r0..r1 {
                     let t = row_t[row];
                     let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
-                    let texel = if ceiling_plain {
-                        ceiling_packed
+                    col.rgb[row] = if ceiling_plain {
+                        if ao >= 1.0 {
+                            ceiling_row_rgb[row]
+                        } else {
+                            shade_packed(ceiling_packed, ((row_k[row] * ao) * 256.0) as u32)
+                        }
                     } else {
                         let q = o + d * t;
-                        pack_rgb(r.ceiling.top_texel(q.x, q.y), 1.0)
+                        let texel = pack_rgb(r.ceiling.top_texel(q.x, q.y), 1.0);
+                        shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32)
                     };
-                    col.rgb[row] = shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32);
-                    if DEPTH {
-                        col.depth[row] = t;
-                    }
-                    if SEM {
-                        col.sem[row] = sem_of(0, CLASS_CEILING, room_at(t, &mut ceiling_span));
+                }
+                if DEPTH {
+                    col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);
+                }
+                if SEM {
+                    for row in r0..r1 {
+                        let room = ceiling_rooms.at(row_t[row], grid_room);
+                        col.sem[row] = sem_of(0, CLASS_CEILING, room);
                     }
                 }
             }
-            // Floor rows from the bottom up, darkened just in front of whatever stands on the floor.
+            // Floor rows from the bottom up, darkened just in front of whatever stands on the
+            // floor: `ct` is the nearest grounded hit at or beyond the row's distance (else the
+            // terminator), recomputed only when the distance passes it.
             let mut contact = 0usize;
-            let mut floor_span = 0usize;
+            let mut ct = if n > 0 { f32::NEG_INFINITY } else { t_term };
+            let mut floor_rooms = RoomCursor::new(&spans);
+            let mut tex_room = u16::MAX;
+            let mut tex = None;
             let nr = cov.take_runs(first_floor_row, h, &mut runs);
             for &(r0, r1) in runs[..nr].iter().rev() {
                 for row in (r0..r1).rev() {
                     let t = row_t[row];
-                    while contact < n && (hits[contact].t_in < t || !hits[contact].grounded) {
-                        contact += 1;
+                    if contact < n && ct < t {
+                        while contact < n && (hits[contact].t_in < t || !hits[contact].grounded) {
+                            contact += 1;
+                        }
+                        ct = if contact < n {
+                            hits[contact].t_in
+                        } else {
+                            t_term
+                        };
                     }
-                    let ct = if contact < n {
-                        hits[contact].t_in
-                    } else {
-                        t_term
-                    };
                     let ao = (0.6 + (ct - t) * 1.2).min(1.0);
                     let q = o + d * t;
-                    let room = room_at(t, &mut floor_span);
-                    let texel = match r.floor_tex.get(room as usize) {
+                    let room = floor_rooms.at(t, grid_room);
+                    if room as u16 != tex_room {
+                        tex_room = room as u16;
+                        tex = r.floor_tex.get(room as usize);
+                    }
+                    let texel = match tex {
                         Some(tex) => tex.at(q.x, q.y),
                         None => 0x0080_8080,
                     };
-                    col.rgb[row] = shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32);
-                    if DEPTH {
-                        col.depth[row] = t;
-                    }
+                    let kf = if ao >= 1.0 {
+                        floor_row_kf[row]
+                    } else {
+                        ((row_k[row] * ao) * 256.0) as u32
+                    };
+                    col.rgb[row] = shade_packed(texel, kf);
                     if SEM {
                         col.sem[row] = sem_of(0, CLASS_FLOOR, room);
                     }
+                }
+                if DEPTH {
+                    col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);
                 }
             }
         }
