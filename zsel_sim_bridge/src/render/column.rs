@@ -508,10 +508,32 @@ impl FaceRun {
             }
             return;
         }
-        for (px, &v) in out.iter_mut().zip(v) {
-            let z = self.eye + v * self.t_in;
-            tc.v = z;
-            *px = pack_rgb(material.texel(tc), self.k0 * self.ao::<WALL>(z));
+        // One loop per pattern, so the pattern's branch and colour loads leave the loop
+        // (the copy is a local whose pattern each arm pins).
+        let m = *material;
+        macro_rules! rows {
+            () => {
+                for (px, &v) in out.iter_mut().zip(v) {
+                    let z = self.eye + v * self.t_in;
+                    tc.v = z;
+                    *px = pack_rgb(m.texel(tc), self.k0 * self.ao::<WALL>(z));
+                }
+            };
+        }
+        use crate::scene::Pattern as P;
+        match m.pattern {
+            P::Plain => rows!(),
+            P::Speckle => rows!(),
+            P::Stripes => rows!(),
+            P::Wainscot => rows!(),
+            P::Tiles => rows!(),
+            P::Checker => rows!(),
+            P::Planks => rows!(),
+            P::Leaves => rows!(),
+            P::Screen => rows!(),
+            P::Panels => rows!(),
+            P::Books => rows!(),
+            P::Window => rows!(),
         }
     }
 
