@@ -91,6 +91,14 @@ impl RenderPrism {
     }
 }
 
+/// A prism's intersection with one ray (see [`trace`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct PrismTest {
+    /// The ray it was computed for (0: none).
+    ray: u32,
+    hit: Option<(f32, f32, Vec2, f32, f32)>,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Hit {
     t_in: f32,
@@ -179,8 +187,18 @@ fn intersect(p: &RenderPrism, o: Vec2, d: Vec2) -> Option<(f32, f32, Vec2, f32, 
 
 /// Walks the grid along one ray; fills `hits` sorted by entry distance and returns how many
 /// there are and the distance of the first full-height wall.
+/// Prisms spanning several grid cells are listed in each; `tests` caches each prism's
+/// intersection with the current ray (stamped with `ray`), so it is computed once per ray.
 #[inline(always)]
-fn trace(r: &Renderer, o: Vec2, d: Vec2, hits: &mut [Hit; MAX_HITS]) -> (usize, f32) {
+fn trace(
+    r: &Renderer,
+    o: Vec2,
+    d: Vec2,
+    hits: &mut [Hit; MAX_HITS],
+    tests: &mut [PrismTest],
+    ray: u32,
+) -> (usize, f32) {
+    assert!(tests.len() >= r.prisms.len());
     let g = &r.grid;
     let gx = (o.x - g.origin.x) * g.inv_cell;
     let gy = (o.y - g.origin.y) * g.inv_cell;
@@ -222,7 +240,15 @@ fn trace(r: &Renderer, o: Vec2, d: Vec2, hits: &mut [Hit; MAX_HITS]) -> (usize, 
         let t_exit = tmax_x.min(tmax_y);
         for &pi in g.cell_items(ix, iy) {
             let p = &r.prisms[pi as usize];
-            let Some((t_in, t_out, normal, u, width)) = intersect(p, o, d) else {
+            // SAFETY: grid items index `r.prisms`, and `tests` is at least as long (asserted).
+            let test = unsafe { tests.get_unchecked_mut(pi as usize) };
+            if test.ray != ray {
+                *test = PrismTest {
+                    ray,
+                    hit: intersect(p, o, d),
+                };
+            }
+            let Some((t_in, t_out, normal, u, width)) = test.hit else {
                 continue;
             };
             // Each hit is kept only in the cell holding its entry point, so prisms spanning
@@ -679,7 +705,7 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     let h = cam.height();
     SCRATCH.with(|cell| {
         let mut scratch = cell.borrow_mut();
-        scratch.ensure(h);
+        scratch.ensure(h, r.prisms.len());
         render_blocks::<DEPTH, SEM>(r, cam, pose, &mut scratch, rgb, depth, sem);
     });
 }
@@ -695,10 +721,16 @@ struct Scratch {
     rgb: Vec<u32>,
     depth: Vec<f32>,
     sem: Vec<SemanticPixel>,
+    /// Per-prism intersection cache of the current ray, and the ray's stamp.
+    tests: Vec<PrismTest>,
+    ray: u32,
 }
 
 impl Scratch {
-    fn ensure(&mut self, h: usize) {
+    fn ensure(&mut self, h: usize, prisms: usize) {
+        if self.tests.len() < prisms {
+            self.tests.resize(prisms, PrismTest::default());
+        }
         if self.depth.len() < h * BLOCK {
             self.rgb.resize(h * BLOCK, 0);
             self.depth.resize(h * BLOCK, 0.0);
@@ -773,7 +805,13 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
                 sem: &mut scratch.sem[lc * h..(lc + 1) * h],
             };
             let d = fwd + right * cam.col_u[col_index];
-            let (n, t_term) = trace(r, o, d, &mut hits);
+            // A fresh stamp per ray (on wrap-around, forget every stamp).
+            scratch.ray = scratch.ray.wrapping_add(1);
+            if scratch.ray == 0 {
+                scratch.tests.fill(PrismTest::default());
+                scratch.ray = 1;
+            }
+            let (n, t_term) = trace(r, o, d, &mut hits, &mut scratch.tests, scratch.ray);
             let mut cov = Coverage {
                 mask: [0u64; super::MAX_HEIGHT / 64],
                 filled: 0,
