@@ -706,6 +706,14 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     SCRATCH.with(|cell| {
         let mut scratch = cell.borrow_mut();
         scratch.ensure(h, r.prisms.len());
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe {
+                render_blocks_avx2::<DEPTH, SEM>(r, cam, pose, &mut scratch, rgb, depth, sem)
+            };
+            return;
+        }
         render_blocks::<DEPTH, SEM>(r, cam, pose, &mut scratch, rgb, depth, sem);
     });
 }
@@ -743,8 +751,44 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
 }
 
+/// [`render_blocks`] compiled for AVX2 (wider auto-vectorized loops, VEX encoding). Only
+/// integer and IEEE float ops with the same rounding are used either way (no FMA
+/// contraction), so the output is the same bytes.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn render_blocks_avx2<const DEPTH: bool, const SEM: bool>(
+    r: &Renderer,
+    cam: &Camera,
+    pose: &Pose,
+    scratch: &mut Scratch,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+    sem: &mut [SemanticPixel],
+) {
+    render_blocks_body::<DEPTH, SEM>(r, cam, pose, scratch, rgb, depth, sem)
+}
+
+/// The portable build of the frame loop.
 #[allow(clippy::too_many_arguments)]
 fn render_blocks<const DEPTH: bool, const SEM: bool>(
+    r: &Renderer,
+    cam: &Camera,
+    pose: &Pose,
+    scratch: &mut Scratch,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+    sem: &mut [SemanticPixel],
+) {
+    render_blocks_body::<DEPTH, SEM>(r, cam, pose, scratch, rgb, depth, sem)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn render_blocks_body<const DEPTH: bool, const SEM: bool>(
     r: &Renderer,
     cam: &Camera,
     pose: &Pose,
