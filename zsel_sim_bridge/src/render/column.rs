@@ -414,7 +414,14 @@ fn shade_packed(texel: u32, kf: u32) -> u32 {
 /// clamped to it, shaded by `kf / 256`. The floor is `floor_bounded`'s (coordinate offset by
 /// 2^20 before truncation), so the texel chosen is the same as a per-pixel `floor_bounded`.
 #[inline(always)]
-fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u32) {
+fn wall_run<const AVX2: bool>(
+    out: &mut [u32],
+    v: &[f32],
+    texels: &[u32],
+    j0: f32,
+    dj: f32,
+    kf: u32,
+) {
     const OFF: f32 = 1_048_576.0;
     let Some(top) = texels.len().checked_sub(1) else {
         return;
@@ -422,8 +429,16 @@ fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u3
     let hi = OFF + top as f32;
     let n = out.len().min(v.len());
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: n bounds both slices; SSE2 is part of x86-64.
-    let done = unsafe { wall_run_sse2(&mut out[..n], &v[..n], texels, j0, dj, kf) };
+    // SAFETY: n bounds both slices; SSE2 is part of x86-64, AVX2 is only asked for by the
+    // AVX2 build of the frame loop.
+    let done = unsafe {
+        let wide = if AVX2 {
+            wall_run_avx2(&mut out[..n], &v[..n], texels, j0, dj, kf)
+        } else {
+            0
+        };
+        wide + wall_run_sse2(&mut out[wide..n], &v[wide..n], texels, j0, dj, kf)
+    };
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     for (px, &v) in out[done..n].iter_mut().zip(&v[done..n]) {
@@ -438,6 +453,49 @@ fn wall_run(out: &mut [u32], v: &[f32], texels: &[u32], j0: f32, dj: f32, kf: u3
         };
         *px = shade_packed(texel, kf);
     }
+}
+
+/// [`wall_run_sse2`] eight pixels at a time with a hardware gather of the texels (128-bit
+/// lanes unpack and pack in place, so pixel order is kept). Returns the pixels written.
+///
+/// # Safety
+/// The CPU must support AVX2; `out` and `v` must have the same length, `texels` must be
+/// non-empty.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn wall_run_avx2(
+    out: &mut [u32],
+    v: &[f32],
+    texels: &[u32],
+    j0: f32,
+    dj: f32,
+    kf: u32,
+) -> usize {
+    use std::arch::x86_64::*;
+    const OFF: f32 = 1_048_576.0;
+    let n = out.len();
+    let hi = OFF + (texels.len() - 1) as f32;
+    let (vj0, vdj) = (_mm256_set1_ps(j0), _mm256_set1_ps(dj));
+    let (voff, vhi) = (_mm256_set1_ps(OFF), _mm256_set1_ps(hi));
+    let ioff = _mm256_set1_epi32(OFF as i32);
+    let vkf = _mm256_set1_epi16(kf as i16);
+    let rgb_mask = _mm256_set1_epi32(0x00FF_FFFF);
+    let zero = _mm256_setzero_si256();
+    let mut i = 0;
+    while i + 8 <= n {
+        let vv = _mm256_loadu_ps(v.as_ptr().add(i));
+        let y = _mm256_add_ps(_mm256_add_ps(vj0, _mm256_mul_ps(vv, vdj)), voff);
+        let y = _mm256_min_ps(_mm256_max_ps(y, voff), vhi);
+        let j = _mm256_sub_epi32(_mm256_cvttps_epi32(y), ioff);
+        let tex = _mm256_i32gather_epi32::<4>(texels.as_ptr() as *const i32, j);
+        let lo = _mm256_srli_epi16(_mm256_mullo_epi16(_mm256_unpacklo_epi8(tex, zero), vkf), 8);
+        let hi = _mm256_srli_epi16(_mm256_mullo_epi16(_mm256_unpackhi_epi8(tex, zero), vkf), 8);
+        let px = _mm256_and_si256(_mm256_packus_epi16(lo, hi), rgb_mask);
+        _mm256_storeu_si256(out.as_mut_ptr().add(i) as *mut __m256i, px);
+        i += 8;
+    }
+    i
 }
 
 /// [`wall_run`] four pixels at a time: the same float ops lane-wise (max/min pick the bound
@@ -769,7 +827,7 @@ unsafe fn render_blocks_avx2<const DEPTH: bool, const SEM: bool>(
     depth: &mut [f32],
     sem: &mut [SemanticPixel],
 ) {
-    render_blocks_body::<DEPTH, SEM>(r, cam, pose, scratch, rgb, depth, sem)
+    render_blocks_body::<DEPTH, SEM, true>(r, cam, pose, scratch, rgb, depth, sem)
 }
 
 /// The portable build of the frame loop.
@@ -783,12 +841,12 @@ fn render_blocks<const DEPTH: bool, const SEM: bool>(
     depth: &mut [f32],
     sem: &mut [SemanticPixel],
 ) {
-    render_blocks_body::<DEPTH, SEM>(r, cam, pose, scratch, rgb, depth, sem)
+    render_blocks_body::<DEPTH, SEM, false>(r, cam, pose, scratch, rgb, depth, sem)
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn render_blocks_body<const DEPTH: bool, const SEM: bool>(
+fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     r: &Renderer,
     cam: &Camera,
     pose: &Pose,
@@ -913,7 +971,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool>(
                         if room_wall {
                             // Room walls: one baked texture column, height → texel linear in the row.
                             let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
-                            wall_run(
+                            wall_run::<AVX2>(
                                 rgb_run,
                                 v_run,
                                 texels,
