@@ -49,6 +49,8 @@ distill:
   image_steps: 4
   batch: 8
   lr: 1.0e-3
+  image_lr: 3.0e-4
+  negative_margin: 0.3   # label and edgemap of the 2026-12-13 run were trained with 0
   negatives_per_positive: 1
   min_visible_fraction: 0.01
   checkpoint_every_s: 30

@@ -22,8 +22,8 @@ pretrain:
 
 imitation:
   num_envs: 8
-  steps_per_round: 40000
-  rounds: 4
+  steps_per_round: 30000
+  rounds: 3
   beta: 0.5
   epochs_per_round: 4
   seq_len: 64
@@ -57,6 +57,8 @@ distill:
   image_steps: 600
   batch: 32
   lr: 1.0e-3
+  image_lr: 3.0e-4
+  negative_margin: 0.3   # label and edgemap of the 2026-12-13 run were trained with 0
   negatives_per_positive: 1
   min_visible_fraction: 0.01
   checkpoint_every_s: 240

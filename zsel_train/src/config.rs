@@ -151,6 +151,11 @@ pub struct DistillConfig {
     pub batch: usize,
     /// Adam learning rate.
     pub lr: f64,
+    /// Adam learning rate of the ResNet9 students (sketch, audio, edgemap).
+    pub image_lr: f64,
+    /// Negatives are penalised only above this cosine (Eq. 3 uses 0; with non-negative
+    /// embeddings, 0 lets a ResNet student collapse to all-zero outputs).
+    pub negative_margin: f32,
     /// Negatives per positive.
     pub negatives_per_positive: usize,
     /// A category counts as visible when it covers at least this fraction of the view.

@@ -43,16 +43,18 @@ pub fn cosine_rows(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     Ok((dot / (na * nb)?)?)
 }
 
-/// The cosine embedding loss of Eq. 3 (PyTorch's CosineEmbeddingLoss, margin 0), mean over rows;
-/// also returns the mean cosine of positives and of negatives.
+/// The cosine embedding loss of Eq. 3 (PyTorch's CosineEmbeddingLoss): 1 − cos for positives,
+/// max(0, cos − margin) for negatives (the paper uses margin 0), mean over rows; also returns the
+/// mean cosine of positives and of negatives.
 pub fn cosine_embedding_loss(
     pred: &Tensor,
     target: &Tensor,
     positive: &Tensor,
+    margin: f32,
 ) -> Result<(Tensor, f32, f32)> {
     let cos = cosine_rows(pred, target)?;
     let pos_loss = ((cos.neg()? + 1.0)? * positive)?;
-    let neg_loss = (cos.relu()? * (positive.neg()? + 1.0)?)?;
+    let neg_loss = ((&cos - margin as f64)?.relu()? * (positive.neg()? + 1.0)?)?;
     let loss = (pos_loss + neg_loss)?.mean_all()?;
     let c: Vec<f32> = cos.detach().to_vec1()?;
     let p: Vec<f32> = positive.to_vec1()?;
@@ -151,6 +153,7 @@ pub fn train_distill(
     steps: u64,
     batch: usize,
     lr: f64,
+    margin: f32,
     checkpoint_every_s: f64,
     dir: &StageDir,
     resume: bool,
@@ -192,8 +195,11 @@ pub fn train_distill(
     while state.step < steps {
         let t0 = Instant::now();
         let b = source.batch(batch)?;
+        // Goal inputs (sketches, spectrograms) look nothing like the views the backbone's input
+        // statistics came from: track their own.
+        encoder.update_input_statistics(&b.inputs)?;
         let pred = encoder.forward(&b.inputs)?;
-        let (loss, cp, cn) = cosine_embedding_loss(&pred, &b.targets, &b.positive)?;
+        let (loss, cp, cn) = cosine_embedding_loss(&pred, &b.targets, &b.positive, margin)?;
         let mut grads = loss.backward()?;
         clip_grad_norm(&opt.vars(), &mut grads, 5.0)?;
         opt.step(&grads)?;
@@ -260,7 +266,7 @@ mod tests {
         let target =
             Tensor::new(&[[1.0f32, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0]], &dev).unwrap();
         let pos = Tensor::new(&[1.0f32, 1.0, 0.0, 0.0], &dev).unwrap();
-        let (loss, cp, cn) = cosine_embedding_loss(&pred, &target, &pos).unwrap();
+        let (loss, cp, cn) = cosine_embedding_loss(&pred, &target, &pos, 0.0).unwrap();
         let c = std::f32::consts::FRAC_1_SQRT_2;
         // Row losses: 0, 1 − 1/√2, max(0, 0) = 0, max(0, −1) = 0.
         let want = (1.0 - c) / 4.0;

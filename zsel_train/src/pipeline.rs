@@ -175,6 +175,23 @@ fn visual_over(vars: &candle_nn::VarMap, model: &Model, kernels: Kernels) -> Res
     )?)
 }
 
+/// Forgets a backbone's input statistics (mean 0, variance 1, no samples), so a student whose
+/// inputs differ from views (sketches) learns its own from its first batches.
+fn reset_input_statistics(vars: &candle_nn::VarMap) -> Result<()> {
+    let data = vars.data().lock().expect("VarMap lock poisoned");
+    for (k, v) in data.iter() {
+        let value = if k.ends_with("normalize.var") {
+            1.0
+        } else if k.ends_with("normalize.mean") || k.ends_with("normalize.count") {
+            0.0
+        } else {
+            continue;
+        };
+        v.set(&(v.as_tensor().zeros_like()? + value)?)?;
+    }
+    Ok(())
+}
+
 fn copy_vars(from: &candle_nn::VarMap, to: &candle_nn::VarMap) -> Result<()> {
     let src = from.data().lock().expect("VarMap lock poisoned");
     let dst = to.data().lock().expect("VarMap lock poisoned");
@@ -391,7 +408,8 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
             // holds: image-like students from the pretrained encoder, the others from the seed.
             match m {
                 GoalModality::Sketch | GoalModality::Edgemap => {
-                    copy_vars(&model.observation.vars, &part.vars)?
+                    copy_vars(&model.observation.vars, &part.vars)?;
+                    reset_input_statistics(&part.vars)?;
                 }
                 _ => {
                     let fresh =
@@ -427,7 +445,12 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
             &part.vars,
             steps,
             d.batch,
-            d.lr,
+            if m == GoalModality::Label {
+                d.lr
+            } else {
+                d.image_lr
+            },
+            d.negative_margin,
             d.checkpoint_every_s,
             &dir,
             args.resume,
