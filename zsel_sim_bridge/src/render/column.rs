@@ -776,6 +776,24 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     });
 }
 
+/// Renders with the portable (SSE2) build of the frame loop whatever the CPU, so tests can
+/// compare it with the AVX2 build that [`render_columns`] picks where available.
+#[cfg(test)]
+pub(super) fn render_columns_portable(
+    r: &Renderer,
+    cam: &Camera,
+    pose: &Pose,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+    sem: &mut [SemanticPixel],
+) {
+    SCRATCH.with(|cell| {
+        let mut scratch = cell.borrow_mut();
+        scratch.ensure(cam.height(), r.prisms.len());
+        render_blocks::<true, true>(r, cam, pose, &mut scratch, rgb, depth, sem);
+    });
+}
+
 /// Columns are rendered in blocks of [`BLOCK`] into a small column-major scratch that stays
 /// in L1 cache, then transposed out (writing the frame column by column directly thrashes the
 /// cache with strided stores).

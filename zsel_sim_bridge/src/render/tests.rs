@@ -138,6 +138,32 @@ fn same_seed_same_image_bytes_and_rgb_only_matches() {
 }
 
 #[test]
+fn portable_and_cpu_specific_builds_give_the_same_bytes() {
+    // Generated houses (every pattern, windows, objects), at the default size and a ragged
+    // one (partial column blocks, row counts not a multiple of 4).
+    for (seed, (w, h)) in [(11u64, (128, 128)), (12, (97, 61)), (13, (128, 128))] {
+        let scene = Scene::generate(seed);
+        let r = Renderer::new(&scene);
+        let cam = Camera::new(CameraConfig::with_size(w, h)).unwrap();
+        for (k, room) in scene.rooms().iter().enumerate() {
+            let c = room.rect.center();
+            let pose = Pose::new(c.x, c.y, k as f32 * 1.3);
+            let want = r.render_frame(&cam, &pose);
+            let mut got = Frame::new(w, h);
+            super::column::render_columns_portable(
+                &r,
+                &cam,
+                &pose,
+                &mut got.rgb,
+                &mut got.depth,
+                &mut got.semantic,
+            );
+            assert!(got == want, "seed {seed} room {k} at {w}x{h}");
+        }
+    }
+}
+
+#[test]
 fn any_resolution_and_wrong_buffers_are_errors() {
     let scene = two_rooms();
     let r = Renderer::new(&scene);
