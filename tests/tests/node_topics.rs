@@ -527,3 +527,43 @@ fn bad_parameter_files_stop_the_node_naming_file_and_key() {
         node.stderr()
     );
 }
+
+#[test]
+fn record_and_rerun_capture_what_the_node_received_and_published() {
+    let dir = scratch_dir("record");
+    let bag = dir.join("nav.mcap");
+    let rrd = dir.join("nav.rrd");
+    let (b, r) = (bag.display().to_string(), rrd.display().to_string());
+    let mut rig = Rig::start("record", "/r2", &["--record", &b, "--rerun", &r]);
+    let label = rig.goal_pub::<std_msgs::String>("goal/label");
+    label.publish(std_msgs::String::new("toilet")).unwrap();
+    rig.status_where(|s| s.goal_id == 1, "goal 1");
+    let sent: Vec<NavAction> = (0..3).map(|_| rig.act()).collect();
+    let status = rig
+        .node
+        .stop(Duration::from_secs(10))
+        .expect("the node exits on SIGTERM");
+    assert!(status.success(), "{}", rig.node.output());
+    let reader = zsel_node::bag::BagReader::open(&bag)
+        .unwrap_or_else(|e| panic!("{e}\n{}", rig.node.output()));
+    let count = |t: &str| reader.topic(t).map_or(0, |t| t.message_count);
+    assert_eq!(count("/r2/goal/label"), 1);
+    assert!(count("/r2/camera/image_raw") >= 3);
+    assert!(count("/r2/status") >= 1);
+    let mut recorded = Vec::new();
+    for m in reader.messages().unwrap() {
+        let m = m.unwrap();
+        if &*m.topic == "/r2/action" {
+            recorded.push(m.decode::<NavAction>().unwrap());
+        }
+    }
+    for a in &sent {
+        assert!(recorded.contains(a), "action {:?} recorded", a.header.stamp);
+    }
+    assert!(
+        std::fs::metadata(&rrd)
+            .map(|m| m.len() > 0)
+            .unwrap_or(false),
+        "rerun recording written"
+    );
+}
