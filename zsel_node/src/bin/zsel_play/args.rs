@@ -45,9 +45,15 @@ pub struct PublishOptions {
 #[derive(Debug)]
 pub enum Command {
     Help,
-    Info { bag: String },
-    Repair { bag: String, out: String },
+    Info {
+        bag: String,
+    },
+    Repair {
+        bag: String,
+        out: String,
+    },
     Agent(AgentOptions),
+    #[cfg_attr(not(feature = "ros"), allow(dead_code))]
     Publish(PublishOptions),
 }
 

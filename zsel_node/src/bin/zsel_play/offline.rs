@@ -138,8 +138,7 @@ pub fn run(o: &AgentOptions) -> Result<()> {
         anyhow::bail!("--rerun needs the \"rerun\" feature of zsel_node (on by default)");
     }
 
-    let (mut episode, mut total_steps, mut actions, mut active) =
-        (0u64, 0u64, 0u64, None::<GoalModality>);
+    let (mut episode, mut total_steps, mut active) = (0u64, 0u64, None::<GoalModality>);
     let mut start_time = None;
     // A goal from the command line starts the first episode before any frame.
     if let Some(label) = &o.goal_label {
@@ -233,7 +232,6 @@ pub fn run(o: &AgentOptions) -> Result<()> {
             }
         };
         total_steps += 1;
-        actions += 1;
         let steps = agent.episode_steps() as u32;
         let nav = NavAction::new(
             image.header.clone(),
@@ -283,7 +281,7 @@ pub fn run(o: &AgentOptions) -> Result<()> {
         println!(
             "{}: {} NavAction messages ({} messages in all)",
             summary.path.display(),
-            actions,
+            total_steps,
             summary.message_count
         );
     }
@@ -291,6 +289,6 @@ pub fn run(o: &AgentOptions) -> Result<()> {
     if let Some(viz) = viz {
         viz.finish()?;
     }
-    println!("{actions} actions over {episode} goals");
+    println!("{total_steps} actions over {episode} goals");
     Ok(())
 }
