@@ -384,6 +384,8 @@ impl<'a> RoomCursor<'a> {
     /// up in the room grid.
     #[inline(always)]
     fn at(&mut self, t: f32, grid: impl Fn(f32) -> u8) -> u8 {
+        // Written so that NaN also takes the lookup.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(t < self.end) {
             let s = self.spans;
             while self.k < s.n && s.ends[self.k] <= t {
@@ -1099,9 +1101,8 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                     col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);
                 }
                 if SEM {
-                    for row in r0..r1 {
-                        let room = ceiling_rooms.at(row_t[row], grid_room);
-                        col.sem[row] = sem_of(0, CLASS_CEILING, room);
+                    for (px, &t) in col.sem[r0..r1].iter_mut().zip(&row_t[r0..r1]) {
+                        *px = sem_of(0, CLASS_CEILING, ceiling_rooms.at(t, grid_room));
                     }
                 }
             }
