@@ -116,6 +116,10 @@ impl fmt::Display for ParamValue {
     }
 }
 
+/// ros2-client's parameter validator: accepts or refuses (with a reason) a value for a name.
+pub type ParamValidator =
+    dyn Fn(&str, &ParameterValue) -> std::result::Result<(), String> + Send + Sync;
+
 /// A value check beyond the type (a range, a set of names); the error says what is allowed.
 pub type ParamCheck = fn(&ParamValue) -> std::result::Result<(), String>;
 
@@ -366,9 +370,7 @@ impl Params {
 
     /// The validator for ros2-client's parameter services: declared names only, declared
     /// types only, value checks, and no change to a parameter that is fixed at start.
-    pub fn validator(
-        &self,
-    ) -> Box<dyn Fn(&str, &ParameterValue) -> std::result::Result<(), String> + Send + Sync> {
+    pub fn validator(&self) -> Box<ParamValidator> {
         let decls = Arc::clone(&self.decls);
         let initial = self.values.clone();
         Box::new(move |name, value| {

@@ -11,7 +11,7 @@ use ros2_client::{MessageTypeName, Name, Node, Publisher, QosProfile, Subscripti
 pub fn message_type_name<M: RosMessage>() -> MessageTypeName {
     let mut parts = M::TYPE_NAME.split('/');
     let package = parts.next().unwrap_or_default();
-    let name = parts.last().unwrap_or_default();
+    let name = parts.next_back().unwrap_or_default();
     MessageTypeName::new(package, name)
 }
 
