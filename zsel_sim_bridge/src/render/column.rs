@@ -1154,7 +1154,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 }
             }
         }
-        transpose::copy_out::<DEPTH, SEM>(
+        transpose::copy_out::<DEPTH, SEM, AVX2>(
             &scratch.rgb,
             &scratch.depth,
             &scratch.sem,

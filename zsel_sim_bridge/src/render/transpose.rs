@@ -12,7 +12,8 @@ pub(super) const BLOCK: usize = 8;
 /// buffers: `rgb` as 3 bytes a pixel from 0x00BBGGRR words, `depth` and `sem` (when the
 /// const flags are set) as is. Scratch column `lc` holds rows `lc*h .. lc*h + h`.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn copy_out<const DEPTH: bool, const SEM: bool>(
+#[inline(always)]
+pub(super) fn copy_out<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     s_rgb: &[u32],
     s_depth: &[f32],
     s_sem: &[SemanticPixel],
@@ -28,6 +29,44 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool>(
     assert!(!DEPTH || (s_depth.len() >= bw * h && depth.len() >= w * h));
     assert!(!SEM || (s_sem.len() >= bw * h && sem.len() >= w * h));
     let mut row = 0;
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 && bw == BLOCK && (DEPTH || SEM) {
+        while row + 8 <= h {
+            // SAFETY: rows row..row+8 of the BLOCK scratch columns and of frame columns
+            // c0..c0+BLOCK are in bounds per the asserts above; AVX2 is only asked for by
+            // the AVX2 build of the frame loop.
+            unsafe {
+                if DEPTH {
+                    avx2::tile8_rows(
+                        s_depth.as_ptr() as *const u32,
+                        h,
+                        row,
+                        depth.as_mut_ptr().add(row * w + c0) as *mut u32,
+                        w,
+                    );
+                }
+                if SEM {
+                    avx2::tile8_rows(
+                        s_sem.as_ptr() as *const u32,
+                        h,
+                        row,
+                        sem.as_mut_ptr().add(row * w + c0) as *mut u32,
+                        w,
+                    );
+                }
+                for k in [row, row + 4] {
+                    sse2::rgb_rows(
+                        s_rgb.as_ptr(),
+                        h,
+                        k,
+                        rgb.as_mut_ptr().add((k * w + c0) * 3),
+                        w * 3,
+                    );
+                }
+            }
+            row += 8;
+        }
+    }
     #[cfg(target_arch = "x86_64")]
     if bw == BLOCK {
         while row + 4 <= h {
@@ -79,6 +118,57 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool>(
             for (lc, v) in sem[dst..dst + bw].iter_mut().enumerate() {
                 *v = s_sem[lc * h + row];
             }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::BLOCK;
+    use std::arch::x86_64::*;
+
+    /// Transposes rows `row..row+8` of the BLOCK scratch columns (column `lc` at
+    /// `src + lc*h`) into 8 destination rows of BLOCK words, `dst_stride` words apart.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `src` must hold BLOCK columns of `h` words with
+    /// `row + 8 <= h`; `dst` must be writable for 8 rows of BLOCK words at `dst_stride`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn tile8_rows(
+        src: *const u32,
+        h: usize,
+        row: usize,
+        dst: *mut u32,
+        dst_stride: usize,
+    ) {
+        const _: () = assert!(BLOCK == 8);
+        // c[k]: column k, rows 0..3 in the low lane and 4..7 in the high lane.
+        let c: [__m256i; 8] =
+            std::array::from_fn(|k| _mm256_loadu_si256(src.add(k * h + row) as *const __m256i));
+        // Pairs of columns interleaved: rows (0,1 | 4,5) and (2,3 | 6,7).
+        let lo = |a: usize| _mm256_unpacklo_epi32(c[a], c[a + 1]);
+        let hi = |a: usize| _mm256_unpackhi_epi32(c[a], c[a + 1]);
+        let (t0, t1, t2, t3) = (lo(0), hi(0), lo(2), hi(2));
+        let (t4, t5, t6, t7) = (lo(4), hi(4), lo(6), hi(6));
+        // Four columns of one row: u0 = row 0 | row 4, u1 = 1 | 5, u2 = 2 | 6, u3 = 3 | 7.
+        let u = [
+            _mm256_unpacklo_epi64(t0, t2),
+            _mm256_unpackhi_epi64(t0, t2),
+            _mm256_unpacklo_epi64(t1, t3),
+            _mm256_unpackhi_epi64(t1, t3),
+        ];
+        let v = [
+            _mm256_unpacklo_epi64(t4, t6),
+            _mm256_unpackhi_epi64(t4, t6),
+            _mm256_unpacklo_epi64(t5, t7),
+            _mm256_unpackhi_epi64(t5, t7),
+        ];
+        for k in 0..4 {
+            let top = _mm256_permute2x128_si256::<0x20>(u[k], v[k]);
+            let bottom = _mm256_permute2x128_si256::<0x31>(u[k], v[k]);
+            _mm256_storeu_si256(dst.add(k * dst_stride) as *mut __m256i, top);
+            _mm256_storeu_si256(dst.add((k + 4) * dst_stride) as *mut __m256i, bottom);
         }
     }
 }
