@@ -175,7 +175,8 @@ fn goals_switch_between_modalities_in_a_namespace() {
     let sketch = rig.goal_pub::<Image>("goal/sketch");
     let edgemap = rig.goal_pub::<Image>("goal/edgemap");
     let audio = rig.goal_pub::<AudioClip>("goal/audio");
-    let steps: [(&str, Box<dyn Fn()>); 6] = [
+    type Publish<'a> = Box<dyn Fn() + 'a>;
+    let steps: [(&str, Publish); 6] = [
         (
             "label",
             Box::new(|| label.publish(std_msgs::String::new("sofa")).unwrap()),

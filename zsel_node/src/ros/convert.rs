@@ -43,7 +43,7 @@ pub fn audio_goal(clip: &AudioClipMsg) -> Result<Goal<'static>> {
         bail!("audio clip has no samples");
     }
     let ch = clip.channels as usize;
-    if clip.samples.len() % ch != 0 {
+    if !clip.samples.len().is_multiple_of(ch) {
         bail!(
             "audio clip has {} samples, not a multiple of its {ch} channels",
             clip.samples.len()

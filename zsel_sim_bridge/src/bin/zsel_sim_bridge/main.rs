@@ -145,14 +145,6 @@ fn setup() -> Result<Setup> {
 }
 
 fn env_config(c: &SimConfig) -> EnvConfig {
-    let mut e = EnvConfig::default();
-    e.camera = CameraConfig {
-        width: c.width,
-        height: c.height,
-        ..CameraConfig::default()
-    };
-    e.modality = c.modality;
-    e.sampling = GoalSampling::Fixed;
     let train = matches!(
         &c.source,
         config::EpisodeSource::Generate {
@@ -160,15 +152,27 @@ fn env_config(c: &SimConfig) -> EnvConfig {
             ..
         }
     );
-    e.goal_split = if train {
-        GoalSplit::Train
-    } else {
-        GoalSplit::Test
-    };
+    let defaults = EnvConfig::default();
+    let mut motion = defaults.motion;
     if c.actuation_noise {
-        e.motion.noise = Some(ActuationNoise::locobot());
+        motion.noise = Some(ActuationNoise::locobot());
     }
-    e
+    EnvConfig {
+        camera: CameraConfig {
+            width: c.width,
+            height: c.height,
+            ..CameraConfig::default()
+        },
+        motion,
+        modality: c.modality,
+        sampling: GoalSampling::Fixed,
+        goal_split: if train {
+            GoalSplit::Train
+        } else {
+            GoalSplit::Test
+        },
+        ..defaults
+    }
 }
 
 fn run(s: Setup) -> Result<bool> {
