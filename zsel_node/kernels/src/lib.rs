@@ -38,6 +38,15 @@ pub use space_to_depth::space_to_depth;
 
 use candle_core::{Result, Tensor};
 
+/// Makes candle's own CPU worker pool single-threaded unless the user chose a size, so it does
+/// not spin against rayon (which runs our kernels) for the same cores. Call first thing in
+/// `main`, before any candle op: candle reads `CANDLE_NUM_THREADS` once, lazily.
+pub fn prefer_rayon_threads() {
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        std::env::set_var("CANDLE_NUM_THREADS", "1");
+    }
+}
+
 /// Channels-last `[N, H, W, C]` → contiguous NCHW `[N, C, H, W]` (differentiable), e.g. before
 /// flattening features in PyTorch's (C, H, W) order.
 pub fn to_nchw(x: &Tensor) -> Result<Tensor> {

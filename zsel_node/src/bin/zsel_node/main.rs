@@ -82,6 +82,7 @@ fn setup() -> Result<NodeSetup> {
 }
 
 fn main() {
+    zsel_kernels::prefer_rayon_threads();
     if let Err(e) = setup().and_then(run) {
         eprintln!("zsel_node: error: {e:#}");
         std::process::exit(1);

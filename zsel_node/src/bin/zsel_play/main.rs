@@ -21,6 +21,7 @@ use std::process::ExitCode;
 use zsel_node::bag::{BagError, BagMessage, BagReader, BagWriter, Qos, TopicInfo};
 
 fn main() -> ExitCode {
+    zsel_kernels::prefer_rayon_threads();
     let args: Vec<String> = std::env::args().skip(1).collect();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
