@@ -3,12 +3,14 @@
 //! Data flows one way: frame → encoders → policy → action.
 
 pub mod agent;
-pub mod bag;
 pub mod frame;
 pub mod goal;
 pub mod model_files;
 pub mod nn;
 #[cfg(feature = "ros")]
 pub mod ros;
+/// rosbag2-compatible MCAP bags (the shared `zsel_record` crate).
+pub use zsel_record::bag;
+/// The rerun side channel (the shared `zsel_record` crate).
 #[cfg(feature = "rerun")]
-pub mod viz;
+pub use zsel_record::viz;

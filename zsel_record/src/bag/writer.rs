@@ -106,7 +106,7 @@ impl BagWriter {
         let mcap = mcap::WriteOptions::new()
             .profile("ros2")
             .library(concat!(
-                "zsel_node/",
+                "zsel_record/",
                 env!("CARGO_PKG_VERSION"),
                 " (mcap-rust)"
             ))

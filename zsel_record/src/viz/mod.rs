@@ -8,8 +8,8 @@
 //! timeline) and `episode/summary`.
 //!
 //! ```no_run
-//! use zsel_node::viz::{Viz, VizImage};
-//! # fn demo() -> Result<(), zsel_node::viz::VizError> {
+//! use zsel_record::viz::{Viz, VizImage};
+//! # fn demo() -> Result<(), zsel_record::viz::VizError> {
 //! let viz = Viz::from_arg("run.rrd")?; // or "connect", or "rerun+http://host:9876/proxy"
 //! viz.set_step(0, 0);
 //! viz.log_frame(&VizImage { width: 2, height: 1, encoding: "rgb8", step: 6, data: &[0; 6] })?;
@@ -213,16 +213,28 @@ impl Viz {
 
     /// Logs the top-down map with the trajectory so far and the goal (`world/topdown/...`).
     pub fn log_topdown(&self, topdown: &VizTopDown<'_>) -> Result<(), VizError> {
-        self.log(
-            "world/topdown/map",
-            &topdown.map.rerun_image("world/topdown/map")?,
-        )?;
-        let path: Vec<[f32; 2]> = topdown.trajectory.to_vec();
+        self.log_topdown_map(&topdown.map)?;
+        self.log_topdown_path(topdown.trajectory, topdown.goals)
+    }
+
+    /// Logs only the map image (`world/topdown/map`): once per episode, so the per-step
+    /// updates of [`Viz::log_topdown_path`] do not repeat the raster.
+    pub fn log_topdown_map(&self, map: &VizImage<'_>) -> Result<(), VizError> {
+        self.log("world/topdown/map", &map.rerun_image("world/topdown/map")?)
+    }
+
+    /// Logs the trajectory so far, the agent (its last point) and the goal(s), in map pixels.
+    pub fn log_topdown_path(
+        &self,
+        trajectory: &[[f32; 2]],
+        goals: &[[f32; 2]],
+    ) -> Result<(), VizError> {
+        let path: Vec<[f32; 2]> = trajectory.to_vec();
         self.log(
             "world/topdown/trajectory",
             &rerun::LineStrips2D::new([path]).with_colors([rerun::Color::from_rgb(30, 144, 255)]),
         )?;
-        if let Some(&agent) = topdown.trajectory.last() {
+        if let Some(&agent) = trajectory.last() {
             self.log(
                 "world/topdown/agent",
                 &rerun::Points2D::new([agent])
@@ -232,7 +244,7 @@ impl Viz {
         }
         self.log(
             "world/topdown/goal",
-            &rerun::Points2D::new(topdown.goals.to_vec())
+            &rerun::Points2D::new(goals.to_vec())
                 .with_radii([4.0])
                 .with_colors([rerun::Color::from_rgb(220, 40, 40)]),
         )

@@ -9,10 +9,10 @@
 //! `metadata.yaml`.
 //!
 //! ```no_run
-//! use zsel_node::bag::{BagReader, BagWriter, Qos};
-//! # fn demo<M: zsel_msgs::RosMessage>(msg: M) -> Result<(), zsel_node::bag::BagError> {
+//! use zsel_record::bag::{BagReader, BagWriter, Qos};
+//! # fn demo<M: zsel_msgs::RosMessage>(msg: M) -> Result<(), zsel_record::bag::BagError> {
 //! let mut bag = BagWriter::create("run.mcap")?;
-//! bag.write("camera/image_raw", &msg, zsel_node::bag::now_ns(), &Qos::SENSOR_DATA)?;
+//! bag.write("camera/image_raw", &msg, zsel_record::bag::now_ns(), &Qos::SENSOR_DATA)?;
 //! bag.finish()?; // dropping the writer also finishes it
 //! for message in BagReader::open("run.mcap")?.messages()? {
 //!     let message = message?;
@@ -28,7 +28,7 @@ mod qos;
 mod reader;
 mod recover;
 mod schema;
-#[cfg(feature = "ros")]
+#[cfg(feature = "shutdown")]
 mod shutdown;
 mod writer;
 
@@ -39,7 +39,7 @@ pub use qos::{Durability, History, Qos, Reliability, RosDistro};
 pub use reader::{BagMessage, BagMessages, BagReader, TopicInfo};
 pub use recover::Recovered;
 pub use schema::Schema;
-#[cfg(feature = "ros")]
+#[cfg(feature = "shutdown")]
 pub use shutdown::Shutdown;
 pub use writer::{now_ns, BagOptions, BagSummary, BagWriter, Compression, Recorder};
 
