@@ -6,6 +6,7 @@
 //! ```text
 //! zsel_sim_bridge [--task T] [--modality M] [--split S] [--episodes N] [--seed K]
 //!                 [--dataset FILE] [--mode lockstep|realtime] [--rate HZ] [--results FILE.json]
+//!                 [--record FILE.mcap] [--rerun FILE.rrd|connect|URL]
 //!                 [--params-file FILE]... [-p name=value]... [--ros-args ...]
 //! ```
 
@@ -14,6 +15,7 @@ mod convert;
 mod report;
 mod runner;
 mod source;
+mod taps;
 
 use anyhow::{anyhow, Context as _, Result};
 use clap::Parser;
@@ -22,10 +24,11 @@ use report::{aggregate, table, RunReport};
 use ros2_client::{NodeName, NodeOptions};
 use runner::{Inbox, Runner, Topics};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use taps::Taps;
 use zsel_msgs::ros::{self as zros, qos, split_ros_args, ParamValue, Params, TopicNames};
 use zsel_msgs::{NavAction, NavStatus};
+use zsel_record::bag::Shutdown;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalSampling, GoalSplit};
 use zsel_sim_bridge::motion::ActuationNoise;
@@ -66,6 +69,13 @@ struct Cli {
     /// Write per-episode records and the aggregate table as JSON.
     #[arg(long, value_name = "FILE.json")]
     results: Option<PathBuf>,
+    /// Record everything published and received to a rosbag2-compatible .mcap file.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Log frames, goals, the top-down map and episode metrics to rerun: an .rrd path,
+    /// `connect` (viewer on the default port) or a rerun+http:// URL.
+    #[arg(long, value_name = "FILE.rrd|connect")]
+    rerun: Option<String>,
     /// ROS 2 parameter file(s), applied in order.
     #[arg(long = "params-file", value_name = "FILE")]
     params_files: Vec<PathBuf>,
@@ -86,6 +96,8 @@ struct Setup {
     names: TopicNames,
     params: Params,
     results: Option<PathBuf>,
+    record: Option<PathBuf>,
+    rerun: Option<String>,
 }
 
 fn setup() -> Result<Setup> {
@@ -141,6 +153,8 @@ fn setup() -> Result<Setup> {
         namespace,
         params,
         results: cli.results,
+        record: cli.record,
+        rerun: cli.rerun,
     })
 }
 
@@ -182,14 +196,15 @@ fn run(s: Setup) -> Result<bool> {
     let env =
         Env::new(env_config(&config), worlds, config.seed).context("creating the environment")?;
 
-    let shutdown = Arc::new(AtomicBool::new(false));
-    let flag = shutdown.clone();
-    ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-    })
-    .context("installing the Ctrl-C/SIGTERM handler")?;
+    // Ctrl-C / SIGTERM finish the bag at once and raise the flag the episode loop polls.
+    let signals = Shutdown::install().map_err(|e| anyhow!(e))?;
+    let taps = Taps::open(
+        s.names.clone(),
+        s.record.as_deref(),
+        s.rerun.as_deref(),
+        &signals,
+    )?;
+    let shutdown = signals.flag();
 
     let domain = zros::domain_id_from_env()?;
     let context = zros::context_for_domain(domain)?;
@@ -241,7 +256,7 @@ fn run(s: Setup) -> Result<bool> {
     );
 
     let inbox = Inbox::new(actions.async_stream(), statuses.async_stream());
-    let mut runner = Runner::new(env, &topics, inbox, &config, shutdown.clone());
+    let mut runner = Runner::new(env, &topics, inbox, &config, shutdown.clone(), taps);
     let mut records = Vec::new();
     let outcome: Result<()> = smol::block_on(async {
         let status = runner.wait_for_node().await?;
@@ -276,6 +291,7 @@ fn run(s: Setup) -> Result<bool> {
         std::fs::write(path, text)
             .with_context(|| format!("writing results {}", path.display()))?;
     }
+    runner.finish_taps();
     drop(runner);
     drop(topics);
     drop(actions);

@@ -6,6 +6,7 @@
 use super::config::{Mode, SimConfig};
 use super::convert::{camera_image, goal_message, pose_message, GoalOut, StampClock};
 use super::report::EpisodeRecord;
+use super::taps::{Taps, RESULT_QOS};
 use anyhow::{anyhow, bail, Result};
 use futures::stream::{FusedStream, Stream, StreamExt};
 use futures::{select, FutureExt};
@@ -22,6 +23,7 @@ use zsel_msgs::std_msgs::{self, Header};
 use zsel_msgs::{
     Action, AudioClip, EpisodeInfo, EpisodeResult, GoalModality, NavAction, NavStatus, RosMessage,
 };
+use zsel_record::bag::Qos;
 use zsel_sim_bridge::env::{Env, StepInfo};
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::{Episode, EpisodeGoal};
@@ -39,7 +41,9 @@ pub struct Topics {
     pub result: Publisher<EpisodeResult>,
 }
 
-fn publish<M: RosMessage>(p: &Publisher<M>, msg: M, topic: &str) {
+/// Records `msg` on `topic` with `qos` (when recording), then publishes it.
+fn publish<M: RosMessage>(taps: &mut Taps, p: &Publisher<M>, msg: M, topic: &str, qos: &Qos) {
+    taps.record(topic, &msg, qos);
     if let Err(e) = p.publish(msg) {
         eprintln!("zsel_sim_bridge: publishing on {topic} failed: {e}");
     }
@@ -110,6 +114,7 @@ pub struct Runner<'a> {
     clock: StampClock,
     shutdown: Arc<AtomicBool>,
     rgb: Vec<u8>,
+    taps: Taps,
 }
 
 /// How an episode went on the wire.
@@ -132,6 +137,7 @@ impl<'a> Runner<'a> {
         inbox: Inbox<'a>,
         config: &'a SimConfig,
         shutdown: Arc<AtomicBool>,
+        taps: Taps,
     ) -> Runner<'a> {
         let rgb = vec![0; config.width * config.height * 3];
         Runner {
@@ -142,7 +148,24 @@ impl<'a> Runner<'a> {
             clock: StampClock::default(),
             shutdown,
             rgb,
+            taps,
         }
+    }
+
+    /// Finishes the recording and the rerun log (call once, after the last episode).
+    pub fn finish_taps(&mut self) {
+        self.taps.finish();
+    }
+
+    /// The next action or status from the inbox (see [`Inbox::next`]), recorded as received.
+    async fn next_event(&mut self, deadline: Instant) -> Event {
+        let event = self.inbox.next(deadline).await;
+        match &event {
+            Event::Action(a) => self.taps.record("action", a, &Qos::DEFAULT),
+            Event::Status(s) => self.taps.record("status", s, &Qos::DEFAULT),
+            Event::Timeout => {}
+        }
+        event
     }
 
     fn stopping(&self) -> bool {
@@ -153,7 +176,7 @@ impl<'a> Runner<'a> {
     pub async fn wait_for_node(&mut self) -> Result<NavStatus> {
         let deadline = Instant::now() + self.config.node_timeout;
         while Instant::now() < deadline && !self.stopping() {
-            if let Event::Status(s) = self.inbox.next(deadline).await {
+            if let Event::Status(s) = self.next_event(deadline).await {
                 return Ok(s);
             }
         }
@@ -171,7 +194,14 @@ impl<'a> Runner<'a> {
             stamp,
             &self.config.frame_id,
         );
-        publish(&self.topics.camera, img, "camera/image_raw");
+        self.taps.frame(&img);
+        publish(
+            &mut self.taps,
+            &self.topics.camera,
+            img,
+            "camera/image_raw",
+            &Qos::SENSOR_DATA,
+        );
     }
 
     fn publish_pose(&mut self, stamp: Time) {
@@ -180,7 +210,13 @@ impl<'a> Runner<'a> {
                 header: Header::new(stamp, "map"),
                 pose: pose_message(&p),
             };
-            publish(&self.topics.pose, msg, "pose");
+            publish(
+                &mut self.taps,
+                &self.topics.pose,
+                msg,
+                "pose",
+                &Qos::DEFAULT,
+            );
         }
     }
 
@@ -211,12 +247,17 @@ impl<'a> Runner<'a> {
             start_distance: episode.geodesic_distance,
             max_steps: episode.max_steps,
         };
-        publish(&self.topics.info, info.clone(), "episode/info");
-        let before = self.inbox.last_status.as_ref().map_or(0, |s| s.goal_id);
-        self.publish_goal(
-            goal_message(&goal, Header::new(stamp, &self.config.frame_id)),
-            modality,
+        publish(
+            &mut self.taps,
+            &self.topics.info,
+            info.clone(),
+            "episode/info",
+            &Qos::LATCHED,
         );
+        let before = self.inbox.last_status.as_ref().map_or(0, |s| s.goal_id);
+        let goal = goal_message(&goal, Header::new(stamp, &self.config.frame_id));
+        self.taps.episode_start(index, &self.env, &goal, modality);
+        self.publish_goal(goal, modality);
         let mut pace = Pace::default();
         let aborted = match self.wait_for_goal(before).await {
             Err(e) => Some(format!("{e:#}")),
@@ -234,7 +275,14 @@ impl<'a> Runner<'a> {
             },
         };
         let result = self.result(&info, &pace, aborted);
-        publish(&self.topics.result, result.clone(), "episode/result");
+        self.taps.episode_end(&result);
+        publish(
+            &mut self.taps,
+            &self.topics.result,
+            result.clone(),
+            "episode/result",
+            &RESULT_QOS,
+        );
         let mean_ms = if pace.action_ms.is_empty() {
             0.0
         } else {
@@ -250,17 +298,17 @@ impl<'a> Runner<'a> {
     }
 
     fn publish_goal(&mut self, goal: GoalOut, modality: GoalModality) {
-        let t = self.topics;
+        let (t, taps, q) = (self.topics, &mut self.taps, &Qos::LATCHED);
         match (goal, modality) {
             (GoalOut::Image(img), GoalModality::Sketch) => {
-                publish(&t.goal_sketch, img, "goal/sketch")
+                publish(taps, &t.goal_sketch, img, "goal/sketch", q)
             }
             (GoalOut::Image(img), GoalModality::Edgemap) => {
-                publish(&t.goal_edgemap, img, "goal/edgemap")
+                publish(taps, &t.goal_edgemap, img, "goal/edgemap", q)
             }
-            (GoalOut::Image(img), _) => publish(&t.goal_image, img, "goal/image"),
-            (GoalOut::Label(s), _) => publish(&t.goal_label, s, "goal/label"),
-            (GoalOut::Audio(a), _) => publish(&t.goal_audio, a, "goal/audio"),
+            (GoalOut::Image(img), _) => publish(taps, &t.goal_image, img, "goal/image", q),
+            (GoalOut::Label(s), _) => publish(taps, &t.goal_label, s, "goal/label", q),
+            (GoalOut::Audio(a), _) => publish(taps, &t.goal_audio, a, "goal/audio", q),
         }
     }
 
@@ -271,7 +319,7 @@ impl<'a> Runner<'a> {
             if self.stopping() {
                 bail!("shut down");
             }
-            if let Event::Status(s) = self.inbox.next(deadline).await {
+            if let Event::Status(s) = self.next_event(deadline).await {
                 if s.goal_id > before {
                     return Ok(());
                 }
@@ -306,6 +354,7 @@ impl<'a> Runner<'a> {
         pace.last = Some(info);
         let stamp = self.clock.next();
         self.publish_pose(stamp);
+        self.taps.moved(&self.env);
         Ok(info.done)
     }
 
@@ -322,7 +371,7 @@ impl<'a> Runner<'a> {
                 if self.stopping() {
                     bail!("shut down");
                 }
-                match self.inbox.next(resend_at.min(give_up)).await {
+                match self.next_event(resend_at.min(give_up)).await {
                     Event::Action(a) if a.header.stamp == stamp => break a,
                     Event::Action(_) | Event::Status(_) => {}
                     Event::Timeout => {
@@ -378,7 +427,7 @@ impl<'a> Runner<'a> {
                     self.config.action_timeout.as_secs_f64()
                 );
             }
-            if let Event::Action(a) = self.inbox.next(next_frame).await {
+            if let Event::Action(a) = self.next_event(next_frame).await {
                 let Some(t) = sent.get(&a.header.stamp) else {
                     continue;
                 };
