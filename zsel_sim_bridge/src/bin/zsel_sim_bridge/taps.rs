@@ -78,7 +78,9 @@ impl Taps {
     /// Records a message on `topic` (relative name; published or received) with its QoS.
     pub fn record<M: RosMessage>(&mut self, topic: &str, msg: &M, qos: &Qos) {
         if let Some(r) = &self.recorder {
-            if let Err(e) = r.write(&self.names.resolve(topic), msg, now_ns(), qos) {
+            // The name the topic is on the wire (remapped, absolute), as ros_name gives it.
+            let name = self.names.absolute(&self.names.resolve(topic));
+            if let Err(e) = r.write(&name, msg, now_ns(), qos) {
                 self.report("recording", e);
             }
         }
