@@ -35,7 +35,10 @@ impl RunningMeanAndVar {
         let x = x.detach();
         let (n, c, _, _) = x.dims4()?;
         if n == 0 {
-            candle_core::bail!("RunningMeanAndVar::update needs a non-empty batch, got {:?}", x.dims())
+            candle_core::bail!(
+                "RunningMeanAndVar::update needs a non-empty batch, got {:?}",
+                x.dims()
+            )
         }
         let per_channel = x.transpose(0, 1)?.contiguous()?.reshape((c, ()))?;
         let new_mean = per_channel.mean_keepdim(D::Minus1)?.reshape((1, c, 1, 1))?;

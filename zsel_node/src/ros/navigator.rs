@@ -213,7 +213,12 @@ impl Navigator {
         let first = self.last_frame.replace(now).is_none();
         let was_silent = std::mem::replace(&mut self.camera_silent, false);
         if was_silent {
-            self.message = if first { "camera frames arrive" } else { "camera frames are back" }.into();
+            self.message = if first {
+                "camera frames arrive"
+            } else {
+                "camera frames are back"
+            }
+            .into();
         }
         if self.phase != Phase::Navigating || !self.enabled {
             self.frames_ignored += 1;
