@@ -278,6 +278,8 @@ fn run(s: Setup) -> Result<bool> {
         }
         Ok(())
     });
+    // Bag and rerun log are complete before anything below can fail.
+    runner.finish_taps();
     let rows = aggregate(&records);
     if !rows.is_empty() {
         println!("\n{}", table(&rows));
@@ -291,7 +293,6 @@ fn run(s: Setup) -> Result<bool> {
         std::fs::write(path, text)
             .with_context(|| format!("writing results {}", path.display()))?;
     }
-    runner.finish_taps();
     drop(runner);
     drop(topics);
     drop(actions);
