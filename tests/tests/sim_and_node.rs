@@ -84,12 +84,19 @@ fn run_sim(mode_args: &[&str], episodes: usize, tag: &str) {
             std::thread::sleep(Duration::from_millis(2));
         }
     }
-    std::thread::sleep(Duration::from_millis(300));
-    while let Ok(Some((a, _))) = actions.take() {
-        *action_stamps.entry(a.header.stamp).or_default() += 1;
-    }
-    while let Ok(Some((r, _))) = results.take() {
-        got_results.push(r);
+    // The last messages may still be in flight when the simulator exits: drain for a while.
+    let drain_until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < drain_until {
+        while let Ok(Some((a, _))) = actions.take() {
+            *action_stamps.entry(a.header.stamp).or_default() += 1;
+        }
+        while let Ok(Some((r, _))) = results.take() {
+            got_results.push(r);
+        }
+        if got_results.len() >= episodes {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
     assert!(
         sim.try_status().unwrap().success(),

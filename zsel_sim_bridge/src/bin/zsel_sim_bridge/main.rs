@@ -293,6 +293,9 @@ fn run(s: Setup) -> Result<bool> {
         std::fs::write(path, text)
             .with_context(|| format!("writing results {}", path.display()))?;
     }
+    // Reliable messages written last (the final EpisodeResult) may still be awaiting their
+    // acknowledgement; ros2-client exposes no wait for it, so linger briefly before leaving.
+    std::thread::sleep(std::time::Duration::from_millis(500));
     drop(runner);
     drop(topics);
     drop(actions);
