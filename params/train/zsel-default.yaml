@@ -7,7 +7,8 @@ resolution: 64          # encoder input; 128 is the paper's, 64 is what stock ca
 base_planes: 32
 train_scenes:
   split: train
-  count: 200             # the first 200 training houses (of 100,000)
+  count: 1000            # the first 1000 training houses (of 100,000); stages 1-2 and
+                         # imitation rounds 0-2 ran on the first 200
 
 pretrain:
   places_per_scene: 48
@@ -21,16 +22,19 @@ pretrain:
   checkpoint_every_s: 240
 
 imitation:
-  num_envs: 8
-  steps_per_round: 30000
-  rounds: 3
+  # Rounds 0-2 (session 1) ran with num_envs 8, steps_per_round 30000, epochs_per_round 4,
+  # batch 16 (= one 8-env rollout per batch) on the first 200 houses; from round 3 on (session 2)
+  # these values hold.
+  num_envs: 16
+  steps_per_round: 49152
+  rounds: 60
   beta: 0.5
-  epochs_per_round: 4
+  epochs_per_round: 2
   seq_len: 64
-  batch: 16
+  batch: 128            # sequences per training batch (rollouts joined side by side)
   lr: 1.0e-3
   value_loss_coef: 0.05
-  max_buffer_steps: 200000
+  max_buffer_steps: 600000
   checkpoint_every_s: 240
 
 # PPO as in the official ZER config (config/imagenav/eval_ppo_imagenav_rgb.yaml).

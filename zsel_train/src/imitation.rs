@@ -11,7 +11,7 @@ use zsel_node::nn::Policy;
 
 use crate::optim::{clip_grad_norm, Adam};
 use crate::ppo::update::minibatch_inputs;
-use crate::rollout::RolloutStorage;
+use crate::rollout::{RecurrentMinibatch, RolloutStorage};
 
 /// Settings of an imitation update.
 #[derive(Clone, Copy, Debug)]
@@ -20,6 +20,9 @@ pub struct ImitationSettings {
     pub epochs: usize,
     /// Recurrent minibatches per stored rollout (split by environment).
     pub num_mini_batch: usize,
+    /// Minibatches joined side by side into one training batch (wider batches amortise the
+    /// GRU's per-step overhead; 1 = train each minibatch alone).
+    pub merge: usize,
     /// Weight of the critic's regression loss next to the cross-entropy.
     pub value_loss_coef: f32,
     /// Gradient-norm clip.
@@ -94,38 +97,41 @@ pub fn imitation_update(
     let mut correct = 0.0;
     let mut total = 0.0;
     let dev = Device::Cpu;
+    let Some(shape) = buffer.rollouts.first().map(|r| r.shape()) else {
+        return Ok(stats);
+    };
     for _ in 0..s.epochs {
-        let mut order: Vec<usize> = (0..buffer.rollouts.len()).collect();
-        order.shuffle(rng);
-        for k in order {
-            let storage = &buffer.rollouts[k];
-            let shape = storage.shape();
-            for mb in storage.recurrent_minibatches(s.num_mini_batch, rng)? {
-                let [obs, goal, prev, masks, h0] =
-                    minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
-                let out = policy.forward_sequence(&obs, &goal, &prev, &masks, &h0)?;
-                let b = mb.num_steps * mb.num_envs;
-                let logits = out.logits.reshape((b, ()))?;
-                let labels = Tensor::from_slice(&mb.actions, b, &dev)?;
-                let log_p = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
-                let ce = log_p.gather(&labels.unsqueeze(1)?, 1)?.mean_all()?.neg()?;
-                let returns = Tensor::from_slice(&mb.returns, b, &dev)?;
-                let value_loss = ((out.values.reshape(b)? - returns)?.sqr()?.mean_all()? * 0.5)?;
-                let loss = (&ce + (&value_loss * s.value_loss_coef as f64)?)?;
-                let mut grads = loss.backward()?;
-                clip_grad_norm(&vars, &mut grads, s.max_grad_norm)?;
-                opt.step(&grads)?;
-                let pred: Vec<u32> = logits
-                    .detach()
-                    .argmax(D::Minus1)?
-                    .to_dtype(DType::U32)?
-                    .to_vec1()?;
-                correct += pred.iter().zip(&mb.actions).filter(|(p, l)| p == l).count() as f64;
-                total += b as f64;
-                stats.cross_entropy += ce.to_scalar::<f32>()? as f64;
-                stats.value_loss += value_loss.to_scalar::<f32>()? as f64;
-                stats.minibatches += 1;
-            }
+        let mut pieces = Vec::new();
+        for storage in &buffer.rollouts {
+            pieces.extend(storage.recurrent_minibatches(s.num_mini_batch, rng)?);
+        }
+        pieces.shuffle(rng);
+        for group in pieces.chunks(s.merge.max(1)) {
+            let mb = RecurrentMinibatch::concat_envs(group, shape.hidden_layers)?;
+            let [obs, goal, prev, masks, h0] =
+                minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
+            let out = policy.forward_sequence(&obs, &goal, &prev, &masks, &h0)?;
+            let b = mb.num_steps * mb.num_envs;
+            let logits = out.logits.reshape((b, ()))?;
+            let labels = Tensor::from_slice(&mb.actions, b, &dev)?;
+            let log_p = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
+            let ce = log_p.gather(&labels.unsqueeze(1)?, 1)?.mean_all()?.neg()?;
+            let returns = Tensor::from_slice(&mb.returns, b, &dev)?;
+            let value_loss = ((out.values.reshape(b)? - returns)?.sqr()?.mean_all()? * 0.5)?;
+            let loss = (&ce + (&value_loss * s.value_loss_coef as f64)?)?;
+            let mut grads = loss.backward()?;
+            clip_grad_norm(&vars, &mut grads, s.max_grad_norm)?;
+            opt.step(&grads)?;
+            let pred: Vec<u32> = logits
+                .detach()
+                .argmax(D::Minus1)?
+                .to_dtype(DType::U32)?
+                .to_vec1()?;
+            correct += pred.iter().zip(&mb.actions).filter(|(p, l)| p == l).count() as f64;
+            total += b as f64;
+            stats.cross_entropy += ce.to_scalar::<f32>()? as f64;
+            stats.value_loss += value_loss.to_scalar::<f32>()? as f64;
+            stats.minibatches += 1;
         }
     }
     if stats.minibatches > 0 {
@@ -218,6 +224,7 @@ pub(crate) mod tests {
         let s = ImitationSettings {
             epochs: 30,
             num_mini_batch: 2,
+            merge: 2,
             value_loss_coef: 0.05,
             max_grad_norm: 1.0,
         };

@@ -105,6 +105,82 @@ pub struct RecurrentMinibatch {
     pub advantages: Vec<f32>,
 }
 
+impl RecurrentMinibatch {
+    /// Joins minibatches of equal length side by side (environments concatenated), so small
+    /// rollouts train as one wide batch: the GRU's per-step cost barely grows with width.
+    /// `hidden_layers` is the GRU depth (`hidden0` is `[layers, n, hidden]`).
+    pub fn concat_envs(
+        parts: &[RecurrentMinibatch],
+        hidden_layers: usize,
+    ) -> Result<RecurrentMinibatch> {
+        let Some(first) = parts.first() else {
+            bail!("concat_envs needs at least one minibatch")
+        };
+        let t_len = first.num_steps;
+        if let Some(p) = parts.iter().find(|p| p.num_steps != t_len) {
+            bail!(
+                "concat_envs: sequence lengths differ ({} vs {t_len})",
+                p.num_steps
+            )
+        }
+        let n: usize = parts.iter().map(|p| p.num_envs).sum();
+        let steps = t_len * first.num_envs;
+        let obs_dim = first.obs.len() / steps;
+        let goal_dim = first.goal.len() / steps;
+        let hs = first.hidden0.len() / (hidden_layers.max(1) * first.num_envs);
+        for p in parts {
+            let k = t_len * p.num_envs;
+            if p.obs.len() != k * obs_dim
+                || p.goal.len() != k * goal_dim
+                || p.hidden0.len() != hidden_layers * p.num_envs * hs
+            {
+                bail!("concat_envs: minibatches differ in embedding or hidden sizes")
+            }
+        }
+        let mut out = RecurrentMinibatch {
+            env_indices: parts
+                .iter()
+                .flat_map(|p| p.env_indices.iter().copied())
+                .collect(),
+            num_steps: t_len,
+            num_envs: n,
+            obs: Vec::with_capacity(t_len * n * obs_dim),
+            goal: Vec::with_capacity(t_len * n * goal_dim),
+            prev_actions: Vec::with_capacity(t_len * n),
+            masks: Vec::with_capacity(t_len * n),
+            hidden0: Vec::with_capacity(hidden_layers * n * hs),
+            actions: Vec::with_capacity(t_len * n),
+            old_log_probs: Vec::with_capacity(t_len * n),
+            old_values: Vec::with_capacity(t_len * n),
+            returns: Vec::with_capacity(t_len * n),
+            advantages: Vec::with_capacity(t_len * n),
+        };
+        for t in 0..t_len {
+            for p in parts {
+                let (a, b) = (t * p.num_envs, (t + 1) * p.num_envs);
+                out.obs.extend_from_slice(&p.obs[a * obs_dim..b * obs_dim]);
+                out.goal
+                    .extend_from_slice(&p.goal[a * goal_dim..b * goal_dim]);
+                out.prev_actions.extend_from_slice(&p.prev_actions[a..b]);
+                out.masks.extend_from_slice(&p.masks[a..b]);
+                out.actions.extend_from_slice(&p.actions[a..b]);
+                out.old_log_probs.extend_from_slice(&p.old_log_probs[a..b]);
+                out.old_values.extend_from_slice(&p.old_values[a..b]);
+                out.returns.extend_from_slice(&p.returns[a..b]);
+                out.advantages.extend_from_slice(&p.advantages[a..b]);
+            }
+        }
+        for l in 0..hidden_layers {
+            for p in parts {
+                let start = l * p.num_envs * hs;
+                out.hidden0
+                    .extend_from_slice(&p.hidden0[start..start + p.num_envs * hs]);
+            }
+        }
+        Ok(out)
+    }
+}
+
 impl RolloutStorage {
     /// Empty storage of this shape.
     pub fn new(shape: RolloutShape) -> Result<Self> {
@@ -441,30 +517,50 @@ mod tests {
         let mut seen: Vec<usize> = mbs.iter().flat_map(|m| m.env_indices.clone()).collect();
         seen.sort();
         assert_eq!(seen, vec![0, 1, 2, 3]);
-        let n = st.shape.num_envs;
         for mb in &mbs {
             assert_eq!(mb.num_envs, 2);
-            for t in 0..mb.num_steps {
-                for (j, &e) in mb.env_indices.iter().enumerate() {
-                    let k = t * mb.num_envs + j;
-                    let i = t * n + e;
-                    assert_eq!(mb.actions[k], st.actions[i]);
-                    assert_eq!(mb.old_log_probs[k], st.log_probs[i]);
-                    assert_eq!(mb.advantages[k], st.advantages[i]);
-                    assert_eq!(mb.returns[k], st.returns[i]);
-                    assert_eq!(mb.masks[k], st.masks[i]);
-                    assert_eq!(&mb.obs[k * 2..k * 2 + 2], &st.obs[i * 2..i * 2 + 2]);
-                }
-            }
-            // Hidden state at the sequence start is the env's own, per layer.
-            for l in 0..2 {
-                for (j, &e) in mb.env_indices.iter().enumerate() {
-                    let got = &mb.hidden0[(l * 2 + j) * 2..(l * 2 + j) * 2 + 2];
-                    let want = &st.hidden_first[(l * n + e) * 2..(l * n + e) * 2 + 2];
-                    assert_eq!(got, want);
-                }
+            assert_matches_storage(mb, &st);
+        }
+    }
+
+    /// Every sequence of `mb` is its storage env's own, step by step and per GRU layer.
+    fn assert_matches_storage(mb: &RecurrentMinibatch, st: &RolloutStorage) {
+        let n = st.shape.num_envs;
+        for t in 0..mb.num_steps {
+            for (j, &e) in mb.env_indices.iter().enumerate() {
+                let k = t * mb.num_envs + j;
+                let i = t * n + e;
+                assert_eq!(mb.actions[k], st.actions[i]);
+                assert_eq!(mb.old_log_probs[k], st.log_probs[i]);
+                assert_eq!(mb.advantages[k], st.advantages[i]);
+                assert_eq!(mb.returns[k], st.returns[i]);
+                assert_eq!(mb.masks[k], st.masks[i]);
+                assert_eq!(mb.goal[k], st.goal[i]);
+                assert_eq!(&mb.obs[k * 2..k * 2 + 2], &st.obs[i * 2..i * 2 + 2]);
             }
         }
+        let m = mb.num_envs;
+        for l in 0..2 {
+            for (j, &e) in mb.env_indices.iter().enumerate() {
+                let got = &mb.hidden0[(l * m + j) * 2..(l * m + j) * 2 + 2];
+                let want = &st.hidden_first[(l * n + e) * 2..(l * n + e) * 2 + 2];
+                assert_eq!(got, want);
+            }
+        }
+    }
+
+    #[test]
+    fn joined_minibatches_keep_each_sequence_and_hidden_state() {
+        let st = filled();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let mbs = st.recurrent_minibatches(4, &mut rng).unwrap();
+        let joined = RecurrentMinibatch::concat_envs(&mbs[1..], 2).unwrap();
+        assert_eq!(joined.num_envs, 3);
+        assert_matches_storage(&joined, &st);
+        assert!(RecurrentMinibatch::concat_envs(&[], 2).is_err());
+        let mut short = mbs[0].clone();
+        short.num_steps = 2;
+        assert!(RecurrentMinibatch::concat_envs(&[mbs[0].clone(), short], 2).is_err());
     }
 
     #[test]

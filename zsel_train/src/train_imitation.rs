@@ -70,6 +70,19 @@ pub fn round_beta(cfg: &ImitationConfig, r: usize) -> f32 {
     }
 }
 
+/// How `batch` sequences per training batch come out of rollouts of `num_envs` environments:
+/// (minibatches split from each rollout, minibatches joined per batch).
+pub fn batch_layout(num_envs: usize, batch: usize) -> (usize, usize) {
+    let batch = batch.max(1);
+    if batch >= num_envs {
+        (1, (batch / num_envs).max(1))
+    } else if num_envs % (num_envs / batch) == 0 {
+        (num_envs / batch, 1)
+    } else {
+        (1, 1)
+    }
+}
+
 /// Runs (or resumes) the stage until `cfg.rounds` rounds are done.
 pub fn train_imitation<E: TrainEnvs>(
     envs: E,
@@ -123,15 +136,11 @@ pub fn train_imitation<E: TrainEnvs>(
         hidden_layers: pc.num_layers,
         hidden_size: pc.hidden_size,
     };
-    let num_mini_batch = (n / cfg.batch.max(1)).max(1);
-    let num_mini_batch = if n % num_mini_batch == 0 {
-        num_mini_batch
-    } else {
-        1
-    };
+    let (num_mini_batch, merge) = batch_layout(n, cfg.batch);
     let settings = ImitationSettings {
         epochs: cfg.epochs_per_round,
         num_mini_batch,
+        merge,
         value_loss_coef: cfg.value_loss_coef,
         max_grad_norm: 1.0,
     };
@@ -211,4 +220,18 @@ pub fn train_imitation<E: TrainEnvs>(
         state.rounds, state.env_steps
     ));
     Ok(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::batch_layout;
+
+    #[test]
+    fn batch_layout_splits_or_joins_rollouts() {
+        assert_eq!(batch_layout(8, 16), (1, 2));
+        assert_eq!(batch_layout(8, 8), (1, 1));
+        assert_eq!(batch_layout(8, 4), (2, 1));
+        assert_eq!(batch_layout(16, 128), (1, 8));
+        assert_eq!(batch_layout(6, 4), (1, 1));
+    }
 }
