@@ -5,14 +5,11 @@
 //! floor or ceiling. Shading: fixed directional light per face, distance falloff, and
 //! ambient-occlusion-like darkening where floor and walls meet.
 
+use super::trace::{Hit, ViewPrisms, MAX_HITS};
 use super::{Camera, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
-use crate::scene::{
-    Footprint, Pose, Rect, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL,
-};
+use crate::scene::{Pose, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL};
 use glam::Vec2;
 
-/// Most prism hits kept per column (nearest first).
-const MAX_HITS: usize = 48;
 /// Light direction on the floor plane for side faces.
 const LIGHT: Vec2 = Vec2::new(0.6, 0.8);
 const FALLBACK: Shader = Shader {
@@ -22,291 +19,6 @@ const FALLBACK: Shader = Shader {
     scale: 1.0,
     inv_scale: 1.0,
 };
-
-/// A prism in render form.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct RenderPrism {
-    is_cylinder: bool,
-    center: Vec2,
-    /// (cos yaw, sin yaw) for boxes.
-    axis: Vec2,
-    /// Half-extents for boxes; x is the radius for cylinders.
-    half: Vec2,
-    pub bounds: Rect,
-    z0: f32,
-    z1: f32,
-    material: u16,
-    instance: u16,
-    class: u8,
-    room: u8,
-    terminator: bool,
-}
-
-impl RenderPrism {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        footprint: Footprint,
-        z0: f32,
-        z1: f32,
-        material: u16,
-        instance: u16,
-        class: u8,
-        room: u8,
-        terminator: bool,
-    ) -> Self {
-        let bounds = footprint.bounds();
-        match footprint {
-            Footprint::Box { center, half, yaw } => {
-                let (s, c) = yaw.sin_cos();
-                RenderPrism {
-                    is_cylinder: false,
-                    center,
-                    axis: Vec2::new(c, s),
-                    half,
-                    bounds,
-                    z0,
-                    z1,
-                    material,
-                    instance,
-                    class,
-                    room,
-                    terminator,
-                }
-            }
-            Footprint::Cylinder { center, radius } => RenderPrism {
-                is_cylinder: true,
-                center,
-                axis: Vec2::X,
-                half: Vec2::new(radius, radius),
-                bounds,
-                z0,
-                z1,
-                material,
-                instance,
-                class,
-                room,
-                terminator,
-            },
-        }
-    }
-}
-
-/// A prism's intersection with one ray (see [`trace`]).
-#[derive(Clone, Copy, Debug, Default)]
-pub(super) struct PrismTest {
-    /// The ray it was computed for (0: none).
-    ray: u32,
-    hit: Option<(f32, f32, Vec2, f32, f32)>,
-}
-
-#[derive(Clone, Copy, Debug, Default)]
-struct Hit {
-    t_in: f32,
-    t_out: f32,
-    prism: u32,
-    normal: Vec2,
-    /// Coordinate along the entry face, 0..width.
-    u: f32,
-    width: f32,
-    /// The prism stands on the floor (its front edge darkens the floor in front of it).
-    grounded: bool,
-}
-
-#[inline(always)]
-fn intersect(p: &RenderPrism, o: Vec2, d: Vec2) -> Option<(f32, f32, Vec2, f32, f32)> {
-    if p.is_cylinder {
-        let r = p.half.x;
-        let oc = o - p.center;
-        let a = d.dot(d);
-        let b = oc.dot(d);
-        let c = oc.dot(oc) - r * r;
-        let disc = b * b - a * c;
-        if disc <= 0.0 {
-            return None;
-        }
-        let sq = disc.sqrt();
-        let inv_a = 1.0 / a;
-        let t_in = (-b - sq) * inv_a;
-        let t_out = (-b + sq) * inv_a;
-        if t_out <= 0.0 {
-            return None;
-        }
-        let n = (oc + d * t_in) * (1.0 / r);
-        let u = (n.y.atan2(n.x) + std::f32::consts::PI) * r;
-        Some((t_in, t_out, n, u, std::f32::consts::TAU * r))
-    } else {
-        let ax = p.axis;
-        let rel = o - p.center;
-        let lo = Vec2::new(rel.x * ax.x + rel.y * ax.y, -rel.x * ax.y + rel.y * ax.x);
-        let ld = Vec2::new(d.x * ax.x + d.y * ax.y, -d.x * ax.y + d.y * ax.x);
-        let h = p.half;
-        let (tx0, tx1) = if ld.x.abs() < 1e-9 {
-            if lo.x.abs() > h.x {
-                return None;
-            }
-            (f32::NEG_INFINITY, f32::INFINITY)
-        } else {
-            let inv = 1.0 / ld.x;
-            let a = (-h.x - lo.x) * inv;
-            let b = (h.x - lo.x) * inv;
-            (a.min(b), a.max(b))
-        };
-        let (ty0, ty1) = if ld.y.abs() < 1e-9 {
-            if lo.y.abs() > h.y {
-                return None;
-            }
-            (f32::NEG_INFINITY, f32::INFINITY)
-        } else {
-            let inv = 1.0 / ld.y;
-            let a = (-h.y - lo.y) * inv;
-            let b = (h.y - lo.y) * inv;
-            (a.min(b), a.max(b))
-        };
-        let t_in = tx0.max(ty0);
-        let t_out = tx1.min(ty1);
-        if t_out <= t_in || t_out <= 0.0 {
-            return None;
-        }
-        let (nl, u, width) = if tx0 > ty0 {
-            (
-                Vec2::new(-ld.x.signum(), 0.0),
-                lo.y + t_in * ld.y + h.y,
-                2.0 * h.y,
-            )
-        } else {
-            (
-                Vec2::new(0.0, -ld.y.signum()),
-                lo.x + t_in * ld.x + h.x,
-                2.0 * h.x,
-            )
-        };
-        let n = Vec2::new(ax.x * nl.x - ax.y * nl.y, ax.y * nl.x + ax.x * nl.y);
-        Some((t_in, t_out, n, u, width))
-    }
-}
-
-/// Walks the grid along one ray; fills `hits` sorted by entry distance and returns how many
-/// there are and the distance of the first full-height wall.
-/// Prisms spanning several grid cells are listed in each; `tests` caches each prism's
-/// intersection with the current ray (stamped with `ray`), so it is computed once per ray.
-#[inline(always)]
-fn trace(
-    r: &Renderer,
-    o: Vec2,
-    d: Vec2,
-    hits: &mut [Hit; MAX_HITS],
-    tests: &mut [PrismTest],
-    ray: u32,
-) -> (usize, f32) {
-    assert!(tests.len() >= r.prisms.len());
-    let g = &r.grid;
-    let gx = (o.x - g.origin.x) * g.inv_cell;
-    let gy = (o.y - g.origin.y) * g.inv_cell;
-    let mut n = 0usize;
-    let mut t_term = f32::INFINITY;
-    if !(gx >= 0.0 && gy >= 0.0 && gx < g.nx as f32 && gy < g.ny as f32) {
-        return (0, t_term);
-    }
-    let (mut ix, mut iy) = (gx as i32, gy as i32);
-    let step_x = if d.x > 0.0 { 1 } else { -1 };
-    let step_y = if d.y > 0.0 { 1 } else { -1 };
-    let dt_x = if d.x != 0.0 {
-        g.cell / d.x.abs()
-    } else {
-        f32::INFINITY
-    };
-    let dt_y = if d.y != 0.0 {
-        g.cell / d.y.abs()
-    } else {
-        f32::INFINITY
-    };
-    let mut tmax_x = if d.x > 0.0 {
-        ((ix + 1) as f32 - gx) * dt_x
-    } else if d.x < 0.0 {
-        (gx - ix as f32) * dt_x
-    } else {
-        f32::INFINITY
-    };
-    let mut tmax_y = if d.y > 0.0 {
-        ((iy + 1) as f32 - gy) * dt_y
-    } else if d.y < 0.0 {
-        (gy - iy as f32) * dt_y
-    } else {
-        f32::INFINITY
-    };
-    let mut t_enter = 0.0f32;
-    let mut first = true;
-    loop {
-        let t_exit = tmax_x.min(tmax_y);
-        for &pi in g.cell_items(ix, iy) {
-            let p = &r.prisms[pi as usize];
-            // SAFETY: grid items index `r.prisms`, and `tests` is at least as long (asserted).
-            let test = unsafe { tests.get_unchecked_mut(pi as usize) };
-            if test.ray != ray {
-                *test = PrismTest {
-                    ray,
-                    hit: intersect(p, o, d),
-                };
-            }
-            let Some((t_in, t_out, normal, u, width)) = test.hit else {
-                continue;
-            };
-            // Each hit is kept only in the cell holding its entry point, so prisms spanning
-            // several cells are recorded once.
-            let own = (t_in >= t_enter && t_in < t_exit) || (first && t_in < t_enter);
-            if !own || t_in >= t_term {
-                continue;
-            }
-            if p.terminator {
-                t_term = t_in;
-            }
-            let hit = Hit {
-                t_in,
-                t_out,
-                prism: pi,
-                normal,
-                u,
-                width,
-                grounded: p.z0 <= 0.02,
-            };
-            // Sorted insert, keeping the nearest MAX_HITS.
-            let mut k = n;
-            if n == MAX_HITS {
-                if hits[n - 1].t_in <= t_in {
-                    continue;
-                }
-                k = n - 1;
-            } else {
-                n += 1;
-            }
-            while k > 0 && hits[k - 1].t_in > t_in {
-                hits[k] = hits[k - 1];
-                k -= 1;
-            }
-            hits[k] = hit;
-        }
-        if t_term <= t_exit {
-            break;
-        }
-        if tmax_x < tmax_y {
-            ix += step_x;
-            t_enter = tmax_x;
-            tmax_x += dt_x;
-        } else {
-            iy += step_y;
-            t_enter = tmax_y;
-            tmax_y += dt_y;
-        }
-        if ix < 0 || iy < 0 || ix >= g.nx || iy >= g.ny {
-            break;
-        }
-        first = false;
-    }
-    while n > 0 && hits[n - 1].t_in > t_term {
-        n -= 1;
-    }
-    (n, t_term)
-}
 
 #[inline(always)]
 fn falloff(t: f32) -> f32 {
@@ -765,7 +477,7 @@ pub(super) fn render_columns<const DEPTH: bool, const SEM: bool>(
     let h = cam.height();
     SCRATCH.with(|cell| {
         let mut scratch = cell.borrow_mut();
-        scratch.ensure(h, r.prisms.len());
+        scratch.ensure(h);
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
@@ -791,7 +503,7 @@ pub(super) fn render_columns_portable(
 ) {
     SCRATCH.with(|cell| {
         let mut scratch = cell.borrow_mut();
-        scratch.ensure(cam.height(), r.prisms.len());
+        scratch.ensure(cam.height());
         render_blocks::<true, true>(r, cam, pose, &mut scratch, rgb, depth, sem);
     });
 }
@@ -807,16 +519,12 @@ struct Scratch {
     rgb: Vec<u32>,
     depth: Vec<f32>,
     sem: Vec<SemanticPixel>,
-    /// Per-prism intersection cache of the current ray, and the ray's stamp.
-    tests: Vec<PrismTest>,
-    ray: u32,
+    /// This frame's prisms per block of columns.
+    view: ViewPrisms,
 }
 
 impl Scratch {
-    fn ensure(&mut self, h: usize, prisms: usize) {
-        if self.tests.len() < prisms {
-            self.tests.resize(prisms, PrismTest::default());
-        }
+    fn ensure(&mut self, h: usize) {
         if self.depth.len() < h * BLOCK {
             self.rgb.resize(h * BLOCK, 0);
             self.depth.resize(h * BLOCK, 0.0);
@@ -917,6 +625,9 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
         class,
         room,
     };
+    scratch
+        .view
+        .prepare(&r.prisms, &r.area, o, fwd, right, cam.tan_h, w);
     for c0 in (0..w).step_by(BLOCK) {
         let bw = BLOCK.min(w - c0);
         for lc in 0..bw {
@@ -927,13 +638,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 sem: &mut scratch.sem[lc * h..(lc + 1) * h],
             };
             let d = fwd + right * cam.col_u[col_index];
-            // A fresh stamp per ray (on wrap-around, forget every stamp).
-            scratch.ray = scratch.ray.wrapping_add(1);
-            if scratch.ray == 0 {
-                scratch.tests.fill(PrismTest::default());
-                scratch.ray = 1;
-            }
-            let (n, t_term) = trace(r, o, d, &mut hits, &mut scratch.tests, scratch.ray);
+            let (n, t_term) = scratch.view.trace(col_index, d, &mut hits);
             let mut cov = Coverage {
                 mask: [0u64; super::MAX_HEIGHT / 64],
                 filled: 0,

@@ -7,12 +7,13 @@
 mod accel;
 mod column;
 mod texture;
+mod trace;
 mod transpose;
 
 use crate::scene::{Material, Pose, Scene, Shader, CLASS_WALL};
-use accel::{PrismGrid, RoomGrid};
-use column::RenderPrism;
+use accel::RoomGrid;
 use texture::Texture;
+use trace::{RenderPrism, TraceArea};
 
 /// Semantic room id of pixels outside every room.
 pub const NO_ROOM: u8 = 255;
@@ -106,6 +107,8 @@ pub struct Camera {
     /// 1 / row_v (infinite for a row exactly on the horizon).
     inv_v: Vec<f32>,
     tan_v: f32,
+    /// Tangent of half the horizontal FoV.
+    tan_h: f32,
 }
 
 /// Largest supported image height (the per-column coverage mask is fixed-size).
@@ -152,6 +155,7 @@ impl Camera {
             row_v,
             inv_v,
             tan_v,
+            tan_h,
         })
     }
 
@@ -240,7 +244,7 @@ impl Frame {
 pub struct Renderer {
     prisms: Vec<RenderPrism>,
     materials: Vec<Shader>,
-    grid: PrismGrid,
+    area: TraceArea,
     rooms: RoomGrid,
     room_wall: Vec<Shader>,
     floor_tex: Vec<Texture>,
@@ -298,12 +302,12 @@ impl Renderer {
                 false,
             ));
         }
-        let grid = PrismGrid::build(scene.bounds(), &prisms);
+        let area = TraceArea::new(scene.bounds());
         let rooms = RoomGrid::build(scene);
         Renderer {
             prisms,
             materials: materials.iter().map(Material::shader).collect(),
-            grid,
+            area,
             rooms,
             room_wall: scene.rooms().iter().map(|r| r.wall.shader()).collect(),
             room_rects: scene.rooms().iter().map(|r| r.rect).collect(),
