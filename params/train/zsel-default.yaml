@@ -4,6 +4,7 @@
 # warm-started by imitation of the oracle (DAgger) and fine-tuned by PPO with the view reward.
 seed: 1
 resolution: 64          # encoder input; 128 is the paper's, 64 is what stock candle affords on 2 cores
+policy_goal_match: true  # policy input also gets unit obs ⊙ unit goal (set in session 2)
 base_planes: 32
 train_scenes:
   split: train

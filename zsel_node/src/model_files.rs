@@ -45,6 +45,9 @@ pub struct Architecture {
     pub recurrent_layers: usize,
     /// Previous-action embedding size (32).
     pub prev_action_size: usize,
+    /// Whether the policy's input carries the goal-match features (see `PolicyConfig`).
+    #[serde(default)]
+    pub policy_goal_match: bool,
 }
 
 impl Architecture {
@@ -60,6 +63,7 @@ impl Architecture {
             hidden_size: 128,
             recurrent_layers: 2,
             prev_action_size: 32,
+            policy_goal_match: false,
         }
     }
 
@@ -83,6 +87,7 @@ impl Architecture {
             prev_action_size: self.prev_action_size,
             hidden_size: self.hidden_size,
             num_layers: self.recurrent_layers,
+            goal_match: self.policy_goal_match,
         }
     }
 }
@@ -350,6 +355,13 @@ impl Model {
             policy,
             goal_encoders,
         })
+    }
+
+    /// Replaces the policy with a freshly initialised one built from the manifest's architecture
+    /// (after the trainer changed the policy's shape).
+    pub fn reinit_policy(&mut self, seed: u64, device: &Device) -> Result<()> {
+        self.policy = build_policy(&self.manifest, seed, device)?;
+        Ok(())
     }
 
     /// Writes every part and then the manifest into `dir` (created if needed); each file is

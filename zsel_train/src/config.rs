@@ -17,6 +17,9 @@ pub struct TrainConfig {
     /// ResNet9 base width (32 is the reference).
     #[serde(default = "default_base_planes")]
     pub base_planes: usize,
+    /// Policy input carries the goal-match features (unit obs ⊙ unit goal); see PolicyConfig.
+    #[serde(default)]
+    pub policy_goal_match: bool,
     /// Training scenes (never the test split).
     pub train_scenes: SceneSet,
     /// Offline encoder pretraining on rendered views.

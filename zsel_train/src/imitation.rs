@@ -171,6 +171,7 @@ pub(crate) mod tests {
             prev_action_size: 4,
             hidden_size: 16,
             num_layers: 2,
+            goal_match: true,
         };
         let policy = Policy::new(pcfg, seeded_var_builder(&pol_vars, 12, &Device::Cpu)).unwrap();
         (enc, policy, pol_vars)

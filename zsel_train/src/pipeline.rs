@@ -107,7 +107,30 @@ fn mark_done(run_dir: &Path, stage: &str) -> Result<()> {
 pub fn load_or_init_model(run_dir: &Path, cfg: &TrainConfig, kernels: Kernels) -> Result<Model> {
     let dir = model_dir(run_dir);
     if dir.join(MANIFEST_FILE).exists() {
-        let m = Model::load(&dir, kernels, &Device::Cpu)?;
+        let mut m = Model::load(&dir, kernels, &Device::Cpu)?;
+        if m.manifest.architecture.policy_goal_match != cfg.policy_goal_match {
+            // The policy's input changed in the recipe: only allowed before a policy stage has
+            // finished; the encoders are kept and the policy starts afresh.
+            let done = stages_done(run_dir)?;
+            let policy_stages = ["imitation", "ppo"];
+            if let Some(s) = policy_stages
+                .iter()
+                .find(|s| done.done.iter().any(|d| d == *s))
+            {
+                bail!(
+                    "recipe sets policy_goal_match {} but the run's policy (stage {s} done) has {}",
+                    cfg.policy_goal_match,
+                    m.manifest.architecture.policy_goal_match
+                );
+            }
+            log(&format!(
+                "policy_goal_match {} -> {}: new policy, encoders kept",
+                m.manifest.architecture.policy_goal_match, cfg.policy_goal_match
+            ));
+            m.manifest.architecture.policy_goal_match = cfg.policy_goal_match;
+            m.reinit_policy(cfg.seed, &Device::Cpu)?;
+            m.save(&dir)?;
+        }
         if m.manifest.architecture.resolution != cfg.resolution {
             bail!(
                 "run model {} is at resolution {}, the recipe asks for {}",
@@ -121,6 +144,7 @@ pub fn load_or_init_model(run_dir: &Path, cfg: &TrainConfig, kernels: Kernels) -
     let mut manifest = Manifest::reference(cfg.resolution);
     manifest.architecture.base_planes = cfg.base_planes;
     manifest.architecture.num_groups = (cfg.base_planes / 2).max(1);
+    manifest.architecture.policy_goal_match = cfg.policy_goal_match;
     let model = Model::init(manifest, cfg.seed, kernels, &Device::Cpu)?;
     model.save(&dir)?;
     Ok(model)

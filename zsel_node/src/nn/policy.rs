@@ -1,10 +1,13 @@
 //! The navigation policy π of ZER: previous-action embedding + [obs, goal, prev action] → 2-layer
 //! GRU with episode-start masking → actor (4 logits) and critic (value). Usable one step at a
-//! time (runtime) or over [T, N] sequences (PPO recurrent minibatches).
+//! time (runtime) or over [T, N] sequences (PPO recurrent minibatches). Optionally the input also
+//! carries the goal-match features (unit obs ⊙ unit goal): a GRU's input projection is linear and
+//! cannot form the obs·goal similarity itself, which frozen encoders (not trained end-to-end
+//! through the policy) leave it to compute.
 
 use super::gru::Gru;
 use super::layers::linear_with_init;
-use candle_core::{bail, DType, Device, Result, Tensor};
+use candle_core::{bail, DType, Device, Result, Tensor, D};
 use candle_nn::{Embedding, Init, Module, VarBuilder};
 use zsel_msgs::Action;
 
@@ -19,6 +22,8 @@ pub struct PolicyConfig {
     pub hidden_size: usize,
     /// GRU layers (2).
     pub num_layers: usize,
+    /// Append the goal-match features `E · (obs/‖obs‖) ⊙ (goal/‖goal‖)` to the GRU input.
+    pub goal_match: bool,
 }
 
 impl PolicyConfig {
@@ -29,7 +34,13 @@ impl PolicyConfig {
             prev_action_size: 32,
             hidden_size: 128,
             num_layers: 2,
+            goal_match: false,
         }
+    }
+
+    /// Size of the GRU input: obs, goal, (goal match,) previous action.
+    pub fn input_size(&self) -> usize {
+        (2 + self.goal_match as usize) * self.embedding_size + self.prev_action_size
     }
 }
 
@@ -70,8 +81,12 @@ impl Policy {
             },
         )?;
         let prev_action_embedding = Embedding::new(emb, config.prev_action_size);
-        let input = 2 * config.embedding_size + config.prev_action_size;
-        let gru = Gru::new(input, config.hidden_size, config.num_layers, vb.pp("gru"))?;
+        let gru = Gru::new(
+            config.input_size(),
+            config.hidden_size,
+            config.num_layers,
+            vb.pp("gru"),
+        )?;
         let h = config.hidden_size as f64;
         let actor = linear_with_init(
             config.hidden_size,
@@ -155,7 +170,12 @@ impl Policy {
             .prev_action_embedding
             .forward(&index.flatten_all()?)?
             .reshape((t, n, ()))?;
-        let x = Tensor::cat(&[obs, &goal, &prev_emb], 2)?;
+        let x = if self.config.goal_match {
+            let matched = ((unit_rows(obs)? * unit_rows(&goal)?)? * e as f64)?;
+            Tensor::cat(&[obs, &goal, &matched, &prev_emb], 2)?
+        } else {
+            Tensor::cat(&[obs, &goal, &prev_emb], 2)?
+        };
         let (features, hidden) = self.gru.forward_sequence(&x, hidden, &masks)?;
         let logits = self.actor.forward(&features)?;
         let values = self.critic.forward(&features)?.squeeze(2)?;
@@ -189,6 +209,12 @@ impl Policy {
             hidden: out.hidden,
         })
     }
+}
+
+/// Rows scaled to unit L2 norm along the last axis (all-zero rows stay zero).
+fn unit_rows(x: &Tensor) -> Result<Tensor> {
+    let norm = (x.sqr()?.sum_keepdim(D::Minus1)?.sqrt()? + 1e-6)?;
+    x.broadcast_div(&norm)
 }
 
 #[cfg(test)]
@@ -245,6 +271,41 @@ mod tests {
         )?;
         assert_eq!(seq.logits.dims(), &[5, 3, 4]);
         assert_eq!(seq.values.dims(), &[5, 3]);
+        Ok(())
+    }
+
+    #[test]
+    fn goal_match_widens_the_gru_input_and_runs() -> Result<()> {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let cfg = PolicyConfig {
+            goal_match: true,
+            ..PolicyConfig::reference()
+        };
+        assert_eq!(cfg.input_size(), 3 * 128 + 32);
+        let p = Policy::new(cfg, seeded_var_builder(&vm, 5, &dev))?;
+        assert_eq!(
+            vm.data().lock().unwrap()["gru.weight_ih_l0"].shape().dims(),
+            &[384, 416]
+        );
+        let obs = Tensor::rand(0f32, 1., (2, 128), &dev)?;
+        let out = p.forward_step(
+            &obs,
+            &Tensor::rand(0f32, 1., (2, 128), &dev)?,
+            &Tensor::new(&[0u32, 2], &dev)?,
+            &Tensor::new(&[0f32, 1.], &dev)?,
+            &p.zero_state(2, &dev)?,
+        )?;
+        assert_eq!(out.logits.dims(), &[2, 4]);
+        Ok(())
+    }
+
+    #[test]
+    fn unit_rows_have_norm_one_and_zero_rows_stay_zero() -> Result<()> {
+        let x = Tensor::new(&[[3f32, 4.0], [0.0, 0.0]], &Device::Cpu)?;
+        let u: Vec<Vec<f32>> = unit_rows(&x)?.to_vec2()?;
+        assert!((u[0][0] - 0.6).abs() < 1e-5 && (u[0][1] - 0.8).abs() < 1e-5);
+        assert_eq!(u[1], vec![0.0, 0.0]);
         Ok(())
     }
 
