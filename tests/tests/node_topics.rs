@@ -7,9 +7,7 @@
 use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
 };
-use ros2_client::{
-    Name, Parameter, ParameterValue, Publisher, ServiceMapping, ServiceTypeName, Subscription,
-};
+use ros2_client::{Parameter, ParameterValue, Publisher, Subscription};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use zsel_e2e::{bin_path, fixture_model, recv_until, scratch_dir, unique_domain, Peer, Proc};
@@ -356,41 +354,17 @@ fn camera_silence_raises_error_and_zeroes_cmd_vel() {
     );
 }
 
+/// Calls a parameter service of `/zsel_node` (resending until answered, see
+/// [`Peer::call_service`]); a failure carries the node's output.
 fn call<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message + 'static>(
-    peer: &mut Peer,
-    node: &str,
+    rig: &mut Rig,
     service: &str,
     kind: &str,
     req: Req,
 ) -> Resp {
-    let q = ros2_client::QosProfile::publisher_default()
-        .history(ros2_client::qos::History::KeepLast { depth: 1 });
-    let client = peer
-        .node
-        .create_client::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &Name::new(node, service).unwrap(),
-            &ServiceTypeName::new("rcl_interfaces", kind),
-            q.clone(),
-            q,
-        )
-        .unwrap();
-    smol::block_on(async {
-        let wait = async {
-            client.wait_for_service(&peer.node).await;
-            client
-                .async_call_service(req)
-                .await
-                .map_err(|e| format!("{e:?}"))
-        };
-        let timeout = async {
-            smol::Timer::after(WAIT).await;
-            Err("timed out".to_string())
-        };
-        smol::future::or(wait, timeout)
-            .await
-            .unwrap_or_else(|e| panic!("{service}: {e}"))
-    })
+    rig.peer
+        .call_service("/zsel_node", service, ("rcl_interfaces", kind), req, WAIT)
+        .unwrap_or_else(|e| panic!("{e:#}\n{}", rig.node.output()))
 }
 
 #[test]
@@ -405,8 +379,7 @@ fn parameter_file_and_param_services() {
     let p = params.display().to_string();
     let mut rig = Rig::start("params", "", &["--params-file", &p]);
     let get: GetParametersResponse = call(
-        &mut rig.peer,
-        "/zsel_node",
+        &mut rig,
         "get_parameters",
         "GetParameters",
         GetParametersRequest {
@@ -434,8 +407,7 @@ fn parameter_file_and_param_services() {
         .into()],
     };
     let r: SetParametersResponse = call(
-        &mut rig.peer,
-        "/zsel_node",
+        &mut rig,
         "set_parameters",
         "SetParameters",
         set("camera_timeout", ParameterValue::Double(1.0)),
@@ -446,16 +418,14 @@ fn parameter_file_and_param_services() {
         r.results
     );
     let r: SetParametersResponse = call(
-        &mut rig.peer,
-        "/zsel_node",
+        &mut rig,
         "set_parameters",
         "SetParameters",
         set("action_selection", ParameterValue::String("random".into())),
     );
     assert!(!r.results[0].successful, "{:?}", r.results);
     let r: SetParametersResponse = call(
-        &mut rig.peer,
-        "/zsel_node",
+        &mut rig,
         "set_parameters",
         "SetParameters",
         set("enabled", ParameterValue::Boolean(false)),
@@ -467,8 +437,7 @@ fn parameter_file_and_param_services() {
     rig.status_where(|s| s.goal_id == 1, "goal 1");
     rig.no_action(Duration::from_millis(800));
     let r: SetParametersResponse = call(
-        &mut rig.peer,
-        "/zsel_node",
+        &mut rig,
         "set_parameters",
         "SetParameters",
         set("enabled", ParameterValue::Boolean(true)),
