@@ -5,6 +5,8 @@
 //! floor or ceiling. Shading: fixed directional light per face, distance falloff, and
 //! ambient-occlusion-like darkening where floor and walls meet.
 
+use super::lanes::run_lanes;
+use super::texture::Texture;
 use super::trace::{Hit, ViewPrisms, MAX_HITS};
 use super::{Camera, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
 use crate::scene::{Pose, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL};
@@ -142,19 +144,7 @@ fn wall_run<const AVX2: bool>(
     };
     let hi = OFF + top as f32;
     let n = out.len().min(v.len());
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: n bounds both slices; SSE2 is part of x86-64, AVX2 is only asked for by the
-    // AVX2 build of the frame loop.
-    let done = unsafe {
-        let wide = if AVX2 {
-            wall_run_avx2(&mut out[..n], &v[..n], texels, j0, dj, kf)
-        } else {
-            0
-        };
-        wide + wall_run_sse2(&mut out[wide..n], &v[wide..n], texels, j0, dj, kf)
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let done = 0;
+    let done = run_lanes!(AVX2, wall(out, v, texels, j0, dj, kf));
     for (px, &v) in out[done..n].iter_mut().zip(&v[done..n]) {
         // Clamping the shifted value to [2^20, 2^20 + top] before truncating equals
         // clamping the truncated integer to [0, top] (both bounds are integers).
@@ -169,97 +159,39 @@ fn wall_run<const AVX2: bool>(
     }
 }
 
-/// [`wall_run_sse2`] eight pixels at a time with a hardware gather of the texels (128-bit
-/// lanes unpack and pack in place, so pixel order is kept). Returns the pixels written.
-///
-/// # Safety
-/// The CPU must support AVX2; `out` and `v` must have the same length, `texels` must be
-/// non-empty.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn wall_run_avx2(
-    out: &mut [u32],
-    v: &[f32],
-    texels: &[u32],
-    j0: f32,
-    dj: f32,
-    kf: u32,
-) -> usize {
-    use std::arch::x86_64::*;
-    const OFF: f32 = 1_048_576.0;
-    let n = out.len();
-    let hi = OFF + (texels.len() - 1) as f32;
-    let (vj0, vdj) = (_mm256_set1_ps(j0), _mm256_set1_ps(dj));
-    let (voff, vhi) = (_mm256_set1_ps(OFF), _mm256_set1_ps(hi));
-    let ioff = _mm256_set1_epi32(OFF as i32);
-    let vkf = _mm256_set1_epi16(kf as i16);
-    let rgb_mask = _mm256_set1_epi32(0x00FF_FFFF);
-    let zero = _mm256_setzero_si256();
-    let mut i = 0;
-    while i + 8 <= n {
-        let vv = _mm256_loadu_ps(v.as_ptr().add(i));
-        let y = _mm256_add_ps(_mm256_add_ps(vj0, _mm256_mul_ps(vv, vdj)), voff);
-        let y = _mm256_min_ps(_mm256_max_ps(y, voff), vhi);
-        let j = _mm256_sub_epi32(_mm256_cvttps_epi32(y), ioff);
-        let tex = _mm256_i32gather_epi32::<4>(texels.as_ptr() as *const i32, j);
-        let lo = _mm256_srli_epi16(_mm256_mullo_epi16(_mm256_unpacklo_epi8(tex, zero), vkf), 8);
-        let hi = _mm256_srli_epi16(_mm256_mullo_epi16(_mm256_unpackhi_epi8(tex, zero), vkf), 8);
-        let px = _mm256_and_si256(_mm256_packus_epi16(lo, hi), rgb_mask);
-        _mm256_storeu_si256(out.as_mut_ptr().add(i) as *mut __m256i, px);
-        i += 8;
+/// Plain-ceiling rows at distances `t` with brightness `k`: `packed` shaded by `(k·ao)·256`,
+/// `ao` darkening toward the wall ahead at `t_term`.
+#[inline(always)]
+fn ceiling_span<const AVX2: bool>(out: &mut [u32], t: &[f32], k: &[f32], t_term: f32, packed: u32) {
+    let n = out.len().min(t.len()).min(k.len());
+    let done = run_lanes!(AVX2, ceiling(out, t, k, t_term, packed));
+    for i in done..n {
+        let ao = (0.72 + (t_term - t[i]) * 0.9).min(1.0);
+        out[i] = shade_packed(packed, ((k[i] * ao) * 256.0) as u32);
     }
-    i
 }
 
-/// [`wall_run`] four pixels at a time: the same float ops lane-wise (max/min pick the bound
-/// for NaN like `f32::max`/`min`), four scalar texel loads, and the shade as 16-bit lane
-/// multiplies (channel·kf ≤ 255·256 fits in 16 bits, so `(c·kf) >> 8` per channel equals
-/// [`shade_packed`]). Returns how many leading pixels it wrote (a multiple of 4).
-///
-/// # Safety
-/// `out` and `v` must have the same length, `texels` must be non-empty.
-#[cfg(target_arch = "x86_64")]
+/// Floor rows at distances `t` with brightness `k` over one floor texture: the texel at
+/// `o + d·t`, darkened in front of the contact distance `ct`, shaded by `(k·ao)·256`.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn wall_run_sse2(
+fn floor_span<const AVX2: bool>(
     out: &mut [u32],
-    v: &[f32],
-    texels: &[u32],
-    j0: f32,
-    dj: f32,
-    kf: u32,
-) -> usize {
-    use std::arch::x86_64::*;
-    const OFF: f32 = 1_048_576.0;
-    let n = out.len();
-    let hi = OFF + (texels.len() - 1) as f32;
-    let (vj0, vdj, voff, vhi) = (
-        _mm_set1_ps(j0),
-        _mm_set1_ps(dj),
-        _mm_set1_ps(OFF),
-        _mm_set1_ps(hi),
-    );
-    let ioff = _mm_set1_epi32(OFF as i32);
-    let vkf = _mm_set1_epi16(kf as i16);
-    let rgb_mask = _mm_set1_epi32(0x00FF_FFFF);
-    let zero = _mm_setzero_si128();
-    let mut i = 0;
-    while i + 4 <= n {
-        let vv = _mm_loadu_ps(v.as_ptr().add(i));
-        let y = _mm_add_ps(_mm_add_ps(vj0, _mm_mul_ps(vv, vdj)), voff);
-        let y = _mm_min_ps(_mm_max_ps(y, voff), vhi);
-        let j = _mm_sub_epi32(_mm_cvttps_epi32(y), ioff);
-        let mut idx = [0u32; 4];
-        _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, j);
-        let t = |k: usize| *texels.get_unchecked(idx[k] as usize) as i32;
-        let tex = _mm_setr_epi32(t(0), t(1), t(2), t(3));
-        let lo = _mm_srli_epi16(_mm_mullo_epi16(_mm_unpacklo_epi8(tex, zero), vkf), 8);
-        let hi = _mm_srli_epi16(_mm_mullo_epi16(_mm_unpackhi_epi8(tex, zero), vkf), 8);
-        let px = _mm_and_si128(_mm_packus_epi16(lo, hi), rgb_mask);
-        _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, px);
-        i += 4;
+    t: &[f32],
+    k: &[f32],
+    o: Vec2,
+    d: Vec2,
+    ct: f32,
+    tex: &Texture,
+) {
+    let n = out.len().min(t.len()).min(k.len());
+    let lookup = tex.tile_lookup();
+    let done = run_lanes!(AVX2, floor(out, t, k, o, d, ct, &lookup));
+    for i in done..n {
+        let ao = (0.6 + (ct - t[i]) * 1.2).min(1.0);
+        let q = o + d * t[i];
+        out[i] = shade_packed(tex.at(q.x, q.y), ((k[i] * ao) * 256.0) as u32);
     }
-    i
 }
 
 /// One run of an object face or a material wall: height `z = eye + v·t_in` per row, the
@@ -521,6 +453,45 @@ struct Scratch {
     sem: Vec<SemanticPixel>,
     /// This frame's prisms per block of columns.
     view: ViewPrisms,
+    /// Per-row distances and shading of floor and ceiling.
+    rows: RowTables,
+}
+
+/// What floor and ceiling pixels share along a row (camera and heights only): distance and
+/// brightness.
+#[derive(Default)]
+struct RowTables {
+    /// Rows from here down are floor candidates, those above ceiling.
+    first_floor_row: usize,
+    /// Distance along the ray to the floor or ceiling.
+    t: Vec<f32>,
+    /// Light times distance falloff.
+    k: Vec<f32>,
+    /// The ceiling's base colour, packed.
+    ceiling_packed: u32,
+}
+
+impl RowTables {
+    fn prepare(&mut self, cam: &Camera, eye: f32, ceil: f32, ceiling: &Shader) -> &RowTables {
+        let h = cam.height();
+        let first_floor_row = cam.row_v.iter().position(|&v| v < 0.0).unwrap_or(h);
+        self.first_floor_row = first_floor_row;
+        self.t.clear();
+        self.k.clear();
+        self.ceiling_packed = pack_rgb(ceiling.base, 1.0);
+        for row in 0..h {
+            let t = if row < first_floor_row {
+                (ceil - eye) * cam.inv_v[row]
+            } else {
+                -eye * cam.inv_v[row]
+            }
+            .min(1e3);
+            let k = if row < first_floor_row { 0.95 } else { 0.92 } * falloff(t);
+            self.t.push(t);
+            self.k.push(k);
+        }
+        self
+    }
 }
 
 impl Scratch {
@@ -595,31 +566,11 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     let mut hits = [Hit::default(); MAX_HITS];
     let mut runs = [(0usize, 0usize); MAX_RUNS];
     let last_row = h as i32 - 1;
-    // Rows below the horizon are floor candidates, above are ceiling; their distance and
-    // brightness depend on the row only.
-    let first_floor_row = cam.row_v.iter().position(|&v| v < 0.0).unwrap_or(h);
-    let mut row_t = [0f32; super::MAX_HEIGHT];
-    let mut row_k = [0f32; super::MAX_HEIGHT];
-    for row in 0..h {
-        let t = if row < first_floor_row {
-            (ceil - eye) * cam.inv_v[row]
-        } else {
-            -eye * cam.inv_v[row]
-        }
-        .min(1e3);
-        row_t[row] = t;
-        row_k[row] = if row < first_floor_row { 0.95 } else { 0.92 } * falloff(t);
-    }
+    let rows = scratch.rows.prepare(cam, eye, ceil, &r.ceiling);
+    let first_floor_row = rows.first_floor_row;
+    let (row_t, row_k) = (&rows.t[..h], &rows.k[..h]);
     let ceiling_plain = r.ceiling.pattern == crate::scene::Pattern::Plain;
-    let ceiling_packed = pack_rgb(r.ceiling.base, 1.0);
-    // Floor and (plain) ceiling shading where no contact darkening applies (ao = 1).
-    let mut ceiling_row_rgb = [0u32; super::MAX_HEIGHT];
-    let mut floor_row_kf = [0u32; super::MAX_HEIGHT];
-    for row in 0..h {
-        let kf = ((row_k[row] * 1.0) * 256.0) as u32;
-        ceiling_row_rgb[row] = shade_packed(ceiling_packed, kf);
-        floor_row_kf[row] = kf;
-    }
+    let ceiling_packed = rows.ceiling_packed;
     let sem_of = |instance: u16, class: u8, room: u8| SemanticPixel {
         instance,
         class,
@@ -787,42 +738,48 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
             let mut ceiling_rooms = RoomCursor::new(&spans);
             let nr = cov.take_runs(0, first_floor_row, &mut runs);
             for &(r0, r1) in &runs[..nr] {
-                for row in r0..r1 {
-                    let t = row_t[row];
-                    let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
-                    col.rgb[row] = if ceiling_plain {
-                        if ao >= 1.0 {
-                            ceiling_row_rgb[row]
-                        } else {
-                            shade_packed(ceiling_packed, ((row_k[row] * ao) * 256.0) as u32)
-                        }
-                    } else {
+                let (out, ts, ks) = (&mut col.rgb[r0..r1], &row_t[r0..r1], &row_k[r0..r1]);
+                if ceiling_plain {
+                    ceiling_span::<AVX2>(out, ts, ks, t_term, ceiling_packed);
+                } else {
+                    for ((px, &t), &k) in out.iter_mut().zip(ts).zip(ks) {
+                        let ao = (0.72 + (t_term - t) * 0.9).min(1.0);
                         let q = o + d * t;
                         let texel = pack_rgb(r.ceiling.top_texel(q.x, q.y), 1.0);
-                        shade_packed(texel, ((row_k[row] * ao) * 256.0) as u32)
-                    };
+                        *px = shade_packed(texel, ((k * ao) * 256.0) as u32);
+                    }
                 }
                 if DEPTH {
-                    col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);
+                    col.depth[r0..r1].copy_from_slice(ts);
                 }
                 if SEM {
-                    for (px, &t) in col.sem[r0..r1].iter_mut().zip(&row_t[r0..r1]) {
-                        *px = sem_of(0, CLASS_CEILING, ceiling_rooms.at(t, grid_room));
+                    // Stretches of rows over one room.
+                    let mut row = r0;
+                    while row < r1 {
+                        let room = ceiling_rooms.at(row_t[row], grid_room);
+                        let mut end = row + 1;
+                        while end < r1 && row_t[end] < ceiling_rooms.end {
+                            end += 1;
+                        }
+                        col.sem[row..end].fill(sem_of(0, CLASS_CEILING, room));
+                        row = end;
                     }
                 }
             }
             // Floor rows from the bottom up, darkened just in front of whatever stands on the
             // floor: `ct` is the nearest grounded hit at or beyond the row's distance (else the
-            // terminator), recomputed only when the distance passes it.
+            // terminator), recomputed only when the distance passes it. Rows sharing `ct` and
+            // the room are one span.
             let mut contact = 0usize;
             let mut ct = if n > 0 { f32::NEG_INFINITY } else { t_term };
             let mut floor_rooms = RoomCursor::new(&spans);
             let mut tex_room = u16::MAX;
-            let mut tex = None;
+            let mut tex = &r.floor_fallback;
             let nr = cov.take_runs(first_floor_row, h, &mut runs);
             for &(r0, r1) in runs[..nr].iter().rev() {
-                for row in (r0..r1).rev() {
-                    let t = row_t[row];
+                let mut end = r1;
+                while end > r0 {
+                    let t = row_t[end - 1];
                     if contact < n && ct < t {
                         while contact < n && (hits[contact].t_in < t || !hits[contact].grounded) {
                             contact += 1;
@@ -833,26 +790,33 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                             t_term
                         };
                     }
-                    let ao = (0.6 + (ct - t) * 1.2).min(1.0);
-                    let q = o + d * t;
                     let room = floor_rooms.at(t, grid_room);
                     if room as u16 != tex_room {
                         tex_room = room as u16;
-                        tex = r.floor_tex.get(room as usize);
+                        tex = r.floor_tex.get(room as usize).unwrap_or(&r.floor_fallback);
                     }
-                    let texel = match tex {
-                        Some(tex) => tex.at(q.x, q.y),
-                        None => 0x0080_8080,
-                    };
-                    let kf = if ao >= 1.0 {
-                        floor_row_kf[row]
-                    } else {
-                        ((row_k[row] * ao) * 256.0) as u32
-                    };
-                    col.rgb[row] = shade_packed(texel, kf);
+                    let ct_moves = contact < n;
+                    let mut start = end - 1;
+                    while start > r0 {
+                        let t = row_t[start - 1];
+                        if (ct_moves && ct < t) || !(t < floor_rooms.end) {
+                            break;
+                        }
+                        start -= 1;
+                    }
+                    floor_span::<AVX2>(
+                        &mut col.rgb[start..end],
+                        &row_t[start..end],
+                        &row_k[start..end],
+                        o,
+                        d,
+                        ct,
+                        tex,
+                    );
                     if SEM {
-                        col.sem[row] = sem_of(0, CLASS_FLOOR, room);
+                        col.sem[start..end].fill(sem_of(0, CLASS_FLOOR, room));
                     }
+                    end = start;
                 }
                 if DEPTH {
                     col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);

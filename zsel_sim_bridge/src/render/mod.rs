@@ -6,6 +6,7 @@
 
 mod accel;
 mod column;
+mod lanes;
 mod texture;
 mod trace;
 mod transpose;
@@ -248,6 +249,8 @@ pub struct Renderer {
     rooms: RoomGrid,
     room_wall: Vec<Shader>,
     floor_tex: Vec<Texture>,
+    /// Floor look of pixels outside every room.
+    floor_fallback: Texture,
     wall_tex: Vec<Texture>,
     room_rects: Vec<crate::scene::Rect>,
     ceiling: Shader,
@@ -316,6 +319,7 @@ impl Renderer {
                 .iter()
                 .map(|r| Texture::floor(&r.floor.shader()))
                 .collect(),
+            floor_fallback: Texture::solid(0x0080_8080),
             wall_tex: scene
                 .rooms()
                 .iter()

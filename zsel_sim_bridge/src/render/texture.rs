@@ -3,6 +3,7 @@
 //! whole number of its pattern's periods, so tiling is seamless; wall textures span the wall
 //! height in their second axis (panelling changes with height).
 
+use super::lanes::TileLookup;
 use crate::scene::{Pattern, Shader, TexCoord};
 
 /// A baked texture: `1 << log2_w` texels along u (tiling), `h` along v (tiling when `tile_v`,
@@ -138,6 +139,32 @@ impl Texture {
             texels_per_m_u: tu,
             texels_per_m_v: tv,
             texels,
+        }
+    }
+
+    /// One texel everywhere (floors of rooms without a baked texture).
+    pub fn solid(texel: u32) -> Texture {
+        Texture {
+            log2_w: 0,
+            h: 1,
+            tile_v: true,
+            texels_per_m_u: 1.0,
+            texels_per_m_v: 1.0,
+            texels: vec![texel],
+        }
+    }
+
+    /// The texture as the lane-wise floor kernel reads it (same texel as [`Texture::at`]).
+    #[inline(always)]
+    pub fn tile_lookup(&self) -> TileLookup<'_> {
+        debug_assert!(self.tile_v && (self.h as u32).is_power_of_two());
+        TileLookup {
+            per_m_u: self.texels_per_m_u,
+            per_m_v: self.texels_per_m_v,
+            mask_u: (1 << self.log2_w) - 1,
+            mask_v: self.h - 1,
+            log2_w: self.log2_w,
+            texels: &self.texels,
         }
     }
 

@@ -1,0 +1,348 @@
+//! Lane-wise span kernels: the per-pixel loops of room walls, floors and plain ceilings
+//! written once ([`span_kernels`]) over a small set of vector operations and instantiated
+//! for SSE2 (4 lanes, part of x86-64) and AVX2 (8 lanes, for the AVX2 build of the frame
+//! loop). Each kernel does the float operations of its scalar loop in the frame loop lane by
+//! lane, in the same order (no FMA; `min`/`max` with the bound second, which is what SSE
+//! returns for NaN, as `f32::min`/`max` do), so every build gives the same bytes. A kernel
+//! starts at pixel `from`, stops before a partial vector and returns where it stopped; the
+//! scalar loop finishes the span.
+
+/// Added before truncating to an integer, so truncation is the floor for coordinates above
+/// −2^20 (see `texture::floor_bounded`).
+const OFF: f32 = 1_048_576.0;
+
+/// A floor texture as the floor kernel reads it: texel (i, j) of a tiling power-of-two grid
+/// is `texels[(j << log2_w) | i]`.
+#[derive(Clone, Copy)]
+pub(super) struct TileLookup<'a> {
+    pub per_m_u: f32,
+    pub per_m_v: f32,
+    pub mask_u: i32,
+    pub mask_v: i32,
+    pub log2_w: u32,
+    pub texels: &'a [u32],
+}
+
+/// The kernels, given the vector type `F` (f32 lanes), `I` (i32 lanes), lane count `N` and
+/// the operations in scope; `$attr` are the attributes each kernel needs (inlining, or the
+/// target feature its operations need).
+macro_rules! span_kernels {
+    ($(#[$attr:meta])*) => {
+        /// Room-wall pixels: texel `clamp(floor(j0 + v·dj))` of a baked wall column, shaded
+        /// by `kf / 256`.
+        ///
+        /// # Safety
+        /// The CPU must have the instructions of this module; `texels` must be non-empty.
+        $(#[$attr])*
+        pub unsafe fn wall(
+            out: &mut [u32],
+            v: &[f32],
+            texels: &[u32],
+            j0: f32,
+            dj: f32,
+            kf: u32,
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(v.len());
+            let hi = OFF + (texels.len() - 1) as f32;
+            let (vj0, vdj, voff, vhi) = (splat(j0), splat(dj), splat(OFF), splat(hi));
+            let ioff = splat_i(OFF as i32);
+            let vkf = splat_i(kf as i32);
+            let mut i = from;
+            while i + N <= n {
+                let y = add(add(vj0, mul(load(v.as_ptr().add(i)), vdj)), voff);
+                let j = sub_i(cvtt(min(max(y, voff), vhi)), ioff);
+                store(out.as_mut_ptr().add(i), shade(gather(texels, j), vkf));
+                i += N;
+            }
+            i
+        }
+
+        /// Floor pixels at distances `t` with row brightness `k`: texel at `o + d·t` of a
+        /// tiling floor texture, darkened by `ao = min(0.6 + (ct − t)·1.2, 1)` in front of
+        /// the contact distance `ct`, shaded by `(k·ao)·256`.
+        ///
+        /// # Safety
+        /// As [`wall`]; `tex` must index inside its texels for every (i, j).
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn floor(
+            out: &mut [u32],
+            t: &[f32],
+            k: &[f32],
+            o: Vec2,
+            d: Vec2,
+            ct: f32,
+            tex: &TileLookup<'_>,
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(t.len()).min(k.len());
+            let (vox, voy, vdx, vdy) = (splat(o.x), splat(o.y), splat(d.x), splat(d.y));
+            let (vtu, vtv, voff) = (splat(tex.per_m_u), splat(tex.per_m_v), splat(OFF));
+            let (ioff, mu, mv) = (splat_i(OFF as i32), splat_i(tex.mask_u), splat_i(tex.mask_v));
+            let (vct, one, zero) = (splat(ct), splat(1.0), splat(0.0));
+            let mut i = from;
+            while i + N <= n {
+                let vt = load(t.as_ptr().add(i));
+                let ao = min(add(splat(0.6), mul(sub(vct, vt), splat(1.2))), one);
+                let qx = add(vox, mul(vdx, vt));
+                let qy = add(voy, mul(vdy, vt));
+                let ti = and_i(sub_i(cvtt(add(mul(qx, vtu), voff)), ioff), mu);
+                let tj = and_i(sub_i(cvtt(add(mul(qy, vtv), voff)), ioff), mv);
+                let texel = gather(tex.texels, or_i(shl_i(tj, tex.log2_w), ti));
+                let kf = cvtt(max(mul(mul(load(k.as_ptr().add(i)), ao), splat(256.0)), zero));
+                store(out.as_mut_ptr().add(i), shade(texel, kf));
+                i += N;
+            }
+            i
+        }
+
+        /// Plain-ceiling pixels: `packed` shaded by `(k·ao)·256` with
+        /// `ao = min(0.72 + (t_term − t)·0.9, 1)` (darker toward the wall ahead).
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn ceiling(
+            out: &mut [u32],
+            t: &[f32],
+            k: &[f32],
+            t_term: f32,
+            packed: u32,
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(t.len()).min(k.len());
+            let (vtt, one, zero) = (splat(t_term), splat(1.0), splat(0.0));
+            let colour = splat_i(packed as i32);
+            let mut i = from;
+            while i + N <= n {
+                let vt = load(t.as_ptr().add(i));
+                let ao = min(add(splat(0.72), mul(sub(vtt, vt), splat(0.9))), one);
+                let kf = cvtt(max(mul(mul(load(k.as_ptr().add(i)), ao), splat(256.0)), zero));
+                store(out.as_mut_ptr().add(i), shade(colour, kf));
+                i += N;
+            }
+            i
+        }
+    };
+}
+
+/// Four lanes (SSE2).
+#[cfg(target_arch = "x86_64")]
+pub(super) mod sse2 {
+    use super::{TileLookup, OFF};
+    use glam::Vec2;
+    use std::arch::x86_64::*;
+
+    type F = __m128;
+    type I = __m128i;
+    const N: usize = 4;
+
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> F {
+        _mm_set1_ps(x)
+    }
+    #[inline(always)]
+    unsafe fn splat_i(x: i32) -> I {
+        _mm_set1_epi32(x)
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> F {
+        _mm_loadu_ps(p)
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut u32, x: I) {
+        _mm_storeu_si128(p as *mut I, x)
+    }
+    #[inline(always)]
+    unsafe fn add(a: F, b: F) -> F {
+        _mm_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: F, b: F) -> F {
+        _mm_sub_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: F, b: F) -> F {
+        _mm_mul_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn min(a: F, b: F) -> F {
+        _mm_min_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn max(a: F, b: F) -> F {
+        _mm_max_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn cvtt(a: F) -> I {
+        _mm_cvttps_epi32(a)
+    }
+    #[inline(always)]
+    unsafe fn sub_i(a: I, b: I) -> I {
+        _mm_sub_epi32(a, b)
+    }
+    #[inline(always)]
+    unsafe fn and_i(a: I, b: I) -> I {
+        _mm_and_si128(a, b)
+    }
+    #[inline(always)]
+    unsafe fn or_i(a: I, b: I) -> I {
+        _mm_or_si128(a, b)
+    }
+    #[inline(always)]
+    unsafe fn shl_i(a: I, count: u32) -> I {
+        _mm_sll_epi32(a, _mm_cvtsi32_si128(count as i32))
+    }
+    /// `texels[idx]` per lane (indices must be in bounds).
+    #[inline(always)]
+    unsafe fn gather(texels: &[u32], idx: I) -> I {
+        let mut j = [0u32; N];
+        _mm_storeu_si128(j.as_mut_ptr() as *mut I, idx);
+        let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
+        _mm_setr_epi32(t(0), t(1), t(2), t(3))
+    }
+    /// Each channel of each packed texel times its lane's `kf` (≤ 256), shifted right by 8:
+    /// channel·kf fits 16 bits, so 16-bit lane multiplies give `shade_packed`'s bytes.
+    #[inline(always)]
+    unsafe fn shade(texel: I, kf: I) -> I {
+        let zero = _mm_setzero_si128();
+        let k16 = _mm_or_si128(kf, _mm_slli_epi32(kf, 16));
+        let lo = _mm_mullo_epi16(_mm_unpacklo_epi8(texel, zero), _mm_unpacklo_epi32(k16, k16));
+        let hi = _mm_mullo_epi16(_mm_unpackhi_epi8(texel, zero), _mm_unpackhi_epi32(k16, k16));
+        let px = _mm_packus_epi16(_mm_srli_epi16(lo, 8), _mm_srli_epi16(hi, 8));
+        _mm_and_si128(px, _mm_set1_epi32(0x00FF_FFFF))
+    }
+
+    span_kernels!(#[inline(always)]);
+}
+
+/// Eight lanes (AVX2; 128-bit halves unpack and pack in place, so pixel order is kept).
+#[cfg(target_arch = "x86_64")]
+pub(super) mod avx2 {
+    use super::{TileLookup, OFF};
+    use glam::Vec2;
+    use std::arch::x86_64::*;
+
+    type F = __m256;
+    type I = __m256i;
+    const N: usize = 8;
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn splat(x: f32) -> F {
+        _mm256_set1_ps(x)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn splat_i(x: i32) -> I {
+        _mm256_set1_epi32(x)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load(p: *const f32) -> F {
+        _mm256_loadu_ps(p)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn store(p: *mut u32, x: I) {
+        _mm256_storeu_si256(p as *mut I, x)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn add(a: F, b: F) -> F {
+        _mm256_add_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn sub(a: F, b: F) -> F {
+        _mm256_sub_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn mul(a: F, b: F) -> F {
+        _mm256_mul_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn min(a: F, b: F) -> F {
+        _mm256_min_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn max(a: F, b: F) -> F {
+        _mm256_max_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn cvtt(a: F) -> I {
+        _mm256_cvttps_epi32(a)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn sub_i(a: I, b: I) -> I {
+        _mm256_sub_epi32(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn and_i(a: I, b: I) -> I {
+        _mm256_and_si256(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn or_i(a: I, b: I) -> I {
+        _mm256_or_si256(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn shl_i(a: I, count: u32) -> I {
+        _mm256_sll_epi32(a, _mm_cvtsi32_si128(count as i32))
+    }
+    /// `texels[idx]` per lane by a hardware gather (indices must be in bounds).
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn gather(texels: &[u32], idx: I) -> I {
+        _mm256_i32gather_epi32::<4>(texels.as_ptr() as *const i32, idx)
+    }
+    /// As `sse2::shade`, per 128-bit half.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn shade(texel: I, kf: I) -> I {
+        let zero = _mm256_setzero_si256();
+        let k16 = _mm256_or_si256(kf, _mm256_slli_epi32(kf, 16));
+        let lo = _mm256_mullo_epi16(
+            _mm256_unpacklo_epi8(texel, zero),
+            _mm256_unpacklo_epi32(k16, k16),
+        );
+        let hi = _mm256_mullo_epi16(
+            _mm256_unpackhi_epi8(texel, zero),
+            _mm256_unpackhi_epi32(k16, k16),
+        );
+        let px = _mm256_packus_epi16(_mm256_srli_epi16(lo, 8), _mm256_srli_epi16(hi, 8));
+        _mm256_and_si256(px, _mm256_set1_epi32(0x00FF_FFFF))
+    }
+
+    span_kernels!(#[target_feature(enable = "avx2")] #[inline]);
+}
+
+/// Runs `$kernel` from `lanes::avx2` (when `$avx2`) then `lanes::sse2` over a span from
+/// pixel 0 and evaluates to the first pixel left for the scalar loop (0 off x86-64).
+macro_rules! run_lanes {
+    ($avx2:expr, $kernel:ident($($arg:expr),* $(,)?)) => {{
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of x86-64; AVX2 is only asked for by the AVX2 build of the
+        // frame loop; the caller upholds the kernel's argument contract.
+        let done = unsafe {
+            let from = if $avx2 {
+                super::lanes::avx2::$kernel($($arg,)* 0)
+            } else {
+                0
+            };
+            super::lanes::sse2::$kernel($($arg,)* from)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = 0usize;
+        done
+    }};
+}
+pub(super) use run_lanes;
