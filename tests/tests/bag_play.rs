@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use zsel_e2e::check_rrd;
 use zsel_msgs::builtin_interfaces::Time;
 use zsel_msgs::sensor_msgs::Image;
 use zsel_msgs::std_msgs::{Header, String as RosString};
@@ -129,7 +130,7 @@ fn offline_agent_playback_writes_and_prints_one_action_per_frame() {
         assert!((sum - 1.0).abs() < 1e-4, "probabilities sum to {sum}");
         assert_eq!(nav.action_name, nav.action().unwrap().name());
     }
-    check_rrd(
+    let (ok, out) = check_rrd(
         &rrd,
         &[
             "/camera",
@@ -139,28 +140,7 @@ fn offline_agent_playback_writes_and_prints_one_action_per_frame() {
             "/policy/action",
         ],
     );
-}
-
-/// Checks an .rrd with tests/python/check_rrd.py and the venv's rerun CLI (needs ZSEL_PYTHON).
-fn check_rrd(rrd: &Path, entities: &[&str]) {
-    let python = PathBuf::from(std::env::var_os("ZSEL_PYTHON").expect(
-        "ZSEL_PYTHON is not set: run scripts/test.sh, or scripts/setup_python.sh and export ZSEL_PYTHON=$PWD/.venv/bin/python",
-    ));
-    let cli = python.parent().unwrap().join("rerun");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
-    let out = Command::new(&python)
-        .arg(script)
-        .arg(&cli)
-        .arg(rrd)
-        .args(entities)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{text}");
+    assert!(ok, "{out}");
 }
 
 #[test]

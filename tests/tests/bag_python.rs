@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use serde_json::json;
+use zsel_e2e::run_python_check;
 use zsel_msgs::builtin_interfaces::Time;
 use zsel_msgs::sensor_msgs::Image;
 use zsel_msgs::std_msgs::{Header, String as RosString};
@@ -17,17 +18,6 @@ use zsel_node::bag::{
 };
 
 const T0: u64 = 1_765_000_000_000_000_000;
-
-fn python() -> PathBuf {
-    match std::env::var_os("ZSEL_PYTHON") {
-        Some(p) if Path::new(&p).exists() => PathBuf::from(p),
-        Some(p) => panic!("ZSEL_PYTHON={p:?} does not exist: run scripts/setup_python.sh"),
-        None => panic!(
-            "ZSEL_PYTHON is not set: run scripts/test.sh, or scripts/setup_python.sh and \
-             export ZSEL_PYTHON=$PWD/.venv/bin/python"
-        ),
-    }
-}
 
 fn out_dir(test: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("zsel_bag_python_{}_{test}", std::process::id()));
@@ -197,20 +187,10 @@ fn write_sample_bag(path: &Path, distro: RosDistro) -> Expected {
 fn check_bag(mode: &str, bag: &Path, exp: &Expected) -> (bool, String) {
     let json = bag.with_extension(format!("{mode}.expected.json"));
     exp.save(&json);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_bag.py");
-    let out = Command::new(python())
-        .arg(script)
-        .arg(mode)
-        .arg(bag)
-        .arg(&json)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.success(), text)
+    run_python_check(
+        "check_bag.py",
+        &[mode.as_ref(), bag.as_os_str(), json.as_os_str()],
+    )
 }
 
 #[test]

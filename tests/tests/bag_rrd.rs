@@ -2,47 +2,9 @@
 //! crate's version (`rrd verify` must verify one file; `rrd print` lists the entity paths).
 //! Needs ZSEL_PYTHON (scripts/test.sh sets it).
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
+use zsel_e2e::check_rrd;
 use zsel_msgs::Action;
 use zsel_node::viz::{Viz, VizGoal, VizImage, VizStep, VizTopDown};
-
-fn python() -> PathBuf {
-    match std::env::var_os("ZSEL_PYTHON") {
-        Some(p) if Path::new(&p).exists() => PathBuf::from(p),
-        Some(p) => panic!("ZSEL_PYTHON={p:?} does not exist: run scripts/setup_python.sh"),
-        None => panic!(
-            "ZSEL_PYTHON is not set: run scripts/test.sh, or scripts/setup_python.sh and \
-             export ZSEL_PYTHON=$PWD/.venv/bin/python"
-        ),
-    }
-}
-
-/// Runs check_rrd.py with the venv's `rerun` CLI; returns (success, output).
-fn check_rrd(rrd: &Path, entities: &[&str]) -> (bool, String) {
-    let python = python();
-    let cli = python.parent().unwrap().join("rerun");
-    assert!(
-        cli.exists(),
-        "{} missing: the venv lacks rerun-sdk",
-        cli.display()
-    );
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
-    let out = Command::new(&python)
-        .arg(script)
-        .arg(&cli)
-        .arg(rrd)
-        .args(entities)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.success(), text)
-}
 
 #[test]
 fn a_run_recording_verifies_and_lists_its_entities() {

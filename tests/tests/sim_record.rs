@@ -3,11 +3,10 @@
 //! QoS it used and decodes with our reader; the .rrd is checked with the `rerun` CLI of the
 //! PyPI rerun-sdk (needs ZSEL_PYTHON); SIGTERM mid-run still leaves a finished bag.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 use std::time::Duration;
 
-use zsel_e2e::{bin_path, fixture_model, python, scratch_dir, unique_domain, Proc};
+use zsel_e2e::{bin_path, check_rrd, fixture_model, scratch_dir, unique_domain, Proc};
 use zsel_msgs::geometry_msgs::PoseStamped;
 use zsel_msgs::sensor_msgs::Image;
 use zsel_msgs::{std_msgs, EpisodeInfo, EpisodeResult, NavAction, NavStatus};
@@ -40,31 +39,6 @@ fn start(tag: &str, episodes: usize, extra: &[&str]) -> (Proc, Proc, PathBuf) {
     args.extend_from_slice(extra);
     let sim = Proc::spawn(&bin_path("zsel_sim_bridge"), &args, domain, &dir).unwrap();
     (node, sim, dir)
-}
-
-/// Runs check_rrd.py with the venv's `rerun` CLI; returns (success, output).
-fn check_rrd(rrd: &Path, entities: &[&str]) -> (bool, String) {
-    let python = python();
-    let cli = python.parent().unwrap().join("rerun");
-    assert!(
-        cli.exists(),
-        "{} missing: the venv lacks rerun-sdk",
-        cli.display()
-    );
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rrd.py");
-    let out = Command::new(&python)
-        .arg(script)
-        .arg(&cli)
-        .arg(rrd)
-        .args(entities)
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.success(), text)
 }
 
 #[test]
@@ -211,12 +185,12 @@ fn sigterm_mid_run_leaves_a_finished_bag() {
             .map_or(0, |t| t.message_count)
             > 0
     );
-    let decoded = reader
+    let decoded: Vec<EpisodeResult> = reader
         .messages()
         .unwrap()
         .map(|m| m.unwrap())
         .filter(|m| &*m.topic == "/episode/result")
         .map(|m| m.decode::<EpisodeResult>().unwrap())
-        .count() as u64;
-    assert_eq!(decoded, results);
+        .collect();
+    assert_eq!(decoded.len() as u64, results);
 }
