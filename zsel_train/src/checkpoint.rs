@@ -127,6 +127,26 @@ pub fn load_varmap(
     Ok(())
 }
 
+/// Restores a stage when resuming from its checkpoint at `ckpt`: every `(vars, prefix)` part and
+/// the optimiser's moments (`adam.`). Returns the saved progress, or `None` for a fresh start
+/// (not resuming, or no checkpoint yet).
+pub fn resume_stage<S: DeserializeOwned>(
+    ckpt: &Path,
+    resume: bool,
+    parts: &[(&VarMap, &str)],
+    opt: &mut crate::optim::Adam,
+) -> Result<Option<S>> {
+    if !resume || !ckpt.exists() {
+        return Ok(None);
+    }
+    let (tensors, state): (_, S) = load(ckpt)?;
+    for (vars, prefix) in parts {
+        load_varmap(vars, &tensors, prefix, ckpt)?;
+    }
+    opt.load_state(&tensors, "adam.")?;
+    Ok(Some(state))
+}
+
 /// Named variables of a VarMap, excluding the input statistics (`normalize.*`), which are
 /// updated from data, never by the optimiser.
 pub fn trainable_vars(vars: &VarMap) -> Vec<(String, Var)> {

@@ -12,7 +12,7 @@ use candle_nn::VarMap;
 use serde::{Deserialize, Serialize};
 use zsel_node::goal::GoalEncoder;
 
-use crate::checkpoint::{load, load_varmap, save_atomic, trainable_vars, varmap_tensors};
+use crate::checkpoint::{resume_stage, save_atomic, trainable_vars, varmap_tensors};
 use crate::csv_log::CsvLog;
 use crate::curves::{plot_csv, Panel};
 use crate::optim::{clip_grad_norm, Adam, AdamConfig};
@@ -166,14 +166,10 @@ pub fn train_distill(
         },
     )?;
     let ckpt = dir.checkpoint();
-    let resumed = resume && ckpt.exists();
-    let mut state = DistillState::default();
-    if resumed {
-        let (tensors, s): (_, DistillState) = load(&ckpt)?;
-        load_varmap(vars, &tensors, "encoder.", &ckpt)?;
-        opt.load_state(&tensors, "adam.")?;
-        state = s;
-    }
+    let restored: Option<DistillState> =
+        resume_stage(&ckpt, resume, &[(vars, "encoder.")], &mut opt)?;
+    let resumed = restored.is_some();
+    let mut state = restored.unwrap_or_default();
     if state.step >= steps {
         return Ok(state);
     }

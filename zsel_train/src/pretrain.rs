@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use zsel_msgs::{ObjectCategory, RoomType};
 use zsel_node::nn::{seeded_var_builder, VisualEncoder};
 
-use crate::checkpoint::{load, load_varmap, save_atomic, trainable_vars, varmap_tensors};
+use crate::checkpoint::{resume_stage, save_atomic, trainable_vars, varmap_tensors};
 use crate::config::PretrainConfig;
 use crate::csv_log::CsvLog;
 use crate::curves::{plot_csv, Panel};
@@ -283,15 +283,14 @@ pub fn train_pretrain(
         },
     )?;
     let ckpt = dir.checkpoint();
-    let resumed = resume && ckpt.exists();
-    let mut state = PretrainState::default();
-    if resumed {
-        let (tensors, s): (_, PretrainState) = load(&ckpt)?;
-        load_varmap(enc_vars, &tensors, "encoder.", &ckpt)?;
-        load_varmap(&heads.vars, &tensors, "heads.", &ckpt)?;
-        opt.load_state(&tensors, "adam.")?;
-        state = s;
-    }
+    let restored: Option<PretrainState> = resume_stage(
+        &ckpt,
+        resume,
+        &[(enc_vars, "encoder."), (&heads.vars, "heads.")],
+        &mut opt,
+    )?;
+    let resumed = restored.is_some();
+    let mut state = restored.unwrap_or_default();
     if state.step >= cfg.steps {
         return Ok(state);
     }

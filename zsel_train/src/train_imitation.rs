@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use zsel_node::model_files::Part;
 use zsel_node::nn::Policy;
 
-use crate::checkpoint::{load, load_varmap, save_atomic, trainable_vars, varmap_tensors};
+use crate::checkpoint::{resume_stage, save_atomic, trainable_vars, varmap_tensors};
 use crate::collect::{Acting, Collector, FrozenEncoders};
 use crate::config::ImitationConfig;
 use crate::csv_log::CsvLog;
@@ -102,14 +102,10 @@ pub fn train_imitation<E: TrainEnvs>(
         },
     )?;
     let ckpt = dir.checkpoint();
-    let resumed = resume && ckpt.exists();
-    let mut state = ImitationState::default();
-    if resumed {
-        let (tensors, s): (_, ImitationState) = load(&ckpt)?;
-        load_varmap(&policy.vars, &tensors, "policy.", &ckpt)?;
-        opt.load_state(&tensors, "adam.")?;
-        state = s;
-    }
+    let restored: Option<ImitationState> =
+        resume_stage(&ckpt, resume, &[(&policy.vars, "policy.")], &mut opt)?;
+    let resumed = restored.is_some();
+    let mut state = restored.unwrap_or_default();
     if state.rounds >= cfg.rounds {
         return Ok(state);
     }

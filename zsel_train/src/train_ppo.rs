@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use zsel_node::model_files::Part;
 use zsel_node::nn::Policy;
 
-use crate::checkpoint::{load, load_varmap, save_atomic, trainable_vars, varmap_tensors};
+use crate::checkpoint::{load, resume_stage, save_atomic, trainable_vars, varmap_tensors};
 use crate::collect::{Acting, Collector, FrozenEncoders};
 use crate::config::PpoConfig;
 use crate::csv_log::CsvLog;
@@ -106,15 +106,11 @@ pub fn train_ppo<E: TrainEnvs>(
             ..Default::default()
         },
     )?;
-    let mut state = PpoState::default();
     let ckpt = dir.checkpoint();
-    let resumed = resume && ckpt.exists();
-    if resumed {
-        let (tensors, s): (_, PpoState) = load(&ckpt)?;
-        load_varmap(&policy.vars, &tensors, "policy.", &ckpt)?;
-        opt.load_state(&tensors, "adam.")?;
-        state = s;
-    }
+    let restored: Option<PpoState> =
+        resume_stage(&ckpt, resume, &[(&policy.vars, "policy.")], &mut opt)?;
+    let resumed = restored.is_some();
+    let mut state = restored.unwrap_or_default();
     if state.env_steps >= cfg.total_env_steps {
         return Ok(state);
     }
