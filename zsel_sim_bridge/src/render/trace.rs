@@ -30,6 +30,8 @@ pub(super) struct RenderPrism {
     pub room: u8,
     /// Floor-to-ceiling wall: nothing behind it can be seen.
     terminator: bool,
+    /// Radius of a circle about `center` holding the footprint.
+    radius: f32,
 }
 
 impl RenderPrism {
@@ -58,6 +60,7 @@ impl RenderPrism {
             center,
             axis,
             half,
+            radius: if is_cylinder { half.x } else { half.length() } * (1.0 + 1e-5) + 1e-4,
             z0,
             z1,
             material,
@@ -181,12 +184,19 @@ impl ViewPrisms {
         // In-view points nearer the image plane than `z_near` are within NEAR of the camera.
         let z_near = NEAR / (1.0 + tan_h * tan_h).sqrt();
         let last = w as f32 - 1.0;
+        // A circle this far (times its radius) past a side of the view wedge is out of view.
+        let side = (1.0 + tan_h * tan_h).sqrt() * (1.0 + 1e-5);
         // Column of image-plane coordinate s (inverse of `Camera::col_u`).
         let col_of = |s: f32| (s / tan_h + 1.0) * (w as f32 * 0.5) - 0.5;
         for (i, p) in prisms.iter().enumerate() {
             let rel = p.center - o;
             let depth = rel.dot(fwd);
             let lateral = rel.dot(right);
+            // Cheap rejections first: wholly behind the camera, or beside the view.
+            let reach = p.radius * side + 1e-3;
+            if depth + p.radius < -1e-3 || lateral.abs() - tan_h * depth > reach {
+                continue;
+            }
             // Footprint in camera coordinates (lateral, depth): centre and half-axes.
             let (ea, eb, dist) = if p.is_cylinder {
                 let r = p.half.x;

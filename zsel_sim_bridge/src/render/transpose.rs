@@ -30,7 +30,7 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     assert!(!SEM || (s_sem.len() >= bw * h && sem.len() >= w * h));
     let mut row = 0;
     #[cfg(target_arch = "x86_64")]
-    if AVX2 && bw == BLOCK && (DEPTH || SEM) {
+    if AVX2 && bw == BLOCK {
         while row + 8 <= h {
             // SAFETY: rows row..row+8 of the BLOCK scratch columns and of frame columns
             // c0..c0+BLOCK are in bounds per the asserts above; AVX2 is only asked for by
@@ -54,15 +54,13 @@ pub(super) fn copy_out<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         w,
                     );
                 }
-                for k in [row, row + 4] {
-                    sse2::rgb_rows(
-                        s_rgb.as_ptr(),
-                        h,
-                        k,
-                        rgb.as_mut_ptr().add((k * w + c0) * 3),
-                        w * 3,
-                    );
-                }
+                avx2::rgb8_rows(
+                    s_rgb.as_ptr(),
+                    h,
+                    row,
+                    rgb.as_mut_ptr().add((row * w + c0) * 3),
+                    w * 3,
+                );
             }
             row += 8;
         }
@@ -127,21 +125,15 @@ mod avx2 {
     use super::BLOCK;
     use std::arch::x86_64::*;
 
-    /// Transposes rows `row..row+8` of the BLOCK scratch columns (column `lc` at
-    /// `src + lc*h`) into 8 destination rows of BLOCK words, `dst_stride` words apart.
+    /// Rows `row..row+8` of the BLOCK scratch columns (column `lc` at `src + lc*h`), as
+    /// eight vectors of BLOCK words, one per row.
     ///
     /// # Safety
     /// The CPU must support AVX2; `src` must hold BLOCK columns of `h` words with
-    /// `row + 8 <= h`; `dst` must be writable for 8 rows of BLOCK words at `dst_stride`.
+    /// `row + 8 <= h`.
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub unsafe fn tile8_rows(
-        src: *const u32,
-        h: usize,
-        row: usize,
-        dst: *mut u32,
-        dst_stride: usize,
-    ) {
+    unsafe fn transpose8(src: *const u32, h: usize, row: usize) -> [__m256i; 8] {
         const _: () = assert!(BLOCK == 8);
         // c[k]: column k, rows 0..3 in the low lane and 4..7 in the high lane.
         let c: [__m256i; 8] =
@@ -164,11 +156,65 @@ mod avx2 {
             _mm256_unpacklo_epi64(t5, t7),
             _mm256_unpackhi_epi64(t5, t7),
         ];
-        for k in 0..4 {
-            let top = _mm256_permute2x128_si256::<0x20>(u[k], v[k]);
-            let bottom = _mm256_permute2x128_si256::<0x31>(u[k], v[k]);
-            _mm256_storeu_si256(dst.add(k * dst_stride) as *mut __m256i, top);
-            _mm256_storeu_si256(dst.add((k + 4) * dst_stride) as *mut __m256i, bottom);
+        std::array::from_fn(|k| {
+            if k < 4 {
+                _mm256_permute2x128_si256::<0x20>(u[k], v[k])
+            } else {
+                _mm256_permute2x128_si256::<0x31>(u[k - 4], v[k - 4])
+            }
+        })
+    }
+
+    /// Transposes rows `row..row+8` of the BLOCK scratch columns into 8 destination rows of
+    /// BLOCK words, `dst_stride` words apart.
+    ///
+    /// # Safety
+    /// As [`transpose8`]; `dst` must be writable for 8 rows of BLOCK words at `dst_stride`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn tile8_rows(
+        src: *const u32,
+        h: usize,
+        row: usize,
+        dst: *mut u32,
+        dst_stride: usize,
+    ) {
+        for (k, r) in transpose8(src, h, row).iter().enumerate() {
+            _mm256_storeu_si256(dst.add(k * dst_stride) as *mut __m256i, *r);
+        }
+    }
+
+    /// Transposes rows `row..row+8` of the BLOCK scratch columns of packed 0x00BBGGRR words
+    /// into 8 rows of `3*BLOCK` RGB bytes at `dst`, `dst_stride` bytes apart; writes nothing
+    /// outside them.
+    ///
+    /// # Safety
+    /// As [`transpose8`]; `dst` must be writable for 8 rows of `3*BLOCK` bytes at
+    /// `dst_stride`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub unsafe fn rgb8_rows(
+        src: *const u32,
+        h: usize,
+        row: usize,
+        dst: *mut u8,
+        dst_stride: usize,
+    ) {
+        // Per 128-bit half: the 3 colour bytes of its 4 pixels to the front (12 bytes).
+        let compact = _mm256_setr_epi8(
+            0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12,
+            13, 14, -1, -1, -1, -1,
+        );
+        // The two 12-byte halves next to each other (24 bytes).
+        let join = _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 7, 7);
+        for (k, r) in transpose8(src, h, row).iter().enumerate() {
+            let packed = _mm256_permutevar8x32_epi32(_mm256_shuffle_epi8(*r, compact), join);
+            let d = dst.add(k * dst_stride);
+            _mm_storeu_si128(d as *mut __m128i, _mm256_castsi256_si128(packed));
+            _mm_storel_epi64(
+                d.add(16) as *mut __m128i,
+                _mm256_extracti128_si256::<1>(packed),
+            );
         }
     }
 }
