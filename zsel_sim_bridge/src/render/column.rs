@@ -313,10 +313,26 @@ impl FaceRun {
     }
 }
 
-/// Packs float channels in 0..=255 (clamped).
+/// Packs float channels times `k` as bytes 0x00BBGGRR, each `(c·k) as u8` (truncated,
+/// saturating at 0 and 255, NaN to 0).
 #[inline(always)]
 fn pack_rgb(c: [f32; 3], k: f32) -> u32 {
-    (c[0] * k) as u8 as u32 | ((c[1] * k) as u8 as u32) << 8 | ((c[2] * k) as u8 as u32) << 16
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE2 is part of x86-64.
+    unsafe {
+        use std::arch::x86_64::*;
+        // The three channels in one vector: the same multiply, then `max` with 0 second
+        // (NaN gives 0) and `min` with 255, so truncation is `as u8`'s.
+        let x = _mm_mul_ps(_mm_setr_ps(c[0], c[1], c[2], 0.0), _mm_set1_ps(k));
+        let x = _mm_min_ps(_mm_max_ps(x, _mm_setzero_ps()), _mm_set1_ps(255.0));
+        let i = _mm_cvttps_epi32(x);
+        let bytes = _mm_packus_epi16(_mm_packs_epi32(i, i), _mm_setzero_si128());
+        _mm_cvtsi128_si32(bytes) as u32 & 0x00FF_FFFF
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        (c[0] * k) as u8 as u32 | ((c[1] * k) as u8 as u32) << 8 | ((c[2] * k) as u8 as u32) << 16
+    }
 }
 
 #[inline(always)]
@@ -757,10 +773,9 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                     let mut row = r0;
                     while row < r1 {
                         let room = ceiling_rooms.at(row_t[row], grid_room);
-                        let mut end = row + 1;
-                        while end < r1 && row_t[end] < ceiling_rooms.end {
-                            end += 1;
-                        }
+                        // Distances grow down the ceiling rows.
+                        let room_end = ceiling_rooms.end;
+                        let end = row + 1 + row_t[row + 1..r1].partition_point(|&t| t < room_end);
                         col.sem[row..end].fill(sem_of(0, CLASS_CEILING, room));
                         row = end;
                     }
@@ -795,15 +810,12 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         tex_room = room as u16;
                         tex = r.floor_tex.get(room as usize).unwrap_or(&r.floor_fallback);
                     }
-                    let ct_moves = contact < n;
-                    let mut start = end - 1;
-                    while start > r0 {
-                        let t = row_t[start - 1];
-                        if (ct_moves && ct < t) || !(t < floor_rooms.end) {
-                            break;
-                        }
-                        start -= 1;
-                    }
+                    // Distances grow up the floor rows: the span reaches up to the last row
+                    // keeping `ct` (not passing it while it can move) and the room.
+                    let (ct_moves, room_end) = (contact < n, floor_rooms.end);
+                    let start = r0
+                        + row_t[r0..end - 1]
+                            .partition_point(|&t| (ct_moves && ct < t) || !(t < room_end));
                     floor_span::<AVX2>(
                         &mut col.rgb[start..end],
                         &row_t[start..end],

@@ -148,8 +148,10 @@ struct Entry {
 #[derive(Default)]
 pub(super) struct ViewPrisms {
     prisms: Vec<FramePrism>,
-    /// (depth bound, first column, last column, index into `prisms`), unsorted.
+    /// (depth bound, first column, last column, index into `prisms`), in `prisms` order.
     order: Vec<Entry>,
+    /// Sort keys of `order`.
+    keys: Vec<u64>,
     blocks: Vec<Vec<Entry>>,
 }
 
@@ -245,12 +247,13 @@ impl ViewPrisms {
                 if !(s_lo <= s_hi) {
                     continue;
                 }
-                let c_lo = col_of(s_lo).floor() - 1.0;
-                let c_hi = col_of(s_hi).ceil() + 1.0;
-                if c_hi < 0.0 || c_lo > last {
+                // One column of margin each side; clamped before rounding (no libm call).
+                let c_lo = col_of(s_lo).max(-2.0) as i32 - 2;
+                let c_hi = col_of(s_hi).min(last + 2.0) as i32 + 2;
+                if c_hi < 0 || c_lo > last as i32 {
                     continue;
                 }
-                (c_lo.max(0.0) as usize, c_hi.min(last) as usize)
+                (c_lo.max(0) as usize, c_hi.min(last as i32) as usize)
             };
             let index = self.prisms.len() as u32;
             self.prisms.push(FramePrism::new(p, i as u32, o));
@@ -261,12 +264,23 @@ impl ViewPrisms {
                 index,
             });
         }
-        self.order
-            .sort_unstable_by(|a, b| a.t_min.total_cmp(&b.t_min).then(a.index.cmp(&b.index)));
-        for e in &self.order {
+        // Sorted by (depth bound, index) as one integer key each.
+        self.keys.clear();
+        self.keys.extend(self.order.iter().map(|e| {
+            let bits = e.t_min.to_bits();
+            let ordered = if bits >> 31 == 1 {
+                !bits
+            } else {
+                bits | 1 << 31
+            };
+            (ordered as u64) << 32 | e.index as u64
+        }));
+        self.keys.sort_unstable();
+        for &key in &self.keys {
+            let e = self.order[key as u32 as usize];
             let (b0, b1) = (e.col_lo as usize / BLOCK, e.col_hi as usize / BLOCK);
             for b in &mut self.blocks[b0..=b1] {
-                b.push(*e);
+                b.push(e);
             }
         }
     }
