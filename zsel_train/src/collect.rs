@@ -27,13 +27,28 @@ pub struct FrozenEncoders<'a> {
     pub goal: EncodeFn<'a>,
 }
 
+/// Index of STOP in `Action::ALL`.
+const STOP: usize = Action::Stop as usize;
+
+/// The action DAgger executes: the oracle's `label` on an oracle draw, else the learner's
+/// `sampled` action — except a learner STOP where the oracle would go on, which would end the
+/// episode before the states after it are ever labelled: the oracle's move is executed instead.
+pub fn dagger_action(label: usize, sampled: usize, oracle_draw: bool) -> usize {
+    if oracle_draw || (sampled == STOP && label != STOP) {
+        label
+    } else {
+        sampled
+    }
+}
+
 /// How actions are chosen.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Acting {
     /// Sample from the policy (PPO); stored actions are the executed ones.
     Sample,
-    /// DAgger: execute the oracle's action with probability `beta`, else a policy sample;
-    /// stored actions are the oracle's labels.
+    /// DAgger: execute the oracle's action with probability `beta`, else a policy sample (a
+    /// sampled STOP where the oracle would go on is replaced by the oracle's action); stored
+    /// actions are the oracle's labels.
     OracleMix {
         /// Probability of executing the oracle's action.
         beta: f32,
@@ -247,11 +262,7 @@ impl<E: TrainEnvs> Collector<E> {
                 match (acting, &oracle) {
                     (Acting::OracleMix { beta }, Some(o)) => {
                         let label = o[i].id() as usize;
-                        let run = if self.rng.random::<f32>() < beta {
-                            label
-                        } else {
-                            a
-                        };
+                        let run = dagger_action(label, a, self.rng.random::<f32>() < beta);
                         executed.push(run as u32);
                         stored.push(label as u32);
                         log_probs.push(lp);
@@ -347,6 +358,15 @@ mod tests {
         assert_eq!(counts[2], 0);
         assert!((counts[1] as f32 / 5000.0 - 0.6).abs() < 0.03, "{counts:?}");
         assert_eq!(argmax(&[0.1, 0.5, -1.0, 0.4]), 1);
+    }
+
+    #[test]
+    fn dagger_executes_the_learner_except_a_wrong_stop() {
+        assert_eq!(dagger_action(1, 2, false), 2);
+        assert_eq!(dagger_action(1, 2, true), 1);
+        assert_eq!(dagger_action(1, STOP, false), 1);
+        assert_eq!(dagger_action(STOP, STOP, false), STOP);
+        assert_eq!(dagger_action(STOP, 3, false), 3);
     }
 
     #[test]
