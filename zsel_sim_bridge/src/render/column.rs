@@ -238,6 +238,24 @@ impl FaceRun {
             }
             return;
         }
+        if let Some(mut column) = material.face_column(tc) {
+            // A few colours along the line: each packed once for the unshaded rows.
+            let mut lit = [u32::MAX; 8];
+            for (px, &v) in out.iter_mut().zip(v) {
+                let z = self.eye + v * self.t_in;
+                let i = column.index(z) & 7;
+                let ao = self.ao::<WALL>(z);
+                *px = if ao == 1.0 {
+                    if lit[i] == u32::MAX {
+                        lit[i] = pack_rgb(column.palette[i], self.k0);
+                    }
+                    lit[i]
+                } else {
+                    pack_rgb(column.palette[i], self.k0 * ao)
+                };
+            }
+            return;
+        }
         // One loop per pattern, so the pattern's branch and colour loads leave the loop
         // (the copy is a local whose pattern each arm pins).
         let m = *material;
@@ -398,8 +416,13 @@ impl Coverage {
             };
             self.mask[row >> 6] |= bits;
             self.filled += count;
-            runs[n] = (row, end);
-            n += 1;
+            if n > 0 && runs[n - 1].1 == row {
+                // Continues the previous run across a word boundary.
+                runs[n - 1].1 = end;
+            } else {
+                runs[n] = (row, end);
+                n += 1;
+            }
             row = end;
         }
         n

@@ -326,6 +326,131 @@ impl Shader {
     }
 }
 
+/// The colour of a face pattern along one vertical line of an object face (fixed `u`,
+/// width and height range), for patterns taking a few colours there: what depends only on
+/// `u` is computed once, and each row picks a palette entry. Gives exactly
+/// [`Shader::texel`]'s colours (the same operations), so renderers can use it per row.
+#[derive(Clone, Copy, Debug)]
+pub struct FaceColumn {
+    /// The colours a row can take.
+    pub palette: [[f32; 3]; 8],
+    kind: ColumnKind,
+    v_min: f32,
+    v_max: f32,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum ColumnKind {
+    /// Palette: base, seam (base·0.55), handle (accent).
+    Panels {
+        seam_u: bool,
+        handle_u: bool,
+        mid: f32,
+    },
+    /// Palette: the six spine colours, board (base), gap (base·0.35). Caches what the last
+    /// shelf seen hashes to: its book's top, and its spine colour (or the gap, 7).
+    Books {
+        board_u: bool,
+        book: i32,
+        inv: f32,
+        shelf: i32,
+        top: f32,
+        spine: usize,
+    },
+}
+
+impl Shader {
+    /// The pattern along the vertical line at `tc.u` of a face (`tc.v` is ignored), if it
+    /// is one with few colours there (panels, books).
+    #[inline(always)]
+    pub fn face_column(&self, tc: TexCoord) -> Option<FaceColumn> {
+        let base = self.base;
+        let mut palette = [base; 8];
+        let kind = match self.pattern {
+            Pattern::Panels => {
+                let n = ((tc.width * 2.0 + 0.5) as i32).max(1) as f32;
+                let fu = fract(tc.u * n / tc.width.max(1e-3));
+                palette[1] = scaled(base, 0.55);
+                palette[2] = self.accent;
+                ColumnKind::Panels {
+                    seam_u: !(0.03..=0.97).contains(&fu),
+                    handle_u: (fu - 0.85).abs() < 0.03,
+                    mid: (tc.v_min + tc.v_max) * 0.5,
+                }
+            }
+            Pattern::Books => {
+                palette[..6].copy_from_slice(&BOOK_COLOURS);
+                palette[6] = base;
+                palette[7] = scaled(base, 0.35);
+                ColumnKind::Books {
+                    board_u: tc.u < 0.03 || tc.u > tc.width - 0.03,
+                    book: ifloor(tc.u * (1.0 / 0.045)),
+                    inv: self.inv_scale,
+                    shelf: i32::MIN,
+                    top: 0.0,
+                    spine: 7,
+                }
+            }
+            _ => return None,
+        };
+        Some(FaceColumn {
+            palette,
+            kind,
+            v_min: tc.v_min,
+            v_max: tc.v_max,
+        })
+    }
+}
+
+impl FaceColumn {
+    /// The palette index of the row at height `v`.
+    #[inline(always)]
+    pub fn index(&mut self, v: f32) -> usize {
+        match &mut self.kind {
+            ColumnKind::Panels {
+                seam_u,
+                handle_u,
+                mid,
+            } => {
+                let dv = v - self.v_min;
+                if *seam_u || dv < 0.04 || self.v_max - v < 0.03 {
+                    1
+                } else if *handle_u && (v - *mid).abs() < 0.06 {
+                    2
+                } else {
+                    0
+                }
+            }
+            ColumnKind::Books {
+                board_u,
+                book,
+                inv,
+                shelf,
+                top,
+                spine,
+            } => {
+                let row = ifloor((v - self.v_min) * *inv) as f32;
+                let fv = (v - self.v_min) * *inv - row;
+                if fv < 0.08 || *board_u || v > self.v_max - 0.04 {
+                    return 6;
+                }
+                let row = row as i32;
+                if row != *shelf {
+                    *shelf = row;
+                    let h = hash2(*book, row, 8);
+                    *top = 0.55 + 0.35 * hash2(*book, row, 9);
+                    *spine = if h > 0.9 { 7 } else { (h * 6.0) as usize % 6 };
+                }
+                if fv > *top {
+                    7
+                } else {
+                    *spine
+                }
+            }
+        }
+    }
+}
+
 impl Material {
     /// The unlit colour of a horizontal face at world point (x, y) (see [`Shader::top_texel`]).
     pub fn top_texel(&self, x: f32, y: f32) -> [f32; 3] {
@@ -503,6 +628,61 @@ pub fn room_materials(room_type: RoomType, rng: &mut SimRng) -> (Material, Mater
                 Material::new(Wainscot, upper, lower, rng.uniform(0.9, 1.1)),
             )
         }
+    }
+}
+
+#[cfg(test)]
+mod face_column_tests {
+    use super::*;
+
+    #[test]
+    fn face_columns_give_the_texel_colours() {
+        for (pattern, scale) in [
+            (Pattern::Panels, 1.0),
+            (Pattern::Books, 0.31),
+            (Pattern::Books, 0.27),
+        ] {
+            let s = Material::new(pattern, [150, 110, 70], [30, 40, 200], scale).shader();
+            for (width, v_min, v_max) in
+                [(0.9f32, 0.1f32, 1.9f32), (0.45, 0.0, 0.8), (2.3, 0.4, 2.2)]
+            {
+                for iu in 0..97 {
+                    let u = width * iu as f32 / 96.0;
+                    let tc = TexCoord {
+                        u,
+                        v: 0.0,
+                        width,
+                        v_min,
+                        v_max,
+                    };
+                    let mut col = s.face_column(tc).expect("a face column");
+                    // Rows bottom to top and back down (the shelf cache must follow).
+                    let rows: Vec<f32> = (0..400)
+                        .chain((0..400).rev())
+                        .map(|k| v_min + (v_max - v_min) * k as f32 / 399.0)
+                        .collect();
+                    for v in rows {
+                        let want = s.texel(TexCoord { v, ..tc });
+                        let got = col.palette[col.index(v)];
+                        assert_eq!(
+                            got.map(f32::to_bits),
+                            want.map(f32::to_bits),
+                            "{pattern:?} u {u} v {v}"
+                        );
+                    }
+                }
+            }
+        }
+        let plain = Material::plain([1, 2, 3]).shader();
+        assert!(plain
+            .face_column(TexCoord {
+                u: 0.0,
+                v: 0.0,
+                width: 1.0,
+                v_min: 0.0,
+                v_max: 1.0
+            })
+            .is_none());
     }
 }
 
