@@ -194,6 +194,61 @@ fn floor_span<const AVX2: bool>(
     }
 }
 
+/// Rows of a horizontal face `dz` above (or below) the eye, rows' `1/v` in `inv_v`: depth
+/// `t = dz/v`, colour the material's top texel at `o + d·t` shaded by `k_face·falloff(t)`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn top_span<const AVX2: bool>(
+    rgb: &mut [u32],
+    depth: &mut [f32],
+    inv_v: &[f32],
+    dz: f32,
+    o: Vec2,
+    d: Vec2,
+    material: &Shader,
+    k_face: f32,
+) {
+    use crate::scene::Pattern as P;
+    let n = rgb.len().min(depth.len()).min(inv_v.len());
+    let (rgb, depth, inv_v) = (&mut rgb[..n], &mut depth[..n], &inv_v[..n]);
+    let flat = match material.pattern {
+        P::Plain | P::Screen | P::Panels | P::Books | P::Wainscot | P::Window => {
+            Some(material.top_texel(0.0, 0.0))
+        }
+        _ => None,
+    };
+    if let Some(c) = flat {
+        let done = run_lanes!(AVX2, flat_top(rgb, depth, inv_v, dz, k_face, c));
+        for i in done..n {
+            let t = dz * inv_v[i];
+            rgb[i] = pack_rgb(c, k_face * falloff(t));
+            depth[i] = t;
+        }
+        return;
+    }
+    // One loop per pattern (the copy is a local whose pattern each arm pins).
+    let m = *material;
+    macro_rules! rows {
+        () => {
+            for i in 0..n {
+                let t = dz * inv_v[i];
+                let q = o + d * t;
+                rgb[i] = pack_rgb(m.top_texel(q.x, q.y), k_face * falloff(t));
+                depth[i] = t;
+            }
+        };
+    }
+    match m.pattern {
+        P::Speckle => rows!(),
+        P::Stripes => rows!(),
+        P::Tiles => rows!(),
+        P::Checker => rows!(),
+        P::Planks => rows!(),
+        P::Leaves => rows!(),
+        _ => rows!(),
+    }
+}
+
 /// One run of an object face or a material wall: height `z = eye + v·t_in` per row, the
 /// material's texel there, darkened near the floor (and, for walls, the ceiling) and lit by
 /// `k0`.
@@ -752,14 +807,16 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 };
                 let nr = cov.take_runs(ra as usize, (rb + 1).max(0) as usize, &mut runs);
                 for &(r0, r1) in &runs[..nr] {
-                    for row in r0..r1 {
-                        let t = (z_face - eye) * cam.inv_v[row];
-                        let q = o + d * t;
-                        col.rgb[row] = pack_rgb(material.top_texel(q.x, q.y), k_face * falloff(t));
-                        if DEPTH {
-                            col.depth[row] = t;
-                        }
-                    }
+                    top_span::<AVX2>(
+                        &mut col.rgb[r0..r1],
+                        &mut col.depth[r0..r1],
+                        &cam.inv_v[r0..r1],
+                        z_face - eye,
+                        o,
+                        d,
+                        material,
+                        k_face,
+                    );
                     if SEM {
                         col.sem[r0..r1].fill(sp);
                     }

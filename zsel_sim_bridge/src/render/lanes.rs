@@ -97,6 +97,39 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Rows of a one-colour horizontal face `dz` from the eye: depth `t = dz·inv_v`
+        /// and `colour` shaded by `k_face·falloff(t)`, each channel `(c·k) as u8`.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn flat_top(
+            rgb: &mut [u32],
+            depth: &mut [f32],
+            inv_v: &[f32],
+            dz: f32,
+            k_face: f32,
+            colour: [f32; 3],
+            from: usize,
+        ) -> usize {
+            let n = rgb.len().min(depth.len()).min(inv_v.len());
+            let (vdz, vk, one, zero, top) =
+                (splat(dz), splat(k_face), splat(1.0), splat(0.0), splat(255.0));
+            let c = [splat(colour[0]), splat(colour[1]), splat(colour[2])];
+            let mut i = from;
+            while i + N <= n {
+                let t = mul(vdz, load(inv_v.as_ptr().add(i)));
+                let falloff = div(one, add(one, mul(mul(splat(0.012), t), t)));
+                let k = mul(vk, falloff);
+                let ch = |x: F| cvtt(min(max(mul(x, k), zero), top));
+                let px = or_i(or_i(ch(c[0]), shl_i(ch(c[1]), 8)), shl_i(ch(c[2]), 16));
+                store(rgb.as_mut_ptr().add(i), px);
+                store_f(depth.as_mut_ptr().add(i), t);
+                i += N;
+            }
+            i
+        }
+
         /// Plain-ceiling pixels: `packed` shaded by `(k·ao)·256` with
         /// `ao = min(0.72 + (t_term − t)·0.9, 1)` (darker toward the wall ahead).
         ///
@@ -165,6 +198,14 @@ pub(super) mod sse2 {
     #[inline(always)]
     unsafe fn mul(a: F, b: F) -> F {
         _mm_mul_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn div(a: F, b: F) -> F {
+        _mm_div_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn store_f(p: *mut f32, x: F) {
+        _mm_storeu_ps(p, x)
     }
     #[inline(always)]
     unsafe fn min(a: F, b: F) -> F {
@@ -262,6 +303,16 @@ pub(super) mod avx2 {
     #[inline]
     unsafe fn mul(a: F, b: F) -> F {
         _mm256_mul_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn div(a: F, b: F) -> F {
+        _mm256_div_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn store_f(p: *mut f32, x: F) {
+        _mm256_storeu_ps(p, x)
     }
     #[target_feature(enable = "avx2")]
     #[inline]
