@@ -2,7 +2,7 @@
 //! rosbag2-compatible recording of every message received and published (`--record`), and
 //! rerun logging of frames, goals and policy steps (`--rerun`). A failing tap is reported once.
 
-use crate::bag::{now_ns, Qos, Recorder, Shutdown};
+use crate::bag::{BagTap, Qos, Shutdown};
 #[cfg(feature = "rerun")]
 use crate::viz::{Viz, VizGoal, VizImage, VizStep};
 use anyhow::{Context as _, Result};
@@ -11,12 +11,10 @@ use zsel_msgs::sensor_msgs::Image;
 use zsel_msgs::{NavAction, RosMessage};
 
 /// Recording and visualization handles (each optional).
-#[derive(Default)]
 pub struct Taps {
-    recorder: Option<Recorder>,
+    bag: BagTap,
     #[cfg(feature = "rerun")]
     viz: Option<Viz>,
-    failed: bool,
     episode: u64,
     step: u64,
 }
@@ -25,12 +23,17 @@ impl Taps {
     /// Opens the taps asked for: `record` an .mcap path; `rerun` an .rrd path, `connect` or a
     /// viewer URL. The bag is finished on Ctrl-C/SIGTERM through `shutdown`.
     pub fn open(record: Option<&Path>, rerun: Option<&str>, shutdown: &Shutdown) -> Result<Taps> {
-        let mut taps = Taps::default();
+        let mut taps = Taps {
+            bag: BagTap::new("zsel_node"),
+            #[cfg(feature = "rerun")]
+            viz: None,
+            episode: 0,
+            step: 0,
+        };
         if let Some(path) = record {
-            let recorder =
-                Recorder::create(path).with_context(|| format!("--record {}", path.display()))?;
-            shutdown.register(recorder.clone());
-            taps.recorder = Some(recorder);
+            taps.bag
+                .start(path, shutdown)
+                .with_context(|| format!("--record {}", path.display()))?;
         }
         if let Some(target) = rerun {
             #[cfg(feature = "rerun")]
@@ -44,20 +47,9 @@ impl Taps {
         Ok(taps)
     }
 
-    fn report(&mut self, what: &str, e: impl std::fmt::Display) {
-        if !self.failed {
-            eprintln!("zsel_node: {what} failed (further failures not reported): {e}");
-            self.failed = true;
-        }
-    }
-
     /// Records a message on `topic` (received or published) with its QoS.
     pub fn record<M: RosMessage>(&mut self, topic: &str, msg: &M, qos: &Qos) {
-        if let Some(r) = &self.recorder {
-            if let Err(e) = r.write(topic, msg, now_ns(), qos) {
-                self.report("recording", e);
-            }
-        }
+        self.bag.record(topic, msg, qos);
     }
 
     /// A new goal was accepted (the episode timeline advances); shows it in rerun.
@@ -81,7 +73,7 @@ impl Taps {
                 },
             };
             if let Err(e) = viz.log_goal(&g) {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -106,7 +98,7 @@ impl Taps {
                 .log_frame(&VizImage::from(frame))
                 .and_then(|_| viz.log_step(&step))
             {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -115,16 +107,7 @@ impl Taps {
 
     /// Finishes the bag and flushes rerun (also done by the signal handler for the bag).
     pub fn finish(&mut self) {
-        if let Some(r) = self.recorder.take() {
-            match r.finish() {
-                Ok(s) => eprintln!(
-                    "zsel_node: bag {} finished: {} messages",
-                    s.path.display(),
-                    s.message_count
-                ),
-                Err(e) => eprintln!("zsel_node: bag could not be finished: {e}"),
-            }
-        }
+        self.bag.finish();
         #[cfg(feature = "rerun")]
         if let Some(viz) = self.viz.take() {
             if let Err(e) = viz.finish() {

@@ -30,6 +30,8 @@ mod recover;
 mod schema;
 #[cfg(feature = "shutdown")]
 mod shutdown;
+#[cfg(feature = "shutdown")]
+mod tap;
 mod writer;
 
 pub use cdr::{decode_cdr, encode_cdr, CDR_LE_HEADER};
@@ -41,6 +43,8 @@ pub use recover::Recovered;
 pub use schema::Schema;
 #[cfg(feature = "shutdown")]
 pub use shutdown::Shutdown;
+#[cfg(feature = "shutdown")]
+pub use tap::BagTap;
 pub use writer::{now_ns, BagOptions, BagSummary, BagWriter, Compression, Recorder};
 
 #[cfg(test)]

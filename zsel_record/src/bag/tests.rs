@@ -7,10 +7,10 @@ use zsel_msgs::RosMessage;
 
 use super::*;
 
-/// A stand-in for std_msgs/String.
+/// A stand-in for std_msgs/String (also used by the tap's tests).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct Text {
-    data: String,
+pub(super) struct Text {
+    pub(super) data: String,
 }
 
 impl RosMessage for Text {
@@ -20,7 +20,7 @@ impl RosMessage for Text {
 
 /// A message with nested types, arrays and alignment padding.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct Sample {
+pub(super) struct Sample {
     stamp_sec: i32,
     stamp_nanosec: u32,
     flag: u8,
@@ -35,7 +35,7 @@ impl RosMessage for Sample {
         "int32 stamp_sec\nuint32 stamp_nanosec\nuint8 flag\nfloat64 value\nfloat32[] probs\nuint8[] pixels\n";
 }
 
-fn sample(i: usize, pixels: usize) -> Sample {
+pub(super) fn sample(i: usize, pixels: usize) -> Sample {
     Sample {
         stamp_sec: i as i32,
         stamp_nanosec: 7 * i as u32,
@@ -46,7 +46,7 @@ fn sample(i: usize, pixels: usize) -> Sample {
     }
 }
 
-fn temp_bag(name: &str) -> PathBuf {
+pub(super) fn temp_bag(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("zsel_bag_tests_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)

@@ -8,7 +8,7 @@ use std::path::Path;
 use zsel_msgs::ros::TopicNames;
 use zsel_msgs::sensor_msgs::Image;
 use zsel_msgs::{EpisodeResult, GoalModality, RosMessage};
-use zsel_record::bag::{now_ns, History, Qos, Recorder, Reliability, Shutdown};
+use zsel_record::bag::{BagTap, History, Qos, Reliability, Shutdown};
 use zsel_sim_bridge::env::Env;
 
 use super::convert::GoalOut;
@@ -24,10 +24,9 @@ pub const RESULT_QOS: Qos = Qos {
 /// Recording and visualization handles (each optional).
 pub struct Taps {
     names: TopicNames,
-    recorder: Option<Recorder>,
+    bag: BagTap,
     #[cfg(feature = "rerun")]
     viz: Option<view::SimViz>,
-    failed: bool,
 }
 
 impl Taps {
@@ -42,16 +41,14 @@ impl Taps {
     ) -> Result<Taps> {
         let mut taps = Taps {
             names,
-            recorder: None,
+            bag: BagTap::new("zsel_sim_bridge"),
             #[cfg(feature = "rerun")]
             viz: None,
-            failed: false,
         };
         if let Some(path) = record {
-            let recorder =
-                Recorder::create(path).with_context(|| format!("--record {}", path.display()))?;
-            shutdown.register(recorder.clone());
-            taps.recorder = Some(recorder);
+            taps.bag
+                .start(path, shutdown)
+                .with_context(|| format!("--record {}", path.display()))?;
         }
         if let Some(target) = rerun {
             #[cfg(feature = "rerun")]
@@ -68,21 +65,12 @@ impl Taps {
         Ok(taps)
     }
 
-    fn report(&mut self, what: &str, e: impl std::fmt::Display) {
-        if !self.failed {
-            eprintln!("zsel_sim_bridge: {what} failed (further failures not reported): {e}");
-            self.failed = true;
-        }
-    }
-
     /// Records a message on `topic` (relative name; published or received) with its QoS.
     pub fn record<M: RosMessage>(&mut self, topic: &str, msg: &M, qos: &Qos) {
-        if let Some(r) = &self.recorder {
+        if self.bag.is_recording() {
             // The name the topic is on the wire (remapped, absolute), as ros_name gives it.
             let name = self.names.absolute(&self.names.resolve(topic));
-            if let Err(e) = r.write(&name, msg, now_ns(), qos) {
-                self.report("recording", e);
-            }
+            self.bag.record(&name, msg, qos);
         }
     }
 
@@ -91,7 +79,7 @@ impl Taps {
         #[cfg(feature = "rerun")]
         if let Some(viz) = &mut self.viz {
             if let Err(e) = viz.episode_start(episode, env, goal, m) {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -103,7 +91,7 @@ impl Taps {
         #[cfg(feature = "rerun")]
         if let Some(viz) = &mut self.viz {
             if let Err(e) = viz.frame(frame) {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -115,7 +103,7 @@ impl Taps {
         #[cfg(feature = "rerun")]
         if let Some(viz) = &mut self.viz {
             if let Err(e) = viz.moved(env) {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -127,7 +115,7 @@ impl Taps {
         #[cfg(feature = "rerun")]
         if let Some(viz) = &mut self.viz {
             if let Err(e) = viz.episode_end(result) {
-                self.report("rerun logging", e);
+                self.bag.report_failure("rerun logging", e);
             }
         }
         #[cfg(not(feature = "rerun"))]
@@ -136,16 +124,7 @@ impl Taps {
 
     /// Finishes the bag and flushes rerun (the signal handler also finishes the bag).
     pub fn finish(&mut self) {
-        if let Some(r) = self.recorder.take() {
-            match r.finish() {
-                Ok(s) => eprintln!(
-                    "zsel_sim_bridge: bag {} finished: {} messages",
-                    s.path.display(),
-                    s.message_count
-                ),
-                Err(e) => eprintln!("zsel_sim_bridge: bag could not be finished: {e}"),
-            }
-        }
+        self.bag.finish();
         #[cfg(feature = "rerun")]
         if let Some(viz) = self.viz.take() {
             if let Err(e) = viz.finish() {
