@@ -391,6 +391,7 @@ pub fn evaluate<'a>(
                 continue;
             }
             let mut per_seed = Vec::new();
+            let (mut steps, mut dtg, mut count) = (0.0f64, 0.0f64, 0usize);
             for s in 0..seeds {
                 let eps = cell_episodes(cell, scenes, s, episodes, &worlds)?;
                 let m = run_episodes(
@@ -403,6 +404,9 @@ pub fn evaluate<'a>(
                     16,
                     mix64(s ^ 0xe7a1),
                 )?;
+                steps += m.iter().map(|e| e.steps as f64).sum::<f64>();
+                dtg += m.iter().map(|e| e.distance_to_goal as f64).sum::<f64>();
+                count += m.len();
                 per_seed.push(summarize(s, &m));
             }
             let row = ResultRow::from_seeds(
@@ -413,7 +417,8 @@ pub fn evaluate<'a>(
                 per_seed,
             );
             log(&format!(
-                "{} {} {} {}: success {:.1} ± {:.1} %, SPL {:.1} ± {:.1} %",
+                "{} {} {} {}: success {:.1} ± {:.1} %, SPL {:.1} ± {:.1} %, mean {:.0} steps, \
+                 {:.2} m to the goal at the end",
                 row.task,
                 row.modality,
                 row.difficulty,
@@ -421,7 +426,9 @@ pub fn evaluate<'a>(
                 100.0 * row.success,
                 100.0 * row.success_std,
                 100.0 * row.spl,
-                100.0 * row.spl_std
+                100.0 * row.spl_std,
+                steps / count.max(1) as f64,
+                dtg / count.max(1) as f64
             ));
             rows.push(row);
         }
