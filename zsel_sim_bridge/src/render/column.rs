@@ -1,9 +1,11 @@
 //! The column renderer. With no pitch and a fixed eye height every image column is one ray
-//! on the floor plane: walk the prism grid along it, collect prism hits sorted by distance
-//! (up to the first full-height wall), then fill each hit's rows front to back — its front
+//! on the floor plane: cast it through the frame's view lists ([`super::trace`]), collect
+//! prism hits sorted by distance (up to the first full-height wall), then fill each hit's rows front to back — its front
 //! face, and its top (below eye height) or underside (above) — and the rows left over with
 //! floor or ceiling. Shading: fixed directional light per face, distance falloff, and
-//! ambient-occlusion-like darkening where floor and walls meet.
+//! ambient-occlusion-like darkening where floor and walls meet. Long spans (room walls,
+//! floor, plain ceiling and one-colour horizontal faces) go through the lane kernels of
+//! [`super::lanes`].
 
 use super::lanes::run_lanes;
 use super::texture::Texture;
@@ -39,8 +41,43 @@ struct RoomSpans {
 /// Most room stretches a ray keeps (later ones fall back to the room grid).
 const MAX_ROOM_SPANS: usize = 16;
 
+/// A room that may be in view: its id and its rectangle's corners relative to the camera.
+#[derive(Clone, Copy)]
+struct RoomInView {
+    id: u8,
+    min: Vec2,
+    max: Vec2,
+}
+
+/// The rooms whose rectangles meet the view wedge (camera at `o`, looking along `fwd`,
+/// `tan_h` the half-FoV tangent), in id order; rays miss every other room.
+fn rooms_in_view(
+    r: &Renderer,
+    o: Vec2,
+    fwd: Vec2,
+    right: Vec2,
+    tan_h: f32,
+    out: &mut Vec<RoomInView>,
+) {
+    out.clear();
+    let side = (1.0 + tan_h * tan_h).sqrt() * (1.0 + 1e-5);
+    for (id, rect) in r.room_rects.iter().enumerate() {
+        let rel = rect.center() - o;
+        let radius = (rect.max - rect.min).length() * 0.5 * (1.0 + 1e-5) + 1e-3;
+        let (depth, lateral) = (rel.dot(fwd), rel.dot(right));
+        if depth + radius < 0.0 || lateral.abs() - tan_h * depth > radius * side {
+            continue;
+        }
+        out.push(RoomInView {
+            id: id as u8,
+            min: rect.min - o,
+            max: rect.max - o,
+        });
+    }
+}
+
 impl RoomSpans {
-    fn along(r: &Renderer, o: Vec2, d: Vec2) -> RoomSpans {
+    fn along(rooms: &[RoomInView], d: Vec2) -> RoomSpans {
         let mut spans = RoomSpans {
             ends: [0.0; MAX_ROOM_SPANS],
             rooms: [NO_ROOM; MAX_ROOM_SPANS],
@@ -48,9 +85,9 @@ impl RoomSpans {
         };
         let mut starts = [0f32; MAX_ROOM_SPANS];
         let inv = Vec2::new(1.0 / d.x, 1.0 / d.y);
-        for (id, rect) in r.room_rects.iter().enumerate() {
-            let a = (rect.min - o) * inv;
-            let b = (rect.max - o) * inv;
+        for room in rooms {
+            let a = room.min * inv;
+            let b = room.max * inv;
             let t0 = a.min(b).max_element().max(0.0);
             let t1 = a.max(b).min_element();
             if t1.is_nan() || t1 <= t0 || spans.n == MAX_ROOM_SPANS {
@@ -66,7 +103,7 @@ impl RoomSpans {
             }
             starts[k] = t0;
             spans.ends[k] = t1;
-            spans.rooms[k] = id as u8;
+            spans.rooms[k] = room.id;
             spans.n += 1;
         }
         spans
@@ -549,6 +586,8 @@ struct Scratch {
     view: ViewPrisms,
     /// Per-row distances and shading of floor and ceiling.
     rows: RowTables,
+    /// This frame's rooms in view.
+    rooms: Vec<RoomInView>,
 }
 
 /// What floor and ceiling pixels share along a row (camera and heights only): distance and
@@ -673,6 +712,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     scratch
         .view
         .prepare(&r.prisms, &r.area, o, fwd, right, cam.tan_h, w);
+    rooms_in_view(r, o, fwd, right, cam.tan_h, &mut scratch.rooms);
     for c0 in (0..w).step_by(BLOCK) {
         let bw = BLOCK.min(w - c0);
         for lc in 0..bw {
@@ -825,7 +865,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
             if cov.filled >= h {
                 continue;
             }
-            let spans = RoomSpans::along(r, o, d);
+            let spans = RoomSpans::along(&scratch.rooms, d);
             let grid_room = |t: f32| {
                 let q = o + d * t;
                 r.rooms.at(q.x, q.y)
@@ -893,6 +933,8 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                     // Distances grow up the floor rows: the span reaches up to the last row
                     // keeping `ct` (not passing it while it can move) and the room.
                     let (ct_moves, room_end) = (contact < n, floor_rooms.end);
+                    // Written so that a NaN distance also ends the span (as the cursor does).
+                    #[allow(clippy::neg_cmp_op_on_partial_ord)]
                     let start = r0
                         + row_t[r0..end - 1]
                             .partition_point(|&t| (ct_moves && ct < t) || !(t < room_end));

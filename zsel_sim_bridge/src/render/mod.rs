@@ -2,7 +2,8 @@
 //! default) rendering RGB, depth (metres, along the optical axis) and a semantic buffer
 //! (instance, class, room per pixel) into caller-provided buffers, with no allocation per
 //! frame. Walls and furniture are vertical prisms, so the renderer casts one ray per image
-//! column through a 2D grid and fills vertical spans front to back ([`column`]).
+//! column against the prisms projected for the frame ([`trace`]) and fills vertical spans
+//! front to back ([`column`]).
 
 mod accel;
 mod column;

@@ -161,6 +161,7 @@ const NEAR: f32 = 0.05;
 impl ViewPrisms {
     /// Projects every prism for the camera at `o` looking along `fwd` (`right` to its right,
     /// `tan_h` the half-FoV tangent, `w` columns).
+    #[allow(clippy::too_many_arguments)]
     pub fn prepare(
         &mut self,
         prisms: &[RenderPrism],
@@ -244,6 +245,8 @@ impl ViewPrisms {
                         s_hi = s_hi.max(s);
                     }
                 }
+                // Nothing at depth ≥ z_near (also NaN-safe).
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
                 if !(s_lo <= s_hi) {
                     continue;
                 }
