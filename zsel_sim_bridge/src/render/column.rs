@@ -10,7 +10,7 @@
 use super::lanes::run_lanes;
 use super::texture::Texture;
 use super::trace::{Hit, ViewPrisms, MAX_HITS};
-use super::{Camera, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
+use super::{Camera, CameraConfig, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
 use crate::scene::{Pose, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL};
 use glam::Vec2;
 
@@ -602,10 +602,18 @@ struct RowTables {
     k: Vec<f32>,
     /// The ceiling's base colour, packed.
     ceiling_packed: u32,
+    /// What the tables were made for (camera, ceiling height, ceiling colour), so frames
+    /// from the same camera in the same house reuse them.
+    made_for: Option<(CameraConfig, u32, u32)>,
 }
 
 impl RowTables {
     fn prepare(&mut self, cam: &Camera, eye: f32, ceil: f32, ceiling: &Shader) -> &RowTables {
+        let key = (cam.config, ceil.to_bits(), pack_rgb(ceiling.base, 1.0));
+        if self.made_for == Some(key) {
+            return self;
+        }
+        self.made_for = Some(key);
         let h = cam.height();
         let first_floor_row = cam.row_v.iter().position(|&v| v < 0.0).unwrap_or(h);
         self.first_floor_row = first_floor_row;
