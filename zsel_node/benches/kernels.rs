@@ -11,7 +11,7 @@
 //! times only ours (for profiling).
 
 use anyhow::{Context, Result};
-use candle_core::{Device, Tensor, Var};
+use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
 use std::time::{Duration, Instant};
 use zsel_node::nn::{seeded_var_builder, Kernels, ResNet9, ResNet9Config};
@@ -63,7 +63,8 @@ fn frozen(kernels: Kernels, res: usize, vm: &VarMap) -> Result<ResNet9> {
         .lock()
         .map_err(|_| anyhow::anyhow!("VarMap lock poisoned"))?
         .iter()
-        .map(|(k, v)| Ok((k.clone(), v.as_tensor().copy()?)))
+        // `detach` first: a copy of a Var's tensor would still record the Var as its source.
+        .map(|(k, v)| Ok((k.clone(), v.as_tensor().detach().copy()?)))
         .collect::<Result<std::collections::HashMap<_, _>>>()?;
     let config = ResNet9Config {
         resolution: res,

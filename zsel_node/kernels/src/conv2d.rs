@@ -200,12 +200,17 @@ pub fn forward(
         let c_rows: Vec<usize> = (0..g.cout).map(|co| co * m_pad).collect();
         let mut yt = crate::layout::uninit_vec(g.cout * m_pad);
         row_gemm(w, &w_rows, &[0], k, &packed, &ps, &mut yt, &c_rows);
+        // Yᵀ → Y, 16 pixels per item so each item writes whole output rows.
         let mut y = crate::layout::uninit_vec(m * g.cout);
-        for (co, row) in yt.chunks(m_pad).enumerate() {
-            for (pix, &v) in row[..m].iter().enumerate() {
-                y[pix * g.cout + co] = v;
+        let cout = g.cout;
+        crate::par::chunks_mut(&mut y, 16 * cout, |i, out| {
+            for (k, orow) in out.chunks_mut(cout).enumerate() {
+                let pix = i * 16 + k;
+                for (co, o) in orow.iter_mut().enumerate() {
+                    *o = yt[co * m_pad + pix];
+                }
             }
-        }
+        });
         return y;
     }
     let pack = || pack_weights(w, g.cout, cin, khw);
@@ -235,15 +240,25 @@ fn pack_patches(
     let ps = crate::gemm::panels(m_pad, k);
     let mut buf = crate::layout::uninit_vec(k * m_pad);
     let base = crate::layout::SharedMut(buf.as_mut_ptr());
-    crate::par::for_each_sized(ps.len(), k * m_pad, |i| {
-        let p = ps[i];
+    // One item per (panel, block of 8 input channels): rows ci·khw + t of that block.
+    const CB: usize = 8;
+    let blocks = cin.div_ceil(CB);
+    crate::par::for_each_sized(ps.len() * blocks, k * m_pad, |i| {
+        let (p, blk) = (ps[i / blocks], i % blocks);
         let nb = p.nv * crate::microkernel::LANES;
-        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
-        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
+        let (c0, c1) = (blk * CB, ((blk + 1) * CB).min(cin));
+        // SAFETY: item i owns rows c0·khw .. c1·khw of panel p, disjoint from other items.
+        let dst = unsafe {
+            std::slice::from_raw_parts_mut(
+                base.get().add(p.off + c0 * khw * nb),
+                (c1 - c0) * khw * nb,
+            )
+        };
         let valid = m.saturating_sub(p.c0).min(nb);
-        for ci in 0..cin {
+        for ci in c0..c1 {
             for (t, &off) in taps.iter().enumerate() {
-                let row = &mut dst[(ci * khw + t) * nb..(ci * khw + t + 1) * nb];
+                let r = (ci - c0) * khw + t;
+                let row = &mut dst[r * nb..(r + 1) * nb];
                 for (j, r) in row[..valid].iter_mut().enumerate() {
                     *r = xpad[a_rows[p.c0 + j] + off + ci];
                 }
@@ -268,23 +283,25 @@ fn pack_weights(
     let ps = crate::gemm::panels(cout_pad, k);
     let mut buf = crate::layout::uninit_vec(k * cout_pad);
     let base = crate::layout::SharedMut(buf.as_mut_ptr());
-    crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
-        let p = ps[i];
+    // One item per (panel, block of 8 input channels): rows t·cin + ci for ci in the block.
+    const CB: usize = 8;
+    let blocks = cin.div_ceil(CB);
+    crate::par::for_each_sized(ps.len() * blocks, k * cout_pad, |i| {
+        let (p, blk) = (ps[i / blocks], i % blocks);
         let nb = p.nv * crate::microkernel::LANES;
-        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
-        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
-        for ci in 0..cin {
+        let dst = base.get().wrapping_add(p.off);
+        for ci in blk * CB..((blk + 1) * CB).min(cin) {
             for j in 0..nb {
                 let co = p.c0 + j;
-                if co < cout {
-                    let taps = &w[(co * cin + ci) * khw..(co * cin + ci + 1) * khw];
-                    for (t, &v) in taps.iter().enumerate() {
-                        dst[(t * cin + ci) * nb + j] = v;
-                    }
-                } else {
-                    for t in 0..khw {
-                        dst[(t * cin + ci) * nb + j] = 0.0;
-                    }
+                for t in 0..khw {
+                    let v = if co < cout {
+                        w[(co * cin + ci) * khw + t]
+                    } else {
+                        0.0
+                    };
+                    // SAFETY: row t·cin + ci of panel p belongs to this item only, and lies
+                    // inside the panel's k·nb floats.
+                    unsafe { *dst.add((t * cin + ci) * nb + j) = v };
                 }
             }
         }

@@ -45,14 +45,20 @@ pub fn pack_b(
     // Every entry is written below (padded columns get f's value too).
     let mut buf = crate::layout::uninit_vec(k * n_pad);
     let base = SharedMut(buf.as_mut_ptr());
-    crate::par::for_each_sized(ps.len(), k * n_pad, |i| {
-        let p = ps[i];
+    // One item per (panel, block of 64 rows).
+    const KB: usize = 64;
+    let blocks = k.div_ceil(KB).max(1);
+    crate::par::for_each_sized(ps.len() * blocks, k * n_pad, |i| {
+        let (p, blk) = (ps[i / blocks], i % blocks);
         let nb = p.nv * LANES;
-        // SAFETY: panel i owns buf[p.off .. p.off + k·nb], disjoint from the other panels.
-        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
-        for kk in 0..k {
+        let (k0, k1) = (blk * KB, ((blk + 1) * KB).min(k));
+        // SAFETY: rows k0..k1 of panel p belong to this item only.
+        let dst = unsafe {
+            std::slice::from_raw_parts_mut(base.get().add(p.off + k0 * nb), (k1 - k0) * nb)
+        };
+        for kk in k0..k1 {
             for j in 0..nb {
-                dst[kk * nb + j] = f(kk, p.c0 + j);
+                dst[(kk - k0) * nb + j] = f(kk, p.c0 + j);
             }
         }
     });

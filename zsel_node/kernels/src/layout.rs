@@ -146,13 +146,18 @@ pub fn pad_nhwc(
 ) -> Vec<f32> {
     let hp = d.h + top + bottom;
     let wp = d.w + left + right;
-    // Only the border (and slack) is zeroed; the interior is copied over.
+    // Only the border (and slack) is zeroed; the interior is copied over, rows in parallel.
     let mut out = uninit_vec(d.n * hp * wp * d.c + slack);
     let (row, prow) = (d.w * d.c, wp * d.c);
-    for n in 0..d.n {
-        for y in 0..hp {
-            let t = (n * hp + y) * prow;
-            let dst = &mut out[t..t + prow];
+    let body = d.n * hp * prow;
+    let dst = SharedMut(out.as_mut_ptr());
+    // Items of ~16 K floats each.
+    let rows_per = (16_384 / prow.max(1)).max(1);
+    crate::par::for_each_sized((d.n * hp).div_ceil(rows_per), body, |i| {
+        for r in i * rows_per..((i + 1) * rows_per).min(d.n * hp) {
+            let (n, y) = (r / hp, r % hp);
+            // SAFETY: padded row r is written by this item only.
+            let dst = unsafe { std::slice::from_raw_parts_mut(dst.get().add(r * prow), prow) };
             if y < top || y >= top + d.h {
                 dst.fill(0.0);
             } else {
@@ -162,9 +167,8 @@ pub fn pad_nhwc(
                 dst[left * d.c + row..].fill(0.0);
             }
         }
-    }
-    let len = out.len();
-    out[len - slack..].fill(0.0);
+    });
+    out[body..].fill(0.0);
     out
 }
 

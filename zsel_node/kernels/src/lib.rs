@@ -8,15 +8,19 @@
 //!
 //! Convolutions are register-blocked AVX-512 GEMM tiles reading the padded input through row
 //! offsets (no im2col buffer); the input gradient splits strided convolutions into parity
-//! classes; small maps turn the GEMM around so weights need no packing. Work runs on rayon
-//! (`RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`,
-//! so candle's own spinning worker pool does not compete with rayon for the cores.
+//! classes; small maps turn the GEMM around so weights need no packing. Work runs on a small
+//! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
+//! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
+//! candle's own spinning worker pool does not compete with ours for the cores.
 //!
-//! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops), `ZSEL_KERNELS_POOL=candle`
-//! (candle's pool instead of rayon), `ZSEL_KERNELS_NO_WEIGHT_CACHE` (repack weights every call).
+//! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops), `ZSEL_KERNELS_POOL=rayon`
+//! (rayon's pool instead of ours), `ZSEL_KERNELS_SPIN_US` (how long idle helpers spin before
+//! parking), `ZSEL_KERNELS_NO_WEIGHT_CACHE` (repack weights every call),
+//! `ZSEL_KERNELS_NO_MALLOPT` (keep glibc's heap trimming, see `alloc_tuning`).
 
 mod adamw;
 mod add_relu;
+mod alloc_tuning;
 mod conv2d;
 mod gemm;
 mod group_norm;
