@@ -139,9 +139,20 @@ pub struct Manifest {
     /// On-disk precision.
     #[serde(default)]
     pub storage: Storage,
+    /// How the policy's distribution is turned into actions.
+    #[serde(default)]
+    pub decoding: Decoding,
     /// Where the weights came from.
     #[serde(default)]
     pub provenance: Provenance,
+}
+
+/// Decoding settings that belong to the weights (chosen on validation houses by the trainer).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Decoding {
+    /// STOP only when its probability reaches this (None: plain greedy / sampling).
+    pub stop_threshold: Option<f32>,
 }
 
 impl Manifest {
@@ -168,6 +179,7 @@ impl Manifest {
                 .collect(),
             mel: MelConfig::default(),
             storage: Storage::F32,
+            decoding: Decoding::default(),
             provenance: Provenance::default(),
         }
     }

@@ -93,6 +93,10 @@ pub enum Command {
         /// Sample actions instead of taking the most probable one.
         #[arg(long)]
         sample: bool,
+        /// STOP only when its probability reaches this (overrides the manifest's
+        /// `decoding.stop_threshold`; 1 or more turns the threshold off).
+        #[arg(long)]
+        stop_threshold: Option<f32>,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {
@@ -105,6 +109,9 @@ pub enum Command {
         /// Store weights in f16.
         #[arg(long)]
         f16: bool,
+        /// Write this STOP threshold into the manifest's `decoding` (chosen on validation houses).
+        #[arg(long)]
+        stop_threshold: Option<f32>,
     },
     /// Redraw a stage's learning curves from its CSV log.
     Curves {

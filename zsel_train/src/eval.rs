@@ -26,9 +26,10 @@ use zsel_sim_bridge::task::{
     generate_episode, Difficulty, Episode, GeneratorConfig, TaskKind, WorldCache,
 };
 
-use crate::collect::{argmax, sample_logits};
 use crate::embed::encode_images;
 use crate::report::{AgentKind, ResultRow, SeedResult};
+use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -151,6 +152,8 @@ pub struct EvalAgent<'a> {
     pub goal_encoder: &'a dyn GoalEncoder,
     /// Sample actions (true) or take the most probable (false).
     pub sample: bool,
+    /// STOP only when its probability reaches this.
+    pub stop_threshold: Option<f32>,
 }
 
 /// Episodes of a cell for one evaluation seed: `count` of them spread over the scene set.
@@ -310,15 +313,18 @@ pub fn run_episodes(
                         hidden.as_ref().expect("agent has a hidden state"),
                     )?;
                     hidden = Some(out.hidden.detach());
-                    let logits: Vec<Vec<f32>> = out.logits.to_vec2()?;
-                    logits
+                    let probs: Vec<Vec<f32>> = probabilities(&out.logits)?.to_vec2()?;
+                    let selection = if a.sample {
+                        ActionSelection::Sample { seed }
+                    } else {
+                        ActionSelection::Greedy
+                    };
+                    probs
                         .iter()
-                        .map(|l| {
-                            Action::ALL[if a.sample {
-                                sample_logits(l, &mut rng).0
-                            } else {
-                                argmax(l)
-                            }]
+                        .map(|p| {
+                            let p: [f32; 4] = p[..].try_into().expect("four actions");
+                            let u = rng.random::<f32>();
+                            Action::ALL[select_action(&p, selection, a.stop_threshold, u)]
                         })
                         .collect()
                 }

@@ -595,8 +595,20 @@ pub fn newest_model(run_dir: &Path, kernels: Kernels) -> Result<(Model, Vec<Stri
 }
 
 /// Writes the newest model of a run into `out` with provenance.
-pub fn run_export(run_dir: &Path, out: &Path, f16: bool, kernels: Kernels) -> Result<()> {
+pub fn run_export(
+    run_dir: &Path,
+    out: &Path,
+    f16: bool,
+    stop_threshold: Option<f32>,
+    kernels: Kernels,
+) -> Result<()> {
     let (mut model, notes) = newest_model(run_dir, kernels)?;
+    if let Some(t) = stop_threshold {
+        if !(0.0..=1.0).contains(&t) {
+            bail!("--stop-threshold must lie in [0, 1], got {t}")
+        }
+        model.manifest.decoding.stop_threshold = Some(t);
+    }
     let mut steps = 0u64;
     let mut metrics = std::collections::BTreeMap::new();
     if let Ok(Some(s)) = crate::train_ppo::ppo_checkpoint_state(&StageDir::new(run_dir, "ppo")) {
@@ -708,9 +720,14 @@ pub fn run_eval(
     tasks: &[String],
     out: &Path,
     sample: bool,
+    stop_threshold: Option<f32>,
     kernels: Kernels,
 ) -> Result<()> {
     let model = Model::load(model_path, kernels, &Device::Cpu)?;
+    let stop_threshold = match stop_threshold.or(model.manifest.decoding.stop_threshold) {
+        Some(t) if t >= 1.0 => None,
+        t => t,
+    };
     let mut set = SceneSet::parse(
         &scenes.split,
         scenes.scene_seeds.as_deref(),
@@ -730,6 +747,7 @@ pub fn run_eval(
                     policy: &model.policy.net,
                     goal_encoder: p.net.as_ref(),
                     sample,
+                    stop_threshold,
                 },
             ))
         };
@@ -737,6 +755,13 @@ pub fn run_eval(
     let report = EvalReport {
         scenes: set.description.clone(),
         weights: model_path.display().to_string(),
+        decoding: format!(
+            "{}{}",
+            if sample { "sampled" } else { "greedy" },
+            stop_threshold
+                .map(|t| format!(", STOP when its probability ≥ {t}"))
+                .unwrap_or_default()
+        ),
         rows,
     };
     report.write(out)?;

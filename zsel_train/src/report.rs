@@ -104,6 +104,9 @@ pub struct EvalReport {
     pub scenes: String,
     /// The weights used (model folder).
     pub weights: String,
+    /// How actions were chosen from the policy.
+    #[serde(default)]
+    pub decoding: String,
     /// The rows.
     pub rows: Vec<ResultRow>,
 }
@@ -124,8 +127,8 @@ impl EvalReport {
     pub fn to_markdown(&self) -> String {
         let mut out = String::new();
         out.push_str(&format!(
-            "Scenes: {} · weights: {}\n\n",
-            self.scenes, self.weights
+            "Scenes: {} · weights: {} · actions: {}\n\n",
+            self.scenes, self.weights, self.decoding
         ));
         out.push_str("Success and SPL in %, mean ± std over seeds.\n\n");
         out.push_str("| task | modality | difficulty | ZSEL success | ZSEL SPL | random success | random SPL | oracle success | oracle SPL | episodes × seeds |\n");
@@ -222,6 +225,7 @@ mod tests {
         let report = EvalReport {
             scenes: "test".into(),
             weights: "models/zsel-default".into(),
+            decoding: "greedy".into(),
             rows: vec![
                 ResultRow::from_seeds(
                     "objectnav",

@@ -2,6 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
+use super::selection::select_action;
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder};
@@ -29,6 +30,7 @@ pub struct BatchAgent {
     goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
+    stop_threshold: Option<f32>,
     rng: SplitMix64,
     device: Device,
 }
@@ -60,6 +62,7 @@ impl BatchAgent {
                 .collect(),
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
+            stop_threshold: None,
             rng: SplitMix64::new(0),
             device: Device::Cpu,
         })
@@ -68,7 +71,21 @@ impl BatchAgent {
     /// A batch agent from every part of a model.
     pub fn from_model(model: Model, num_envs: usize) -> Result<Self> {
         let encoders = model.goal_encoders.into_values().map(|p| p.net);
-        BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)
+        let stop_threshold = model.manifest.decoding.stop_threshold;
+        let mut agent =
+            BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
+        agent.set_stop_threshold(stop_threshold);
+        Ok(agent)
+    }
+
+    /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling).
+    pub fn set_stop_threshold(&mut self, threshold: Option<f32>) {
+        self.stop_threshold = threshold;
+    }
+
+    /// The STOP threshold in use.
+    pub fn stop_threshold(&self) -> Option<f32> {
+        self.stop_threshold
     }
 
     /// Number of environments.
@@ -239,12 +256,11 @@ impl BatchAgent {
         for (i, p) in probs.iter().enumerate() {
             let mut probabilities = [0f32; NUM_ACTIONS];
             probabilities.copy_from_slice(p);
-            let id = match self.selection {
-                ActionSelection::Greedy => argmax(&probabilities),
-                ActionSelection::Sample { .. } => {
-                    sample(&probabilities, self.rng.next_f64() as f32)
-                }
+            let u = match self.selection {
+                ActionSelection::Greedy => 0.0,
+                ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
+            let id = select_action(&probabilities, self.selection, self.stop_threshold, u);
             let action = Action::from_id(id as u8).expect("the policy has one output per action");
             steps.push(AgentStep {
                 action,
@@ -260,23 +276,6 @@ impl BatchAgent {
         }
         Ok(steps)
     }
-}
-
-fn argmax(p: &[f32]) -> usize {
-    (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
-}
-
-/// Inverse-CDF draw with `u` in [0, 1).
-fn sample(p: &[f32], u: f32) -> usize {
-    let total: f32 = p.iter().sum();
-    let mut acc = 0.0;
-    for (i, &pi) in p.iter().enumerate() {
-        acc += pi / total;
-        if u < acc {
-            return i;
-        }
-    }
-    p.len() - 1
 }
 
 #[cfg(test)]
@@ -353,15 +352,5 @@ mod tests {
             .to_string()
             .contains("5"));
         Ok(())
-    }
-
-    #[test]
-    fn sample_and_argmax_follow_the_distribution() {
-        let p = [0.1, 0.6, 0.2, 0.1];
-        assert_eq!(argmax(&p), 1);
-        assert_eq!(sample(&p, 0.05), 0);
-        assert_eq!(sample(&p, 0.65), 1);
-        assert_eq!(sample(&p, 0.75), 2);
-        assert_eq!(sample(&p, 0.999), 3);
     }
 }

@@ -4,8 +4,10 @@
 //! playback, evaluation and tests; `BatchAgent` steps many episodes at once.
 
 mod batch;
+mod selection;
 
 pub use batch::BatchAgent;
+pub use selection::select_action;
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};
@@ -92,6 +94,12 @@ impl Agent {
     /// The current selection.
     pub fn selection(&self) -> ActionSelection {
         self.inner.selection()
+    }
+
+    /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling);
+    /// `from_model` and `load` take it from the manifest's `decoding`.
+    pub fn set_stop_threshold(&mut self, threshold: Option<f32>) {
+        self.inner.set_stop_threshold(threshold)
     }
 
     /// The model resolution frames are resized to.
