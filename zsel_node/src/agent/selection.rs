@@ -1,0 +1,87 @@
+//! Turning the policy's action distribution into one action: greedy or sampled, optionally with
+//! a STOP threshold. An imitation-trained policy spreads a few percent of probability on STOP
+//! wherever it is unsure, so plain sampling ends most long episodes early and greedy never stops;
+//! with a threshold, STOP is taken only when its probability reaches it and otherwise the choice
+//! is among the moves. The threshold belongs to the weights (their manifest), so the node and the
+//! evaluation decode a policy the same way.
+
+use super::ActionSelection;
+use crate::nn::NUM_ACTIONS;
+use zsel_msgs::Action;
+
+const STOP: usize = Action::Stop as usize;
+
+/// The chosen action id for probabilities `p` (in `Action::ALL` order); `u` in [0, 1) is the
+/// sampler's draw (unused when greedy).
+pub fn select_action(
+    p: &[f32; NUM_ACTIONS],
+    selection: ActionSelection,
+    stop_threshold: Option<f32>,
+    u: f32,
+) -> usize {
+    let mut p = *p;
+    if let Some(t) = stop_threshold {
+        if p[STOP] >= t {
+            return STOP;
+        }
+        p[STOP] = 0.0;
+    }
+    match selection {
+        ActionSelection::Greedy => argmax(&p),
+        ActionSelection::Sample { .. } => sample(&p, u),
+    }
+}
+
+/// Index of the largest entry (ties → lowest index).
+pub fn argmax(p: &[f32]) -> usize {
+    (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
+}
+
+/// Inverse-CDF draw with `u` in [0, 1) from unnormalised non-negative weights.
+pub fn sample(p: &[f32], u: f32) -> usize {
+    let total: f32 = p.iter().sum();
+    let mut acc = 0.0;
+    let mut last = p.len() - 1;
+    for (i, &pi) in p.iter().enumerate() {
+        if pi > 0.0 {
+            last = i;
+        }
+        acc += pi / total;
+        if u < acc {
+            return i;
+        }
+    }
+    last
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_and_argmax_follow_the_distribution() {
+        let p = [0.1, 0.6, 0.2, 0.1];
+        assert_eq!(argmax(&p), 1);
+        assert_eq!(sample(&p, 0.05), 0);
+        assert_eq!(sample(&p, 0.65), 1);
+        assert_eq!(sample(&p, 0.75), 2);
+        assert_eq!(sample(&p, 0.999), 3);
+        // Rounding past the end never lands on a zero-weight action.
+        assert_eq!(sample(&[0.3, 0.7, 0.0, 0.0], 1.0), 1);
+    }
+
+    #[test]
+    fn stop_threshold_gates_stop_and_renormalises_the_moves() {
+        let greedy = ActionSelection::Greedy;
+        let draw = ActionSelection::Sample { seed: 0 };
+        let unsure = [0.4, 0.3, 0.2, 0.1];
+        assert_eq!(select_action(&unsure, greedy, None, 0.0), STOP);
+        assert_eq!(select_action(&unsure, greedy, Some(0.5), 0.0), 1);
+        assert_eq!(select_action(&unsure, draw, None, 0.1), STOP);
+        // Without STOP the moves weigh 0.3 : 0.2 : 0.1 → a draw of 0.55 lands on TURN_LEFT.
+        assert_eq!(select_action(&unsure, draw, Some(0.5), 0.55), 2);
+        assert_eq!(select_action(&unsure, draw, Some(0.5), 0.0), 1);
+        let sure = [0.8, 0.1, 0.05, 0.05];
+        assert_eq!(select_action(&sure, draw, Some(0.5), 0.99), STOP);
+    }
+}
