@@ -479,43 +479,35 @@ impl Coverage {
     #[inline(always)]
     fn take_runs(&mut self, lo: usize, hi: usize, runs: &mut [(usize, usize); MAX_RUNS]) -> usize {
         let mut n = 0;
-        let mut row = lo;
-        while row < hi && n < MAX_RUNS {
-            let wi = row >> 6;
-            let bit = row & 63;
-            let free = !self.mask[wi] >> bit;
-            if free == 0 {
-                row = (wi + 1) << 6;
-                continue;
+        if lo >= hi {
+            return 0;
+        }
+        let (w0, w1) = (lo >> 6, (hi - 1) >> 6);
+        for wi in w0..=w1 {
+            // This word's rows of lo..hi that are still free.
+            let a = if wi == w0 { lo & 63 } else { 0 };
+            let b = if wi == w1 { ((hi - 1) & 63) + 1 } else { 64 };
+            let range = (u64::MAX >> (64 - (b - a))) << a;
+            let mut free = range & !self.mask[wi];
+            while free != 0 {
+                if n == MAX_RUNS {
+                    return n;
+                }
+                let s = free.trailing_zeros() as usize;
+                let len = (!(free >> s)).trailing_zeros() as usize;
+                let bits = (u64::MAX >> (64 - len)) << s;
+                free &= !bits;
+                self.mask[wi] |= bits;
+                self.filled += len;
+                let (start, end) = (wi * 64 + s, wi * 64 + s + len);
+                if n > 0 && runs[n - 1].1 == start {
+                    // Continues the previous run across a word boundary.
+                    runs[n - 1].1 = end;
+                } else {
+                    runs[n] = (start, end);
+                    n += 1;
+                }
             }
-            row += free.trailing_zeros() as usize;
-            if row >= hi {
-                break;
-            }
-            let bit = row & 63;
-            let taken = self.mask[row >> 6] >> bit;
-            let len = if taken == 0 {
-                64 - bit
-            } else {
-                taken.trailing_zeros() as usize
-            };
-            let end = (row + len).min(hi);
-            let count = end - row;
-            let bits = if count == 64 {
-                u64::MAX
-            } else {
-                ((1u64 << count) - 1) << bit
-            };
-            self.mask[row >> 6] |= bits;
-            self.filled += count;
-            if n > 0 && runs[n - 1].1 == row {
-                // Continues the previous run across a word boundary.
-                runs[n - 1].1 = end;
-            } else {
-                runs[n] = (row, end);
-                n += 1;
-            }
-            row = end;
         }
         n
     }
