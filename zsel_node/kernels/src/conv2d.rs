@@ -380,12 +380,16 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
             .map(|&(_, dh, dw)| (((dh + lo_h) as usize) * wq + (dw + lo_w) as usize) * cout)
             .collect();
         let tap_idx: Vec<usize> = cl.taps.iter().map(|t| t.0).collect();
-        let (packed, ps) = pack_b(tap_idx.len() * cout, cin_pad, |k, j| {
-            if j < cin {
-                let (ti, co) = (k / cout, k % cout);
-                w[(co * cin + j) * khw + tap_idx[ti]]
-            } else {
-                0.0
+        let (packed, ps) = pack_b(tap_idx.len() * cout, cin_pad, |k, j0, row| {
+            let (ti, co) = (k / cout, k % cout);
+            let (tap, base) = (tap_idx[ti], co * cin);
+            for (j, r) in row.iter_mut().enumerate() {
+                let ci = j0 + j;
+                *r = if ci < cin {
+                    w[(base + ci) * khw + tap]
+                } else {
+                    0.0
+                };
             }
         });
         let (na, nb) = (

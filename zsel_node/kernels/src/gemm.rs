@@ -35,11 +35,12 @@ pub fn panels(n_pad: usize, k: usize) -> Vec<Panel> {
     out
 }
 
-/// Packs B (`k` × `n_pad` values given by `f(k, j)`) into the panels of [`panels`].
+/// Packs B (`k` × `n_pad`) into the panels of [`panels`]: `f(kk, j0, row)` fills `row` with
+/// `B[kk, j0 .. j0 + row.len()]` (every entry, padded columns included).
 pub fn pack_b(
     k: usize,
     n_pad: usize,
-    f: impl Fn(usize, usize) -> f32 + Sync,
+    f: impl Fn(usize, usize, &mut [f32]) + Sync,
 ) -> (Vec<f32>, Vec<Panel>) {
     let ps = panels(n_pad, k);
     // Every entry is written below (padded columns get f's value too).
@@ -57,9 +58,7 @@ pub fn pack_b(
             std::slice::from_raw_parts_mut(base.get().add(p.off + k0 * nb), (k1 - k0) * nb)
         };
         for kk in k0..k1 {
-            for j in 0..nb {
-                dst[(kk - k0) * nb + j] = f(kk, p.c0 + j);
-            }
+            f(kk, p.c0, &mut dst[(kk - k0) * nb..(kk - k0 + 1) * nb]);
         }
     });
     (buf, ps)

@@ -61,20 +61,32 @@ fn chunks(d: Nhwc) -> Vec<(usize, usize, usize)> {
     out
 }
 
-/// Per-channel accumulators `(acc1, acc2)` of `f(image, pixel, acc1, acc2)` over every pixel,
-/// computed per chunk in parallel and reduced per image: `[n] → ([c], [c])`.
+/// Splits flat pixel indices `p0..p1` at image boundaries (`hw` pixels per image) and calls
+/// `f(image, pixels)` for each piece.
+fn per_image(p0: usize, p1: usize, hw: usize, mut f: impl FnMut(usize, std::ops::Range<usize>)) {
+    let mut p = p0;
+    while p < p1 {
+        let n = p / hw;
+        let end = ((n + 1) * hw).min(p1);
+        f(n, p..end);
+        p = end;
+    }
+}
+
+/// Per-channel accumulators `(acc1, acc2)` of `f(image, pixels, acc1, acc2)` over every pixel
+/// (`pixels` a range of flat pixel indices inside one image), computed per chunk in parallel
+/// and reduced per image: `[n] → ([c], [c])`.
 fn channel_sums(
     d: Nhwc,
     parts: &[(usize, usize, usize)],
-    f: impl Fn(usize, usize, &mut [f32], &mut [f32]) + Sync,
+    f: impl Fn(usize, std::ops::Range<usize>, &mut [f32], &mut [f32]) + Sync,
 ) -> Vec<(Vec<f32>, Vec<f32>)> {
     let partial: Vec<(usize, Vec<f32>, Vec<f32>)> =
         crate::par::map_sized(parts.len(), d.len(), |i| {
             let (n, p0, p1) = parts[i];
             let (mut a1, mut a2) = (vec![0f32; d.c], vec![0f32; d.c]);
-            for p in p0..p1 {
-                f(n, n * d.h * d.w + p, &mut a1, &mut a2);
-            }
+            let base = n * d.h * d.w;
+            f(n, base + p0..base + p1, &mut a1, &mut a2);
             (n, a1, a2)
         });
     let mut out = vec![(vec![0f32; d.c], vec![0f32; d.c]); d.n];
@@ -123,7 +135,7 @@ impl CustomOp3 for GroupNormOp {
         // channels are merged into groups with the parallel-variance formula in f64.
         let sums = channel_sums(d, &parts, |n, pix, s1, s2| {
             let k = &x[n * hw * c..n * hw * c + c];
-            crate::vecops::acc_shifted(&x[pix * c..(pix + 1) * c], k, s1, s2);
+            crate::vecops::acc_shifted(&x[pix.start * c..pix.end * c], k, s1, s2);
         });
         let mut stats = Vec::with_capacity(d.n * g);
         let mut scale = vec![0f32; d.n * c];
@@ -159,12 +171,12 @@ impl CustomOp3 for GroupNormOp {
         let mut y = crate::layout::uninit_vec(d.len());
         let relu = self.relu;
         crate::par::chunks_mut(&mut y, c * 64, |i, out| {
-            for (k, o) in out.chunks_mut(c).enumerate() {
-                let pix = i * 64 + k;
-                let n = pix / hw;
+            let p0 = i * 64;
+            per_image(p0, p0 + out.len() / c, hw, |n, px| {
                 let (sc, sh) = (&scale[n * c..(n + 1) * c], &shift[n * c..(n + 1) * c]);
-                crate::vecops::affine(&x[pix * c..(pix + 1) * c], sc, sh, o, relu);
-            }
+                let o = &mut out[(px.start - p0) * c..(px.end - p0) * c];
+                crate::vecops::affine(&x[px.start * c..px.end * c], sc, sh, o, relu);
+            });
         });
         Ok((CpuStorage::F32(y), Shape::from((d.n, d.h, d.w, d.c))))
     }
@@ -197,11 +209,10 @@ impl CustomOp3 for GroupNormOp {
                     if dyd != d {
                         bail!("{name}: gradient shape {dyd:?} does not match the input {d:?}")
                     }
-                    let row = |pix: usize| pix * c..(pix + 1) * c;
                     // Σ g and Σ g·x̂ per (image, channel), g the gradient through the ReLU.
                     let parts = chunks(d);
                     let sums = channel_sums(d, &parts, |n, pix, sa, sb| {
-                        let r = row(pix);
+                        let r = pix.start * c..pix.end * c;
                         let nc = n * c..(n + 1) * c;
                         crate::vecops::gn_bwd_sums(
                             &xv[r.clone()],
@@ -235,10 +246,10 @@ impl CustomOp3 for GroupNormOp {
                     }
                     let mut dx = crate::layout::uninit_vec(d.len());
                     crate::par::chunks_mut(&mut dx, c * 64, |i, out| {
-                        for (k, o) in out.chunks_mut(c).enumerate() {
-                            let pix = i * 64 + k;
-                            let n = pix / hw;
-                            let (r, nc) = (row(pix), n * c..(n + 1) * c);
+                        let p0 = i * 64;
+                        per_image(p0, p0 + out.len() / c, hw, |n, px| {
+                            let (r, nc) = (px.start * c..px.end * c, n * c..(n + 1) * c);
+                            let o = &mut out[(px.start - p0) * c..(px.end - p0) * c];
                             crate::vecops::gn_bwd_dx(
                                 &xv[r.clone()],
                                 &yv[r.clone()],
@@ -251,7 +262,7 @@ impl CustomOp3 for GroupNormOp {
                                 relu,
                                 o,
                             );
-                        }
+                        });
                     });
                     Ok((dx, dgamma, dbeta))
                 })

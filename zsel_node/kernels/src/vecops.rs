@@ -27,59 +27,75 @@ macro_rules! multiversion {
 }
 
 multiversion! {
-    /// `s1 += x − k`, `s2 += (x − k)²` element-wise (shifted sums for a stable variance).
+    /// Over consecutive pixel rows of `x` (each `k.len()` channels): `s1 += x − k`,
+    /// `s2 += (x − k)²` per channel (shifted sums for a stable variance).
     fn acc_shifted(x: &[f32], k: &[f32], s1: &mut [f32], s2: &mut [f32]) {
-        let n = x.len();
-        let (k, s1, s2) = (&k[..n], &mut s1[..n], &mut s2[..n]);
-        for j in 0..n {
-            let t = x[j] - k[j];
-            s1[j] += t;
-            s2[j] += t * t;
+        let c = k.len();
+        let (s1, s2) = (&mut s1[..c], &mut s2[..c]);
+        for row in x.chunks_exact(c) {
+            for j in 0..c {
+                let t = row[j] - k[j];
+                s1[j] += t;
+                s2[j] += t * t;
+            }
         }
     }
 }
 
 multiversion! {
-    /// `out = x·scale + shift`, then ReLU when `relu`.
+    /// Over consecutive pixel rows (each `scale.len()` channels): `out = x·scale + shift`, then
+    /// ReLU when `relu`.
     fn affine(x: &[f32], scale: &[f32], shift: &[f32], out: &mut [f32], relu: bool) {
-        let n = out.len();
-        let (x, scale, shift) = (&x[..n], &scale[..n], &shift[..n]);
-        if relu {
-            for j in 0..n {
-                out[j] = (x[j] * scale[j] + shift[j]).max(0.0);
-            }
-        } else {
-            for j in 0..n {
-                out[j] = x[j] * scale[j] + shift[j];
+        let c = scale.len();
+        let shift = &shift[..c];
+        for (o, xr) in out.chunks_exact_mut(c).zip(x.chunks_exact(c)) {
+            if relu {
+                for j in 0..c {
+                    o[j] = (xr[j] * scale[j] + shift[j]).max(0.0);
+                }
+            } else {
+                for j in 0..c {
+                    o[j] = xr[j] * scale[j] + shift[j];
+                }
             }
         }
     }
 }
 
 multiversion! {
-    /// GroupNorm backward sums: with `g = dy` (zeroed where `relu` and `y ≤ 0`) and
-    /// `x̂ = (x − mean)·rstd`: `sa += g`, `sb += g·x̂`.
+    /// GroupNorm backward sums over consecutive pixel rows (each `mean.len()` channels): with
+    /// `g = dy` (zeroed where `relu` and `y ≤ 0`) and `x̂ = (x − mean)·rstd`: `sa += g`,
+    /// `sb += g·x̂`.
     fn gn_bwd_sums(x: &[f32], y: &[f32], dy: &[f32], mean: &[f32], rstd: &[f32], relu: bool, sa: &mut [f32], sb: &mut [f32]) {
-        let n = x.len();
-        let (y, dy, mean, rstd, sa, sb) = (&y[..n], &dy[..n], &mean[..n], &rstd[..n], &mut sa[..n], &mut sb[..n]);
-        for j in 0..n {
-            let g = if relu && y[j] <= 0.0 { 0.0 } else { dy[j] };
-            sa[j] += g;
-            sb[j] += g * (x[j] - mean[j]) * rstd[j];
+        let c = mean.len();
+        let (rstd, sa, sb) = (&rstd[..c], &mut sa[..c], &mut sb[..c]);
+        for ((xr, yr), gr) in x.chunks_exact(c).zip(y.chunks_exact(c)).zip(dy.chunks_exact(c)) {
+            for j in 0..c {
+                let g = if relu && yr[j] <= 0.0 { 0.0 } else { gr[j] };
+                sa[j] += g;
+                sb[j] += g * (xr[j] - mean[j]) * rstd[j];
+            }
         }
     }
 }
 
 multiversion! {
-    /// GroupNorm input gradient: `dx = rstd·(gamma·g − ca − x̂·cb)` (g and x̂ as in `gn_bwd_sums`).
+    /// GroupNorm input gradient over consecutive pixel rows (each `mean.len()` channels):
+    /// `dx = rstd·(gamma·g − ca − x̂·cb)` (g and x̂ as in `gn_bwd_sums`).
     fn gn_bwd_dx(x: &[f32], y: &[f32], dy: &[f32], mean: &[f32], rstd: &[f32], gamma: &[f32], ca: &[f32], cb: &[f32], relu: bool, out: &mut [f32]) {
-        let n = out.len();
-        let (x, y, dy, mean, rstd) = (&x[..n], &y[..n], &dy[..n], &mean[..n], &rstd[..n]);
-        let (gamma, ca, cb) = (&gamma[..n], &ca[..n], &cb[..n]);
-        for j in 0..n {
-            let g = if relu && y[j] <= 0.0 { 0.0 } else { dy[j] };
-            let xhat = (x[j] - mean[j]) * rstd[j];
-            out[j] = rstd[j] * (gamma[j] * g - ca[j] - xhat * cb[j]);
+        let c = mean.len();
+        let (rstd, gamma, ca, cb) = (&rstd[..c], &gamma[..c], &ca[..c], &cb[..c]);
+        for (((o, xr), yr), gr) in out
+            .chunks_exact_mut(c)
+            .zip(x.chunks_exact(c))
+            .zip(y.chunks_exact(c))
+            .zip(dy.chunks_exact(c))
+        {
+            for j in 0..c {
+                let g = if relu && yr[j] <= 0.0 { 0.0 } else { gr[j] };
+                let xhat = (xr[j] - mean[j]) * rstd[j];
+                o[j] = rstd[j] * (gamma[j] * g - ca[j] - xhat * cb[j]);
+            }
         }
     }
 }
