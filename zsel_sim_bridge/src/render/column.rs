@@ -166,33 +166,41 @@ fn shade_packed(texel: u32, kf: u32) -> u32 {
 /// One run of room-wall pixels: texel row `floor(j0 + v·dj)` of the baked wall column,
 /// clamped to it, shaded by `kf / 256`. The floor is `floor_bounded`'s (coordinate offset by
 /// 2^20 before truncation), so the texel chosen is the same as a per-pixel `floor_bounded`.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn wall_run<const AVX2: bool>(
     out: &mut [u32],
+    depth: &mut [f32],
+    sem: &mut [SemanticPixel],
     v: &[f32],
     texels: &[u32],
-    j0: f32,
-    dj: f32,
-    kf: u32,
+    (j0, dj, kf): (f32, f32, u32),
+    t: f32,
+    sp: SemanticPixel,
 ) {
     const OFF: f32 = 1_048_576.0;
     let Some(top) = texels.len().checked_sub(1) else {
         return;
     };
     let hi = OFF + top as f32;
-    let n = out.len().min(v.len());
-    let done = run_lanes!(AVX2, wall(out, v, texels, j0, dj, kf));
-    for (px, &v) in out[done..n].iter_mut().zip(&v[done..n]) {
+    let n = out.len().min(depth.len()).min(sem.len()).min(v.len());
+    let done = run_lanes!(
+        AVX2,
+        wall(out, depth, sem, v, texels, (j0, dj, kf), (t, sp.to_bits()))
+    );
+    for i in done..n {
         // Clamping the shifted value to [2^20, 2^20 + top] before truncating equals
         // clamping the truncated integer to [0, top] (both bounds are integers).
-        let y = (j0 + v * dj + OFF).max(OFF).min(hi);
+        let y = (j0 + v[i] * dj + OFF).max(OFF).min(hi);
         // SAFETY: `y` is in [2^20, 2^20 + top] (max/min return a bound for NaN), so the
         // truncation is exact and j is in 0..=top, inside `texels`.
         let texel = unsafe {
             let j = y.to_int_unchecked::<i32>() as usize - OFF as usize;
             *texels.get_unchecked(j)
         };
-        *px = shade_packed(texel, kf);
+        out[i] = shade_packed(texel, kf);
+        depth[i] = t;
+        sem[i] = sp;
     }
 }
 
@@ -783,12 +791,15 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                             let (texels, per_m) = r.wall_tex[room as usize].wall_column(u);
                             wall_run::<AVX2>(
                                 rgb_run,
+                                depth_run,
+                                sem_run,
                                 v_run,
                                 texels,
-                                eye * per_m,
-                                t_in * per_m,
-                                kf0.min(256),
+                                (eye * per_m, t_in * per_m, kf0.min(256)),
+                                t_in,
+                                sp,
                             );
+                            continue;
                         } else {
                             let tc = TexCoord {
                                 u,

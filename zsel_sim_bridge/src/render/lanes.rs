@@ -11,6 +11,9 @@
 /// −2^20 (see `texture::floor_bounded`).
 const OFF: f32 = 1_048_576.0;
 
+#[cfg(target_arch = "x86_64")]
+use super::SemanticPixel;
+
 /// A floor texture as the floor kernel reads it: texel (i, j) of a tiling power-of-two grid
 /// is `texels[(j << log2_w) | i]`.
 #[derive(Clone, Copy)]
@@ -29,30 +32,35 @@ pub(super) struct TileLookup<'a> {
 macro_rules! span_kernels {
     ($(#[$attr:meta])*) => {
         /// Room-wall pixels: texel `clamp(floor(j0 + v·dj))` of a baked wall column, shaded
-        /// by `kf / 256`.
+        /// by `kf / 256`, with depth `t` and semantic word `sem_word` (the pixel's bytes).
         ///
         /// # Safety
         /// The CPU must have the instructions of this module; `texels` must be non-empty.
         $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
         pub unsafe fn wall(
             out: &mut [u32],
+            depth: &mut [f32],
+            sem: &mut [SemanticPixel],
             v: &[f32],
             texels: &[u32],
-            j0: f32,
-            dj: f32,
-            kf: u32,
+            (j0, dj, kf): (f32, f32, u32),
+            (t, sem_word): (f32, u32),
             from: usize,
         ) -> usize {
-            let n = out.len().min(v.len());
+            let n = out.len().min(depth.len()).min(sem.len()).min(v.len());
             let hi = OFF + (texels.len() - 1) as f32;
             let (vj0, vdj, voff, vhi) = (splat(j0), splat(dj), splat(OFF), splat(hi));
             let ioff = splat_i(OFF as i32);
             let vkf = splat_i(kf as i32);
+            let (vt, vsem) = (splat(t), splat_i(sem_word as i32));
             let mut i = from;
             while i + N <= n {
                 let y = add(add(vj0, mul(load(v.as_ptr().add(i)), vdj)), voff);
                 let j = sub_i(cvtt(min(max(y, voff), vhi)), ioff);
                 store(out.as_mut_ptr().add(i), shade(gather(texels, j), vkf));
+                store_f(depth.as_mut_ptr().add(i), vt);
+                store(sem.as_mut_ptr().add(i) as *mut u32, vsem);
                 i += N;
             }
             i
@@ -163,7 +171,7 @@ macro_rules! span_kernels {
 /// Four lanes (SSE2).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod sse2 {
-    use super::{TileLookup, OFF};
+    use super::{SemanticPixel, TileLookup, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
 
@@ -261,7 +269,7 @@ pub(super) mod sse2 {
 /// Eight lanes (AVX2; 128-bit halves unpack and pack in place, so pixel order is kept).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod avx2 {
-    use super::{TileLookup, OFF};
+    use super::{SemanticPixel, TileLookup, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
 

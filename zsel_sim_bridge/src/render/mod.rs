@@ -34,6 +34,13 @@ pub struct SemanticPixel {
 }
 
 impl SemanticPixel {
+    /// The pixel's in-memory bytes (`repr(C)`: instance, class, room) as a little-endian
+    /// word, for kernels that store pixels as words.
+    #[inline(always)]
+    pub(crate) fn to_bits(self) -> u32 {
+        self.instance as u32 | (self.class as u32) << 16 | (self.room as u32) << 24
+    }
+
     /// The goal category shown, if the pixel is an object of one.
     pub fn category(&self) -> Option<zsel_msgs::vocab::ObjectCategory> {
         crate::scene::ObjectKind::from_class_code(self.class).and_then(|k| k.category())
