@@ -764,12 +764,8 @@ pub fn run_eval(
         ),
         rows,
     };
-    report.write(out)?;
-    log(&format!(
-        "wrote {} and {}",
-        out.with_extension("md").display(),
-        out.with_extension("json").display()
-    ));
+    let (md, json) = report.write(out)?;
+    log(&format!("wrote {} and {}", md.display(), json.display()));
     Ok(())
 }
 

@@ -2,7 +2,7 @@
 //! the random floor, the oracle ceiling), Success and SPL as mean ± std over seeds, written as
 //! Markdown for people and JSON for tools.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -173,19 +173,26 @@ impl EvalReport {
         out
     }
 
-    /// Writes `<stem>.md` and `<stem>.json`.
-    pub fn write(&self, stem: &Path) -> Result<()> {
+    /// Writes `<stem>.md` and `<stem>.json` and returns their paths.
+    pub fn write(&self, stem: &Path) -> Result<(PathBuf, PathBuf)> {
         if let Some(dir) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
-        let md = stem.with_extension("md");
-        let json = stem.with_extension("json");
+        let (md, json) = (with_suffix(stem, ".md"), with_suffix(stem, ".json"));
         std::fs::write(&md, self.to_markdown())
             .with_context(|| format!("writing {}", md.display()))?;
         std::fs::write(&json, serde_json::to_string_pretty(self)?)
             .with_context(|| format!("writing {}", json.display()))?;
-        Ok(())
+        Ok((md, json))
     }
+}
+
+/// `stem` with `suffix` appended (not `with_extension`, which would eat a dotted stem such as
+/// `results_t0.3`).
+fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
+    let mut s = stem.as_os_str().to_os_string();
+    s.push(suffix);
+    PathBuf::from(s)
 }
 
 #[cfg(test)]
@@ -252,5 +259,13 @@ mod tests {
         let back: EvalReport =
             serde_json::from_str(&serde_json::to_string(&report).unwrap()).unwrap();
         assert_eq!(back, report);
+    }
+
+    #[test]
+    fn dotted_stems_keep_their_dots() {
+        assert_eq!(
+            with_suffix(Path::new("out/results_t0.3"), ".md"),
+            PathBuf::from("out/results_t0.3.md")
+        );
     }
 }
