@@ -169,37 +169,50 @@ pub fn forward(
         w: wd,
         c: cin,
     } = g.x;
-    let (p, s) = (g.pad, g.stride);
+    let (p, s) = (g.pad as isize, g.stride as isize);
     let (ho, wo) = (g.ho(), g.wo());
-    let (hp, wp) = (h + 2 * p, wd + 2 * p);
-    let xpad = if p == 0 {
-        std::borrow::Cow::Borrowed(x)
-    } else {
-        pad_nhwc(x, g.x, p, p, p, p, 0).into()
-    };
+    // The input is read in place: zero padding is implicit (taps outside read zeros), so
+    // offsets of border rows may wrap below zero (usize wrapping arithmetic, see `Border`).
     let khw = g.kh * g.kw;
     let k = khw * cin;
     let cout_pad = round16(g.cout);
     let taps: Vec<usize> = (0..khw)
-        .map(|t| ((t / g.kw) * wp + t % g.kw) * cin)
+        .map(|t| ((t / g.kw) * wd + t % g.kw) * cin)
+        .collect();
+    let taps_yx: Vec<(isize, isize)> = (0..khw)
+        .map(|t| ((t / g.kw) as isize, (t % g.kw) as isize))
         .collect();
     let m = n * ho * wo;
     let mut a_rows = Vec::with_capacity(m);
+    let mut rows_yx = Vec::with_capacity(if p > 0 { m } else { 0 });
     for b in 0..n {
-        for oy in 0..ho {
-            for ox in 0..wo {
-                a_rows.push(((b * hp + oy * s) * wp + ox * s) * cin);
+        for oy in 0..ho as isize {
+            for ox in 0..wo as isize {
+                let (y0, x0) = (oy * s - p, ox * s - p);
+                let off = ((b * h) as isize + y0) * wd as isize + x0;
+                a_rows.push((off * cin as isize) as usize);
+                if p > 0 {
+                    rows_yx.push((y0, x0));
+                }
             }
         }
     }
+    let zero = vec![0f32; if p > 0 { cin } else { 0 }];
+    let bounds = (p > 0).then(|| crate::gemm::Bounds {
+        h,
+        w: wd,
+        rows_yx: &rows_yx,
+        taps_yx: &taps_yx,
+        zero: &zero,
+    });
     if round16(m) < cout_pad {
         // Transposed: Yᵀ[co, pixel] = Σ_k W[co, k] · patch[k, pixel], k = ci·khw + t (OIHW order).
         let m_pad = round16(m);
-        let (packed, ps) = pack_patches(&xpad, &a_rows, &taps, cin, m_pad);
+        let (packed, ps) = pack_patches(x, &a_rows, &taps, cin, m_pad, bounds.as_ref());
         let w_rows: Vec<usize> = (0..g.cout).map(|co| co * k).collect();
         let c_rows: Vec<usize> = (0..g.cout).map(|co| co * m_pad).collect();
         let mut yt = crate::layout::uninit_vec(g.cout * m_pad);
-        row_gemm(w, &w_rows, &[0], k, &packed, &ps, &mut yt, &c_rows);
+        row_gemm(w, &w_rows, &[0], k, &packed, &ps, &mut yt, &c_rows, None);
         // Yᵀ → Y, 16 pixels per item so each item writes whole output rows.
         let mut y = crate::layout::uninit_vec(m * g.cout);
         let cout = g.cout;
@@ -221,19 +234,31 @@ pub fn forward(
     let (packed, ps) = (&packed.0, &packed.1);
     let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
     let mut y = crate::layout::uninit_vec(m * cout_pad);
-    row_gemm(&xpad, &a_rows, &taps, cin, packed, ps, &mut y, &c_rows);
+    row_gemm(
+        x,
+        &a_rows,
+        &taps,
+        cin,
+        packed,
+        ps,
+        &mut y,
+        &c_rows,
+        bounds.as_ref(),
+    );
     compact_channels(y, m, cout_pad, g.cout)
 }
 
 /// Packs the patch matrix of the transposed forward GEMM: row `ci·khw + t`, column = output
-/// pixel `j` (value `xpad[a_rows[j] + taps[t] + ci]`), zero for padding columns `j ≥ m`. Rows are
-/// written contiguously; the reads gather from the few small input rows the pixels touch.
+/// pixel `j` (value `x[a_rows[j] + taps[t] + ci]`, zero where `bounds` puts the tap outside the
+/// input), zero for padding columns `j ≥ m`. Rows are written contiguously; the reads gather
+/// from the few small input rows the pixels touch.
 fn pack_patches(
-    xpad: &[f32],
+    x: &[f32],
     a_rows: &[usize],
     taps: &[usize],
     cin: usize,
     m_pad: usize,
+    bounds: Option<&crate::gemm::Bounds>,
 ) -> (Vec<f32>, Vec<crate::gemm::Panel>) {
     let (m, khw) = (a_rows.len(), taps.len());
     let k = khw * cin;
@@ -260,7 +285,18 @@ fn pack_patches(
                 let r = (ci - c0) * khw + t;
                 let row = &mut dst[r * nb..(r + 1) * nb];
                 for (j, r) in row[..valid].iter_mut().enumerate() {
-                    *r = xpad[a_rows[p.c0 + j] + off + ci];
+                    let pix = p.c0 + j;
+                    *r = match bounds {
+                        Some(bd) => {
+                            let ((y, x0), (dy, dx)) = (bd.rows_yx[pix], bd.taps_yx[t]);
+                            if ((y + dy) as usize) < bd.h && ((x0 + dx) as usize) < bd.w {
+                                x[a_rows[pix].wrapping_add(off) + ci]
+                            } else {
+                                0.0
+                            }
+                        }
+                        None => x[a_rows[pix] + off + ci],
+                    };
                 }
                 row[valid..].fill(0.0);
             }
@@ -408,7 +444,9 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
                 }
             }
         }
-        row_gemm(&dyp, &a_rows, &taps, cout, &packed, &ps, &mut dx, &c_rows);
+        row_gemm(
+            &dyp, &a_rows, &taps, cout, &packed, &ps, &mut dx, &c_rows, None,
+        );
     }
     compact_channels(dx, n * h * wd, cin_pad, cin)
 }

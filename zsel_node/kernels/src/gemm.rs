@@ -64,8 +64,20 @@ pub fn pack_b(
     (buf, ps)
 }
 
+/// Implicit zero padding of a convolution's unpadded `h × w` input (see
+/// [`microkernel::Border`]): the (y, x) of every GEMM row and the (dy, dx) of every tap.
+pub struct Bounds<'a> {
+    pub h: usize,
+    pub w: usize,
+    pub rows_yx: &'a [(isize, isize)],
+    pub taps_yx: &'a [(isize, isize)],
+    /// At least `kc` zeros.
+    pub zero: &'a [f32],
+}
+
 /// `C[c_rows[m] + j] = Σ_t Σ_i A[a_rows[m] + taps[t] + i] · B[t·kc + i, j]` for all rows `m` and
-/// packed columns `j`, tiles spread over the worker pool.
+/// packed columns `j`, tiles spread over the worker pool; with `bounds`, taps outside the
+/// input read zeros.
 #[allow(clippy::too_many_arguments)]
 pub fn row_gemm(
     a: &[f32],
@@ -76,6 +88,7 @@ pub fn row_gemm(
     ps: &[Panel],
     c: &mut [f32],
     c_rows: &[usize],
+    bounds: Option<&Bounds>,
 ) {
     let m = a_rows.len();
     if m == 0 {
@@ -97,12 +110,23 @@ pub fn row_gemm(
         let rows = mr.min(m - m0);
         let mut ar = [0usize; 12];
         let mut cr = [0usize; 12];
+        let mut yx = [(0isize, 0isize); 12];
         for r in 0..mr {
             let src = m0 + r.min(rows - 1);
             ar[r] = a_rows[src];
             cr[r] = c_rows[src] + p.c0;
+            if let Some(bd) = bounds {
+                yx[r] = bd.rows_yx[src];
+            }
             debug_assert!(cr[r] + p.nv * LANES <= c_len);
         }
+        let border = bounds.map(|bd| microkernel::Border {
+            h: bd.h,
+            w: bd.w,
+            row_yx: &yx[..mr],
+            tap_yx: bd.taps_yx,
+            zero: bd.zero,
+        });
         let tile = RowTile {
             a,
             a_rows: &ar[..mr],
@@ -113,6 +137,7 @@ pub fn row_gemm(
             c_rows: &cr[..mr],
             rows,
             accumulate: false,
+            border,
         };
         // SAFETY: rows and columns of each tile are disjoint, offsets are inside the buffers.
         unsafe { microkernel::row_tile(&tile, p.nv, cp.get()) };

@@ -22,6 +22,44 @@ pub struct RowTile<'a> {
     pub c_rows: &'a [usize],
     pub rows: usize,
     pub accumulate: bool,
+    /// For convolutions reading an unpadded input: taps that fall outside it read `zero`.
+    pub border: Option<Border<'a>>,
+}
+
+/// Where the taps of a tile's rows leave the `h × w` input (implicit zero padding): tap `t` of
+/// row `r` is inside when `row_yx[r] + tap_yx[t]` is in range; outside it reads `zero`
+/// (at least `kc` zeros) instead of `a[a_rows[r] + taps[t] ..]` (offsets then wrap).
+#[derive(Clone, Copy)]
+pub struct Border<'a> {
+    pub h: usize,
+    pub w: usize,
+    pub row_yx: &'a [(isize, isize)],
+    pub tap_yx: &'a [(isize, isize)],
+    pub zero: &'a [f32],
+}
+
+impl Border<'_> {
+    /// Whether tap `t` of row `r` reads real input.
+    #[inline(always)]
+    pub fn inside(&self, r: usize, t: usize) -> bool {
+        let (y, x) = self.row_yx[r];
+        let (dy, dx) = self.tap_yx[t];
+        ((y + dy) as usize) < self.h && ((x + dx) as usize) < self.w
+    }
+}
+
+impl RowTile<'_> {
+    /// Start of the `kc` A values of row `r`, tap `t` (offset `off = taps[t]`).
+    #[inline(always)]
+    fn a_ptr(&self, r: usize, t: usize, off: usize) -> *const f32 {
+        match &self.border {
+            Some(b) if !b.inside(r, t) => b.zero.as_ptr(),
+            _ => self
+                .a
+                .as_ptr()
+                .wrapping_add(self.a_rows[r].wrapping_add(off)),
+        }
+    }
 }
 
 /// One output tile of a GEMM reducing over pixels (weight gradients):
@@ -120,7 +158,8 @@ unsafe fn row_tile_scalar(t: &RowTile<'_>, nv: usize, c: *mut f32) {
     for r in 0..t.rows {
         acc.iter_mut().for_each(|v| *v = 0.0);
         for (ti, &off) in t.taps.iter().enumerate() {
-            let arow = &t.a[t.a_rows[r] + off..t.a_rows[r] + off + t.kc];
+            // SAFETY: a_ptr points at kc readable floats (caller's contract).
+            let arow = unsafe { std::slice::from_raw_parts(t.a_ptr(r, ti, off), t.kc) };
             for (i, &av) in arow.iter().enumerate() {
                 let brow = &t.b[(ti * t.kc + i) * t.ldb..(ti * t.kc + i) * t.ldb + nb];
                 for (s, &bv) in acc.iter_mut().zip(brow) {
@@ -176,8 +215,8 @@ mod avx512 {
         for (ti, &off) in t.taps.iter().enumerate() {
             let mut ap = [a; MR];
             for r in 0..MR {
-                // SAFETY: offsets are inside `a` by the caller's contract.
-                ap[r] = unsafe { a.add(t.a_rows[r] + off) };
+                // Inside `a` (or the zero row) by the caller's contract.
+                ap[r] = t.a_ptr(r, ti, off);
             }
             let mut bp = b.wrapping_add(ti * kc * t.ldb);
             for i in 0..kc {
@@ -269,6 +308,80 @@ mod tests {
             .collect()
     }
 
+    /// With a `Border`, taps outside the input read the zero row: the dispatched tile and the
+    /// portable loop both equal a tile whose A rows are zero-padded explicitly.
+    #[test]
+    fn border_taps_read_zeros() {
+        let (h, w, kc) = (3usize, 4usize, 19usize);
+        let a = data(h * w * kc, 5);
+        let zero = vec![0f32; kc];
+        // 3×3 taps around 12 output pixels of the 3×4 input (padding 1).
+        let tap_yx: Vec<(isize, isize)> = (0..9).map(|t| (t / 3, t % 3)).collect();
+        let taps: Vec<usize> = (0..9).map(|t| ((t / 3) * w + t % 3) * kc).collect();
+        let row_yx: Vec<(isize, isize)> = (0..12).map(|r| (r / 4 - 1, r % 4 - 1)).collect();
+        let a_rows: Vec<usize> = row_yx
+            .iter()
+            .map(|&(y, x)| ((y * w as isize + x) * kc as isize) as usize)
+            .collect();
+        // The same rows and taps on an explicitly padded (h+2)×(w+2) copy.
+        let (hp, wp) = (h + 2, w + 2);
+        let mut ap = vec![0f32; hp * wp * kc];
+        for y in 0..h {
+            for x in 0..w {
+                let (s, d) = ((y * w + x) * kc, ((y + 1) * wp + x + 1) * kc);
+                ap[d..d + kc].copy_from_slice(&a[s..s + kc]);
+            }
+        }
+        let taps_p: Vec<usize> = (0..9).map(|t| ((t / 3) * wp + t % 3) * kc).collect();
+        let a_rows_p: Vec<usize> = (0..12).map(|r| ((r / 4) * wp + r % 4) * kc).collect();
+        for nv in [1usize, 2] {
+            let nb = nv * LANES;
+            let mr = 12;
+            let b = data(9 * kc * nb, 6);
+            let c_rows: Vec<usize> = (0..mr).map(|r| r * nb).collect();
+            let implicit = RowTile {
+                a: &a,
+                a_rows: &a_rows,
+                taps: &taps,
+                kc,
+                b: &b,
+                ldb: nb,
+                c_rows: &c_rows,
+                rows: mr,
+                accumulate: false,
+                border: Some(Border {
+                    h,
+                    w,
+                    row_yx: &row_yx,
+                    tap_yx: &tap_yx,
+                    zero: &zero,
+                }),
+            };
+            let explicit = RowTile {
+                a: &ap,
+                a_rows: &a_rows_p,
+                taps: &taps_p,
+                border: None,
+                ..implicit
+            };
+            let (mut c1, mut c2, mut c3) = (
+                vec![0f32; mr * nb],
+                vec![0f32; mr * nb],
+                vec![0f32; mr * nb],
+            );
+            // SAFETY: every in-range tap lies inside `a`, the others read `zero`.
+            unsafe {
+                row_tile(&implicit, nv, c1.as_mut_ptr());
+                row_tile_scalar(&implicit, nv, c2.as_mut_ptr());
+                row_tile_scalar(&explicit, nv, c3.as_mut_ptr());
+            }
+            for ((x, y), z) in c1.iter().zip(&c2).zip(&c3) {
+                assert!((x - z).abs() <= 1e-4 * (1.0 + z.abs()), "{x} vs {z}");
+                assert!((y - z).abs() <= 1e-5 * (1.0 + z.abs()), "{y} vs {z}");
+            }
+        }
+    }
+
     /// The dispatching tiles (AVX-512 on this CPU when present) agree with the portable loops,
     /// for every tile shape, partial row counts and accumulation.
     #[test]
@@ -292,6 +405,7 @@ mod tests {
                         c_rows: &c_rows,
                         rows,
                         accumulate,
+                        border: None,
                     };
                     let (mut c1, mut c2) = (data(mr * (nb + 3), 3), data(mr * (nb + 3), 3));
                     // SAFETY: every offset above lies inside a, b and c.
