@@ -23,16 +23,16 @@ pretrain:
   checkpoint_every_s: 240
 
 imitation:
-  # Rounds 0-2 (session 1) ran with num_envs 8, steps_per_round 30000, epochs_per_round 4,
-  # batch 16 (= one 8-env rollout per batch) on the first 200 houses; from round 3 on (session 2)
-  # these values hold.
+  # Session 2 restarted this stage with the goal-match policy (session 1's concat-only policy:
+  # runs/zsel-default/imitation_attempt1). Round 0 ran with batch 128; from round 1 on, these
+  # values hold (a resumed round starts with an empty aggregation buffer).
   num_envs: 16
   steps_per_round: 49152
   rounds: 60
   beta: 0.5
   epochs_per_round: 2
   seq_len: 64
-  batch: 128            # sequences per training batch (rollouts joined side by side)
+  batch: 32             # sequences per training batch (rollouts joined side by side)
   lr: 1.0e-3
   value_loss_coef: 0.05
   max_buffer_steps: 600000
