@@ -30,6 +30,8 @@ imitation:
   steps_per_round: 49152
   rounds: 60
   beta: 0.5
+  beta_decay: 1.0       # rounds 1-12 of session 2 halved beta each round (decay 0.5); from
+                        # round 13 on the oracle stays in the loop half of the time
   epochs_per_round: 2
   seq_len: 64
   batch: 32             # sequences per training batch (rollouts joined side by side)

@@ -32,6 +32,10 @@ pub struct TrainConfig {
     pub distill: DistillConfig,
 }
 
+fn default_beta_decay() -> f32 {
+    0.5
+}
+
 fn default_base_planes() -> usize {
     32
 }
@@ -85,8 +89,11 @@ pub struct ImitationConfig {
     pub steps_per_round: u64,
     /// DAgger rounds; round 0 follows the oracle, later rounds the learner with oracle labels.
     pub rounds: usize,
-    /// Probability of executing the oracle's action in rounds ≥ 1 (decays by half per round).
+    /// Probability of executing the oracle's action in round 1 (then × `beta_decay` per round).
     pub beta: f32,
+    /// Factor on β per round after the first (0.5 halves it; 1 keeps the oracle in the loop).
+    #[serde(default = "default_beta_decay")]
+    pub beta_decay: f32,
     /// Training epochs over the aggregated data per round.
     pub epochs_per_round: usize,
     /// Sequence length of BPTT chunks.
@@ -215,6 +222,9 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&i.beta) {
             bail!("imitation.beta ({}) must lie in [0, 1]", i.beta);
+        }
+        if !(0.0..=1.0).contains(&i.beta_decay) {
+            bail!("imitation.beta_decay ({}) must lie in [0, 1]", i.beta_decay);
         }
         if self.pretrain.batch < 2 {
             bail!(

@@ -66,7 +66,7 @@ pub fn round_beta(cfg: &ImitationConfig, r: usize) -> f32 {
     if r == 0 {
         1.0
     } else {
-        cfg.beta * 0.5f32.powi(r as i32 - 1)
+        cfg.beta * cfg.beta_decay.powi(r as i32 - 1)
     }
 }
 
