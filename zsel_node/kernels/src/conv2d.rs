@@ -154,9 +154,10 @@ impl CustomOp2 for Conv2dOp {
 /// Forward convolution: NHWC `x`, OIHW `w` → NHWC output; packed weights are reused from the
 /// cache under `cache_key` when given.
 ///
-/// With fewer output pixels than output channels (small maps at batch 1) the GEMM is turned
-/// around — weights stream straight from OIHW as the broadcast operand and only the small patch
-/// matrix is packed — so no weight repacking is paid per call where it would dominate.
+/// With fewer output pixels than output channels (small maps at batch 1) and weights that are not
+/// cached, the GEMM is turned around — weights stream straight from OIHW as the broadcast operand
+/// and only the small patch matrix is packed — so no weight repacking is paid per call where it
+/// would dominate. Cached (plain) weights always take the direct path.
 pub fn forward(
     x: &[f32],
     w: &[f32],
@@ -205,7 +206,8 @@ pub fn forward(
         taps_yx: &taps_yx,
         zero: &zero,
     });
-    if round16(m) < cout_pad {
+    // Weights that must be packed every call (no cache) are not worth packing for small maps.
+    if cache_key.is_none() && round16(m) < cout_pad {
         // Transposed: Yᵀ[co, pixel] = Σ_k W[co, k] · patch[k, pixel], k = ci·khw + t (OIHW order).
         let m_pad = round16(m);
         let (packed, ps) = pack_patches(x, &a_rows, &taps, cin, m_pad, bounds.as_ref());
@@ -263,6 +265,20 @@ fn pack_patches(
     let (m, khw) = (a_rows.len(), taps.len());
     let k = khw * cin;
     let ps = crate::gemm::panels(m_pad, k);
+    // Where tap t of pixel j starts in x (`src[t·m + j]`), OUTSIDE for implicit padding.
+    const OUTSIDE: usize = usize::MAX;
+    let mut src = vec![OUTSIDE; khw * m];
+    for (t, &off) in taps.iter().enumerate() {
+        for (j, s) in src[t * m..(t + 1) * m].iter_mut().enumerate() {
+            let inside = bounds.is_none_or(|bd| {
+                let ((y, x0), (dy, dx)) = (bd.rows_yx[j], bd.taps_yx[t]);
+                ((y + dy) as usize) < bd.h && ((x0 + dx) as usize) < bd.w
+            });
+            if inside {
+                *s = a_rows[j].wrapping_add(off);
+            }
+        }
+    }
     let mut buf = crate::layout::uninit_vec(k * m_pad);
     let base = crate::layout::SharedMut(buf.as_mut_ptr());
     // One item per (panel, block of 8 input channels): rows ci·khw + t of that block.
@@ -280,24 +296,19 @@ fn pack_patches(
             )
         };
         let valid = m.saturating_sub(p.c0).min(nb);
-        for ci in c0..c1 {
-            for (t, &off) in taps.iter().enumerate() {
-                let r = (ci - c0) * khw + t;
-                let row = &mut dst[r * nb..(r + 1) * nb];
-                for (j, r) in row[..valid].iter_mut().enumerate() {
-                    let pix = p.c0 + j;
-                    *r = match bounds {
-                        Some(bd) => {
-                            let ((y, x0), (dy, dx)) = (bd.rows_yx[pix], bd.taps_yx[t]);
-                            if ((y + dy) as usize) < bd.h && ((x0 + dx) as usize) < bd.w {
-                                x[a_rows[pix].wrapping_add(off) + ci]
-                            } else {
-                                0.0
-                            }
-                        }
-                        None => x[a_rows[pix] + off + ci],
-                    };
+        // Pixel-major: each tap of a pixel reads its channels contiguously; the block's rows
+        // (≤ 8·khw of nb floats) stay in L1 while they are filled column by column.
+        for t in 0..khw {
+            for j in 0..valid {
+                let o = src[t * m + p.c0 + j];
+                for ci in c0..c1 {
+                    dst[((ci - c0) * khw + t) * nb + j] =
+                        if o == OUTSIDE { 0.0 } else { x[o + ci] };
                 }
+            }
+        }
+        if valid < nb {
+            for row in dst.chunks_mut(nb) {
                 row[valid..].fill(0.0);
             }
         }

@@ -178,6 +178,36 @@ fn conv2d_matches_candle_on_resnet9_shapes() {
     }
 }
 
+/// Plain (cacheable) weights take the direct GEMM with packed weights even on the small maps
+/// where `Var` weights take the transposed one; both must match stock candle.
+#[test]
+fn conv2d_with_plain_weights_matches_candle_on_small_maps() {
+    let mut rng = Rng(77);
+    for n in [1, 3] {
+        for (cin, cout, k, s, side) in [
+            (64, 128, 3, 2, 8),
+            (128, 256, 3, 1, 2),
+            (256, 32, 3, 1, 4),
+            (64, 128, 1, 1, 4),
+        ] {
+            let x = rng.normal(&[n, cin, side, side]);
+            let wt = (rng.normal(&[cout, cin, k, k]) * 0.05).unwrap();
+            assert!(!wt.track_op());
+            let stock = stock_conv(&x, &wt, s, k / 2).unwrap();
+            let xz = to_nhwc(&x).unwrap();
+            // Twice: the second call uses the cached packing.
+            for _ in 0..2 {
+                let ours = to_nchw(&conv2d(&xz, &wt, s, k / 2).unwrap()).unwrap();
+                assert_close(
+                    &format!("plain-weight conv2d n{n} {cin}->{cout} {side}x{side} k{k} s{s}"),
+                    &ours,
+                    &stock,
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn group_norm_matches_candle_nn_with_and_without_relu() {
     let mut rng = Rng(42);
