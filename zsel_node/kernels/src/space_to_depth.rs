@@ -66,14 +66,15 @@ impl CustomOp1 for SpaceToDepthOp {
             let mut out = crate::layout::uninit_vec(d.len());
             crate::par::chunks_mut(&mut out, out_row, |row, o| {
                 let (n, y) = (row / ho, row % ho);
-                // Written in output order; the reads stay within b rows of each channel plane.
-                let mut i = 0;
-                for ox in 0..wo {
+                // Each of the b·C input rows feeding this output row is read once, contiguously,
+                // and scattered into the output row (which stays in L1).
+                for ch in 0..c {
                     for dy in 0..b {
-                        for dx in 0..b {
-                            for ch in 0..c {
-                                o[i] = x[((n * c + ch) * d.h + y * b + dy) * d.w + ox * b + dx];
-                                i += 1;
+                        let src = &x[((n * c + ch) * d.h + y * b + dy) * d.w..][..wo * b];
+                        for (ox, px) in src.chunks_exact(b).enumerate() {
+                            let base = (ox * b + dy) * b * c + ch;
+                            for (dx, &v) in px.iter().enumerate() {
+                                o[base + dx * c] = v;
                             }
                         }
                     }
