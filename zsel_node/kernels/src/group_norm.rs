@@ -31,15 +31,61 @@ pub fn group_norm(
         groups,
         eps: eps as f32,
         relu,
+        residual: false,
         stats: Mutex::new(Vec::new()),
     };
     x.apply_op3(gamma, beta, op)
 }
 
+/// `relu(group_norm(x) · gamma + beta + residual)` (a BasicBlock's second GroupNorm and its
+/// residual join) in one pass, for channels-last `x` and `residual` of equal shape; numerics as
+/// [`group_norm`] without ReLU followed by `relu(· + residual)`.
+pub fn group_norm_add_relu(
+    x: &Tensor,
+    gamma: &Tensor,
+    beta: &Tensor,
+    residual: &Tensor,
+    groups: usize,
+    eps: f64,
+) -> Result<Tensor> {
+    let c = nhwc_dims(x)?.c;
+    if groups == 0 || c % groups != 0 {
+        bail!("zsel group_norm_add_relu: num_groups ({groups}) must divide num_channels ({c})")
+    }
+    if gamma.dims() != [c] || beta.dims() != [c] {
+        bail!(
+            "zsel group_norm_add_relu: gamma {:?} and beta {:?} must both be [{c}]",
+            gamma.dims(),
+            beta.dims()
+        )
+    }
+    if residual.dims() != x.dims() {
+        bail!(
+            "zsel group_norm_add_relu: residual {:?} and input {:?} differ",
+            residual.dims(),
+            x.dims()
+        )
+    }
+    // Gamma and beta travel as one [2, C] argument (custom ops take at most three).
+    let affine = Tensor::stack(&[gamma, beta], 0)?;
+    let op = GroupNormOp {
+        groups,
+        eps: eps as f32,
+        relu: true,
+        residual: true,
+        stats: Mutex::new(Vec::new()),
+    };
+    x.apply_op3(&affine, residual, op)
+}
+
 struct GroupNormOp {
     groups: usize,
     eps: f32,
+    /// ReLU after the affine (and the residual); its mask is read from the output.
     relu: bool,
+    /// Arguments are (x, [gamma; beta], residual) and the residual is added before the ReLU,
+    /// instead of (x, gamma, beta).
+    residual: bool,
     /// (mean, 1/std) per (image, group), written by the forward pass for the backward pass.
     stats: Mutex<Vec<(f32, f32)>>,
 }
@@ -126,9 +172,23 @@ impl CustomOp3 for GroupNormOp {
     ) -> Result<(CpuStorage, Shape)> {
         let name = self.name();
         let (x, d) = nhwc_contiguous(f32_data(s1, name)?, l1, name)?;
-        let gamma = crate::layout::contiguous(f32_data(s2, name)?, l2);
-        let beta = crate::layout::contiguous(f32_data(s3, name)?, l3);
-        let (c, g) = (d.c, self.groups);
+        let c = d.c;
+        let (gamma, beta, residual) = if self.residual {
+            let gb = crate::layout::contiguous(f32_data(s2, name)?, l2);
+            let (r, rd) = nhwc_contiguous(f32_data(s3, name)?, l3, name)?;
+            if rd != d || gb.len() != 2 * c {
+                bail!("{name}: residual {rd:?} or affine parameters do not match the input {d:?}")
+            }
+            let (g, b) = gb.split_at(c);
+            (g.to_vec().into(), b.to_vec().into(), Some(r))
+        } else {
+            (
+                crate::layout::contiguous(f32_data(s2, name)?, l2),
+                crate::layout::contiguous(f32_data(s3, name)?, l3),
+                None,
+            )
+        };
+        let g = self.groups;
         let (cpg, hw) = (c / g, d.h * d.w);
         let parts = chunks(d);
         // One pass: sums of x − k and (x − k)² per channel, k = the image's first pixel, then
@@ -175,7 +235,13 @@ impl CustomOp3 for GroupNormOp {
             per_image(p0, p0 + out.len() / c, hw, |n, px| {
                 let (sc, sh) = (&scale[n * c..(n + 1) * c], &shift[n * c..(n + 1) * c]);
                 let o = &mut out[(px.start - p0) * c..(px.end - p0) * c];
-                crate::vecops::affine(&x[px.start * c..px.end * c], sc, sh, o, relu);
+                let xr = &x[px.start * c..px.end * c];
+                match &residual {
+                    Some(r) => {
+                        crate::vecops::affine_add_relu(xr, sc, sh, &r[px.start * c..px.end * c], o)
+                    }
+                    None => crate::vecops::affine(xr, sc, sh, o, relu),
+                }
             });
         });
         Ok((CpuStorage::F32(y), Shape::from((d.n, d.h, d.w, d.c))))
@@ -191,7 +257,12 @@ impl CustomOp3 for GroupNormOp {
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let name = "zsel-group-norm-bwd";
         let stats = self.stats.lock().expect("stats lock").clone();
-        let gamma_v: Vec<f32> = gamma.to_vec1()?;
+        // With a residual, the second argument is [gamma; beta].
+        let gamma_v: Vec<f32> = if self.residual {
+            gamma.get(0)?.to_vec1()?
+        } else {
+            gamma.to_vec1()?
+        };
         let d = nhwc_dims(x)?;
         if stats.len() != d.n * self.groups {
             bail!("{name}: forward statistics missing")
@@ -200,7 +271,7 @@ impl CustomOp3 for GroupNormOp {
         let relu = self.relu;
         let mean = per_channel(&stats, self.groups, d, |s| s.0);
         let rstd = per_channel(&stats, self.groups, d, |s| s.1);
-        let (dxv, dgamma, dbeta) = with_f32(x, name, |xv, xl| {
+        let (dxv, dgamma, dbeta, dres) = with_f32(x, name, |xv, xl| {
             let (xv, _) = nhwc_contiguous(xv, xl, name)?;
             with_f32(res, name, |yv, yl| {
                 let (yv, _) = nhwc_contiguous(yv, yl, name)?;
@@ -264,7 +335,19 @@ impl CustomOp3 for GroupNormOp {
                             );
                         });
                     });
-                    Ok((dx, dgamma, dbeta))
+                    // The residual's gradient is the gradient through the ReLU.
+                    let dres = if self.residual {
+                        let mut dr = crate::layout::uninit_vec(d.len());
+                        crate::par::chunks_mut(&mut dr, 1 << 14, |i, out| {
+                            let lo = i << 14;
+                            let r = lo..lo + out.len();
+                            crate::vecops::relu_grad(&dy[r.clone()], &yv[r], out);
+                        });
+                        Some(dr)
+                    } else {
+                        None
+                    };
+                    Ok((dx, dgamma, dbeta, dres))
                 })
             })
         })?;
@@ -275,6 +358,13 @@ impl CustomOp3 for GroupNormOp {
         };
         let dg = Tensor::from_vec(dgamma, c, &Device::Cpu)?;
         let db = Tensor::from_vec(dbeta, c, &Device::Cpu)?;
-        Ok((dx, Some(dg), Some(db)))
+        match dres {
+            Some(dr) => Ok((
+                dx,
+                Some(Tensor::stack(&[dg, db], 0)?),
+                Some(nhwc_tensor(dr, d)?),
+            )),
+            None => Ok((dx, Some(dg), Some(db))),
+        }
     }
 }

@@ -35,7 +35,7 @@ mod weight_cache;
 pub use adamw::AdamW;
 pub use add_relu::add_relu;
 pub use conv2d::conv2d;
-pub use group_norm::group_norm;
+pub use group_norm::{group_norm, group_norm_add_relu};
 pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;
 pub use space_to_depth::space_to_depth;

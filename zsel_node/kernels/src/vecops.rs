@@ -63,6 +63,20 @@ multiversion! {
 }
 
 multiversion! {
+    /// Over consecutive pixel rows (each `scale.len()` channels):
+    /// `out = max(x·scale + shift + res, 0)`.
+    fn affine_add_relu(x: &[f32], scale: &[f32], shift: &[f32], res: &[f32], out: &mut [f32]) {
+        let c = scale.len();
+        let shift = &shift[..c];
+        for ((o, xr), rr) in out.chunks_exact_mut(c).zip(x.chunks_exact(c)).zip(res.chunks_exact(c)) {
+            for j in 0..c {
+                o[j] = (xr[j] * scale[j] + shift[j] + rr[j]).max(0.0);
+            }
+        }
+    }
+}
+
+multiversion! {
     /// GroupNorm backward sums over consecutive pixel rows (each `mean.len()` channels): with
     /// `g = dy` (zeroed where `relu` and `y ≤ 0`) and `x̂ = (x − mean)·rstd`: `sa += g`,
     /// `sb += g·x̂`.

@@ -2,7 +2,9 @@
 //! shapes drawn from a seeded host RNG. Error measure: max |ours − stock| / max |stock| ≤ 1e-4.
 
 use candle_core::{DType, Device, Module, Result, Tensor, Var};
-use zsel_kernels::{add_relu, avg_pool2d, conv2d, group_norm, space_to_depth, to_nchw, to_nhwc};
+use zsel_kernels::{
+    add_relu, avg_pool2d, conv2d, group_norm, group_norm_add_relu, space_to_depth, to_nchw, to_nhwc,
+};
 
 /// Small deterministic RNG (xorshift64*), so failures reproduce.
 struct Rng(u64);
@@ -239,6 +241,37 @@ fn group_norm_matches_candle_nn_with_and_without_relu() {
                 } else {
                     Ok(y)
                 }
+            }
+        });
+    }
+}
+
+#[test]
+fn group_norm_add_relu_matches_candle_nn_then_add_and_relu() {
+    let mut rng = Rng(4242);
+    for case in 0..10 {
+        let n = 1 + rng.below(3);
+        let groups = rng.pick(&[1, 2, 4, 16]);
+        let c = groups * rng.pick(&[1, 2, 4]);
+        let (h, w) = (1 + rng.below(12), 1 + rng.below(12));
+        let x = rng.normal(&[n, c, h, w]).affine(3.0, 0.5).unwrap();
+        let gamma = (rng.normal(&[c]) + 1.0).unwrap();
+        let beta = rng.normal(&[c]);
+        let res = rng.normal(&[n, c, h, w]);
+        let what = format!("case {case}: group_norm_add_relu n{n} c{c} g{groups} {h}x{w}");
+        check(&what, &[x, gamma, beta, res], &mut rng, |zsel, t| {
+            if zsel {
+                to_nchw(&group_norm_add_relu(
+                    &to_nhwc(&t[0])?,
+                    &t[1],
+                    &t[2],
+                    &to_nhwc(&t[3])?,
+                    groups,
+                    1e-5,
+                )?)
+            } else {
+                let gn = candle_nn::GroupNorm::new(t[1].clone(), t[2].clone(), c, groups, 1e-5)?;
+                (gn.forward(&t[0])? + &t[3])?.relu()
             }
         });
     }

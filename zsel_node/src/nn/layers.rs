@@ -86,6 +86,20 @@ impl GroupNorm {
     }
 }
 
+impl GroupNorm {
+    /// `relu(self(x) + residual)` (a BasicBlock's residual join, fused where the kernels allow).
+    pub fn forward_add_relu(&self, x: &Tensor, residual: &Tensor) -> Result<Tensor> {
+        ops::group_norm_add_relu(
+            self.kernels,
+            x,
+            self.num_groups,
+            &self.weight,
+            &self.bias,
+            residual,
+        )
+    }
+}
+
 /// A Linear layer with PyTorch's default init unless a weight init is given.
 pub fn linear(in_dim: usize, out_dim: usize, vb: VarBuilder) -> Result<candle_nn::Linear> {
     linear_with_init(

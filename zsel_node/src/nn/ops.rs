@@ -165,6 +165,27 @@ pub fn space_to_depth(kernels: Kernels, x: &Tensor, block: usize) -> Result<Tens
     }
 }
 
+/// `relu(group_norm(x) + residual)`: a BasicBlock's second GroupNorm and its residual join
+/// (one fused pass for Zsel; GroupNorm then `add_relu` for Stock).
+pub fn group_norm_add_relu(
+    kernels: Kernels,
+    x: &Tensor,
+    num_groups: usize,
+    gamma: &Tensor,
+    beta: &Tensor,
+    residual: &Tensor,
+) -> Result<Tensor> {
+    match kernels {
+        Kernels::Stock => {
+            let y = group_norm(kernels, x, num_groups, gamma, beta, false)?;
+            add_relu(kernels, &y, residual)
+        }
+        Kernels::Zsel => {
+            zsel_kernels::group_norm_add_relu(x, gamma, beta, residual, num_groups, 1e-5)
+        }
+    }
+}
+
 /// `relu(a + b)`, the residual join of a BasicBlock (one fused pass for Zsel).
 pub fn add_relu(kernels: Kernels, a: &Tensor, b: &Tensor) -> Result<Tensor> {
     match kernels {

@@ -118,7 +118,6 @@ struct BasicBlock {
     conv2: Conv,
     gn2: GroupNorm,
     downsample: Option<Downsample>,
-    kernels: Kernels,
 }
 
 impl BasicBlock {
@@ -147,7 +146,6 @@ impl BasicBlock {
             conv2: Conv::new(planes, planes, 3, 1, k, vb.pp("conv2"))?,
             gn2: GroupNorm::new(groups, planes, k, vb.pp("gn2"))?,
             downsample,
-            kernels: k,
         })
     }
 
@@ -157,8 +155,8 @@ impl BasicBlock {
             None => x.clone(),
         };
         let out = self.gn1.forward(&self.conv1.forward(x)?, true)?;
-        let out = self.gn2.forward(&self.conv2.forward(&out)?, false)?;
-        ops::add_relu(self.kernels, &out, &identity)
+        self.gn2
+            .forward_add_relu(&self.conv2.forward(&out)?, &identity)
     }
 }
 
