@@ -375,7 +375,6 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         taps: Vec<(usize, i64, i64)>,
     }
     let mut classes = Vec::new();
-    let (mut lo_h, mut hi_h, mut lo_w, mut hi_w) = (0i64, 0i64, 0i64, 0i64);
     for ry in 0..g.stride.min(h) {
         for rx in 0..g.stride.min(wd) {
             let mut taps = Vec::new();
@@ -384,14 +383,6 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
                     let (ny, nx) = (ry as i64 + p - ky as i64, rx as i64 + p - kx as i64);
                     if ny.rem_euclid(s) == 0 && nx.rem_euclid(s) == 0 {
                         let (dh, dw) = (ny / s, nx / s);
-                        let (amax, bmax) = (
-                            ((h - 1 - ry) / g.stride) as i64,
-                            ((wd - 1 - rx) / g.stride) as i64,
-                        );
-                        lo_h = lo_h.max(-dh);
-                        lo_w = lo_w.max(-dw);
-                        hi_h = hi_h.max(amax + dh - (ho as i64 - 1));
-                        hi_w = hi_w.max(bmax + dw - (wo as i64 - 1));
                         taps.push((ky * g.kw + kx, dh, dw));
                     }
                 }
@@ -401,17 +392,8 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
             }
         }
     }
-    let yd = g.y();
-    let dyp = pad_nhwc(
-        dy,
-        yd,
-        lo_h as usize,
-        hi_h as usize,
-        lo_w as usize,
-        hi_w as usize,
-        0,
-    );
-    let (hq, wq) = (ho + (lo_h + hi_h) as usize, wo + (lo_w + hi_w) as usize);
+    // dy is read in place: taps that fall outside it read zeros (implicit padding).
+    let zero = vec![0f32; cout];
     let cin_pad = round16(cin);
     // Pixels of a parity class without taps get no contribution and must read zero.
     let covered = classes.len() == g.stride.min(h) * g.stride.min(wd);
@@ -424,7 +406,12 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         let taps: Vec<usize> = cl
             .taps
             .iter()
-            .map(|&(_, dh, dw)| (((dh + lo_h) as usize) * wq + (dw + lo_w) as usize) * cout)
+            .map(|&(_, dh, dw)| ((dh * wo as i64 + dw) * cout as i64) as usize)
+            .collect();
+        let taps_yx: Vec<(isize, isize)> = cl
+            .taps
+            .iter()
+            .map(|&(_, dh, dw)| (dh as isize, dw as isize))
             .collect();
         let tap_idx: Vec<usize> = cl.taps.iter().map(|t| t.0).collect();
         let (packed, ps) = pack_b(tap_idx.len() * cout, cin_pad, |k, j0, row| {
@@ -444,19 +431,36 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
             (wd - cl.rx).div_ceil(g.stride),
         );
         let mut a_rows = Vec::with_capacity(n * na * nb);
+        let mut rows_yx = Vec::with_capacity(n * na * nb);
         let mut c_rows = Vec::with_capacity(n * na * nb);
         for b in 0..n {
             for a in 0..na {
                 for bb in 0..nb {
-                    a_rows.push(((b * hq + a) * wq + bb) * cout);
+                    a_rows.push(((b * ho + a) * wo + bb) * cout);
+                    rows_yx.push((a as isize, bb as isize));
                     c_rows.push(
                         ((b * h + a * g.stride + cl.ry) * wd + bb * g.stride + cl.rx) * cin_pad,
                     );
                 }
             }
         }
+        let bounds = crate::gemm::Bounds {
+            h: ho,
+            w: wo,
+            rows_yx: &rows_yx,
+            taps_yx: &taps_yx,
+            zero: &zero,
+        };
         row_gemm(
-            &dyp, &a_rows, &taps, cout, &packed, &ps, &mut dx, &c_rows, None,
+            dy,
+            &a_rows,
+            &taps,
+            cout,
+            &packed,
+            &ps,
+            &mut dx,
+            &c_rows,
+            Some(&bounds),
         );
     }
     compact_channels(dx, n * h * wd, cin_pad, cin)

@@ -6,8 +6,8 @@
 //! in candle's OIHW layout. Every op is differentiable and matches the stock candle op to 1e-4
 //! (tests/against_candle.rs); `AdamW` is a fused drop-in for `candle_nn::AdamW`.
 //!
-//! Convolutions are register-blocked AVX-512 GEMM tiles reading the padded input through row
-//! offsets (no im2col buffer); the input gradient splits strided convolutions into parity
+//! Convolutions are register-blocked AVX-512 GEMM tiles reading the input in place through row
+//! offsets, zero padding implicit (no im2col or padded copy; the weight gradient still pads); the input gradient splits strided convolutions into parity
 //! classes; small maps turn the GEMM around so weights need no packing. Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
