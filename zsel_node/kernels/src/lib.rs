@@ -7,14 +7,17 @@
 //! (tests/against_candle.rs); `AdamW` is a fused drop-in for `candle_nn::AdamW`.
 //!
 //! Convolutions are register-blocked AVX-512 GEMM tiles reading the input in place through row
-//! offsets, zero padding implicit (no im2col or padded copy; the weight gradient still pads); the input gradient splits strided convolutions into parity
-//! classes; small maps turn the GEMM around so weights need no packing. Work runs on a small
+//! offsets with implicit zero padding (no im2col buffer, no padded copy; only the weight
+//! gradient still pads); the input gradient splits strided convolutions into parity classes;
+//! small maps with uncached (`Var`) weights turn the GEMM around so weights need no packing,
+//! plain weights keep their packing across calls (`weight_cache`). Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
 //! candle's own spinning worker pool does not compete with ours for the cores.
 //!
-//! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops), `ZSEL_KERNELS_POOL=rayon`
-//! (rayon's pool instead of ours), `ZSEL_KERNELS_SPIN_US` (how long idle helpers spin before
+//! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops),
+//! `ZSEL_KERNELS_POOL=rayon|candle` (rayon's pool, or candle's own with `CANDLE_NUM_THREADS` ≥ 2,
+//! instead of ours), `ZSEL_KERNELS_SPIN_US` (how long idle helpers spin before
 //! parking), `ZSEL_KERNELS_NO_WEIGHT_CACHE` (repack weights every call),
 //! `ZSEL_KERNELS_NO_MALLOPT` (keep glibc's heap trimming, see `alloc_tuning`).
 
