@@ -255,7 +255,7 @@ fn helper_loop(pool: &'static Pool, me: usize) {
                 break;
             }
             spins = spins.wrapping_add(1);
-            if spins % 64 != 0 || start.elapsed() < pool.spin {
+            if !spins.is_multiple_of(64) || start.elapsed() < pool.spin {
                 std::hint::spin_loop();
                 continue;
             }
