@@ -6,7 +6,8 @@
 //! `CANDLE_NUM_THREADS=1` (our kernels use rayon; candle's spinning pool would compete with it).
 //! Zsel trains with `zsel_kernels::AdamW`, stock with `candle_nn::AdamW` (same update). Forward
 //! figures use plain weight tensors (as loaded from a model file), training uses `Var`s.
-//! Prints `BENCH <name> <value> <unit>` lines.
+//! Also prints the stock-vs-zsel agreement of the shipped model's observation features
+//! (models/zsel-default). Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
 
@@ -159,6 +160,30 @@ fn agreement(res: usize) -> Result<f32> {
     Ok(diff / scale.max(1e-12))
 }
 
+/// Relative difference of the shipped model's observation features (models/zsel-default, when
+/// present) between stock and zsel kernels, on a fixed batch of 4 images; `None` without a model.
+fn shipped_model_agreement() -> Result<Option<f32>> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(zsel_node::model_files::DEFAULT_MODEL_DIR);
+    if !dir.join(zsel_node::model_files::MANIFEST_FILE).exists() {
+        return Ok(None);
+    }
+    let features = |k: Kernels| -> Result<(Tensor, usize)> {
+        let m = zsel_node::model_files::Model::load(&dir, k, &Device::Cpu)?;
+        let res = m.manifest.architecture.resolution;
+        Ok((m.observation.net.forward(&batch(4, res)?)?, res))
+    };
+    let ((a, _), (b, _)) = (features(Kernels::Stock)?, features(Kernels::Zsel)?);
+    let diff = (&a - &b)?
+        .abs()?
+        .flatten_all()?
+        .max(0)?
+        .to_scalar::<f32>()?;
+    let scale = a.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>()?;
+    Ok(Some(diff / scale.max(1e-12)))
+}
+
 /// `ZSEL_BENCH_PROFILE=fwd1|fwd16|train` (with `ZSEL_BENCH_RES`, default 128): repeats that
 /// one zsel workload for 10 s, for running under a profiler; prints wall and CPU time per
 /// iteration to stderr.
@@ -295,6 +320,11 @@ fn main() -> Result<()> {
             "BENCH kernels.resnet9.agreement.{res} {:.2e} rel_err",
             agreement(res)?
         );
+    }
+    match shipped_model_agreement() {
+        Ok(Some(e)) => println!("BENCH kernels.shipped_model.agreement {e:.2e} rel_err"),
+        Ok(None) => {}
+        Err(e) => eprintln!("kernels bench: shipped model not compared: {e}"),
     }
     // ZSEL_BENCH_SKIP_STOCK=1 times only ours (for profiling); ratios then read NaN.
     let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
