@@ -59,43 +59,47 @@ impl Optimizer for AdamW {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
-            let g = with_f32(g, "zsel AdamW", |d, l| Ok(contiguous(d, l).into_owned()))?;
-            let theta = with_f32(var.as_tensor(), "zsel AdamW", |d, l| {
-                Ok(contiguous(d, l).into_owned())
+            // Read gradient and weights in place (no copies); the new weights go to a fresh
+            // buffer that `Var::set` copies in once the read locks are released.
+            let next = with_f32(g, "zsel AdamW", |gd, gl| {
+                let g = contiguous(gd, gl);
+                with_f32(var.as_tensor(), "zsel AdamW", |td, tl| {
+                    let theta = contiguous(td, tl);
+                    if g.len() != theta.len() {
+                        bail!(
+                            "zsel AdamW: gradient has {} elements, variable {}",
+                            g.len(),
+                            theta.len()
+                        )
+                    }
+                    let mut next = crate::layout::uninit_vec(theta.len());
+                    let (mp, vp) = (
+                        crate::layout::SharedMut(m.as_mut_ptr()),
+                        crate::layout::SharedMut(v.as_mut_ptr()),
+                    );
+                    crate::par::chunks_mut(&mut next, CHUNK, |ci, out| {
+                        let lo = ci * CHUNK;
+                        // SAFETY: chunk ci owns m[lo..lo + out.len()] and v[..] alike.
+                        let (m, v) = unsafe {
+                            (
+                                std::slice::from_raw_parts_mut(mp.get().add(lo), out.len()),
+                                std::slice::from_raw_parts_mut(vp.get().add(lo), out.len()),
+                            )
+                        };
+                        let (g, theta) = (&g[lo..lo + out.len()], &theta[lo..lo + out.len()]);
+                        for i in 0..out.len() {
+                            let gi = g[i];
+                            let nm = m[i] * b1f + gi * ob1;
+                            let nv = v[i] * b2f + gi * gi * ob2;
+                            m[i] = nm;
+                            v[i] = nv;
+                            let adj = (nm * scale_m) / ((nv * scale_v).sqrt() + eps);
+                            out[i] = theta[i] * decay - adj * lr;
+                        }
+                    });
+                    Ok(next)
+                })
             })?;
-            if g.len() != theta.len() {
-                bail!(
-                    "zsel AdamW: gradient has {} elements, variable {}",
-                    g.len(),
-                    theta.len()
-                )
-            }
-            let mut next = vec![0f32; theta.len()];
-            let (mp, vp) = (
-                crate::layout::SharedMut(m.as_mut_ptr()),
-                crate::layout::SharedMut(v.as_mut_ptr()),
-            );
-            let len = theta.len();
-            crate::par::chunks_mut(&mut next, CHUNK, |ci, out| {
-                let lo = ci * CHUNK;
-                // SAFETY: chunk ci owns m[lo..lo + out.len()] and v[..] alike.
-                let (m, v) = unsafe {
-                    (
-                        std::slice::from_raw_parts_mut(mp.get().add(lo), out.len()),
-                        std::slice::from_raw_parts_mut(vp.get().add(lo), out.len()),
-                    )
-                };
-                debug_assert!(lo + out.len() <= len);
-                for i in 0..out.len() {
-                    let gi = g[lo + i];
-                    let nm = m[i] * b1f + gi * ob1;
-                    let nv = v[i] * b2f + gi * gi * ob2;
-                    m[i] = nm;
-                    v[i] = nv;
-                    let adj = (nm * scale_m) / ((nv * scale_v).sqrt() + eps);
-                    out[i] = theta[lo + i] * decay - adj * lr;
-                }
-            });
             var.set(&Tensor::from_vec(next, var.shape(), var.device())?)?;
         }
         Ok(())
