@@ -106,6 +106,28 @@ pub struct RecurrentMinibatch {
 }
 
 impl RecurrentMinibatch {
+    /// An empty minibatch for `env_indices` sequences of `t_len` steps, with room for the
+    /// `[obs_dim, goal_dim, layers × hidden]` sizes given.
+    fn empty(env_indices: Vec<usize>, t_len: usize, [obs, goal, hidden]: [usize; 3]) -> Self {
+        let n = env_indices.len();
+        let steps = t_len * n;
+        RecurrentMinibatch {
+            env_indices,
+            num_steps: t_len,
+            num_envs: n,
+            obs: Vec::with_capacity(steps * obs),
+            goal: Vec::with_capacity(steps * goal),
+            prev_actions: Vec::with_capacity(steps),
+            masks: Vec::with_capacity(steps),
+            hidden0: Vec::with_capacity(n * hidden),
+            actions: Vec::with_capacity(steps),
+            old_log_probs: Vec::with_capacity(steps),
+            old_values: Vec::with_capacity(steps),
+            returns: Vec::with_capacity(steps),
+            advantages: Vec::with_capacity(steps),
+        }
+    }
+
     /// Joins minibatches of equal length side by side (environments concatenated), so small
     /// rollouts train as one wide batch: the GRU's per-step cost barely grows with width.
     /// `hidden_layers` is the GRU depth (`hidden0` is `[layers, n, hidden]`).
@@ -123,7 +145,6 @@ impl RecurrentMinibatch {
                 p.num_steps
             )
         }
-        let n: usize = parts.iter().map(|p| p.num_envs).sum();
         let steps = t_len * first.num_envs;
         let obs_dim = first.obs.len() / steps;
         let goal_dim = first.goal.len() / steps;
@@ -137,24 +158,12 @@ impl RecurrentMinibatch {
                 bail!("concat_envs: minibatches differ in embedding or hidden sizes")
             }
         }
-        let mut out = RecurrentMinibatch {
-            env_indices: parts
-                .iter()
-                .flat_map(|p| p.env_indices.iter().copied())
-                .collect(),
-            num_steps: t_len,
-            num_envs: n,
-            obs: Vec::with_capacity(t_len * n * obs_dim),
-            goal: Vec::with_capacity(t_len * n * goal_dim),
-            prev_actions: Vec::with_capacity(t_len * n),
-            masks: Vec::with_capacity(t_len * n),
-            hidden0: Vec::with_capacity(hidden_layers * n * hs),
-            actions: Vec::with_capacity(t_len * n),
-            old_log_probs: Vec::with_capacity(t_len * n),
-            old_values: Vec::with_capacity(t_len * n),
-            returns: Vec::with_capacity(t_len * n),
-            advantages: Vec::with_capacity(t_len * n),
-        };
+        let envs = parts.iter().flat_map(|p| p.env_indices.iter().copied());
+        let mut out = RecurrentMinibatch::empty(
+            envs.collect(),
+            t_len,
+            [obs_dim, goal_dim, hidden_layers * hs],
+        );
         for t in 0..t_len {
             for p in parts {
                 let (a, b) = (t * p.num_envs, (t + 1) * p.num_envs);
@@ -381,22 +390,11 @@ impl RolloutStorage {
         perm.shuffle(rng);
         let mut out = Vec::with_capacity(num_mini_batch);
         for chunk in perm.chunks(per_batch) {
-            let m = chunk.len();
-            let mut mb = RecurrentMinibatch {
-                env_indices: chunk.to_vec(),
-                num_steps: t_len,
-                num_envs: m,
-                obs: Vec::with_capacity(t_len * m * obs_dim),
-                goal: Vec::with_capacity(t_len * m * goal_dim),
-                prev_actions: Vec::with_capacity(t_len * m),
-                masks: Vec::with_capacity(t_len * m),
-                hidden0: Vec::with_capacity(hidden_layers * m * hidden_size),
-                actions: Vec::with_capacity(t_len * m),
-                old_log_probs: Vec::with_capacity(t_len * m),
-                old_values: Vec::with_capacity(t_len * m),
-                returns: Vec::with_capacity(t_len * m),
-                advantages: Vec::with_capacity(t_len * m),
-            };
+            let mut mb = RecurrentMinibatch::empty(
+                chunk.to_vec(),
+                t_len,
+                [obs_dim, goal_dim, hidden_layers * hidden_size],
+            );
             for t in 0..t_len {
                 for &e in chunk {
                     let i = t * n + e;
