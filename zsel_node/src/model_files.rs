@@ -5,10 +5,13 @@
 
 use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig};
 use crate::nn::init::SplitMix64;
-use crate::nn::{seeded_var_builder, Kernels, Policy, PolicyConfig, ResNet9Config, VisualEncoder};
+use crate::nn::{
+    frozen_var_builder, seeded_var_builder, Kernels, Policy, PolicyConfig, ResNet9Config,
+    VisualEncoder,
+};
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
-use candle_nn::VarMap;
+use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -291,20 +294,22 @@ fn build_observation(
 ) -> Result<Part<VisualEncoder>> {
     let vars = VarMap::new();
     let vb = seeded_var_builder(&vars, part_seed(seed, "observation"), dev);
-    let net = VisualEncoder::new(
+    let net = observation_net(m, kernels, vb)?;
+    Ok(Part { net, vars })
+}
+
+fn observation_net(m: &Manifest, kernels: Kernels, vb: VarBuilder) -> Result<VisualEncoder> {
+    Ok(VisualEncoder::new(
         m.architecture.resnet9(kernels),
         m.architecture.embedding_size,
         vb,
-    )?;
-    Ok(Part { net, vars })
+    )?)
 }
 
 fn build_policy(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<Policy>> {
     let vars = VarMap::new();
-    let net = Policy::new(
-        m.architecture.policy(),
-        seeded_var_builder(&vars, part_seed(seed, "policy"), dev),
-    )?;
+    let vb = seeded_var_builder(&vars, part_seed(seed, "policy"), dev);
+    let net = Policy::new(m.architecture.policy(), vb)?;
     Ok(Part { net, vars })
 }
 
@@ -373,6 +378,28 @@ impl Model {
     /// (after the trainer changed the policy's shape).
     pub fn reinit_policy(&mut self, seed: u64, device: &Device) -> Result<()> {
         self.policy = build_policy(&self.manifest, seed, device)?;
+        Ok(())
+    }
+
+    /// Rebuilds every net over detached copies of its variables (`frozen_var_builder`), for
+    /// inference: the kernels then cache packed weights instead of repacking them on every call.
+    /// The `vars` stay as they were; the nets no longer follow them, so do not train afterwards.
+    pub fn freeze(&mut self, kernels: Kernels, device: &Device) -> Result<()> {
+        let m = &self.manifest;
+        self.observation.net = observation_net(
+            m,
+            kernels,
+            frozen_var_builder(&self.observation.vars, device)?,
+        )?;
+        self.policy.net = Policy::new(
+            m.architecture.policy(),
+            frozen_var_builder(&self.policy.vars, device)?,
+        )?;
+        let cfg = m.goal_encoder_config(kernels)?;
+        for (modality, part) in self.goal_encoders.iter_mut() {
+            part.net =
+                build_goal_encoder(*modality, &cfg, frozen_var_builder(&part.vars, device)?)?;
+        }
         Ok(())
     }
 
@@ -580,6 +607,55 @@ mod tests {
         }
         assert_eq!(loaded.goal_encoders.len(), 2);
         std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn frozen_nets_compute_the_same_and_no_longer_follow_the_vars() -> Result<()> {
+        let dev = Device::Cpu;
+        let mut model = Model::init(small_manifest(), 3, Kernels::Zsel, &dev)?;
+        let x = Tensor::rand(0f32, 255.0, (2, 3, 64, 64), &dev)?;
+        let before = model
+            .observation
+            .net
+            .forward(&x)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        model.freeze(Kernels::Zsel, &dev)?;
+        for _ in 0..2 {
+            // The second call may run on cached packed weights.
+            let after = model
+                .observation
+                .net
+                .forward(&x)?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
+            // Cached weights take another GEMM path (another summation order).
+            let scale = before.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+            let worst = before
+                .iter()
+                .zip(&after)
+                .map(|(a, b)| (a - b).abs() / scale)
+                .fold(0f32, f32::max);
+            assert!(
+                worst <= 1e-4,
+                "frozen output differs by {worst} of the largest output"
+            );
+        }
+        for var in model.observation.vars.all_vars() {
+            var.set(&var.as_tensor().zeros_like()?)?;
+        }
+        let decoupled = model
+            .observation
+            .net
+            .forward(&x)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        // With every weight zero the output would be all zeros.
+        assert!(
+            decoupled.iter().any(|v| *v != 0.0),
+            "frozen net followed zeroed vars"
+        );
         Ok(())
     }
 

@@ -189,13 +189,17 @@ fn guard_fresh(dir: &StageDir, resume: bool) -> Result<()> {
     Ok(())
 }
 
-/// Visual encoder sharing `part`'s variables (a goal-image part built as a `VisualEncoder`).
-fn visual_over(vars: &candle_nn::VarMap, model: &Model, kernels: Kernels) -> Result<VisualEncoder> {
-    let vb = zsel_node::nn::seeded_var_builder(vars, 0, &Device::Cpu);
+/// A frozen visual encoder over detached copies of `vars` (f_O, or a goal-image part built as
+/// a `VisualEncoder`): the kernels cache packed weights for plain tensors, never for variables.
+fn frozen_visual(
+    vars: &candle_nn::VarMap,
+    model: &Model,
+    kernels: Kernels,
+) -> Result<VisualEncoder> {
     Ok(VisualEncoder::new(
         model.manifest.architecture.resnet9(kernels),
         model.manifest.architecture.embedding_size,
-        vb,
+        zsel_node::nn::frozen_var_builder(vars, &Device::Cpu)?,
     )?)
 }
 
@@ -290,8 +294,9 @@ fn with_frozen<R>(
         .goal_encoders
         .get(&GoalModality::Image)
         .context("the model has no image-goal encoder")?;
-    let goal_visual = visual_over(&goal_part.vars, model, kernels)?;
-    let obs = |x: &Tensor| model.observation.net.forward(x);
+    let goal_visual = frozen_visual(&goal_part.vars, model, kernels)?;
+    let obs_visual = frozen_visual(&model.observation.vars, model, kernels)?;
+    let obs = |x: &Tensor| obs_visual.forward(x);
     let goal = |x: &Tensor| goal_visual.forward(x);
     f(&FrozenEncoders {
         observation: &obs,
@@ -392,7 +397,7 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
         .goal_encoders
         .get(&GoalModality::Image)
         .context("the model has no image-goal encoder")?;
-    let target_net = visual_over(&goal_part.vars, &model, kernels)?;
+    let target_net = frozen_visual(&goal_part.vars, &model, kernels)?;
     let embed_views = |views: &[crate::sim_views::LabelledView]| -> Result<Vec<Vec<f32>>> {
         let mut rgb = Vec::with_capacity(views.len() * res * res * 3);
         for v in views {
@@ -723,7 +728,8 @@ pub fn run_eval(
     stop_threshold: Option<f32>,
     kernels: Kernels,
 ) -> Result<()> {
-    let model = Model::load(model_path, kernels, &Device::Cpu)?;
+    let mut model = Model::load(model_path, kernels, &Device::Cpu)?;
+    model.freeze(kernels, &Device::Cpu)?;
     let stop_threshold = match stop_threshold.or(model.manifest.decoding.stop_threshold) {
         Some(t) if t >= 1.0 => None,
         t => t,

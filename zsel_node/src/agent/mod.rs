@@ -67,8 +67,9 @@ impl Agent {
 
     /// Loads a model directory (see `model_files`) into an agent.
     pub fn load(dir: &Path, kernels: Kernels) -> Result<Self> {
-        let model = Model::load(dir, kernels, &Device::Cpu)
+        let mut model = Model::load(dir, kernels, &Device::Cpu)
             .with_context(|| format!("loading agent from {}", dir.display()))?;
+        model.freeze(kernels, &Device::Cpu)?;
         Agent::from_model(model)
     }
 

@@ -132,6 +132,18 @@ pub fn seeded_var_builder(vars: &VarMap, seed: u64, device: &Device) -> VarBuild
     )
 }
 
+/// A `VarBuilder` over detached copies of `vars` (plain tensors, not variables): nets built
+/// from it no longer follow the variables, and the kernels may cache their packed weights, which
+/// they never do for variables (the optimiser may change them). For inference and frozen parts.
+pub fn frozen_var_builder(vars: &VarMap, device: &Device) -> Result<VarBuilder<'static>> {
+    let data = vars.data().lock().expect("VarMap lock poisoned");
+    let mut tensors = std::collections::HashMap::with_capacity(data.len());
+    for (name, var) in data.iter() {
+        tensors.insert(name.clone(), var.as_tensor().detach().copy()?);
+    }
+    Ok(VarBuilder::from_tensors(tensors, DType::F32, device))
+}
+
 /// PyTorch's default Linear/Conv init bound 1/√fan_in, as a uniform `Init`.
 pub fn pytorch_uniform(fan_in: usize) -> Init {
     let bound = 1.0 / (fan_in.max(1) as f64).sqrt();

@@ -13,7 +13,7 @@ pub mod running_mean_and_var;
 pub mod visual_encoder;
 
 pub use gru::Gru;
-pub use init::{seeded_var_builder, SplitMix64};
+pub use init::{frozen_var_builder, seeded_var_builder, SplitMix64};
 pub use ops::Kernels;
 pub use policy::{Policy, PolicyConfig, PolicyOutput, NUM_ACTIONS};
 pub use resnet9::{ResNet9, ResNet9Config};
