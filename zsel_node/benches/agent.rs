@@ -97,6 +97,22 @@ fn run_child(threads: usize) -> Result<()> {
             "BENCH agent.step{tag}.{t}.p99 {:.3} ms",
             percentile(&mut steps, 0.99)
         );
+        if kernels != Kernels::Stock {
+            // As `Agent::load` builds it: frozen nets, so packed weights are cached.
+            let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+            model.freeze(kernels, &Device::Cpu)?;
+            let mut agent = Agent::from_model(model)?;
+            agent.reset(&Goal::Label("chair".into()))?;
+            let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
+            println!(
+                "BENCH agent.step{tag}.frozen.{t}.p50 {:.3} ms",
+                percentile(&mut steps, 0.50)
+            );
+            println!(
+                "BENCH agent.step{tag}.frozen.{t}.p99 {:.3} ms",
+                percentile(&mut steps, 0.99)
+            );
+        }
 
         let model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
         for (modality, part) in &model.goal_encoders {
