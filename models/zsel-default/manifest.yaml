@@ -9,6 +9,7 @@ architecture:
   hidden_size: 128
   recurrent_layers: 2
   prev_action_size: 32
+  policy_goal_match: true
 observation_encoder: observation.safetensors
 policy: policy.safetensors
 goal_encoders:
@@ -37,13 +38,15 @@ mel:
   f_max: 8000.0
   db_range: 80.0
 storage: f16
+decoding:
+  stop_threshold: null
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
-  steps: 90624
+  steps: 1130496
   metrics:
-    imitation_env_steps: 90624.0
-    imitation_hours: 0.18258152920694443
-    imitation_rounds: 3.0
+    imitation_env_steps: 1130496.0
+    imitation_hours: 1.4102226466730552
+    imitation_rounds: 23.0
     pretrain_hours: 0.1395190012283334
     pretrain_images: 72000.0
     pretrain_steps: 1500.0
