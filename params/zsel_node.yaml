@@ -10,7 +10,8 @@
     # Encoder kernels: stock (candle's ops) or zsel (our AVX-512 kernels).
     kernels: stock
     # greedy (most probable action) or sampled (seeded draw); `ros2 param set` may change it.
-    action_selection: greedy
+    # The shipped weights were evaluated with sampled actions (MODEL_CARD.md).
+    action_selection: sampled
     sample_seed: 0
     # Act on camera frames; `ros2 param set /zsel_node enabled false` pauses the robot.
     enabled: true

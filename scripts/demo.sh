@@ -63,7 +63,8 @@ bin="${CARGO_TARGET_DIR:-target}/release"
 
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$((100 + RANDOM % 100))}"
 logs=$(mktemp -d "${TMPDIR:-/tmp}/zsel-demo.XXXXXX")
-node_args=(--model "$model")
+# Sampled actions: the shipped weights were evaluated that way (greedy pushes into walls).
+node_args=(--model "$model" -p action_selection=sampled)
 sim_args=(--task "$task" --split "$split" --episodes "$episodes" --seed "$seed" --mode "$mode" --rate "$rate")
 [ -n "$modality" ] && sim_args+=(--modality "$modality")
 [ -n "$max_steps" ] && sim_args+=(--max-steps "$max_steps")

@@ -206,7 +206,7 @@ mod tests {
         let mut p = Params::new(declarations());
         assert!(p.load_file(std::path::Path::new(path), "/zsel_node")? >= 1);
         let c = NavConfig::from_params(&p)?;
-        assert_eq!(c.selection, ActionSelection::Greedy);
+        assert_eq!(c.selection, ActionSelection::Sample { seed: 0 });
         let text = std::fs::read_to_string(path)?;
         for d in declarations() {
             let leaf = d.name.rsplit('.').next().unwrap();
