@@ -146,11 +146,24 @@ impl Policy {
                 obs.dims()
             )
         }
-        let goal = match goal.dims() {
-            [gn, ge] if *gn == n && *ge == e => goal.unsqueeze(0)?.broadcast_as((t, n, e))?,
-            [gt, gn, ge] if *gt == t && *gn == n && *ge == e => goal.clone(),
-            d => bail!("policy: goal must be [{n}, {e}] or [{t}, {n}, {e}], got {d:?}"),
+        // A goal given once per episode is normalised once, then broadcast over the steps.
+        let per_step = |g: &Tensor| -> Result<Tensor> {
+            match g.dims() {
+                [_, _] => g.unsqueeze(0)?.broadcast_as((t, n, e)),
+                _ => Ok(g.clone()),
+            }
         };
+        match goal.dims() {
+            [gn, ge] if *gn == n && *ge == e => {}
+            [gt, gn, ge] if *gt == t && *gn == n && *ge == e => {}
+            d => bail!("policy: goal must be [{n}, {e}] or [{t}, {n}, {e}], got {d:?}"),
+        }
+        let unit_goal = if self.config.goal_match {
+            Some(per_step(&unit_rows(goal)?)?)
+        } else {
+            None
+        };
+        let goal = per_step(goal)?;
         if prev_actions.dims() != [t, n] || masks.dims() != [t, n] {
             bail!(
                 "policy: prev_actions {:?} and masks {:?} must both be [T={t}, N={n}]",
@@ -170,8 +183,8 @@ impl Policy {
             .prev_action_embedding
             .forward(&index.flatten_all()?)?
             .reshape((t, n, ()))?;
-        let x = if self.config.goal_match {
-            let matched = ((unit_rows(obs)? * unit_rows(&goal)?)? * e as f64)?;
+        let x = if let Some(unit_goal) = unit_goal {
+            let matched = ((unit_rows(obs)? * unit_goal)? * e as f64)?;
             Tensor::cat(&[obs, &goal, &matched, &prev_emb], 2)?
         } else {
             Tensor::cat(&[obs, &goal, &prev_emb], 2)?
