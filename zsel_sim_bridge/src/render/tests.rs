@@ -189,3 +189,112 @@ fn any_resolution_and_wrong_buffers_are_errors() {
     r.render(&cam, &Pose::new(-50.0, -50.0, 0.3), f.as_mut())
         .unwrap();
 }
+
+/// FNV-1a over bytes (a fixed, dependency-free hash for the golden frames below).
+fn fnv1a(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Hash of every frame's RGB bytes, depth bits and semantic bytes over poses in the rooms of
+/// generated houses (random spots and headings, some inside furniture, one outside) at
+/// `w`x`h`; also checks that the depth-only, semantic-only and RGB-only renders write the
+/// same bytes as the full one.
+fn golden_hash(seed: u64, w: usize, h: usize) -> u64 {
+    let scene = Scene::generate(seed);
+    let r = Renderer::new(&scene);
+    let cam = Camera::new(CameraConfig::with_size(w, h)).unwrap();
+    let mut rng = crate::scene::SimRng::new(seed ^ 0x5eed);
+    let mut poses = Vec::new();
+    for room in scene.rooms() {
+        for _ in 0..6 {
+            let x = rng.uniform(room.rect.min.x + 0.1, room.rect.max.x - 0.1);
+            let y = rng.uniform(room.rect.min.y + 0.1, room.rect.max.y - 0.1);
+            poses.push(Pose::new(x, y, rng.uniform(-3.2, 3.2)));
+        }
+    }
+    for o in scene.objects().iter().take(6) {
+        poses.push(Pose::new(
+            o.position.x,
+            o.position.y,
+            rng.uniform(-3.2, 3.2),
+        ));
+    }
+    poses.push(Pose::new(-2.0, -2.0, 0.8));
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    let mut f = Frame::new(w, h);
+    let (mut d_only, mut s_only, mut rgb_only) =
+        (Frame::new(w, h), Frame::new(w, h), vec![0u8; w * h * 3]);
+    for pose in &poses {
+        r.render(&cam, pose, f.as_mut()).unwrap();
+        hash = fnv1a(hash, &f.rgb);
+        for d in &f.depth {
+            hash = fnv1a(hash, &d.to_bits().to_le_bytes());
+        }
+        for s in &f.semantic {
+            hash = fnv1a(hash, &s.to_bits().to_le_bytes());
+        }
+        let out = FrameMut {
+            rgb: &mut d_only.rgb,
+            depth: Some(&mut d_only.depth),
+            semantic: None,
+        };
+        r.render(&cam, pose, out).unwrap();
+        let out = FrameMut {
+            rgb: &mut s_only.rgb,
+            depth: None,
+            semantic: Some(&mut s_only.semantic),
+        };
+        r.render(&cam, pose, out).unwrap();
+        r.render_rgb_only(&cam, pose, &mut rgb_only).unwrap();
+        assert!(
+            d_only.rgb == f.rgb && d_only.depth == f.depth,
+            "depth-only render, seed {seed} {pose:?}"
+        );
+        assert!(
+            s_only.rgb == f.rgb && s_only.semantic == f.semantic,
+            "semantic-only render, seed {seed} {pose:?}"
+        );
+        assert!(rgb_only == f.rgb, "rgb-only render, seed {seed} {pose:?}");
+        let mut portable = Frame::new(w, h);
+        super::column::render_columns_portable(
+            &r,
+            &cam,
+            pose,
+            &mut portable.rgb,
+            &mut portable.depth,
+            &mut portable.semantic,
+        );
+        assert!(portable == f, "portable build, seed {seed} {pose:?}");
+    }
+    hash
+}
+
+/// The renderer's exact output is part of the shipped model (its weights were trained on
+/// these pixels): frames of seeded houses must hash to the values recorded from the renderer
+/// the weights were trained with. A speed-up that changes one byte fails here. (Changing
+/// scene generation also changes these hashes.)
+#[test]
+fn frames_are_bit_identical_to_the_recorded_renderer_output() {
+    // Recorded at commit e40b66e (the renderer of the shipped weights).
+    let want: [(u64, usize, usize, u64); 9] = [
+        (7, 128, 128, 11488638735507614666),
+        (7, 64, 64, 1049102801586995623),
+        (7, 97, 61, 799862212966864467),
+        (1000001, 128, 128, 13037449296679740090),
+        (1000001, 64, 64, 14845496222773173543),
+        (1000001, 97, 61, 17760210455763666149),
+        (2000002, 128, 128, 1409849208170586052),
+        (2000002, 64, 64, 14832252809241388667),
+        (2000002, 97, 61, 6994801673519231047),
+    ];
+    for (seed, w, h, hash) in want {
+        assert_eq!(
+            golden_hash(seed, w, h),
+            hash,
+            "frames of house {seed} at {w}x{h} changed"
+        );
+    }
+}
