@@ -72,17 +72,25 @@ impl ConvGeom {
 
 /// Convolution of a channels-last `x` [N, H, W, Cin] with an OIHW `w` [Cout, Cin, k, k] (no
 /// bias) → [N, Ho, Wo, Cout], differentiable in both; numerics match `Tensor::conv2d`.
+///
+/// Inference convolutions (plain weights, an input that tracks no gradient) run in the
+/// precision chosen in [`crate::precision`] (f32 unless bf16 is asked for); an unparsable
+/// `ZSEL_KERNELS_PRECISION` is then an error naming it.
 pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<Tensor> {
     ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
     // Weights that cannot change under us (not a Var, not computed) may keep their packing.
-    let cache_key =
-        (!w.is_variable() && !w.track_op() && crate::weight_cache::enabled()).then(|| w.id());
+    let frozen = !w.is_variable() && !w.track_op();
+    let cache_key = (frozen && crate::weight_cache::enabled()).then(|| w.id());
+    let bf16 = frozen
+        && !x.track_op()
+        && crate::precision::inference_precision()? == crate::precision::Precision::Bf16;
     x.apply_op2(
         w,
         Conv2dOp {
             stride,
             padding,
             cache_key,
+            bf16,
         },
     )
 }
@@ -91,6 +99,8 @@ struct Conv2dOp {
     stride: usize,
     padding: usize,
     cache_key: Option<candle_core::TensorId>,
+    /// bf16 products (inference only: nothing of this op is ever differentiated).
+    bf16: bool,
 }
 
 impl CustomOp2 for Conv2dOp {
@@ -108,7 +118,11 @@ impl CustomOp2 for Conv2dOp {
         let (x, xd) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let w = layout::contiguous(f32_data(s2, self.name())?, l2);
         let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
-        let y = forward(&x, &w, g, self.cache_key);
+        let y = if self.bf16 {
+            crate::conv2d_bf16::forward(&x, &w, g, self.cache_key)
+        } else {
+            forward(&x, &w, g, self.cache_key)
+        };
         let yd = g.y();
         Ok((CpuStorage::F32(y), Shape::from((yd.n, yd.h, yd.w, yd.c))))
     }
@@ -531,7 +545,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
 }
 
 /// Drops the zero channels that padded `c` up to `c_pad`.
-fn compact_channels(v: Vec<f32>, rows: usize, c_pad: usize, c: usize) -> Vec<f32> {
+pub(crate) fn compact_channels(v: Vec<f32>, rows: usize, c_pad: usize, c: usize) -> Vec<f32> {
     if c_pad == c {
         return v;
     }

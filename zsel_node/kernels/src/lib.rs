@@ -15,6 +15,11 @@
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
 //! candle's own spinning worker pool does not compete with ours for the cores.
 //!
+//! Inference convolutions (plain weights, no gradient) can run in bf16 with f32 accumulation
+//! (AVX512-BF16 `vdpbf16ps`, weights packed to bf16 once): `ZSEL_KERNELS_PRECISION=bf16`,
+//! [`set_inference_precision`] or [`with_inference_precision`]; see `precision`. f32 is the
+//! default and unchanged; bf16 falls back to it on CPUs without AVX512-BF16.
+//!
 //! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops),
 //! `ZSEL_KERNELS_POOL=rayon|candle` (rayon's pool, or candle's own with `CANDLE_NUM_THREADS` ≥ 2,
 //! instead of ours), `ZSEL_KERNELS_SPIN_US` (how long idle helpers spin before
@@ -24,13 +29,17 @@
 mod adamw;
 mod add_relu;
 mod alloc_tuning;
+mod bf16_convert;
 mod conv2d;
+mod conv2d_bf16;
 mod gemm;
 mod group_norm;
 mod layout;
 mod microkernel;
+mod microkernel_bf16;
 mod par;
 mod pool;
+mod precision;
 mod space_to_depth;
 mod vecops;
 mod weight_cache;
@@ -41,6 +50,10 @@ pub use conv2d::conv2d;
 pub use group_norm::{group_norm, group_norm_add_relu};
 pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;
+pub use precision::{
+    has_bf16, inference_precision, precision_from_env, requested_precision,
+    set_inference_precision, with_inference_precision, Precision, PRECISION_ENV,
+};
 pub use space_to_depth::space_to_depth;
 
 use candle_core::{Result, Tensor};

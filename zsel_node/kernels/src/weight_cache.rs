@@ -2,25 +2,31 @@
 //! tensors, as loaded from a model file for inference. Repacking every call costs as much as
 //! the convolution itself for small maps at batch 1.
 //!
-//! A cached entry is keyed by the tensor's id (never reused in a process) and checked against a
+//! A cached entry is keyed by the tensor's id (never reused in a process) and the packed element
+//! type (f32, or bf16 bits for the bf16 inference path), and checked against a
 //! fingerprint of 64 sampled values, so weights written in place through a shared storage (a
 //! detached `Var` that is later updated) are repacked. `ZSEL_KERNELS_NO_WEIGHT_CACHE` disables it.
 
 use crate::gemm::Panel;
 use candle_core::TensorId;
+use std::any::{Any, TypeId};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-/// Packed weights as the B operand of the forward GEMM.
-pub type Packed = Arc<(Vec<f32>, Vec<Panel>)>;
+/// Packed weights as the B operand of a forward GEMM, elements of type `T` (f32, or bf16 bits).
+pub type PackedOf<T> = Arc<(Vec<T>, Vec<Panel>)>;
 
-/// Total floats kept before the cache is emptied (≈ 128 MiB).
-const MAX_FLOATS: usize = 32 << 20;
+/// Total bytes kept before the cache is emptied (128 MiB).
+const MAX_BYTES: usize = 128 << 20;
+
+/// One cached packing: weight fingerprint, packing geometry, bytes, the packed weights.
+type Entry = (u64, usize, usize, Arc<dyn Any + Send + Sync>);
 
 #[derive(Default)]
 struct Cache {
-    entries: HashMap<TensorId, (u64, usize, Packed)>,
-    floats: usize,
+    /// Keyed by tensor and element type, so f32 and bf16 packings of one tensor coexist.
+    entries: HashMap<(TensorId, TypeId), Entry>,
+    bytes: usize,
 }
 
 fn cache() -> &'static Mutex<Cache> {
@@ -45,28 +51,33 @@ fn fingerprint(w: &[f32]) -> u64 {
 }
 
 /// The packed form of `w` for key `id` (and the packing geometry `shape_key`), packing it with
-/// `pack` on a miss.
-pub fn get_or_pack(
+/// `pack` on a miss; one entry per element type `T`.
+pub fn get_or_pack<T: Send + Sync + 'static>(
     id: TensorId,
     shape_key: usize,
     w: &[f32],
-    pack: impl FnOnce() -> (Vec<f32>, Vec<Panel>),
-) -> Packed {
+    pack: impl FnOnce() -> (Vec<T>, Vec<Panel>),
+) -> PackedOf<T> {
     let fp = fingerprint(w);
-    if let Some((f, k, p)) = cache().lock().expect("weight cache").entries.get(&id) {
+    let key = (id, TypeId::of::<T>());
+    if let Some((f, k, _, p)) = cache().lock().expect("weight cache").entries.get(&key) {
         if *f == fp && *k == shape_key {
-            return p.clone();
+            if let Ok(p) = p.clone().downcast::<(Vec<T>, Vec<Panel>)>() {
+                return p;
+            }
         }
     }
-    let packed: Packed = Arc::new(pack());
+    let packed: PackedOf<T> = Arc::new(pack());
+    let bytes = std::mem::size_of_val(packed.0.as_slice());
     let mut c = cache().lock().expect("weight cache");
-    if c.floats + packed.0.len() > MAX_FLOATS {
+    if c.bytes + bytes > MAX_BYTES {
         c.entries.clear();
-        c.floats = 0;
+        c.bytes = 0;
     }
-    c.floats += packed.0.len();
-    if let Some((_, _, old)) = c.entries.insert(id, (fp, shape_key, packed.clone())) {
-        c.floats -= old.0.len();
+    c.bytes += bytes;
+    let any: Arc<dyn Any + Send + Sync> = packed.clone();
+    if let Some((_, _, old, _)) = c.entries.insert(key, (fp, shape_key, bytes, any)) {
+        c.bytes -= old;
     }
     packed
 }

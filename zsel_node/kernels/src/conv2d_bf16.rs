@@ -1,0 +1,175 @@
+//! bf16 inference convolution: the f32 forward's direct GEMM (input read in place through row
+//! offsets, implicit zero padding) with the input rounded to bf16 once per call and the weights
+//! packed to bf16 pairs once per tensor (kept by `weight_cache`), products accumulated in f32.
+
+use crate::bf16_convert::{rows_to_bf16, to_bf16, SharedMutU16};
+use crate::conv2d::ConvGeom;
+use crate::gemm::{panels, Panel};
+use crate::layout::{round16, Nhwc, SharedMut};
+use crate::microkernel::{row_tile_height, LANES};
+use crate::microkernel_bf16::{self as mk, BorderBf16, RowTileBf16};
+
+/// Forward convolution in bf16: NHWC f32 `x`, OIHW f32 `w` → NHWC f32 output; packed bf16
+/// weights are reused from the cache under `cache_key` when given.
+pub fn forward(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    // Channels padded to even so that bf16 pairs never straddle two taps.
+    let cin2 = cin + cin % 2;
+    let xb = rows_to_bf16(x, cin, cin2);
+    let (p, s) = (g.pad as isize, g.stride as isize);
+    let (ho, wo) = (g.ho(), g.wo());
+    let khw = g.kh * g.kw;
+    let cout_pad = round16(g.cout);
+    let taps: Vec<usize> = (0..khw)
+        .map(|t| ((t / g.kw) * wd + t % g.kw) * cin2)
+        .collect();
+    let taps_yx: Vec<(isize, isize)> = (0..khw)
+        .map(|t| ((t / g.kw) as isize, (t % g.kw) as isize))
+        .collect();
+    let m = n * ho * wo;
+    let mut a_rows = Vec::with_capacity(m);
+    let mut rows_yx = Vec::with_capacity(if p > 0 { m } else { 0 });
+    for b in 0..n {
+        for oy in 0..ho as isize {
+            for ox in 0..wo as isize {
+                let (y0, x0) = (oy * s - p, ox * s - p);
+                let off = ((b * h) as isize + y0) * wd as isize + x0;
+                // Border rows may wrap below zero; their outside taps read the zero row.
+                a_rows.push((off * cin2 as isize) as usize);
+                if p > 0 {
+                    rows_yx.push((y0, x0));
+                }
+            }
+        }
+    }
+    let zero = vec![0u16; if p > 0 { cin2 } else { 0 }];
+    let border = (p > 0).then(|| BorderBf16 {
+        h,
+        w: wd,
+        row_yx: &rows_yx,
+        tap_yx: &taps_yx,
+        zero: &zero,
+    });
+    let pack = || pack_weights(w, g.cout, cin, cin2, khw);
+    let packed = match cache_key {
+        Some(id) => crate::weight_cache::get_or_pack(id, khw * cin2 * g.cout, w, pack),
+        None => std::sync::Arc::new(pack()),
+    };
+    let c_rows: Vec<usize> = (0..m).map(|i| i * cout_pad).collect();
+    let mut y = crate::layout::uninit_vec(m * cout_pad);
+    row_gemm(
+        &xb, &a_rows, &taps, cin2, &packed.0, &packed.1, &mut y, &c_rows, border,
+    );
+    crate::conv2d::compact_channels(y, m, cout_pad, g.cout)
+}
+
+/// Packs OIHW f32 weights as the bf16 B operand: reduction row `t·cin2 + ci` (zero for the pad
+/// channel `ci = cin`), column `co` (zero beyond `cout`), in the pair layout of
+/// [`crate::microkernel_bf16`].
+fn pack_weights(
+    w: &[f32],
+    cout: usize,
+    cin: usize,
+    cin2: usize,
+    khw: usize,
+) -> (Vec<u16>, Vec<Panel>) {
+    let k = khw * cin2;
+    let cout_pad = round16(cout);
+    let ps = panels(cout_pad, k);
+    let mut buf = vec![0u16; k * cout_pad];
+    let base = SharedMutU16(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
+        let p = ps[i];
+        let nb = p.nv * LANES;
+        // SAFETY: panel p's k·nb values belong to this item only.
+        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
+        for co in p.c0..(p.c0 + nb).min(cout) {
+            let j = co - p.c0;
+            for ci in 0..cin {
+                for t in 0..khw {
+                    let kk = t * cin2 + ci;
+                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = to_bf16(w[(co * cin + ci) * khw + t]);
+                }
+            }
+        }
+    });
+    (buf, ps)
+}
+
+/// `C[c_rows[m] + j] = Σ_t Σ_i A[a_rows[m] + taps[t] + i] · B[t·kc + i, j]` (A, B bf16; C f32)
+/// over all rows and packed columns, tiles spread over the worker pool.
+#[allow(clippy::too_many_arguments)]
+fn row_gemm(
+    a: &[u16],
+    a_rows: &[usize],
+    taps: &[usize],
+    kc: usize,
+    b: &[u16],
+    ps: &[Panel],
+    c: &mut [f32],
+    c_rows: &[usize],
+    border: Option<BorderBf16>,
+) {
+    let m = a_rows.len();
+    if m == 0 {
+        return;
+    }
+    let k = taps.len() * kc;
+    let mut items = Vec::new();
+    for (pi, p) in ps.iter().enumerate() {
+        for m0 in (0..m).step_by(row_tile_height(p.nv)) {
+            items.push((pi, m0));
+        }
+    }
+    let cp = SharedMut(c.as_mut_ptr());
+    let c_len = c.len();
+    let run = |&(pi, m0): &(usize, usize)| {
+        let p = ps[pi];
+        let mr = row_tile_height(p.nv);
+        let rows = mr.min(m - m0);
+        let mut ar = [0usize; 12];
+        let mut cr = [0usize; 12];
+        let mut yx = [(0isize, 0isize); 12];
+        for r in 0..mr {
+            let src = m0 + r.min(rows - 1);
+            ar[r] = a_rows[src];
+            cr[r] = c_rows[src] + p.c0;
+            if let Some(bd) = &border {
+                yx[r] = bd.row_yx[src];
+            }
+            debug_assert!(cr[r] + p.nv * LANES <= c_len);
+        }
+        let tile = RowTileBf16 {
+            a,
+            a_rows: &ar[..mr],
+            taps,
+            kc,
+            b: &b[p.off..p.off + k * p.nv * LANES],
+            ldb: p.nv * LANES,
+            c_rows: &cr[..mr],
+            rows,
+            border: border.map(|bd| BorderBf16 {
+                row_yx: &yx[..mr],
+                ..bd
+            }),
+        };
+        // SAFETY: rows and columns of each tile are disjoint, offsets are inside the buffers.
+        unsafe { mk::row_tile(&tile, p.nv, cp.get()) };
+    };
+    // Half the instructions of the f32 GEMM per flop: the same work threshold in f32 terms.
+    if items.len() * k * 8 < 1 << 16 {
+        items.iter().for_each(run);
+    } else {
+        crate::par::for_each(items.len(), |i| run(&items[i]));
+    }
+}

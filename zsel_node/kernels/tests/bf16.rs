@@ -1,0 +1,290 @@
+//! The bf16 inference convolution against f32: exact-product agreement with a stock convolution
+//! of the bf16-rounded operands, the overall error against f32 on random shapes, f32 staying
+//! the path of everything differentiated, and a ResNet9-shaped embedding (cosine ≥ 0.999).
+
+use candle_core::{DType, Device, Result, Tensor, Var};
+use zsel_kernels::{
+    avg_pool2d, conv2d, group_norm, group_norm_add_relu, has_bf16, space_to_depth, to_nchw,
+    to_nhwc, with_inference_precision, Precision,
+};
+
+/// Small deterministic RNG (xorshift64*), so failures reproduce.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
+        v[self.below(v.len())]
+    }
+    fn normal(&mut self, shape: &[usize], std: f64) -> Tensor {
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|_| {
+                let (a, b) = (
+                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
+                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
+                );
+                (std * (-2.0 * (a + 1e-12).ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos())
+                    as f32
+            })
+            .collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+}
+
+fn bf16_conv(x: &Tensor, w: &Tensor, s: usize, p: usize) -> Tensor {
+    with_inference_precision(Precision::Bf16, || conv2d(x, w, s, p)).unwrap()
+}
+
+fn f32_conv(x: &Tensor, w: &Tensor, s: usize, p: usize) -> Tensor {
+    with_inference_precision(Precision::F32, || conv2d(x, w, s, p)).unwrap()
+}
+
+/// Values rounded to bf16 and back (what the bf16 kernels multiply).
+fn rounded(t: &Tensor) -> Tensor {
+    t.to_dtype(DType::BF16)
+        .unwrap()
+        .to_dtype(DType::F32)
+        .unwrap()
+}
+
+/// ‖a − b‖ / ‖b‖ and max |a − b| / max |b|.
+fn errors(a: &Tensor, b: &Tensor) -> (f32, f32) {
+    assert_eq!(a.dims(), b.dims());
+    let d = (a - b).unwrap();
+    let l2 = |t: &Tensor| {
+        t.sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+            .sqrt()
+    };
+    let mx = |t: &Tensor| {
+        t.abs()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .max(0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    };
+    (l2(&d) / l2(b).max(1e-20), mx(&d) / mx(b).max(1e-20))
+}
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// Random shapes (odd channel counts, padding, strides, 1×1 and 3×3, the ResNet9 layers): the
+/// bf16 convolution equals a stock f32 convolution of the bf16-rounded input and weights to
+/// 1e-4 (products of bf16 values are exact in f32, so only summation order differs), and
+/// stays within 1e-2 (relative L2) of the f32 convolution of the unrounded operands.
+#[test]
+fn bf16_conv_matches_rounded_reference_and_f32_within_tolerance() {
+    if !has_bf16() {
+        eprintln!("no AVX512-BF16 on this CPU: the bf16 request must run f32 exactly");
+    }
+    let mut rng = Rng(0xbf16);
+    let mut shapes: Vec<(usize, usize, usize, usize, usize, usize, usize)> = Vec::new();
+    for _ in 0..20 {
+        let k = rng.pick(&[1, 3]);
+        let pad = if k == 3 { rng.pick(&[0, 1]) } else { 0 };
+        let side = k + rng.below(14);
+        shapes.push((
+            1 + rng.below(3),
+            rng.pick(&[3, 5, 16, 32, 48, 20]),
+            rng.pick(&[16, 32, 64, 24, 128, 40]),
+            k,
+            rng.pick(&[1, 2]),
+            pad,
+            side,
+        ));
+    }
+    // ResNet9 layers at 128×128 (stem, blocks, compression), batch 1.
+    for (cin, cout, k, s, side) in [
+        (48, 32, 1, 1, 32),
+        (32, 32, 3, 1, 32),
+        (32, 64, 3, 2, 32),
+        (128, 256, 3, 2, 8),
+        (256, 256, 3, 1, 4),
+        (256, 32, 3, 1, 4),
+    ] {
+        shapes.push((1, cin, cout, k, s, k / 2, side));
+    }
+    for (case, &(n, cin, cout, k, s, p, side)) in shapes.iter().enumerate() {
+        let what = format!("case {case}: n{n} {cin}->{cout} {side}x{side} k{k} s{s} p{p}");
+        let x = rng.normal(&[n, cin, side, side], 1.0);
+        let w = rng.normal(&[cout, cin, k, k], (2.0 / (cin * k * k) as f64).sqrt());
+        let xz = to_nhwc(&x).unwrap();
+        let ours = to_nchw(&bf16_conv(&xz, &w, s, p)).unwrap();
+        let exact = to_nchw(&f32_conv(&xz, &w, s, p)).unwrap();
+        if !has_bf16() {
+            assert_eq!(
+                max_abs_diff(&ours, &exact),
+                0.0,
+                "{what}: fallback is not f32"
+            );
+            continue;
+        }
+        let reference = to_nchw(&f32_conv(
+            &to_nhwc(&rounded(&x)).unwrap(),
+            &rounded(&w),
+            s,
+            p,
+        ))
+        .unwrap();
+        let (_, e_ref) = errors(&ours, &reference);
+        assert!(
+            e_ref <= 1e-4,
+            "{what}: vs rounded-operand f32 conv {e_ref:e}"
+        );
+        let (l2, mx) = errors(&ours, &exact);
+        assert!(
+            l2 <= 1e-2 && mx <= 2e-2,
+            "{what}: vs f32 l2 {l2:e} max {mx:e}"
+        );
+        // The bf16 kernels really ran (rounding shows) ...
+        assert!(l2 > 1e-5, "{what}: bf16 output equals f32 ({l2:e})");
+        // ... and a second call (cached bf16 weights) gives the same result.
+        let again = to_nchw(&bf16_conv(&xz, &w, s, p)).unwrap();
+        assert_eq!(
+            max_abs_diff(&again, &ours),
+            0.0,
+            "{what}: cached call differs"
+        );
+    }
+}
+
+/// bf16 never touches convolutions that are differentiated: with bf16 requested, `Var` weights
+/// or an input that tracks gradients give exactly the f32 result.
+#[test]
+fn bf16_request_leaves_differentiated_convs_f32() {
+    let mut rng = Rng(5);
+    let x = to_nhwc(&rng.normal(&[2, 32, 9, 9], 1.0)).unwrap();
+    let w = rng.normal(&[64, 32, 3, 3], 0.08);
+    let exact = f32_conv(&x, &w, 1, 1);
+    let wv = Var::from_tensor(&w).unwrap();
+    let xv = Var::from_tensor(&x).unwrap();
+    for (what, y) in [
+        ("Var weights", bf16_conv(&x, wv.as_tensor(), 1, 1)),
+        ("tracked input", bf16_conv(xv.as_tensor(), &w, 1, 1)),
+    ] {
+        assert_eq!(max_abs_diff(&y, &exact), 0.0, "{what}");
+    }
+    if has_bf16() {
+        assert!(max_abs_diff(&bf16_conv(&x, &w, 1, 1), &exact) > 0.0);
+    }
+}
+
+/// Random weights of the reference ResNet9 (32 base planes, GroupNorm 16, 512 features) run
+/// through our ops: stem, four BasicBlocks, compression.
+struct Net {
+    convs: Vec<Tensor>,
+    gn: Vec<(Tensor, Tensor)>,
+}
+
+impl Net {
+    fn new(rng: &mut Rng) -> Net {
+        let mut convs = Vec::new();
+        let mut gn = Vec::new();
+        let mut conv = |rng: &mut Rng, cin: usize, cout: usize, k: usize| {
+            convs.push(rng.normal(&[cout, cin, k, k], (2.0 / (cin * k * k) as f64).sqrt()));
+            gn.push((
+                (rng.normal(&[cout], 0.1) + 1.0).unwrap(),
+                rng.normal(&[cout], 0.1),
+            ));
+        };
+        conv(rng, 48, 32, 1);
+        let mut inplanes = 32;
+        for i in 0..4 {
+            let planes = 32 << i;
+            conv(rng, inplanes, planes, 3);
+            conv(rng, planes, planes, 3);
+            if i > 0 {
+                conv(rng, inplanes, planes, 1);
+            }
+            inplanes = planes;
+        }
+        conv(rng, 256, 32, 3);
+        Net { convs, gn }
+    }
+
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut i = 0;
+        let mut next = || {
+            i += 1;
+            (&self.convs[i - 1], &self.gn[i - 1])
+        };
+        let (w, (g, b)) = next();
+        let mut x = group_norm(
+            &conv2d(&space_to_depth(x, 4)?, w, 1, 0)?,
+            g,
+            b,
+            16,
+            1e-5,
+            true,
+        )?;
+        for l in 0..4 {
+            let s = if l == 0 { 1 } else { 2 };
+            let (w1, (g1, b1)) = next();
+            let (w2, (g2, b2)) = next();
+            let out = group_norm(&conv2d(&x, w1, s, 1)?, g1, b1, 16, 1e-5, true)?;
+            let out = conv2d(&out, w2, 1, 1)?;
+            let identity = if l > 0 {
+                let (wd, (gd, bd)) = next();
+                let pooled = avg_pool2d(&x, 3, 2, 1)?;
+                group_norm(&conv2d(&pooled, wd, 1, 0)?, gd, bd, 16, 1e-5, false)?
+            } else {
+                x.clone()
+            };
+            x = group_norm_add_relu(&out, g2, b2, &identity, 16, 1e-5)?;
+        }
+        let (w, (g, b)) = next();
+        let x = group_norm(&conv2d(&x, w, 1, 1)?, g, b, 1, 1e-5, true)?;
+        to_nchw(&x)?.flatten_from(1)
+    }
+}
+
+/// Whole-network check of the bf16 option: every image's embedding has cosine ≥ 0.999 with the
+/// f32 one, at 128×128 and 64×64.
+#[test]
+fn resnet9_embeddings_in_bf16_match_f32() {
+    let mut rng = Rng(99);
+    let net = Net::new(&mut rng);
+    for res in [128, 64] {
+        let x = rng.normal(&[3, 3, res, res], 1.0);
+        let e32 = with_inference_precision(Precision::F32, || net.forward(&x)).unwrap();
+        let e16 = with_inference_precision(Precision::Bf16, || net.forward(&x)).unwrap();
+        let dot = (&e32 * &e16).unwrap().sum(1).unwrap();
+        let n32 = e32.sqr().unwrap().sum(1).unwrap().sqrt().unwrap();
+        let n16 = e16.sqr().unwrap().sum(1).unwrap().sqrt().unwrap();
+        let cos: Vec<f32> = (dot / (n32 * n16).unwrap()).unwrap().to_vec1().unwrap();
+        for (i, c) in cos.iter().enumerate() {
+            assert!(*c >= 0.999, "{res}×{res} image {i}: cosine {c}");
+        }
+        if has_bf16() {
+            assert!(max_abs_diff(&e16, &e32) > 0.0, "bf16 did not run");
+        }
+        eprintln!("resnet9 {res}: bf16 vs f32 cosine {cos:?}");
+    }
+}
