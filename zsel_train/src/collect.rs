@@ -211,7 +211,11 @@ impl<E: TrainEnvs> Collector<E> {
 
     /// Puts the current per-env state into `storage` as its first row.
     pub fn start(&self, storage: &mut RolloutStorage) -> Result<()> {
-        storage.set_first(&self.obs, &self.goal, &self.prev, &self.masks, &self.hidden)
+        storage.set_first(&self.obs, &self.goal, &self.prev, &self.masks, &self.hidden)?;
+        if storage.pixel_len() > 0 {
+            storage.set_first_pixels(self.envs.observations())?;
+        }
+        Ok(())
     }
 
     fn policy_step(&self, policy: &Policy) -> Result<(Vec<Vec<f32>>, Vec<f32>, Vec<f32>)> {
@@ -316,6 +320,11 @@ impl<E: TrainEnvs> Collector<E> {
                 .collect();
             self.prev = executed;
             self.hidden = hidden_after;
+            let next_obs_pixels = if storage.pixel_len() > 0 {
+                self.envs.observations()
+            } else {
+                &[]
+            };
             storage.insert(&StepRecord {
                 actions: &stored,
                 log_probs: &log_probs,
@@ -326,6 +335,7 @@ impl<E: TrainEnvs> Collector<E> {
                 next_goal: &self.goal,
                 next_prev_actions: &self.prev,
                 next_masks: &self.masks,
+                next_obs_pixels,
             })?;
             timing.env_steps += n as u64;
         }

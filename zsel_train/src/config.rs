@@ -109,6 +109,16 @@ pub struct ImitationConfig {
     pub max_buffer_steps: usize,
     /// Seconds between checkpoints.
     pub checkpoint_every_s: f64,
+    /// Adam learning rate of f_O trained through the policy's sequences; 0 keeps f_O frozen.
+    #[serde(default)]
+    pub observation_encoder_lr: f64,
+    /// Fraction of each minibatch's steps whose gradient reaches f_O (bounds time and memory).
+    #[serde(default = "default_encoder_grad_fraction")]
+    pub encoder_grad_fraction: f32,
+}
+
+fn default_encoder_grad_fraction() -> f32 {
+    0.25
 }
 
 /// Stage 3: PPO (official ZER values in params/train/zsel-default.yaml).

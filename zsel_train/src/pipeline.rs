@@ -30,7 +30,9 @@ use crate::report::EvalReport;
 use crate::sim_envs::SimTrainEnvs;
 use crate::sim_views::{view_bank, Houses, SimViewPairs};
 use crate::stage::StageDir;
-use crate::train_imitation::{imitation_panels, train_imitation, ImitationState};
+use crate::train_imitation::{
+    imitation_panels, train_imitation, ImitationState, OBSERVATION_PREFIX,
+};
 use crate::train_ppo::{ppo_panels, train_ppo, PpoState};
 
 /// Houses used by the offline stages (pretraining, distillation) when the recipe gives no count.
@@ -285,9 +287,12 @@ pub fn run_pretrain(args: &RunArgs, kernels: Kernels) -> Result<()> {
     Ok(())
 }
 
+/// Runs `f` with f_G^I frozen and f_O frozen too, unless `live_observation`: then f_O encodes
+/// with the model's own variables, so the encodings follow its training.
 fn with_frozen<R>(
     model: &Model,
     kernels: Kernels,
+    live_observation: bool,
     f: impl FnOnce(&FrozenEncoders<'_>) -> Result<R>,
 ) -> Result<R> {
     let goal_part = model
@@ -295,7 +300,11 @@ fn with_frozen<R>(
         .get(&GoalModality::Image)
         .context("the model has no image-goal encoder")?;
     let goal_visual = frozen_visual(&goal_part.vars, model, kernels)?;
-    let obs_visual = frozen_visual(&model.observation.vars, model, kernels)?;
+    let obs_visual = if live_observation {
+        model.observation.net.clone()
+    } else {
+        frozen_visual(&model.observation.vars, model, kernels)?
+    };
     let obs = |x: &Tensor| obs_visual.forward(x);
     let goal = |x: &Tensor| goal_visual.forward(x);
     f(&FrozenEncoders {
@@ -317,11 +326,13 @@ pub fn run_imitation(args: &RunArgs, kernels: Kernels) -> Result<()> {
         cfg.resolution,
         cfg.seed ^ 0x1a1,
     )?;
-    let state: ImitationState = with_frozen(&model, kernels, |enc| {
+    let train_observation = cfg.imitation.observation_encoder_lr > 0.0;
+    let state: ImitationState = with_frozen(&model, kernels, train_observation, |enc| {
         train_imitation(
             envs,
             enc,
             &model.policy,
+            train_observation.then_some(&model.observation),
             &cfg.imitation,
             &dir,
             args.resume,
@@ -343,7 +354,7 @@ pub fn run_ppo(args: &RunArgs, kernels: Kernels) -> Result<()> {
     let model = load_or_init_model(&args.run_dir, &cfg, kernels)?;
     let houses = train_houses(&cfg.train_scenes, DEFAULT_OFFLINE_HOUSES)?;
     let envs = SimTrainEnvs::new(cfg.ppo.num_envs, houses, cfg.resolution, cfg.seed ^ 0x990)?;
-    let state: PpoState = with_frozen(&model, kernels, |enc| {
+    let state: PpoState = with_frozen(&model, kernels, false, |enc| {
         train_ppo(
             envs,
             enc,
@@ -586,6 +597,12 @@ pub fn newest_model(run_dir: &Path, kernels: Kernels) -> Result<(Model, Vec<Stri
             let (t, _): (_, serde_json::Value) = load(&c)?;
             load_varmap(&model.policy.vars, &t, "policy.", &c)?;
             notes.push(format!("policy from the {stage} checkpoint"));
+            if t.keys().any(|k| k.starts_with(OBSERVATION_PREFIX)) {
+                load_varmap(&model.observation.vars, &t, OBSERVATION_PREFIX, &c)?;
+                notes.push(format!(
+                    "f_O trained with the policy, from the {stage} checkpoint"
+                ));
+            }
             break;
         }
     }

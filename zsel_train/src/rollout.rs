@@ -53,6 +53,9 @@ pub struct StepRecord<'a> {
     pub next_prev_actions: &'a [u32],
     /// 0.0 where the episode ended with this action, else 1.0.
     pub next_masks: &'a [f32],
+    /// The next observations' pixels (HWC bytes per env) where the storage keeps pixels, else
+    /// empty.
+    pub next_obs_pixels: &'a [u8],
 }
 
 /// The storage; `insert` fills it step by step, `compute_returns` finishes it.
@@ -70,6 +73,9 @@ pub struct RolloutStorage {
     rewards: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
+    /// Observation pixels, `(T + 1) * n * pixel_len` bytes, when kept (see `keep_pixels`).
+    obs_pixels: Vec<u8>,
+    pixel_len: usize,
     step: usize,
 }
 
@@ -103,6 +109,9 @@ pub struct RecurrentMinibatch {
     pub returns: Vec<f32>,
     /// GAE advantages.
     pub advantages: Vec<f32>,
+    /// Observation pixels (HWC bytes), `T * n * pixel_len`, when the storage kept them (an
+    /// encoder trained through the sequence re-encodes them), else empty.
+    pub obs_pixels: Vec<u8>,
 }
 
 impl RecurrentMinibatch {
@@ -125,6 +134,7 @@ impl RecurrentMinibatch {
             old_values: Vec::with_capacity(steps),
             returns: Vec::with_capacity(steps),
             advantages: Vec::with_capacity(steps),
+            obs_pixels: Vec::new(),
         }
     }
 
@@ -149,13 +159,15 @@ impl RecurrentMinibatch {
         let obs_dim = first.obs.len() / steps;
         let goal_dim = first.goal.len() / steps;
         let hs = first.hidden0.len() / (hidden_layers.max(1) * first.num_envs);
+        let pixel_len = first.obs_pixels.len() / steps;
         for p in parts {
             let k = t_len * p.num_envs;
             if p.obs.len() != k * obs_dim
                 || p.goal.len() != k * goal_dim
                 || p.hidden0.len() != hidden_layers * p.num_envs * hs
+                || p.obs_pixels.len() != k * pixel_len
             {
-                bail!("concat_envs: minibatches differ in embedding or hidden sizes")
+                bail!("concat_envs: minibatches differ in embedding, pixel or hidden sizes")
             }
         }
         let envs = parts.iter().flat_map(|p| p.env_indices.iter().copied());
@@ -177,6 +189,8 @@ impl RecurrentMinibatch {
                 out.old_values.extend_from_slice(&p.old_values[a..b]);
                 out.returns.extend_from_slice(&p.returns[a..b]);
                 out.advantages.extend_from_slice(&p.advantages[a..b]);
+                out.obs_pixels
+                    .extend_from_slice(&p.obs_pixels[a * pixel_len..b * pixel_len]);
             }
         }
         for l in 0..hidden_layers {
@@ -223,8 +237,32 @@ impl RolloutStorage {
             rewards: vec![0.0; t * n],
             advantages: vec![0.0; t * n],
             returns: vec![0.0; t * n],
+            obs_pixels: Vec::new(),
+            pixel_len: 0,
             step: 0,
         })
+    }
+
+    /// Also keeps every observation's pixels (`pixel_len` bytes per env and step), for training
+    /// the observation encoder through the policy's sequences.
+    pub fn keep_pixels(mut self, pixel_len: usize) -> Self {
+        let n = self.shape.num_envs;
+        self.obs_pixels = vec![0; (self.shape.num_steps + 1) * n * pixel_len];
+        self.pixel_len = pixel_len;
+        self
+    }
+
+    /// Bytes kept per observation (0 = pixels not kept).
+    pub fn pixel_len(&self) -> usize {
+        self.pixel_len
+    }
+
+    /// Sets the first row's pixels (with `set_first`, where pixels are kept).
+    pub fn set_first_pixels(&mut self, pixels: &[u8]) -> Result<()> {
+        let len = self.shape.num_envs * self.pixel_len;
+        check_len("obs_pixels", pixels.len(), len)?;
+        self.obs_pixels[..len].copy_from_slice(pixels);
+        Ok(())
     }
 
     /// The shape it was made with.
@@ -301,6 +339,11 @@ impl RolloutStorage {
         check_len("next_goal", rec.next_goal.len(), n * goal_dim)?;
         check_len("next_prev_actions", rec.next_prev_actions.len(), n)?;
         check_len("next_masks", rec.next_masks.len(), n)?;
+        check_len(
+            "next_obs_pixels",
+            rec.next_obs_pixels.len(),
+            n * self.pixel_len,
+        )?;
         let t = self.step;
         self.actions[t * n..(t + 1) * n].copy_from_slice(rec.actions);
         self.log_probs[t * n..(t + 1) * n].copy_from_slice(rec.log_probs);
@@ -311,6 +354,8 @@ impl RolloutStorage {
         self.goal[t1 * n * goal_dim..(t1 + 1) * n * goal_dim].copy_from_slice(rec.next_goal);
         self.prev_actions[t1 * n..(t1 + 1) * n].copy_from_slice(rec.next_prev_actions);
         self.masks[t1 * n..(t1 + 1) * n].copy_from_slice(rec.next_masks);
+        let pl = self.pixel_len;
+        self.obs_pixels[t1 * n * pl..(t1 + 1) * n * pl].copy_from_slice(rec.next_obs_pixels);
         self.hidden_last.copy_from_slice(rec.hidden_after);
         self.step += 1;
         Ok(())
@@ -409,6 +454,9 @@ impl RolloutStorage {
                     mb.old_values.push(self.values[i]);
                     mb.returns.push(self.returns[i]);
                     mb.advantages.push(self.advantages[i]);
+                    let pl = self.pixel_len;
+                    mb.obs_pixels
+                        .extend_from_slice(&self.obs_pixels[i * pl..(i + 1) * pl]);
                 }
             }
             for l in 0..hidden_layers {
@@ -439,6 +487,9 @@ impl RolloutStorage {
             .copy_within(last * n * goal_dim..(last + 1) * n * goal_dim, 0);
         self.prev_actions.copy_within(last * n..(last + 1) * n, 0);
         self.masks.copy_within(last * n..(last + 1) * n, 0);
+        let pl = self.pixel_len;
+        self.obs_pixels
+            .copy_within(last * n * pl..(last + 1) * n * pl, 0);
         self.hidden_first.copy_from_slice(&self.hidden_last);
         self.step = 0;
     }
@@ -499,6 +550,7 @@ mod tests {
                 next_goal: &next_goal,
                 next_prev_actions: &prev,
                 next_masks: &masks,
+                next_obs_pixels: &[],
             })
             .unwrap();
         }
@@ -602,6 +654,7 @@ mod tests {
             next_goal: &z[..4],
             next_prev_actions: &a,
             next_masks: &z[..n],
+            next_obs_pixels: &[],
         };
         assert!(st.insert(&rec).unwrap_err().to_string().contains("full"));
         st.after_update();
@@ -615,5 +668,65 @@ mod tests {
             .to_string()
             .contains("next_obs"));
         assert!(st.insert(&rec).is_ok());
+    }
+
+    #[test]
+    fn kept_pixels_follow_their_steps_through_minibatches_and_joins() {
+        let s = shape();
+        let n = s.num_envs;
+        let code = |t: usize, e: usize| [(10 * t + e) as u8, 200 - (10 * t + e) as u8];
+        let mut st = RolloutStorage::new(s).unwrap().keep_pixels(2);
+        assert_eq!(st.pixel_len(), 2);
+        let zeros = vec![0.0f32; 64];
+        st.set_first(
+            &zeros[..n * 2],
+            &zeros[..n],
+            &[0; 4],
+            &zeros[..n],
+            &zeros[..16],
+        )
+        .unwrap();
+        let first: Vec<u8> = (0..n).flat_map(|e| code(0, e)).collect();
+        st.set_first_pixels(&first).unwrap();
+        assert!(st.set_first_pixels(&first[..3]).is_err());
+        for t in 1..=s.num_steps {
+            let px: Vec<u8> = (0..n).flat_map(|e| code(t, e)).collect();
+            let rec = StepRecord {
+                actions: &[0; 4],
+                log_probs: &zeros[..n],
+                values: &zeros[..n],
+                rewards: &zeros[..n],
+                hidden_after: &zeros[..16],
+                next_obs: &zeros[..n * 2],
+                next_goal: &zeros[..n],
+                next_prev_actions: &[0; 4],
+                next_masks: &zeros[..n],
+                next_obs_pixels: &px,
+            };
+            assert!(st
+                .insert(&StepRecord {
+                    next_obs_pixels: &px[..2],
+                    ..rec.clone()
+                })
+                .is_err());
+            st.insert(&rec).unwrap();
+        }
+        st.compute_returns(&zeros[..n], 0.99, 0.95).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let mbs = st.recurrent_minibatches(2, &mut rng).unwrap();
+        let joined = RecurrentMinibatch::concat_envs(&mbs, 2).unwrap();
+        for mb in mbs.iter().chain([&joined]) {
+            for t in 0..mb.num_steps {
+                for (j, &e) in mb.env_indices.iter().enumerate() {
+                    let k = t * mb.num_envs + j;
+                    assert_eq!(&mb.obs_pixels[2 * k..2 * k + 2], &code(t, e));
+                }
+            }
+        }
+        st.after_update();
+        assert_eq!(
+            &st.obs_pixels[..2 * n],
+            &(0..n).flat_map(|e| code(3, e)).collect::<Vec<_>>()[..]
+        );
     }
 }

@@ -10,15 +10,17 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use zsel_node::model_files::Part;
-use zsel_node::nn::Policy;
+use zsel_node::nn::{Policy, VisualEncoder};
 
-use crate::checkpoint::{resume_stage, save_atomic, trainable_vars, varmap_tensors};
+use crate::checkpoint::{
+    load, load_varmap, resume_stage, save_atomic, trainable_vars, varmap_tensors,
+};
 use crate::collect::{Acting, Collector, FrozenEncoders};
 use crate::config::ImitationConfig;
 use crate::csv_log::CsvLog;
 use crate::curves::{plot_csv, Panel};
 use crate::envs::TrainEnvs;
-use crate::imitation::{imitation_update, ImitationBuffer, ImitationSettings};
+use crate::imitation::{imitation_update, EncoderTraining, ImitationBuffer, ImitationSettings};
 use crate::optim::{Adam, AdamConfig};
 use crate::progress::Progress;
 use crate::rollout::{RolloutShape, RolloutStorage};
@@ -83,11 +85,19 @@ pub fn batch_layout(num_envs: usize, batch: usize) -> (usize, usize) {
     }
 }
 
-/// Runs (or resumes) the stage until `cfg.rounds` rounds are done.
+/// Checkpoint prefixes of f_O and its optimiser where the stage trains f_O.
+pub const OBSERVATION_PREFIX: &str = "observation.";
+const OBSERVATION_ADAM_PREFIX: &str = "adam_observation.";
+
+/// Runs (or resumes) the stage until `cfg.rounds` rounds are done. With `observation` given
+/// (and `cfg.observation_encoder_lr` > 0), f_O is trained through the sequences too; `enc`
+/// must then encode observations with that same, updated network.
+#[allow(clippy::too_many_arguments)]
 pub fn train_imitation<E: TrainEnvs>(
     envs: E,
     enc: &FrozenEncoders<'_>,
     policy: &Part<Policy>,
+    observation: Option<&Part<VisualEncoder>>,
     cfg: &ImitationConfig,
     dir: &StageDir,
     resume: bool,
@@ -104,6 +114,25 @@ pub fn train_imitation<E: TrainEnvs>(
     let ckpt = dir.checkpoint();
     let restored: Option<ImitationState> =
         resume_stage(&ckpt, resume, &[(&policy.vars, "policy.")], &mut opt)?;
+    let observation = observation.filter(|_| cfg.observation_encoder_lr > 0.0);
+    let mut obs_opt = match observation {
+        Some(part) => Some(Adam::new(
+            trainable_vars(&part.vars),
+            AdamConfig {
+                lr: cfg.observation_encoder_lr,
+                ..Default::default()
+            },
+        )?),
+        None => None,
+    };
+    if let (Some(part), Some(o), true) = (observation, obs_opt.as_mut(), restored.is_some()) {
+        // A checkpoint from rounds with f_O frozen has no f_O: the run's model's f_O stands.
+        let (t, _): (_, serde_json::Value) = load(&ckpt)?;
+        if t.keys().any(|k| k.starts_with(OBSERVATION_PREFIX)) {
+            load_varmap(&part.vars, &t, OBSERVATION_PREFIX, &ckpt)?;
+            o.load_state(&t, OBSERVATION_ADAM_PREFIX)?;
+        }
+    }
     let resumed = restored.is_some();
     let mut state = restored.unwrap_or_default();
     if state.rounds >= cfg.rounds {
@@ -150,8 +179,16 @@ pub fn train_imitation<E: TrainEnvs>(
             state.rounds, state.env_steps
         ));
     }
-    let mut storage = RolloutStorage::new(shape)?;
+    let pixel_len = if observation.is_some() {
+        collector.envs.resolution().pow(2) * 3
+    } else {
+        0
+    };
+    let new_storage =
+        || -> Result<RolloutStorage> { Ok(RolloutStorage::new(shape)?.keep_pixels(pixel_len)) };
+    let mut storage = new_storage()?;
     collector.start(&mut storage)?;
+    let resolution = collector.envs.resolution();
     while state.rounds < cfg.rounds {
         let beta = round_beta(cfg, state.rounds);
         let t0 = Instant::now();
@@ -163,7 +200,7 @@ pub fn train_imitation<E: TrainEnvs>(
             let boot = collector.bootstrap_values(&policy.net)?;
             storage.compute_returns(&boot, 0.99, 0.95)?;
             collected += timing.env_steps;
-            let mut next = RolloutStorage::new(shape)?;
+            let mut next = new_storage()?;
             collector.start(&mut next)?;
             buffer.push(std::mem::replace(&mut storage, next));
             let (_, success, spl, _) = collector.window.means();
@@ -178,7 +215,24 @@ pub fn train_imitation<E: TrainEnvs>(
             );
         }
         let collect_s = t0.elapsed().as_secs_f64();
-        let stats = imitation_update(&policy.net, &mut opt, &buffer, &settings, &mut rng)?;
+        let mut enc_training = match (observation, obs_opt.as_mut()) {
+            (Some(part), Some(o)) => Some(EncoderTraining {
+                net: &part.net,
+                opt: o,
+                resolution,
+                grad_fraction: cfg.encoder_grad_fraction,
+                chunk: 256,
+            }),
+            _ => None,
+        };
+        let stats = imitation_update(
+            &policy.net,
+            &mut opt,
+            enc_training.as_mut(),
+            &buffer,
+            &settings,
+            &mut rng,
+        )?;
         let dt = t0.elapsed().as_secs_f64();
         state.rounds += 1;
         state.env_steps += collected;
@@ -208,6 +262,10 @@ pub fn train_imitation<E: TrainEnvs>(
         ));
         let mut tensors = varmap_tensors(&policy.vars, "policy.");
         tensors.extend(opt.state_tensors("adam.")?);
+        if let (Some(part), Some(o)) = (observation, obs_opt.as_ref()) {
+            tensors.extend(varmap_tensors(&part.vars, OBSERVATION_PREFIX));
+            tensors.extend(o.state_tensors(OBSERVATION_ADAM_PREFIX)?);
+        }
         save_atomic(&ckpt, &tensors, &state)?;
         plot_csv(&dir.csv(), "env_steps", &imitation_panels(), &dir.curves())?;
     }
