@@ -7,7 +7,10 @@
 //! Zsel trains with `zsel_kernels::AdamW`, stock with `candle_nn::AdamW` (same update). Forward
 //! figures use plain weight tensors (as loaded from a model file), training uses `Var`s.
 //! Also prints the stock-vs-zsel agreement of the shipped model's observation features
-//! (models/zsel-default). Prints `BENCH <name> <value> <unit>` lines.
+//! (models/zsel-default). Forward figures are repeated with zsel's bf16 inference convolutions
+//! (`ZSEL_KERNELS_PRECISION=bf16` in a third child, on CPUs with AVX512-BF16) with their ratios
+//! to stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
+//! network and the shipped model. Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
 
@@ -97,6 +100,13 @@ fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
         inference.forward(&x16)?;
         Ok(())
     })?;
+    if std::env::var_os(FWD_ONLY_ENV).is_some() {
+        return Ok(Figures {
+            fwd_b1_ms: fwd_b1 * 1e3,
+            fwd_b16_ips: 16.0 / fwd_b16,
+            train_b32_ips: None,
+        });
+    }
     let params = ParamsAdamW {
         lr: 1e-4,
         ..Default::default()
@@ -238,11 +248,51 @@ fn process_cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
+/// Worst (smallest) per-image cosine between the embeddings of `f` in f32 and in bf16.
+fn bf16_cosine(f: impl Fn() -> Result<Tensor>) -> Result<f32> {
+    use zsel_kernels::{with_inference_precision, Precision};
+    let a = with_inference_precision(Precision::F32, &f)?;
+    let b = with_inference_precision(Precision::Bf16, &f)?;
+    let norm = |t: &Tensor| -> Result<Tensor> { Ok(t.sqr()?.sum(1)?.sqrt()?) };
+    let cos = ((&a * &b)?.sum(1)? / (norm(&a)? * norm(&b)?)?)?;
+    Ok(cos.min(0)?.to_scalar::<f32>()?)
+}
+
+/// bf16-vs-f32 cosine of the bench network's embeddings (frozen weights, batch 4).
+fn bf16_agreement(res: usize) -> Result<f32> {
+    let (_, vm) = network(Kernels::Zsel, res)?;
+    let net = frozen(Kernels::Zsel, res, &vm)?;
+    let x = batch(4, res)?;
+    bf16_cosine(|| Ok(net.forward(&x)?))
+}
+
+/// bf16-vs-f32 cosine of the shipped model's observation features; `None` without a model.
+fn shipped_model_bf16_agreement() -> Result<Option<f32>> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(zsel_node::model_files::DEFAULT_MODEL_DIR);
+    if !dir.join(zsel_node::model_files::MANIFEST_FILE).exists() {
+        return Ok(None);
+    }
+    let mut m = zsel_node::model_files::Model::load(&dir, Kernels::Zsel, &Device::Cpu)?;
+    // Frozen as `Agent::load` runs it: only plain weights take the bf16 path.
+    m.freeze(Kernels::Zsel, &Device::Cpu)?;
+    let x = batch(4, m.manifest.architecture.resolution)?;
+    Ok(Some(bf16_cosine(|| Ok(m.observation.net.forward(&x)?))?))
+}
+
 /// Runs one implementation in a child process (each with its own thread-pool settings) and
-/// parses the figures it prints.
-fn run_child(kernels: Kernels) -> Result<Vec<(usize, Figures)>> {
+/// parses the figures it prints; `bf16` times forward passes only, with bf16 convolutions.
+fn run_child(kernels: Kernels, bf16: bool) -> Result<Vec<(usize, Figures)>> {
     let mut cmd = std::process::Command::new(std::env::current_exe()?);
     cmd.env(CHILD_ENV, kernels.name());
+    if bf16 {
+        cmd.env(zsel_kernels::PRECISION_ENV, "bf16")
+            .env(FWD_ONLY_ENV, "1");
+    } else {
+        cmd.env_remove(zsel_kernels::PRECISION_ENV)
+            .env_remove(FWD_ONLY_ENV);
+    }
     if kernels == Kernels::Zsel && std::env::var("CANDLE_NUM_THREADS").is_err() {
         // Our kernels run on rayon; candle's own spinning pool is then best kept to the caller
         // thread (the recommended setting for processes using Kernels::Zsel).
@@ -275,6 +325,8 @@ fn run_child(kernels: Kernels) -> Result<Vec<(usize, Figures)>> {
 }
 
 const CHILD_ENV: &str = "ZSEL_KERNELS_BENCH_CHILD";
+/// Set in a child: time the forward figures only (training never runs bf16).
+const FWD_ONLY_ENV: &str = "ZSEL_KERNELS_BENCH_FWD_ONLY";
 const RESOLUTIONS: [usize; 2] = [128, 64];
 
 fn main() -> Result<()> {
@@ -326,13 +378,33 @@ fn main() -> Result<()> {
         Ok(None) => {}
         Err(e) => eprintln!("kernels bench: shipped model not compared: {e}"),
     }
+    let bf16 = zsel_kernels::has_bf16();
+    println!("BENCH kernels.avx512_bf16 {} bool", bf16 as u8);
+    if bf16 {
+        for res in RESOLUTIONS {
+            println!(
+                "BENCH kernels.resnet9.bf16_cosine.{res} {:.6} cosine",
+                bf16_agreement(res)?
+            );
+        }
+        match shipped_model_bf16_agreement() {
+            Ok(Some(c)) => println!("BENCH kernels.shipped_model.bf16_cosine {c:.6} cosine"),
+            Ok(None) => {}
+            Err(e) => eprintln!("kernels bench: shipped model bf16 not compared: {e}"),
+        }
+    }
     // ZSEL_BENCH_SKIP_STOCK=1 times only ours (for profiling); ratios then read NaN.
     let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
         Vec::new()
     } else {
-        run_child(Kernels::Stock)?
+        run_child(Kernels::Stock, false)?
     };
-    let zsel = run_child(Kernels::Zsel)?;
+    let zsel = run_child(Kernels::Zsel, false)?;
+    let zsel_bf16 = if bf16 {
+        run_child(Kernels::Zsel, true)?
+    } else {
+        Vec::new()
+    };
     let nan = Figures {
         fwd_b1_ms: f64::NAN,
         fwd_b16_ips: f64::NAN,
@@ -352,6 +424,27 @@ fn main() -> Result<()> {
         };
         pr("fwd.b1", "ms", s.fwd_b1_ms, z.fwd_b1_ms, true);
         pr("fwd.b16", "img/s", s.fwd_b16_ips, z.fwd_b16_ips, false);
+        if let Some((_, b)) = zsel_bf16.iter().find(|(r, _)| r == res) {
+            let prb = |what: &str, unit: &str, s: f64, z: f64, b: f64, lower_is_better: bool| {
+                println!("BENCH kernels.resnet9.{what}.{res}.zsel_bf16 {b:.3} {unit}");
+                let (vs_s, vs_z) = if lower_is_better {
+                    (s / b, z / b)
+                } else {
+                    (b / s, b / z)
+                };
+                println!("BENCH kernels.resnet9.{what}.{res}.bf16_speedup_vs_stock {vs_s:.2} x");
+                println!("BENCH kernels.resnet9.{what}.{res}.bf16_speedup_vs_zsel {vs_z:.2} x");
+            };
+            prb("fwd.b1", "ms", s.fwd_b1_ms, z.fwd_b1_ms, b.fwd_b1_ms, true);
+            prb(
+                "fwd.b16",
+                "img/s",
+                s.fwd_b16_ips,
+                z.fwd_b16_ips,
+                b.fwd_b16_ips,
+                false,
+            );
+        }
         match (s.train_b32_ips, z.train_b32_ips) {
             (Some(s), Some(z)) => pr("train.b32", "img/s", s, z, false),
             (s, z) => {

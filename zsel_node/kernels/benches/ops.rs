@@ -1,5 +1,6 @@
 //! Per-op speed of zsel_kernels on the ResNet9 (128×128, 32 planes) layer shapes: convolution
-//! forward, input gradient and weight gradient in GFLOP/s, against stock candle's forward conv.
+//! forward, input gradient and weight gradient in GFLOP/s, against stock candle's forward conv,
+//! and the bf16 inference forward (AVX512-BF16 CPUs; NaN elsewhere).
 //! Prints `BENCH <name> <value> <unit>` lines; RAYON_NUM_THREADS threads (2 unless set).
 
 use candle_core::{Device, Result, Tensor, Var};
@@ -46,6 +47,13 @@ fn main() -> Result<()> {
             let flop = 2.0 * (n * ho * ho * cout * cin * k * k) as f64;
             let xz = zsel_kernels::to_nhwc(&x)?;
             let zf = median(|| zsel_kernels::conv2d(&xz, &w, s, p).map(|_| ()))?;
+            let bf = if zsel_kernels::has_bf16() {
+                zsel_kernels::with_inference_precision(zsel_kernels::Precision::Bf16, || {
+                    median(|| zsel_kernels::conv2d(&xz, &w, s, p).map(|_| ()))
+                })?
+            } else {
+                f64::NAN
+            };
             let sf = if only_zsel {
                 f64::NAN
             } else {
@@ -85,12 +93,25 @@ fn main() -> Result<()> {
                 flop / bw * 1e-9
             );
             println!("BENCH ops.conv.{name}.b{b}.zsel.fwd_us {:.1} us", zf * 1e6);
+            println!(
+                "BENCH ops.conv.{name}.b{b}.zsel_bf16.fwd {:.1} GFLOP/s",
+                flop / bf * 1e-9
+            );
+            println!(
+                "BENCH ops.conv.{name}.b{b}.zsel_bf16.fwd_us {:.1} us",
+                bf * 1e6
+            );
             tot[0] += zf;
+            tot[3] += bf;
             tot[1] += sf;
             tot[2] += fb;
         }
         println!("BENCH ops.conv.all.b{n}.zsel.fwd {:.3} ms", tot[0] * 1e3);
         println!("BENCH ops.conv.all.b{n}.stock.fwd {:.3} ms", tot[1] * 1e3);
+        println!(
+            "BENCH ops.conv.all.b{n}.zsel_bf16.fwd {:.3} ms",
+            tot[3] * 1e3
+        );
         println!(
             "BENCH ops.conv.all.b{n}.zsel.fwd_bwd {:.3} ms",
             tot[2] * 1e3
