@@ -357,11 +357,15 @@ pub(super) mod avx2 {
     unsafe fn shl_i(a: I, count: u32) -> I {
         _mm256_sll_epi32(a, _mm_cvtsi32_si128(count as i32))
     }
-    /// `texels[idx]` per lane by a hardware gather (indices must be in bounds).
+    /// `texels[idx]` per lane (indices must be in bounds), by eight scalar loads: on the
+    /// CPUs measured (AMD Zen) they beat `vpgatherdd`, which serialises the span loop.
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn gather(texels: &[u32], idx: I) -> I {
-        _mm256_i32gather_epi32::<4>(texels.as_ptr() as *const i32, idx)
+        let mut j = [0u32; N];
+        _mm256_storeu_si256(j.as_mut_ptr() as *mut I, idx);
+        let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
+        _mm256_setr_epi32(t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7))
     }
     /// As `sse2::shade`, per 128-bit half.
     #[target_feature(enable = "avx2")]
