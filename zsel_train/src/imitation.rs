@@ -278,6 +278,44 @@ pub(crate) mod tests {
             .collect()
     }
 
+    /// The rollout shape of the toy loop tests (4 envs, 16 steps, tiny nets).
+    const TOY_SHAPE: RolloutShape = RolloutShape {
+        num_steps: 16,
+        num_envs: 4,
+        obs_dim: 16,
+        goal_dim: 16,
+        hidden_layers: 2,
+        hidden_size: 16,
+    };
+
+    /// A collector over 4 toy envs of 32×32 pixels.
+    fn toy_collector(enc: &FrozenEncoders<'_>) -> Collector<ToyEnvs> {
+        Collector::new(ToyEnvs::new(4, 32, 8, 5), enc, 16, 2, 16, 1, 20).unwrap()
+    }
+
+    /// `rollouts` oracle rollouts (returns computed) in a buffer; `pixel_len` > 0 keeps pixels.
+    fn oracle_buffer(
+        col: &mut Collector<ToyEnvs>,
+        policy: &Policy,
+        enc: &FrozenEncoders<'_>,
+        rollouts: usize,
+        pixel_len: usize,
+    ) -> ImitationBuffer {
+        let mut buffer = ImitationBuffer::new(10_000);
+        for _ in 0..rollouts {
+            let mut st = RolloutStorage::new(TOY_SHAPE)
+                .unwrap()
+                .keep_pixels(pixel_len);
+            col.start(&mut st).unwrap();
+            col.collect(&mut st, policy, enc, Acting::OracleMix { beta: 1.0 })
+                .unwrap();
+            let boot = col.bootstrap_values(policy).unwrap();
+            st.compute_returns(&boot, 0.99, 0.95).unwrap();
+            buffer.push(st);
+        }
+        buffer
+    }
+
     #[test]
     fn behaviour_cloning_learns_the_oracle_on_the_toy_task() {
         let (enc, policy, vars) = tiny_nets();
@@ -286,25 +324,9 @@ pub(crate) mod tests {
             observation: &f,
             goal: &f,
         };
-        let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 5), &frozen, 16, 2, 16, 1, 20).unwrap();
-        let shape = RolloutShape {
-            num_steps: 16,
-            num_envs: 4,
-            obs_dim: 16,
-            goal_dim: 16,
-            hidden_layers: 2,
-            hidden_size: 16,
-        };
-        let mut buffer = ImitationBuffer::new(10_000);
-        for _ in 0..6 {
-            let mut st = RolloutStorage::new(shape).unwrap();
-            col.start(&mut st).unwrap();
-            col.collect(&mut st, &policy, &frozen, Acting::OracleMix { beta: 1.0 })
-                .unwrap();
-            let boot = col.bootstrap_values(&policy).unwrap();
-            st.compute_returns(&boot, 0.99, 0.95).unwrap();
-            buffer.push(st);
-        }
+        let mut col = toy_collector(&frozen);
+        let shape = TOY_SHAPE;
+        let buffer = oracle_buffer(&mut col, &policy, &frozen, 6, 0);
         assert_eq!(buffer.steps(), 6 * 64);
         let mut opt = Adam::new(
             named_vars(&vars),
@@ -434,25 +456,8 @@ pub(crate) mod tests {
             observation: &f,
             goal: &f,
         };
-        let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 5), &live, 16, 2, 16, 1, 20).unwrap();
-        let shape = RolloutShape {
-            num_steps: 16,
-            num_envs: 4,
-            obs_dim: 16,
-            goal_dim: 16,
-            hidden_layers: 2,
-            hidden_size: 16,
-        };
-        let mut buffer = ImitationBuffer::new(10_000);
-        for _ in 0..3 {
-            let mut st = RolloutStorage::new(shape).unwrap().keep_pixels(32 * 32 * 3);
-            col.start(&mut st).unwrap();
-            col.collect(&mut st, &policy, &live, Acting::OracleMix { beta: 1.0 })
-                .unwrap();
-            st.compute_returns(&col.bootstrap_values(&policy).unwrap(), 0.99, 0.95)
-                .unwrap();
-            buffer.push(st);
-        }
+        let mut col = toy_collector(&live);
+        let buffer = oracle_buffer(&mut col, &policy, &live, 3, 32 * 32 * 3);
         let settings = ImitationSettings {
             epochs: 1,
             num_mini_batch: 2,
@@ -504,14 +509,7 @@ pub(crate) mod tests {
             .count();
         assert!(changed > 4, "{changed} encoder tensors changed");
         // Rollouts without pixels cannot train f_O: a clear error, not silence.
-        let mut plain = ImitationBuffer::new(10_000);
-        let mut st = RolloutStorage::new(shape).unwrap();
-        col.start(&mut st).unwrap();
-        col.collect(&mut st, &policy, &live, Acting::OracleMix { beta: 1.0 })
-            .unwrap();
-        st.compute_returns(&col.bootstrap_values(&policy).unwrap(), 0.99, 0.95)
-            .unwrap();
-        plain.push(st);
+        let plain = oracle_buffer(&mut col, &policy, &live, 1, 0);
         let mut training = EncoderTraining {
             net: &enc,
             opt: &mut enc_opt,
