@@ -2,6 +2,8 @@
 //! forward, input gradient and weight gradient in GFLOP/s, against stock candle's forward conv,
 //! and the bf16 inference forward (AVX512-BF16 CPUs; NaN elsewhere).
 //! Prints `BENCH <name> <value> <unit>` lines; RAYON_NUM_THREADS threads (2 unless set).
+//! `ZSEL_OPS_LAYERS` / `ZSEL_OPS_BATCHES` (comma lists) restrict the run; `ZSEL_OPS_ONLY_ZSEL`
+//! skips stock candle, `ZSEL_OPS_FWD_ONLY` the gradients.
 
 use candle_core::{Device, Result, Tensor, Var};
 use std::time::{Duration, Instant};
@@ -37,9 +39,20 @@ fn main() -> Result<()> {
     ];
     let dev = Device::Cpu;
     let only_zsel = std::env::var("ZSEL_OPS_ONLY_ZSEL").is_ok();
+    let fwd_only = std::env::var("ZSEL_OPS_FWD_ONLY").is_ok();
+    // `ZSEL_OPS_LAYERS=l3c2,comp` / `ZSEL_OPS_BATCHES=16`: time only those (for tuning).
+    let pick = |var: &str, item: &str| {
+        std::env::var(var).map_or(true, |v| v.split(',').any(|s| s.trim() == item))
+    };
     for n in [1usize, 16] {
+        if !pick("ZSEL_OPS_BATCHES", &n.to_string()) {
+            continue;
+        }
         let mut tot = [0f64; 4];
         for &(name, cin, cout, k, s, side) in &layers {
+            if !pick("ZSEL_OPS_LAYERS", name) {
+                continue;
+            }
             let x = Tensor::randn(0f32, 1., (n, cin, side, side), &dev)?;
             let w = Tensor::randn(0f32, 0.1, (cout, cin, k, k), &dev)?;
             let p = k / 2;
@@ -63,16 +76,23 @@ fn main() -> Result<()> {
             // Forward + backward of Σ y (candle seeds the root gradient with ones), for the
             // input gradient only and the weight gradient only; includes candle's gradient
             // accumulation (zeros + grad) for the one variable.
-            let fbx = median(|| {
-                zsel_kernels::conv2d(xv.as_tensor(), &w, s, p)?
-                    .backward()
-                    .map(|_| ())
-            })?;
-            let fbw = median(|| {
-                zsel_kernels::conv2d(&xz, wv.as_tensor(), s, p)?
-                    .backward()
-                    .map(|_| ())
-            })?;
+            // `ZSEL_OPS_FWD_ONLY` skips them (NaN).
+            let (fbx, fbw) = if fwd_only {
+                (f64::NAN, f64::NAN)
+            } else {
+                (
+                    median(|| {
+                        zsel_kernels::conv2d(xv.as_tensor(), &w, s, p)?
+                            .backward()
+                            .map(|_| ())
+                    })?,
+                    median(|| {
+                        zsel_kernels::conv2d(&xz, wv.as_tensor(), s, p)?
+                            .backward()
+                            .map(|_| ())
+                    })?,
+                )
+            };
             let (bx, bw) = (fbx - zf, fbw - zf);
             let fb = zf + bx + bw;
             let b = n;

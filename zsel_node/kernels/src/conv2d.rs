@@ -81,9 +81,12 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
     // Weights that cannot change under us (not a Var, not computed) may keep their packing.
     let frozen = !w.is_variable() && !w.track_op();
     let cache_key = (frozen && crate::weight_cache::enabled()).then(|| w.id());
+    let tracked = x.track_op() || w.track_op();
     let bf16 = frozen
         && !x.track_op()
         && crate::precision::inference_precision()? == crate::precision::Precision::Bf16;
+    let train_bf16 =
+        tracked && crate::precision::training_precision()? == crate::precision::Precision::Bf16;
     x.apply_op2(
         w,
         Conv2dOp {
@@ -91,6 +94,7 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
             padding,
             cache_key,
             bf16,
+            train_bf16,
         },
     )
 }
@@ -101,6 +105,9 @@ struct Conv2dOp {
     cache_key: Option<candle_core::TensorId>,
     /// bf16 products (inference only: nothing of this op is ever differentiated).
     bf16: bool,
+    /// Mixed precision for a differentiated convolution: bf16 products in the forward and
+    /// in both gradients.
+    train_bf16: bool,
 }
 
 impl CustomOp2 for Conv2dOp {
@@ -118,7 +125,7 @@ impl CustomOp2 for Conv2dOp {
         let (x, xd) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let w = layout::contiguous(f32_data(s2, self.name())?, l2);
         let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
-        let y = if self.bf16 {
+        let y = if self.bf16 || self.train_bf16 {
             crate::conv2d_bf16::forward(&x, &w, g, self.cache_key)
         } else {
             forward(&x, &w, g, self.cache_key)
@@ -146,7 +153,12 @@ impl CustomOp2 for Conv2dOp {
             }
             let dx = if x.track_op() {
                 let dx = with_f32(w, name, |wv, wl| {
-                    Ok(backward_input(&dy, &layout::contiguous(wv, wl), g))
+                    let w = layout::contiguous(wv, wl);
+                    Ok(if self.train_bf16 {
+                        crate::conv2d_bf16::backward_input(&dy, &w, g)
+                    } else {
+                        backward_input(&dy, &w, g)
+                    })
                 })?;
                 Some(layout::nhwc_tensor(dx, g.x)?)
             } else {
@@ -154,7 +166,12 @@ impl CustomOp2 for Conv2dOp {
             };
             let dw = if w.track_op() {
                 let dw = with_f32(x, name, |xv, xl| {
-                    Ok(backward_weight(&nhwc_contiguous(xv, xl, name)?.0, &dy, g))
+                    let x = nhwc_contiguous(xv, xl, name)?.0;
+                    Ok(if self.train_bf16 {
+                        crate::conv2d_bf16::backward_weight(&x, &dy, g)
+                    } else {
+                        backward_weight(&x, &dy, g)
+                    })
                 })?;
                 Some(Tensor::from_vec(dw, w.shape(), &Device::Cpu)?)
             } else {
@@ -370,24 +387,18 @@ fn pack_weights(
     (buf, ps)
 }
 
-/// Input gradient: NHWC `dy` (output dims), OIHW `w` → NHWC gradient of the input.
-pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
-    let Nhwc {
-        n,
-        h,
-        w: wd,
-        c: cin,
-    } = g.x;
+/// One output-parity class `(ry, rx)` of the input gradient: its taps as (tap index, dy row
+/// offset, dy column offset).
+pub(crate) struct ParityClass {
+    pub ry: usize,
+    pub rx: usize,
+    pub taps: Vec<(usize, i64, i64)>,
+}
+
+/// The parity classes of the input gradient that have taps (for stride 1: one, all taps).
+pub(crate) fn parity_classes(g: ConvGeom) -> Vec<ParityClass> {
+    let (h, wd) = (g.x.h, g.x.w);
     let (p, s) = (g.pad as i64, g.stride as i64);
-    let (ho, wo) = (g.ho(), g.wo());
-    let cout = g.cout;
-    let khw = g.kh * g.kw;
-    // Taps of each output-parity class and the offsets they read in dy.
-    struct Class {
-        ry: usize,
-        rx: usize,
-        taps: Vec<(usize, i64, i64)>,
-    }
     let mut classes = Vec::new();
     for ry in 0..g.stride.min(h) {
         for rx in 0..g.stride.min(wd) {
@@ -402,10 +413,25 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
                 }
             }
             if !taps.is_empty() {
-                classes.push(Class { ry, rx, taps });
+                classes.push(ParityClass { ry, rx, taps });
             }
         }
     }
+    classes
+}
+
+/// Input gradient: NHWC `dy` (output dims), OIHW `w` → NHWC gradient of the input.
+pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (ho, wo) = (g.ho(), g.wo());
+    let cout = g.cout;
+    let khw = g.kh * g.kw;
+    let classes = parity_classes(g);
     // dy is read in place: taps that fall outside it read zeros (implicit padding).
     let zero = vec![0f32; cout];
     let cin_pad = round16(cin);

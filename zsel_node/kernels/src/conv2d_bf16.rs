@@ -1,6 +1,7 @@
 //! bf16 inference convolution: the f32 forward's direct GEMM (input read in place through row
 //! offsets, implicit zero padding) with the input rounded to bf16 once per call and the weights
-//! packed to bf16 pairs once per tensor (kept by `weight_cache`), products accumulated in f32.
+//! packed to bf16 pairs once per tensor (kept by `weight_cache`), products accumulated in f32;
+//! and the two gradients of the mixed-precision training option the same way.
 
 use crate::bf16_convert::{rows_to_bf16, to_bf16, SharedMutU16};
 use crate::conv2d::ConvGeom;
@@ -71,6 +72,125 @@ pub fn forward(
         &xb, &a_rows, &taps, cin2, &packed.0, &packed.1, &mut y, &c_rows, border,
     );
     crate::conv2d::compact_channels(y, m, cout_pad, g.cout)
+}
+
+/// Input gradient in bf16 (mixed-precision training): NHWC f32 `dy` (output dims), OIHW f32
+/// `w` → NHWC f32 gradient of the input; the f32 path's parity classes with `dy` rounded to
+/// bf16 once and read in place, the class weights packed to bf16 pairs.
+pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (ho, wo) = (g.ho(), g.wo());
+    let (cout, khw) = (g.cout, g.kh * g.kw);
+    let cout2 = cout + cout % 2;
+    let dyb = rows_to_bf16(dy, cout, cout2);
+    let classes = crate::conv2d::parity_classes(g);
+    // dy is read in place: taps that fall outside it read zeros (implicit padding).
+    let zero = vec![0u16; cout2];
+    let cin_pad = round16(cin);
+    // Pixels of a parity class without taps get no contribution and must read zero.
+    let covered = classes.len() == g.stride.min(h) * g.stride.min(wd);
+    let mut dx = if covered {
+        crate::layout::uninit_vec(n * h * wd * cin_pad)
+    } else {
+        vec![0f32; n * h * wd * cin_pad]
+    };
+    for cl in &classes {
+        let taps: Vec<usize> = cl
+            .taps
+            .iter()
+            .map(|&(_, dh, dw)| ((dh * wo as i64 + dw) * cout2 as i64) as usize)
+            .collect();
+        let taps_yx: Vec<(isize, isize)> = cl
+            .taps
+            .iter()
+            .map(|&(_, dh, dw)| (dh as isize, dw as isize))
+            .collect();
+        let tap_idx: Vec<usize> = cl.taps.iter().map(|t| t.0).collect();
+        // B row ti·cout2 + co, column ci: w[co, ci, tap].
+        let (packed, ps) = pack_b(tap_idx.len() * cout2, cin_pad, |k, ci| {
+            let (ti, co) = (k / cout2, k % cout2);
+            if co < cout && ci < cin {
+                w[(co * cin + ci) * khw + tap_idx[ti]]
+            } else {
+                0.0
+            }
+        });
+        let (na, nb) = (
+            (h - cl.ry).div_ceil(g.stride),
+            (wd - cl.rx).div_ceil(g.stride),
+        );
+        let mut a_rows = Vec::with_capacity(n * na * nb);
+        let mut rows_yx = Vec::with_capacity(n * na * nb);
+        let mut c_rows = Vec::with_capacity(n * na * nb);
+        for b in 0..n {
+            for a in 0..na {
+                for bb in 0..nb {
+                    a_rows.push(((b * ho + a) * wo + bb) * cout2);
+                    rows_yx.push((a as isize, bb as isize));
+                    c_rows.push(
+                        ((b * h + a * g.stride + cl.ry) * wd + bb * g.stride + cl.rx) * cin_pad,
+                    );
+                }
+            }
+        }
+        let border = BorderBf16 {
+            h: ho,
+            w: wo,
+            row_yx: &rows_yx,
+            tap_yx: &taps_yx,
+            zero: &zero,
+        };
+        row_gemm(
+            &dyb,
+            &a_rows,
+            &taps,
+            cout2,
+            &packed,
+            &ps,
+            &mut dx,
+            &c_rows,
+            Some(border),
+        );
+    }
+    crate::conv2d::compact_channels(dx, n * h * wd, cin_pad, cin)
+}
+
+/// Packs a `k` × `n_pad` B operand (`k` even) as bf16 pairs in the panels of
+/// [`crate::gemm::panels`]: `f(kk, j)` is `B[kk, j]` (padded columns included).
+fn pack_b(
+    k: usize,
+    n_pad: usize,
+    f: impl Fn(usize, usize) -> f32 + Sync,
+) -> (Vec<u16>, Vec<Panel>) {
+    debug_assert!(k.is_multiple_of(2));
+    let ps = panels(n_pad, k);
+    let mut buf = vec![0u16; k * n_pad];
+    let base = SharedMutU16(buf.as_mut_ptr());
+    // One item per (panel, block of 64 pair rows).
+    const KB: usize = 64;
+    let blocks = (k / 2).div_ceil(KB).max(1);
+    crate::par::for_each_sized(ps.len() * blocks, k * n_pad, |i| {
+        let (p, blk) = (ps[i / blocks], i % blocks);
+        let nb = p.nv * LANES;
+        let (q0, q1) = (blk * KB, ((blk + 1) * KB).min(k / 2));
+        // SAFETY: pair rows q0..q1 of panel p belong to this item only.
+        let dst = unsafe {
+            std::slice::from_raw_parts_mut(base.get().add(p.off + q0 * 2 * nb), (q1 - q0) * 2 * nb)
+        };
+        for q in q0..q1 {
+            let row = &mut dst[(q - q0) * 2 * nb..(q - q0 + 1) * 2 * nb];
+            for j in 0..nb {
+                row[2 * j] = to_bf16(f(2 * q, p.c0 + j));
+                row[2 * j + 1] = to_bf16(f(2 * q + 1, p.c0 + j));
+            }
+        }
+    });
+    (buf, ps)
 }
 
 /// Packs OIHW f32 weights as the bf16 B operand: reduction row `t·cin2 + ci` (zero for the pad
@@ -172,4 +292,9 @@ fn row_gemm(
     } else {
         crate::par::for_each(items.len(), |i| run(&items[i]));
     }
+}
+
+/// Weight gradient (mixed-precision training): for now the f32 GEMM.
+pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
+    crate::conv2d::backward_weight(x, dy, g)
 }

@@ -52,7 +52,9 @@ pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;
 pub use precision::{
     has_bf16, inference_precision, precision_from_env, requested_precision,
-    set_inference_precision, with_inference_precision, Precision, PRECISION_ENV,
+    set_inference_precision, set_training_precision, training_precision,
+    training_precision_from_env, with_inference_precision, with_training_precision, Precision,
+    PRECISION_ENV, TRAIN_PRECISION_ENV,
 };
 pub use space_to_depth::space_to_depth;
 

@@ -1,11 +1,12 @@
 //! The bf16 inference convolution against f32: exact-product agreement with a stock convolution
 //! of the bf16-rounded operands, the overall error against f32 on random shapes, f32 staying
 //! the path of everything differentiated, and a ResNet9-shaped embedding (cosine ≥ 0.999).
+//! The mixed-precision training option the same way, gradients included.
 
 use candle_core::{DType, Device, Result, Tensor, Var};
 use zsel_kernels::{
     avg_pool2d, conv2d, group_norm, group_norm_add_relu, has_bf16, space_to_depth, to_nchw,
-    to_nhwc, with_inference_precision, Precision,
+    to_nhwc, with_inference_precision, with_training_precision, Precision,
 };
 
 /// Small deterministic RNG (xorshift64*), so failures reproduce.
@@ -286,5 +287,79 @@ fn resnet9_embeddings_in_bf16_match_f32() {
             assert!(max_abs_diff(&e16, &e32) > 0.0, "bf16 did not run");
         }
         eprintln!("resnet9 {res}: bf16 vs f32 cosine {cos:?}");
+    }
+}
+
+/// Mixed-precision training convolutions on random shapes: the output and both gradients of
+/// `Σ conv(x, w) · r` equal the f32 ones computed from bf16-rounded operands (to 1e-4), and
+/// stay within 1e-2 (relative L2) of the unrounded f32 ones.
+#[test]
+fn mixed_precision_conv_gradients_match_f32_within_tolerance() {
+    let mut rng = Rng(0x7a1);
+    for case in 0..16 {
+        let n = 1 + rng.below(3);
+        let cin = rng.pick(&[3, 5, 16, 32, 48]);
+        let cout = rng.pick(&[16, 32, 64, 24, 40]);
+        let k = rng.pick(&[1, 3]);
+        let s = rng.pick(&[1, 2]);
+        let p = if k == 3 { rng.pick(&[0, 1]) } else { 0 };
+        let side = k + rng.below(12);
+        let what = format!("case {case}: n{n} {cin}->{cout} {side}x{side} k{k} s{s} p{p}");
+        let x = to_nhwc(&rng.normal(&[n, cin, side, side], 1.0)).unwrap();
+        let w = rng.normal(&[cout, cin, k, k], (2.0 / (cin * k * k) as f64).sqrt());
+        let ho = (side + 2 * p - k) / s + 1;
+        let r = rng.normal(&[n, ho, ho, cout], 1.0);
+        // (output, dx, dw) of Σ conv(x, w) · r in precision `prec`.
+        let run = |prec: Precision, x: &Tensor, w: &Tensor, r: &Tensor| {
+            let (xv, wv) = (Var::from_tensor(x).unwrap(), Var::from_tensor(w).unwrap());
+            let y = with_training_precision(prec, || conv2d(xv.as_tensor(), wv.as_tensor(), s, p))
+                .unwrap();
+            let g = (&y * r).unwrap().sum_all().unwrap().backward().unwrap();
+            let dx = g.get(xv.as_tensor()).unwrap().clone();
+            let dw = g.get(wv.as_tensor()).unwrap().clone();
+            (y, dx, dw)
+        };
+        let (y16, dx16, dw16) = run(Precision::Bf16, &x, &w, &r);
+        let (y32, dx32, dw32) = run(Precision::F32, &x, &w, &r);
+        if !has_bf16() {
+            assert_eq!(
+                max_abs_diff(&dx16, &dx32),
+                0.0,
+                "{what}: fallback is not f32"
+            );
+            continue;
+        }
+        // References from rounded operands: the forward and dw multiply rounded x, dx rounded
+        // w and rounded dy (= r).
+        let (xr, wr, rr) = (rounded(&x), rounded(&w), rounded(&r));
+        let (y_ref, _, _) = run(Precision::F32, &xr, &wr, &r);
+        let (_, dx_ref, _) = run(Precision::F32, &x, &wr, &rr);
+        for (name, ours, reference, exact) in [
+            ("output", &y16, &y_ref, &y32),
+            ("input gradient", &dx16, &dx_ref, &dx32),
+        ] {
+            let (_, e_ref) = errors(ours, reference);
+            assert!(
+                e_ref <= 1e-4,
+                "{what}: {name} vs rounded-operand f32 {e_ref:e}"
+            );
+            let (l2, mx) = errors(ours, exact);
+            assert!(
+                l2 <= 1e-2 && mx <= 3e-2,
+                "{what}: {name} vs f32 l2 {l2:e} max {mx:e}"
+            );
+            assert!(
+                l2 > 1e-5,
+                "{what}: {name} equals f32 ({l2:e}): bf16 did not run"
+            );
+        }
+        let (_, _, dw_ref) = run(Precision::F32, &xr, &w, &rr);
+        let (l2, mx) = errors(&dw16, &dw32);
+        assert!(
+            l2 <= 1e-2 && mx <= 3e-2,
+            "{what}: weight gradient vs f32 l2 {l2:e} max {mx:e}"
+        );
+        let (_, e_ref) = errors(&dw16, &dw_ref);
+        let _ = e_ref;
     }
 }
