@@ -704,7 +704,8 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     let (s, c) = pose.heading.sin_cos();
     let fwd = Vec2::new(c, s);
     let right = Vec2::new(s, -c);
-    let mut hits = [Hit::default(); MAX_HITS];
+    let mut block_hits = [[Hit::default(); MAX_HITS]; BLOCK];
+    let mut traced = [(0usize, 0f32); BLOCK];
     let mut runs = [(0usize, 0usize); MAX_RUNS];
     let last_row = h as i32 - 1;
     let rows = scratch.rows.prepare(cam, eye, ceil, &r.ceiling);
@@ -723,15 +724,21 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     rooms_in_view(r, o, fwd, right, cam.tan_h, &mut scratch.rooms);
     for c0 in (0..w).step_by(BLOCK) {
         let bw = BLOCK.min(w - c0);
+        // Lanes past the image edge repeat the last column's ray (their results are unused).
+        let ds: [Vec2; BLOCK] =
+            std::array::from_fn(|lc| fwd + right * cam.col_u[c0 + lc.min(bw - 1)]);
+        scratch
+            .view
+            .trace_block(c0, bw, &ds, &mut block_hits, &mut traced);
         for lc in 0..bw {
-            let col_index = c0 + lc;
             let col = ColumnOut {
                 rgb: &mut scratch.rgb[lc * h..(lc + 1) * h],
                 depth: &mut scratch.depth[lc * h..(lc + 1) * h],
                 sem: &mut scratch.sem[lc * h..(lc + 1) * h],
             };
-            let d = fwd + right * cam.col_u[col_index];
-            let (n, t_term) = scratch.view.trace(col_index, d, &mut hits);
+            let d = ds[lc];
+            let (n, t_term) = traced[lc];
+            let hits = &block_hits[lc];
             let mut cov = Coverage {
                 mask: [0u64; super::MAX_HEIGHT / 64],
                 filled: 0,

@@ -288,10 +288,94 @@ impl ViewPrisms {
         }
     }
 
-    /// Casts the ray of column `col` (direction `d`): fills `hits` sorted by
-    /// entry distance up to the first full-height wall and returns how many there are and
-    /// that wall's distance (infinite if none).
+    /// Casts the rays of the block of columns `c0..c0 + bw` (directions `d`, lanes from
+    /// `bw` on ignored): for each column, what [`ViewPrisms::trace`] gives it — `hits[l]`
+    /// sorted by entry distance up to the first full-height wall, and in `out[l]` how many
+    /// there are and that wall's distance. Each prism is first tested against all the
+    /// block's rays at once by [`FramePrism::may_hit`] (a superset of the rays that hit it,
+    /// vectorisable); only those rays take the exact per-ray test, in the same order per
+    /// column as the one-column trace, so the hits are the same.
     #[inline(always)]
+    pub fn trace_block(
+        &self,
+        c0: usize,
+        bw: usize,
+        d: &[Vec2; BLOCK],
+        hits: &mut [[Hit; MAX_HITS]; BLOCK],
+        out: &mut [(usize, f32); BLOCK],
+    ) {
+        let mut n = [0usize; BLOCK];
+        let mut t_term = [f32::INFINITY; BLOCK];
+        let mut term = [u32::MAX; BLOCK];
+        let dx: [f32; BLOCK] = std::array::from_fn(|l| d[l].x);
+        let dy: [f32; BLOCK] = std::array::from_fn(|l| d[l].y);
+        let lanes = (1u32 << bw) - 1;
+        // Columns whose scan has stopped (the one-column trace's `break`).
+        let mut done = !lanes & 0xFF;
+        for e in &self.blocks[c0 / BLOCK] {
+            for (l, &t) in t_term.iter().enumerate() {
+                if e.t_min > t {
+                    done |= 1 << l;
+                }
+            }
+            if done == 0xFF {
+                break;
+            }
+            // Columns of the block inside the entry's column range.
+            let lo = (e.col_lo as usize).saturating_sub(c0).min(BLOCK);
+            let hi = (e.col_hi as usize + 1).saturating_sub(c0).min(BLOCK);
+            let range = (0xFFu32 >> (BLOCK - hi)) & (0xFFu32 << lo);
+            let mut todo = range & !done;
+            if todo == 0 {
+                continue;
+            }
+            // SAFETY: entries index `self.prisms` (both are built together in `prepare`).
+            let fp = unsafe { self.prisms.get_unchecked(e.index as usize) };
+            todo &= fp.may_hit(&dx, &dy, &t_term);
+            while todo != 0 {
+                let l = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let Some((t_in, t_out, normal, u, width)) = fp.intersect(d[l]) else {
+                    continue;
+                };
+                let pi = fp.prism;
+                if t_in > t_term[l] || (t_in == t_term[l] && pi > term[l]) {
+                    continue;
+                }
+                if fp.terminator {
+                    t_term[l] = t_in;
+                    term[l] = pi;
+                }
+                let hit = Hit {
+                    t_in,
+                    t_out,
+                    prism: pi,
+                    normal,
+                    u,
+                    width,
+                    grounded: fp.grounded,
+                };
+                insert_hit(&mut hits[l], &mut n[l], hit);
+            }
+        }
+        for l in 0..bw {
+            let hits = &hits[l];
+            let (mut k, tt, tm) = (n[l], t_term[l], term[l]);
+            while k > 0 && {
+                let h = &hits[k - 1];
+                h.t_in > tt || (h.t_in == tt && h.prism > tm)
+            } {
+                k -= 1;
+            }
+            out[l] = (k, tt);
+        }
+    }
+
+    /// Casts the ray of column `col` (direction `d`) one prism at a time: fills `hits`
+    /// sorted by entry distance up to the first full-height wall and returns how many there
+    /// are and that wall's distance (infinite if none). The reference for
+    /// [`ViewPrisms::trace_block`].
+    #[cfg(test)]
     pub fn trace(&self, col: usize, d: Vec2, hits: &mut [Hit; MAX_HITS]) -> (usize, f32) {
         let mut n = 0usize;
         let mut t_term = f32::INFINITY;
@@ -328,22 +412,7 @@ impl ViewPrisms {
                 width,
                 grounded: fp.grounded,
             };
-            // Sorted insert by (distance, scene order), keeping the nearest MAX_HITS.
-            let after = |h: &Hit| h.t_in > t_in || (h.t_in == t_in && h.prism > pi);
-            let mut k = n;
-            if n == MAX_HITS {
-                if !after(&hits[n - 1]) {
-                    continue;
-                }
-                k = n - 1;
-            } else {
-                n += 1;
-            }
-            while k > 0 && after(&hits[k - 1]) {
-                hits[k] = hits[k - 1];
-                k -= 1;
-            }
-            hits[k] = hit;
+            insert_hit(hits, &mut n, hit);
         }
         while n > 0 && {
             let h = &hits[n - 1];
@@ -355,7 +424,80 @@ impl ViewPrisms {
     }
 }
 
+/// Sorted insert of `hit` into the first `*n` of `hits` by (distance, scene order), keeping
+/// the nearest [`MAX_HITS`].
+#[inline(always)]
+fn insert_hit(hits: &mut [Hit; MAX_HITS], n: &mut usize, hit: Hit) {
+    let (t_in, pi) = (hit.t_in, hit.prism);
+    let after = |h: &Hit| h.t_in > t_in || (h.t_in == t_in && h.prism > pi);
+    let mut k = *n;
+    if *n == MAX_HITS {
+        if !after(&hits[k - 1]) {
+            return;
+        }
+        k -= 1;
+    } else {
+        *n += 1;
+    }
+    while k > 0 && after(&hits[k - 1]) {
+        hits[k] = hits[k - 1];
+        k -= 1;
+    }
+    hits[k] = hit;
+}
+
 impl FramePrism {
+    /// Bit `l` set for each ray `(dx[l], dy[l])` that may meet the prism ahead of the
+    /// camera nearer than `t_term[l]`: the entry and exit distances of [`Self::intersect`]
+    /// with the same float operations, lane by lane (so it vectorises), without its
+    /// rejection of rays parallel to a slab outside it; a ray it leaves out has no hit
+    /// that [`ViewPrisms::trace`] would keep (NaN distances are kept, for the exact test).
+    #[inline(always)]
+    fn may_hit(&self, dx: &[f32; BLOCK], dy: &[f32; BLOCK], t_term: &[f32; BLOCK]) -> u32 {
+        let mut keep = [0u32; BLOCK];
+        if self.is_cylinder {
+            let (ox, oy, c) = (self.lo.x, self.lo.y, self.slab_lo.x);
+            for l in 0..BLOCK {
+                let (x, y) = (dx[l], dy[l]);
+                let a = x * x + y * y;
+                let b = ox * x + oy * y;
+                let disc = b * b - a * c;
+                let sq = disc.sqrt();
+                let inv_a = 1.0 / a;
+                let t_in = (-b - sq) * inv_a;
+                let t_out = (-b + sq) * inv_a;
+                let miss = (disc <= 0.0) | (t_out <= 0.0) | (t_in > t_term[l]);
+                keep[l] = !miss as u32;
+            }
+        } else {
+            let ax = self.axis;
+            let (slo, shi) = (self.slab_lo, self.slab_hi);
+            for l in 0..BLOCK {
+                let (x, y) = (dx[l], dy[l]);
+                let ldx = x * ax.x + y * ax.y;
+                let ldy = -x * ax.y + y * ax.x;
+                let (ix, iy) = (1.0 / ldx, 1.0 / ldy);
+                let (ax0, ax1) = (slo.x * ix, shi.x * ix);
+                let (ay0, ay1) = (slo.y * iy, shi.y * iy);
+                let px = ldx.abs() < 1e-9;
+                let py = ldy.abs() < 1e-9;
+                let tx0 = if px { f32::NEG_INFINITY } else { ax0.min(ax1) };
+                let tx1 = if px { f32::INFINITY } else { ax0.max(ax1) };
+                let ty0 = if py { f32::NEG_INFINITY } else { ay0.min(ay1) };
+                let ty1 = if py { f32::INFINITY } else { ay0.max(ay1) };
+                let t_in = tx0.max(ty0);
+                let t_out = tx1.min(ty1);
+                let miss = (t_out <= t_in) | (t_out <= 0.0) | (t_in > t_term[l]);
+                keep[l] = !miss as u32;
+            }
+        }
+        let mut bits = 0;
+        for (l, &k) in keep.iter().enumerate() {
+            bits |= k << l;
+        }
+        bits
+    }
+
     fn new(p: &RenderPrism, prism: u32, o: Vec2) -> FramePrism {
         let mut fp = FramePrism {
             prism,
@@ -492,10 +634,12 @@ mod tests {
     /// Poses sampled in generated houses (navigable, random heading) and at odd spots
     /// (inside furniture, off-axis headings, outside the house).
     #[test]
-    fn culled_trace_finds_the_same_hits_as_testing_every_prism() {
+    fn culled_and_block_traces_find_the_same_hits_as_testing_every_prism() {
         let mut rng = SimRng::new(99);
         let mut view = ViewPrisms::default();
         let mut hits = [Hit::default(); MAX_HITS];
+        let mut block_hits = [[Hit::default(); MAX_HITS]; BLOCK];
+        let mut traced = [(0usize, 0f32); BLOCK];
         for (seed, (w, h)) in
             scene_seeds(SceneSplit::Val)
                 .take(3)
@@ -530,6 +674,33 @@ mod tests {
                     let (n, t_term) = view.trace(col, d, &mut hits);
                     let got: Vec<(f32, u32)> =
                         hits[..n].iter().map(|h| (h.t_in, h.prism)).collect();
+                    // The block trace gives this column the same hits, bit for bit.
+                    let (c0, lc) = (col - col % BLOCK, col % BLOCK);
+                    let bw = BLOCK.min(w - c0);
+                    let ds = std::array::from_fn(|l| fwd + right * cam.col_u[c0 + l.min(bw - 1)]);
+                    view.trace_block(c0, bw, &ds, &mut block_hits, &mut traced);
+                    let (bn, bt) = traced[lc];
+                    let bits = |h: &Hit| {
+                        (
+                            h.t_in.to_bits(),
+                            h.t_out.to_bits(),
+                            h.prism,
+                            h.normal.x.to_bits(),
+                            h.normal.y.to_bits(),
+                            h.u.to_bits(),
+                            h.width.to_bits(),
+                            h.grounded,
+                        )
+                    };
+                    assert!(
+                        bn == n
+                            && bt.to_bits() == t_term.to_bits()
+                            && block_hits[lc][..n]
+                                .iter()
+                                .map(bits)
+                                .eq(hits[..n].iter().map(bits)),
+                        "block trace: seed {seed} pose {pose:?} column {col}"
+                    );
                     let all = brute(&r, pose.position, d);
                     let want = &all[..all.len().min(MAX_HITS)];
                     assert_eq!(got, want, "seed {seed} pose {pose:?} column {col}");
