@@ -8,8 +8,9 @@
 //! figures use plain weight tensors (as loaded from a model file), training uses `Var`s.
 //! Also prints the stock-vs-zsel agreement of the shipped model's observation features
 //! (models/zsel-default). Forward figures are repeated with zsel's bf16 inference convolutions
-//! (`ZSEL_KERNELS_PRECISION=bf16` in a third child, on CPUs with AVX512-BF16) with their ratios
-//! to stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
+//! (`ZSEL_KERNELS_PRECISION=bf16` in a third child, on CPUs with AVX512-BF16) and training with
+//! mixed-precision convolutions (`ZSEL_KERNELS_TRAIN_PRECISION=bf16`), with their ratios to
+//! stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
 //! network and the shipped model. Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
@@ -100,13 +101,6 @@ fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
         inference.forward(&x16)?;
         Ok(())
     })?;
-    if std::env::var_os(FWD_ONLY_ENV).is_some() {
-        return Ok(Figures {
-            fwd_b1_ms: fwd_b1 * 1e3,
-            fwd_b16_ips: 16.0 / fwd_b16,
-            train_b32_ips: None,
-        });
-    }
     let params = ParamsAdamW {
         lr: 1e-4,
         ..Default::default()
@@ -282,16 +276,16 @@ fn shipped_model_bf16_agreement() -> Result<Option<f32>> {
 }
 
 /// Runs one implementation in a child process (each with its own thread-pool settings) and
-/// parses the figures it prints; `bf16` times forward passes only, with bf16 convolutions.
+/// parses the figures it prints; `bf16` runs inference in bf16 and training in mixed precision.
 fn run_child(kernels: Kernels, bf16: bool) -> Result<Vec<(usize, Figures)>> {
     let mut cmd = std::process::Command::new(std::env::current_exe()?);
     cmd.env(CHILD_ENV, kernels.name());
     if bf16 {
         cmd.env(zsel_kernels::PRECISION_ENV, "bf16")
-            .env(FWD_ONLY_ENV, "1");
+            .env(zsel_kernels::TRAIN_PRECISION_ENV, "bf16");
     } else {
         cmd.env_remove(zsel_kernels::PRECISION_ENV)
-            .env_remove(FWD_ONLY_ENV);
+            .env_remove(zsel_kernels::TRAIN_PRECISION_ENV);
     }
     if kernels == Kernels::Zsel && std::env::var("CANDLE_NUM_THREADS").is_err() {
         // Our kernels run on rayon; candle's own spinning pool is then best kept to the caller
@@ -325,8 +319,6 @@ fn run_child(kernels: Kernels, bf16: bool) -> Result<Vec<(usize, Figures)>> {
 }
 
 const CHILD_ENV: &str = "ZSEL_KERNELS_BENCH_CHILD";
-/// Set in a child: time the forward figures only (training never runs bf16).
-const FWD_ONLY_ENV: &str = "ZSEL_KERNELS_BENCH_FWD_ONLY";
 const RESOLUTIONS: [usize; 2] = [128, 64];
 
 fn main() -> Result<()> {
@@ -444,6 +436,13 @@ fn main() -> Result<()> {
                 b.fwd_b16_ips,
                 false,
             );
+            if let Some(bt) = b.train_b32_ips {
+                let (st, zt) = (
+                    s.train_b32_ips.unwrap_or(f64::NAN),
+                    z.train_b32_ips.unwrap_or(f64::NAN),
+                );
+                prb("train.b32", "img/s", st, zt, bt, false);
+            }
         }
         match (s.train_b32_ips, z.train_b32_ips) {
             (Some(s), Some(z)) => pr("train.b32", "img/s", s, z, false),

@@ -546,6 +546,13 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     pixel_gemm(
         &xpad, &k_base, &groups, &dyp, cout_pad, cout_pad, &mut cbuf, cout_pad,
     );
+    oihw_from_tap_major(&cbuf, cout, cin, khw)
+}
+
+/// The weight-gradient GEMM's result, rows `t·cin + ci` × `round16(cout)` columns `co`, as an
+/// OIHW `[cout, cin, kh, kw]` gradient.
+pub(crate) fn oihw_from_tap_major(cbuf: &[f32], cout: usize, cin: usize, khw: usize) -> Vec<f32> {
+    let cout_pad = round16(cout);
     // (tap, ci) × co → OIHW, 16 output channels at a time so the 16 weight rows being
     // written stay in L1 while every (ci, tap) pair is visited.
     let mut dw = crate::layout::uninit_vec(cout * cin * khw);

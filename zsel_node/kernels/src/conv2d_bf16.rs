@@ -7,8 +7,8 @@ use crate::bf16_convert::{rows_to_bf16, to_bf16, SharedMutU16};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, Nhwc, SharedMut};
-use crate::microkernel::{row_tile_height, LANES};
-use crate::microkernel_bf16::{self as mk, BorderBf16, RowTileBf16};
+use crate::microkernel::{pixel_tile_height, row_tile_height, LANES};
+use crate::microkernel_bf16::{self as mk, BorderBf16, PixelTileBf16, RowTileBf16};
 
 /// Forward convolution in bf16: NHWC f32 `x`, OIHW f32 `w` → NHWC f32 output; packed bf16
 /// weights are reused from the cache under `cache_key` when given.
@@ -294,7 +294,145 @@ fn row_gemm(
     }
 }
 
-/// Weight gradient (mixed-precision training): for now the f32 GEMM.
+/// Weight gradient in bf16 (mixed-precision training): NHWC f32 `x`, NHWC f32 `dy` → OIHW f32
+/// gradient. The reduction runs over pairs of horizontally adjacent output pixels: `dy` is
+/// packed as pixel pairs, and the zero-padded input as pairs `(x[col], x[col + stride])`, so
+/// each 32-bit A load holds the two pixels' values of one (tap, channel) row. A row with an
+/// odd number of pixels pairs its last one with a zero `dy`.
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
-    crate::conv2d::backward_weight(x, dy, g)
+    let Nhwc {
+        n,
+        h,
+        w: wd,
+        c: cin,
+    } = g.x;
+    let (p, s) = (g.pad, g.stride);
+    let (ho, wo) = (g.ho(), g.wo());
+    let (hp, wp) = (h + 2 * p, wd + 2 * p);
+    let (cout, khw) = (g.cout, g.kh * g.kw);
+    let cout_pad = round16(cout);
+    let bf = |v: f32| to_bf16(v) as u32;
+    // Pair-interleaved padded input, zero outside (and in the slack the tiles read past).
+    const SLACK: usize = 16;
+    let mut xa = vec![0u32; n * hp * wp * cin + SLACK];
+    let xp = SharedMutU32(xa.as_mut_ptr());
+    let px = |col: usize| col.checked_sub(p).filter(|&c| c < wd);
+    crate::par::for_each_sized(n * hp, n * hp * wp * cin, |row| {
+        let (b, y) = (row / hp, row % hp);
+        let Some(iy) = y.checked_sub(p).filter(|&iy| iy < h) else {
+            return;
+        };
+        // SAFETY: padded row `row` belongs to this item only.
+        let out = unsafe { std::slice::from_raw_parts_mut(xp.get().add(row * wp * cin), wp * cin) };
+        let src =
+            |ix: usize| &x[((b * h + iy) * wd + ix) * cin..((b * h + iy) * wd + ix + 1) * cin];
+        for col in 0..wp {
+            let o = &mut out[col * cin..(col + 1) * cin];
+            if let Some(ix) = px(col) {
+                for (d, &v) in o.iter_mut().zip(src(ix)) {
+                    *d = bf(v);
+                }
+            }
+            if let Some(ix) = px(col + s) {
+                for (d, &v) in o.iter_mut().zip(src(ix)) {
+                    *d |= bf(v) << 16;
+                }
+            }
+        }
+    });
+    // dy as pixel pairs per output row, and where each pair starts in the padded input.
+    let wq = wo.div_ceil(2);
+    let q_len = n * ho * wq;
+    let mut db = vec![0u32; q_len * cout_pad];
+    let dp = SharedMutU32(db.as_mut_ptr());
+    crate::par::for_each_sized(n * ho, q_len * cout_pad, |row| {
+        // SAFETY: pair row block `row` belongs to this item only.
+        let out = unsafe {
+            std::slice::from_raw_parts_mut(dp.get().add(row * wq * cout_pad), wq * cout_pad)
+        };
+        for qx in 0..wq {
+            let o = &mut out[qx * cout_pad..qx * cout_pad + cout];
+            let pix = row * wo + 2 * qx;
+            for (d, &v) in o.iter_mut().zip(&dy[pix * cout..(pix + 1) * cout]) {
+                *d = bf(v);
+            }
+            if 2 * qx + 1 < wo {
+                for (d, &v) in o.iter_mut().zip(&dy[(pix + 1) * cout..(pix + 2) * cout]) {
+                    *d |= bf(v) << 16;
+                }
+            }
+        }
+    });
+    let mut k_base = Vec::with_capacity(q_len);
+    for b in 0..n {
+        for oy in 0..ho {
+            for qx in 0..wq {
+                k_base.push(((b * hp + oy * s) * wp + 2 * qx * s) * cin);
+            }
+        }
+    }
+    let groups: Vec<(usize, usize, usize)> = (0..khw)
+        .map(|t| (t * cin, ((t / g.kw) * wp + t % g.kw) * cin, cin))
+        .collect();
+    let mut cbuf = crate::layout::uninit_vec(khw * cin * cout_pad);
+    pixel_gemm(&xa, &k_base, &groups, &db, cout_pad, &mut cbuf);
+    crate::conv2d::oihw_from_tap_major(&cbuf, cout, cin, khw)
+}
+
+/// A raw `u32` output pointer shared by threads writing disjoint parts of one buffer.
+#[derive(Clone, Copy)]
+struct SharedMutU32(*mut u32);
+impl SharedMutU32 {
+    fn get(&self) -> *mut u32 {
+        self.0
+    }
+}
+// SAFETY: users only write disjoint regions from different threads.
+unsafe impl Send for SharedMutU32 {}
+// SAFETY: as above.
+unsafe impl Sync for SharedMutU32 {}
+
+/// Weight-gradient GEMM over pixel pairs (see [`PixelTileBf16`]): `C[(row0 + r)·n_pad + j] =
+/// Σ_q A[k_base[q] + a_off(row0 + r)] · B[q·n_pad + j]`, rows in groups sharing one tap
+/// (`(first C row, A offset, count)`), the reduction blocked so B blocks stay in cache.
+fn pixel_gemm(
+    a: &[u32],
+    k_base: &[usize],
+    row_groups: &[(usize, usize, usize)],
+    b: &[u32],
+    n_pad: usize,
+    c: &mut [f32],
+) {
+    let kn = k_base.len();
+    let ps = panels(n_pad, 0);
+    let mut items = Vec::new();
+    for p in &ps {
+        let mr = pixel_tile_height(p.nv);
+        for &(row0, a_off, count) in row_groups {
+            for r0 in (0..count).step_by(mr) {
+                items.push((*p, mr, row0 + r0, a_off + r0, mr.min(count - r0)));
+            }
+        }
+    }
+    let cp = SharedMut(c.as_mut_ptr());
+    // Pairs per block (the f32 GEMM's 1024 pixels).
+    const KB: usize = 512;
+    for k0 in (0..kn.max(1)).step_by(KB) {
+        let k1 = (k0 + KB).min(kn);
+        let run = |&(p, mr, row, a_off, rows): &(Panel, usize, usize, usize, usize)| {
+            let tile = PixelTileBf16 {
+                a,
+                k_base: &k_base[k0..k1],
+                a_off,
+                b: &b[k0 * n_pad + p.c0..],
+                ldb: n_pad,
+                ldc: n_pad,
+                rows,
+                accumulate: k0 > 0,
+            };
+            // SAFETY: tiles write disjoint C regions; A has slack for the tile height.
+            unsafe { mk::pixel_tile(&tile, p.nv, mr, cp.get().add(row * n_pad + p.c0)) };
+        };
+        crate::par::for_each(items.len(), |i| run(&items[i]));
+    }
 }

@@ -99,12 +99,122 @@ unsafe fn row_tile_scalar(t: &RowTileBf16<'_>, nv: usize, c: *mut f32) {
     }
 }
 
+/// One output tile of the weight-gradient GEMM reducing over pixel pairs:
+/// `C[r·ldc + j] (+)= Σ_q A[k_base[q] + a_off + r] · B[q·ldb + j]` for `r < rows`, `j < 16·nv`,
+/// where every A and B element is a pair of bf16 values (low half first) and `·` is their
+/// two-term dot product. `A` must have `mr` readable pairs past every `k_base[q] + a_off`.
+#[derive(Clone, Copy)]
+pub struct PixelTileBf16<'a> {
+    pub a: &'a [u32],
+    pub k_base: &'a [usize],
+    pub a_off: usize,
+    pub b: &'a [u32],
+    pub ldb: usize,
+    pub ldc: usize,
+    pub rows: usize,
+    pub accumulate: bool,
+}
+
+/// Runs one [`PixelTileBf16`] writing into `c` (tile origin).
+///
+/// # Safety
+/// As for [`row_tile`].
+pub unsafe fn pixel_tile(t: &PixelTileBf16<'_>, nv: usize, mr: usize, c: *mut f32) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::precision::has_bf16() {
+        // SAFETY: the CPU supports AVX-512F and AVX512-BF16; bounds are the caller's contract.
+        unsafe {
+            match (nv, mr) {
+                (4, 6) => return avx512::pixel_tile::<6, 4>(t, c),
+                (2, 12) => return avx512::pixel_tile::<12, 2>(t, c),
+                (1, 12) => return avx512::pixel_tile::<12, 1>(t, c),
+                _ => {}
+            }
+        }
+    }
+    // SAFETY: forwarded contract.
+    unsafe { pixel_tile_scalar(t, nv, c) }
+}
+
+/// Two-term dot product of two bf16 pairs, in f32.
+fn pair_dot(a: u32, b: u32) -> f32 {
+    from_bf16(a as u16) * from_bf16(b as u16)
+        + from_bf16((a >> 16) as u16) * from_bf16((b >> 16) as u16)
+}
+
+unsafe fn pixel_tile_scalar(t: &PixelTileBf16<'_>, nv: usize, c: *mut f32) {
+    let nb = nv * LANES;
+    let mut acc = vec![0f32; nb];
+    for r in 0..t.rows {
+        acc.iter_mut().for_each(|v| *v = 0.0);
+        for (q, &kb) in t.k_base.iter().enumerate() {
+            let av = t.a[kb + t.a_off + r];
+            for (j, s) in acc.iter_mut().enumerate() {
+                *s += pair_dot(av, t.b[q * t.ldb + j]);
+            }
+        }
+        for (j, &s) in acc.iter().enumerate() {
+            // SAFETY: caller guarantees the tile lies inside `c`.
+            unsafe {
+                let p = c.add(r * t.ldc + j);
+                *p = if t.accumulate { *p + s } else { s };
+            }
+        }
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 // Indexed loops over the register-block arrays are the point here (they unroll into registers).
 #[allow(clippy::needless_range_loop)]
 mod avx512 {
-    use super::RowTileBf16;
+    use super::{PixelTileBf16, RowTileBf16};
     use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f,avx512bf16")]
+    pub unsafe fn pixel_tile<const MR: usize, const NV: usize>(t: &PixelTileBf16<'_>, c: *mut f32) {
+        let mut acc = [[_mm512_setzero_ps(); NV]; MR];
+        // SAFETY (all reads below): a_off + k_base[q] + r (r < MR) is inside `a`, B row q
+        // inside `b` (caller's contract).
+        let a = unsafe { t.a.as_ptr().add(t.a_off) };
+        let mut bp = t.b.as_ptr();
+        for &kb in t.k_base {
+            let mut bv: [__m512bh; NV] = unsafe { std::mem::zeroed() };
+            for v in 0..NV {
+                bv[v] = unsafe {
+                    std::mem::transmute::<__m512i, __m512bh>(_mm512_loadu_si512(
+                        bp.add(v * 16) as *const _
+                    ))
+                };
+            }
+            let ap = unsafe { a.add(kb) };
+            for r in 0..MR {
+                let av =
+                    std::mem::transmute::<__m512i, __m512bh>(_mm512_set1_epi32(
+                        unsafe { *ap.add(r) } as i32,
+                    ));
+                for v in 0..NV {
+                    acc[r][v] = _mm512_dpbf16_ps(acc[r][v], av, bv[v]);
+                }
+            }
+            bp = bp.wrapping_add(t.ldb);
+        }
+        for r in 0..MR {
+            if r < t.rows {
+                for v in 0..NV {
+                    // SAFETY: the tile's outputs lie inside `c`.
+                    unsafe {
+                        let p = c.add(r * t.ldc + v * 16);
+                        let s = if t.accumulate {
+                            _mm512_add_ps(_mm512_loadu_ps(p), acc[r][v])
+                        } else {
+                            acc[r][v]
+                        };
+                        _mm512_storeu_ps(p, s);
+                    }
+                }
+            }
+        }
+    }
 
     #[target_feature(enable = "avx512f,avx512bf16")]
     pub unsafe fn row_tile<const MR: usize, const NV: usize>(t: &RowTileBf16<'_>, c: *mut f32) {
@@ -165,6 +275,51 @@ mod tests {
                 to_bf16(v)
             })
             .collect()
+    }
+
+    /// The dispatched pixel tile agrees with the portable loop for every tile shape, partial
+    /// row counts and accumulation.
+    #[test]
+    fn dispatched_pixel_tiles_match_portable_loop() {
+        let pairs = |n: usize, seed: u32| -> Vec<u32> {
+            let h = data(2 * n, seed);
+            (0..n)
+                .map(|i| h[2 * i] as u32 | (h[2 * i + 1] as u32) << 16)
+                .collect()
+        };
+        for (nv, mr) in [(4, 6), (2, 12), (1, 12)] {
+            let nb = nv * LANES;
+            let a = pairs(600, 3);
+            let k_base: Vec<usize> = (0..45).map(|q| q * 11).collect();
+            let b = pairs(45 * (nb + 5), 4);
+            for rows in [mr, mr - 2] {
+                for accumulate in [false, true] {
+                    let t = PixelTileBf16 {
+                        a: &a,
+                        k_base: &k_base,
+                        a_off: 7,
+                        b: &b,
+                        ldb: nb + 5,
+                        ldc: nb + 3,
+                        rows,
+                        accumulate,
+                    };
+                    let (mut c1, mut c2) =
+                        (vec![0.5f32; mr * (nb + 3)], vec![0.5f32; mr * (nb + 3)]);
+                    // SAFETY: every offset above lies inside a, b and c.
+                    unsafe {
+                        pixel_tile(&t, nv, mr, c1.as_mut_ptr());
+                        pixel_tile_scalar(&t, nv, c2.as_mut_ptr());
+                    }
+                    for (x, y) in c1.iter().zip(&c2) {
+                        assert!(
+                            (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                            "bf16 pixel tile {nv}x{mr}: {x} vs {y}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     /// The dispatched tile (vdpbf16ps on this CPU when present) agrees with the portable loop

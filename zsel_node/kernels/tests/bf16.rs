@@ -359,7 +359,77 @@ fn mixed_precision_conv_gradients_match_f32_within_tolerance() {
             l2 <= 1e-2 && mx <= 3e-2,
             "{what}: weight gradient vs f32 l2 {l2:e} max {mx:e}"
         );
+        assert!(
+            l2 > 1e-5,
+            "{what}: weight gradient equals f32 ({l2:e}): bf16 did not run"
+        );
         let (_, e_ref) = errors(&dw16, &dw_ref);
-        let _ = e_ref;
+        assert!(
+            e_ref <= 1e-4,
+            "{what}: weight gradient vs rounded-operand f32 {e_ref:e}"
+        );
     }
+}
+
+/// Whole-network check of the mixed-precision training option: for a ResNet9-shaped net with
+/// trainable weights at 128×128, the gradient of `Σ embedding · r` with respect to every
+/// convolution weight has cosine ≥ 0.98 and relative L2 error ≤ 0.25 against f32. (Measured:
+/// cosine 0.985–0.9996, error growing from 3% at the compression conv to 18% at the stem: the
+/// GroupNorm backward passes cancel large terms, so the bf16 rounding of activations and
+/// output gradients — each exact to 1e-4 per convolution, see above — adds up through depth.)
+#[test]
+fn resnet9_weight_gradients_in_mixed_precision_match_f32() {
+    let mut rng = Rng(123);
+    let net = Net::new(&mut rng);
+    let vars: Vec<Var> = net
+        .convs
+        .iter()
+        .map(|w| Var::from_tensor(w).unwrap())
+        .collect();
+    let trainable = Net {
+        convs: vars.iter().map(|v| v.as_tensor().clone()).collect(),
+        gn: net.gn.clone(),
+    };
+    let x = rng.normal(&[4, 3, 128, 128], 1.0);
+    let r = rng.normal(&[4, 512], 1.0);
+    let grads = |p: Precision| {
+        let e = with_training_precision(p, || trainable.forward(&x)).unwrap();
+        let g = (&e * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        vars.iter()
+            .map(|v| g.get(v.as_tensor()).unwrap().flatten_all().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (g16, g32) = (grads(Precision::Bf16), grads(Precision::F32));
+    let mut worst = (1f32, 0f32);
+    for (i, (a, b)) in g16.iter().zip(&g32).enumerate() {
+        let dot = (a * b)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        let norm = |t: &Tensor| {
+            t.sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap()
+                .sqrt()
+        };
+        let cos = dot / (norm(a) * norm(b)).max(1e-30);
+        let (l2, _) = errors(a, b);
+        assert!(
+            cos >= 0.98 && l2 <= 0.25,
+            "conv {i}: cosine {cos}, rel L2 {l2:e}"
+        );
+        if has_bf16() {
+            assert!(l2 > 0.0, "conv {i}: bf16 did not run");
+        }
+        worst = (worst.0.min(cos), worst.1.max(l2));
+    }
+    eprintln!(
+        "resnet9 mixed-precision weight gradients: worst cosine {}, worst rel L2 {:e}",
+        worst.0, worst.1
+    );
 }
