@@ -8,9 +8,9 @@
 //! figures use plain weight tensors (as loaded from a model file), training uses `Var`s.
 //! Also prints the stock-vs-zsel agreement of the shipped model's observation features
 //! (models/zsel-default). Forward figures are repeated with zsel's bf16 inference convolutions
-//! (`ZSEL_KERNELS_PRECISION=bf16` in a third child, on CPUs with AVX512-BF16) and training with
-//! mixed-precision convolutions (`ZSEL_KERNELS_TRAIN_PRECISION=bf16`), with their ratios to
-//! stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
+//! (on CPUs with AVX512-BF16; timed in turns with f32 in the zsel child, so load from other
+//! processes hits both alike) and training with mixed-precision convolutions, with their
+//! ratios to stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
 //! network and the shipped model. Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
@@ -19,26 +19,8 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
 use std::time::{Duration, Instant};
+use zsel_kernels::{with_inference_precision, with_training_precision, Precision};
 use zsel_node::nn::{seeded_var_builder, Kernels, ResNet9, ResNet9Config};
-
-/// Median seconds per call of `f`, after warm-up, over at least `min_iters` calls or `budget`.
-fn time_median(
-    min_iters: usize,
-    budget: Duration,
-    mut f: impl FnMut() -> Result<()>,
-) -> Result<f64> {
-    f()?;
-    f()?;
-    let mut times = Vec::new();
-    let start = Instant::now();
-    while times.len() < min_iters || (start.elapsed() < budget && times.len() < 1000) {
-        let t = Instant::now();
-        f()?;
-        times.push(t.elapsed().as_secs_f64());
-    }
-    times.sort_by(|a, b| a.total_cmp(b));
-    Ok(times[times.len() / 2])
-}
 
 /// A deterministic image batch of 0..255 pixel values.
 fn batch(n: usize, res: usize) -> Result<Tensor> {
@@ -80,73 +62,137 @@ fn frozen(kernels: Kernels, res: usize, vm: &VarMap) -> Result<ResNet9> {
     Ok(ResNet9::new(config, vb)?)
 }
 
+#[derive(Clone)]
 struct Figures {
     fwd_b1_ms: f64,
     fwd_b16_ips: f64,
     train_b32_ips: Option<f64>,
 }
 
-fn measure(kernels: Kernels, res: usize, quick: bool) -> Result<Figures> {
+/// Median seconds per call of each of `fs`, timed in turns (one call of each per round) so
+/// that other load on the machine hits them alike; at least `min_iters` rounds or `budget`.
+fn time_medians(
+    min_iters: usize,
+    budget: Duration,
+    fs: &mut [Box<dyn FnMut() -> Result<()> + '_>],
+) -> Result<Vec<f64>> {
+    for f in fs.iter_mut() {
+        f()?;
+        f()?;
+    }
+    let mut times = vec![Vec::new(); fs.len()];
+    let start = Instant::now();
+    while times[0].len() < min_iters || (start.elapsed() < budget && times[0].len() < 1000) {
+        for (f, t) in fs.iter_mut().zip(&mut times) {
+            let s = Instant::now();
+            f()?;
+            t.push(s.elapsed().as_secs_f64());
+        }
+    }
+    Ok(times
+        .into_iter()
+        .map(|mut t| {
+            t.sort_by(|a, b| a.total_cmp(b));
+            t[t.len() / 2]
+        })
+        .collect())
+}
+
+/// Figures of one implementation in each of `precisions` (bf16: inference in bf16, training in
+/// mixed precision), measured in turns.
+fn measure(
+    kernels: Kernels,
+    res: usize,
+    quick: bool,
+    precisions: &[Precision],
+) -> Result<Vec<Figures>> {
     let (net, vm) = network(kernels, res)?;
     let inference = frozen(kernels, res, &vm)?;
     let budget = Duration::from_secs_f64(if quick { 0.2 } else { 2.0 });
     let min = if quick { 2 } else { 5 };
-    let x1 = batch(1, res)?;
-    let fwd_b1 = time_median(min, budget, || {
-        inference.forward(&x1)?;
-        Ok(())
-    })?;
-    let x16 = batch(16, res)?;
-    let fwd_b16 = time_median(min, budget, || {
-        inference.forward(&x16)?;
-        Ok(())
-    })?;
+    let fwd = |x: &Tensor| -> Result<Vec<f64>> {
+        let mut fs: Vec<Box<dyn FnMut() -> Result<()> + '_>> = precisions
+            .iter()
+            .map(|&p| {
+                let inference = &inference;
+                Box::new(move || {
+                    with_inference_precision(p, || inference.forward(x))?;
+                    Ok(())
+                }) as Box<dyn FnMut() -> Result<()>>
+            })
+            .collect();
+        time_medians(min, budget, &mut fs)
+    };
+    let fwd_b1 = fwd(&batch(1, res)?)?;
+    let fwd_b16 = fwd(&batch(16, res)?)?;
     let params = ParamsAdamW {
         lr: 1e-4,
         ..Default::default()
     };
     let train = match kernels {
-        Kernels::Zsel => train_step_time(
+        Kernels::Zsel => train_step_times(
             &net,
             zsel_kernels::AdamW::new(vm.all_vars(), params)?,
             res,
             min,
             budget,
+            precisions,
         ),
-        _ => train_step_time(&net, AdamW::new(vm.all_vars(), params)?, res, min, budget),
+        _ => train_step_times(
+            &net,
+            AdamW::new(vm.all_vars(), params)?,
+            res,
+            min,
+            budget,
+            precisions,
+        ),
     };
-    let train_b32_ips = match train {
-        Ok(t) => Some(32.0 / t),
+    let train = match train {
+        Ok(t) => t.into_iter().map(|t| Some(32.0 / t)).collect(),
         Err(e) => {
             eprintln!(
                 "kernels bench: {} training step at {res}×{res} failed: {}",
                 kernels.name(),
                 e.to_string().lines().next().unwrap_or("")
             );
-            None
+            vec![None; precisions.len()]
         }
     };
-    Ok(Figures {
-        fwd_b1_ms: fwd_b1 * 1e3,
-        fwd_b16_ips: 16.0 / fwd_b16,
-        train_b32_ips,
-    })
+    Ok((0..precisions.len())
+        .map(|i| Figures {
+            fwd_b1_ms: fwd_b1[i] * 1e3,
+            fwd_b16_ips: 16.0 / fwd_b16[i],
+            train_b32_ips: train[i],
+        })
+        .collect())
 }
 
-/// Seconds per training step at batch 32: forward, loss, backward and the optimizer update.
-fn train_step_time(
+/// Seconds per training step at batch 32 (forward, loss, backward and the optimizer update)
+/// in each training precision, the steps taken in turns on the same network.
+fn train_step_times(
     net: &ResNet9,
-    mut opt: impl Optimizer,
+    opt: impl Optimizer,
     res: usize,
     min: usize,
     budget: Duration,
-) -> Result<f64> {
+    precisions: &[Precision],
+) -> Result<Vec<f64>> {
     let x32 = batch(32, res)?;
-    time_median(min.min(3), budget, || {
-        let loss = net.forward(&x32)?.sqr()?.mean_all()?;
-        opt.backward_step(&loss)?;
-        Ok(())
-    })
+    let opt = std::cell::RefCell::new(opt);
+    let mut fs: Vec<Box<dyn FnMut() -> Result<()> + '_>> = precisions
+        .iter()
+        .map(|&p| {
+            let (opt, x32) = (&opt, &x32);
+            Box::new(move || {
+                with_training_precision(p, || -> Result<()> {
+                    let loss = net.forward(x32)?.sqr()?.mean_all()?;
+                    opt.borrow_mut().backward_step(&loss)?;
+                    Ok(())
+                })
+            }) as Box<dyn FnMut() -> Result<()>>
+        })
+        .collect();
+    time_medians(min.min(3), budget, &mut fs)
 }
 
 /// Checks the two implementations agree on the benchmark network before timing them.
@@ -244,7 +290,6 @@ fn process_cpu_s() -> f64 {
 
 /// Worst (smallest) per-image cosine between the embeddings of `f` in f32 and in bf16.
 fn bf16_cosine(f: impl Fn() -> Result<Tensor>) -> Result<f32> {
-    use zsel_kernels::{with_inference_precision, Precision};
     let a = with_inference_precision(Precision::F32, &f)?;
     let b = with_inference_precision(Precision::Bf16, &f)?;
     let norm = |t: &Tensor| -> Result<Tensor> { Ok(t.sqr()?.sum(1)?.sqrt()?) };
@@ -277,16 +322,11 @@ fn shipped_model_bf16_agreement() -> Result<Option<f32>> {
 
 /// Runs one implementation in a child process (each with its own thread-pool settings) and
 /// parses the figures it prints; `bf16` runs inference in bf16 and training in mixed precision.
-fn run_child(kernels: Kernels, bf16: bool) -> Result<Vec<(usize, Figures)>> {
+fn run_child(kernels: Kernels) -> Result<Vec<(usize, Precision, Figures)>> {
     let mut cmd = std::process::Command::new(std::env::current_exe()?);
-    cmd.env(CHILD_ENV, kernels.name());
-    if bf16 {
-        cmd.env(zsel_kernels::PRECISION_ENV, "bf16")
-            .env(zsel_kernels::TRAIN_PRECISION_ENV, "bf16");
-    } else {
-        cmd.env_remove(zsel_kernels::PRECISION_ENV)
-            .env_remove(zsel_kernels::TRAIN_PRECISION_ENV);
-    }
+    cmd.env(CHILD_ENV, kernels.name())
+        .env_remove(zsel_kernels::PRECISION_ENV)
+        .env_remove(zsel_kernels::TRAIN_PRECISION_ENV);
     if kernels == Kernels::Zsel && std::env::var("CANDLE_NUM_THREADS").is_err() {
         // Our kernels run on rayon; candle's own spinning pool is then best kept to the caller
         // thread (the recommended setting for processes using Kernels::Zsel).
@@ -303,10 +343,11 @@ fn run_child(kernels: Kernels, bf16: bool) -> Result<Vec<(usize, Figures)>> {
     let mut figs = Vec::new();
     for line in String::from_utf8(out.stdout)?.lines() {
         let v: Vec<&str> = line.split_whitespace().collect();
-        if let [res, b1, b16, train] = v[..] {
+        if let [res, precision, b1, b16, train] = v[..] {
             let train: f64 = train.parse()?;
             figs.push((
                 res.parse()?,
+                Precision::parse(precision)?,
                 Figures {
                     fwd_b1_ms: b1.parse()?,
                     fwd_b16_ips: b16.parse()?,
@@ -337,14 +378,25 @@ fn main() -> Result<()> {
             .iter()
             .find(|k| k.name() == name)
             .context("unknown kernels")?;
+        // Zsel times bf16 (inference and mixed-precision training) in turns with f32.
+        let precisions: &[Precision] = if kernels == Kernels::Zsel && zsel_kernels::has_bf16() {
+            &[Precision::F32, Precision::Bf16]
+        } else {
+            &[Precision::F32]
+        };
         for res in RESOLUTIONS {
-            let f = measure(kernels, res, quick)?;
-            println!(
-                "{res} {} {} {}",
-                f.fwd_b1_ms,
-                f.fwd_b16_ips,
-                f.train_b32_ips.unwrap_or(f64::NAN)
-            );
+            for (p, f) in precisions
+                .iter()
+                .zip(measure(kernels, res, quick, precisions)?)
+            {
+                println!(
+                    "{res} {} {} {} {}",
+                    p.name(),
+                    f.fwd_b1_ms,
+                    f.fwd_b16_ips,
+                    f.train_b32_ips.unwrap_or(f64::NAN)
+                );
+            }
         }
         return Ok(());
     }
@@ -389,14 +441,20 @@ fn main() -> Result<()> {
     let stock = if std::env::var("ZSEL_BENCH_SKIP_STOCK").is_ok() {
         Vec::new()
     } else {
-        run_child(Kernels::Stock, false)?
+        run_child(Kernels::Stock)?
     };
-    let zsel = run_child(Kernels::Zsel, false)?;
-    let zsel_bf16 = if bf16 {
-        run_child(Kernels::Zsel, true)?
-    } else {
-        Vec::new()
+    let zsel_all = run_child(Kernels::Zsel)?;
+    let of = |figs: &[(usize, Precision, Figures)], p: Precision| -> Vec<(usize, Figures)> {
+        figs.iter()
+            .filter(|f| f.1 == p)
+            .map(|(r, _, f)| (*r, f.clone()))
+            .collect()
     };
+    let (stock, zsel, zsel_bf16) = (
+        of(&stock, Precision::F32),
+        of(&zsel_all, Precision::F32),
+        of(&zsel_all, Precision::Bf16),
+    );
     let nan = Figures {
         fwd_b1_ms: f64::NAN,
         fwd_b16_ips: f64::NAN,
