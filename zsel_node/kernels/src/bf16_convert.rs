@@ -35,12 +35,29 @@ unsafe impl Send for SharedMutU16 {}
 // SAFETY: as above.
 unsafe impl Sync for SharedMutU16 {}
 
+/// A buffer of `n` integers (`u16`, `u32`) whose contents the caller overwrites completely
+/// before reading (skips zeroing large buffers). Zeroed in debug builds.
+pub fn uninit<T: Copy + Default>(n: usize) -> Vec<T> {
+    if cfg!(debug_assertions) {
+        return vec![T::default(); n];
+    }
+    let mut v = Vec::with_capacity(n);
+    // SAFETY: only used for plain integers (every bit pattern valid); callers write every
+    // element before reading it.
+    #[allow(clippy::uninit_vec)]
+    unsafe {
+        v.set_len(n)
+    };
+    v
+}
+
 /// Rows of `c` f32 channels (channels-last activations) → rows of `c2 ≥ c` bf16 channels, the
 /// extra channels zero (so bf16 pairs never straddle two pixels).
 pub fn rows_to_bf16(x: &[f32], c: usize, c2: usize) -> Vec<u16> {
     debug_assert!(c2 >= c && c > 0 && x.len().is_multiple_of(c));
     let rows = x.len() / c;
-    let mut out = vec![0u16; rows * c2];
+    // Every value is written below (pad channels included).
+    let mut out = uninit(rows * c2);
     let dst = SharedMutU16(out.as_mut_ptr());
     // Items of about 16 K values.
     let per = (16_384 / c2).max(1);
@@ -54,6 +71,7 @@ pub fn rows_to_bf16(x: &[f32], c: usize, c2: usize) -> Vec<u16> {
         } else {
             for (s, d) in src.chunks_exact(c).zip(o.chunks_exact_mut(c2)) {
                 convert(s, &mut d[..c]);
+                d[c..].fill(0);
             }
         }
     });

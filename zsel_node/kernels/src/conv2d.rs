@@ -151,13 +151,16 @@ impl CustomOp2 for Conv2dOp {
                     g.y()
                 )
             }
+            // Mixed precision: dy rounded to bf16 once for both gradients.
+            let dyb = self
+                .train_bf16
+                .then(|| crate::conv2d_bf16::rows_to_bf16(&dy, g.cout, g.cout + g.cout % 2));
             let dx = if x.track_op() {
                 let dx = with_f32(w, name, |wv, wl| {
                     let w = layout::contiguous(wv, wl);
-                    Ok(if self.train_bf16 {
-                        crate::conv2d_bf16::backward_input(&dy, &w, g)
-                    } else {
-                        backward_input(&dy, &w, g)
+                    Ok(match &dyb {
+                        Some(dyb) => crate::conv2d_bf16::backward_input(dyb, &w, g),
+                        None => backward_input(&dy, &w, g),
                     })
                 })?;
                 Some(layout::nhwc_tensor(dx, g.x)?)
@@ -167,10 +170,9 @@ impl CustomOp2 for Conv2dOp {
             let dw = if w.track_op() {
                 let dw = with_f32(x, name, |xv, xl| {
                     let x = nhwc_contiguous(xv, xl, name)?.0;
-                    Ok(if self.train_bf16 {
-                        crate::conv2d_bf16::backward_weight(&x, &dy, g)
-                    } else {
-                        backward_weight(&x, &dy, g)
+                    Ok(match &dyb {
+                        Some(dyb) => crate::conv2d_bf16::backward_weight(&x, dyb, g),
+                        None => backward_weight(&x, &dy, g),
                     })
                 })?;
                 Some(Tensor::from_vec(dw, w.shape(), &Device::Cpu)?)

@@ -3,7 +3,8 @@
 //! packed to bf16 pairs once per tensor (kept by `weight_cache`), products accumulated in f32;
 //! and the two gradients of the mixed-precision training option the same way.
 
-use crate::bf16_convert::{rows_to_bf16, to_bf16, SharedMutU16};
+pub use crate::bf16_convert::rows_to_bf16;
+use crate::bf16_convert::{uninit, SharedMutU16};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, Nhwc, SharedMut};
@@ -74,10 +75,10 @@ pub fn forward(
     crate::conv2d::compact_channels(y, m, cout_pad, g.cout)
 }
 
-/// Input gradient in bf16 (mixed-precision training): NHWC f32 `dy` (output dims), OIHW f32
-/// `w` → NHWC f32 gradient of the input; the f32 path's parity classes with `dy` rounded to
-/// bf16 once and read in place, the class weights packed to bf16 pairs.
-pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+/// Input gradient in bf16 (mixed-precision training): NHWC bf16 `dyb` (output dims, channels
+/// padded to even as by [`rows_to_bf16`]), OIHW f32 `w` → NHWC f32 gradient of the input; the
+/// f32 path's parity classes with `dyb` read in place, the class weights packed to bf16 pairs.
+pub fn backward_input(dyb: &[u16], w: &[f32], g: ConvGeom) -> Vec<f32> {
     let Nhwc {
         n,
         h,
@@ -87,8 +88,9 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     let (ho, wo) = (g.ho(), g.wo());
     let (cout, khw) = (g.cout, g.kh * g.kw);
     let cout2 = cout + cout % 2;
-    let dyb = rows_to_bf16(dy, cout, cout2);
     let classes = crate::conv2d::parity_classes(g);
+    // Weights rounded once (vectorized), then gathered into each class's packing.
+    let wb = rows_to_bf16(w, w.len(), w.len());
     // dy is read in place: taps that fall outside it read zeros (implicit padding).
     let zero = vec![0u16; cout2];
     let cin_pad = round16(cin);
@@ -115,9 +117,9 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
         let (packed, ps) = pack_b(tap_idx.len() * cout2, cin_pad, |k, ci| {
             let (ti, co) = (k / cout2, k % cout2);
             if co < cout && ci < cin {
-                w[(co * cin + ci) * khw + tap_idx[ti]]
+                wb[(co * cin + ci) * khw + tap_idx[ti]]
             } else {
-                0.0
+                0
             }
         });
         let (na, nb) = (
@@ -161,11 +163,12 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
 }
 
 /// Packs a `k` × `n_pad` B operand (`k` even) as bf16 pairs in the panels of
-/// [`crate::gemm::panels`]: `f(kk, j)` is `B[kk, j]` (padded columns included).
+/// [`crate::gemm::panels`]: `f(kk, j)` is the bf16 bits of `B[kk, j]` (padded columns
+/// included).
 fn pack_b(
     k: usize,
     n_pad: usize,
-    f: impl Fn(usize, usize) -> f32 + Sync,
+    f: impl Fn(usize, usize) -> u16 + Sync,
 ) -> (Vec<u16>, Vec<Panel>) {
     debug_assert!(k.is_multiple_of(2));
     let ps = panels(n_pad, k);
@@ -185,8 +188,8 @@ fn pack_b(
         for q in q0..q1 {
             let row = &mut dst[(q - q0) * 2 * nb..(q - q0 + 1) * 2 * nb];
             for j in 0..nb {
-                row[2 * j] = to_bf16(f(2 * q, p.c0 + j));
-                row[2 * j + 1] = to_bf16(f(2 * q + 1, p.c0 + j));
+                row[2 * j] = f(2 * q, p.c0 + j);
+                row[2 * j + 1] = f(2 * q + 1, p.c0 + j);
             }
         }
     });
@@ -206,6 +209,8 @@ fn pack_weights(
     let k = khw * cin2;
     let cout_pad = round16(cout);
     let ps = panels(cout_pad, k);
+    // Rounded once (vectorized), then gathered.
+    let wb = rows_to_bf16(w, w.len(), w.len());
     let mut buf = vec![0u16; k * cout_pad];
     let base = SharedMutU16(buf.as_mut_ptr());
     crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
@@ -218,7 +223,7 @@ fn pack_weights(
             for ci in 0..cin {
                 for t in 0..khw {
                     let kk = t * cin2 + ci;
-                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = to_bf16(w[(co * cin + ci) * khw + t]);
+                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = wb[(co * cin + ci) * khw + t];
                 }
             }
         }
@@ -294,12 +299,13 @@ fn row_gemm(
     }
 }
 
-/// Weight gradient in bf16 (mixed-precision training): NHWC f32 `x`, NHWC f32 `dy` → OIHW f32
-/// gradient. The reduction runs over pairs of horizontally adjacent output pixels: `dy` is
-/// packed as pixel pairs, and the zero-padded input as pairs `(x[col], x[col + stride])`, so
-/// each 32-bit A load holds the two pixels' values of one (tap, channel) row. A row with an
-/// odd number of pixels pairs its last one with a zero `dy`.
-pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
+/// Weight gradient in bf16 (mixed-precision training): NHWC f32 `x`, NHWC bf16 `dyb` (output
+/// dims, channels padded to even as by [`rows_to_bf16`]) → OIHW f32 gradient. The reduction
+/// runs over pairs of horizontally adjacent output pixels: `dy` is packed as pixel pairs, and
+/// the zero-padded input as pairs `(x[col], x[col + stride])`, so each 32-bit A load holds the
+/// two pixels' values of one (tap, channel) row. A row with an odd number of pixels pairs its
+/// last one with a zero `dy`.
+pub fn backward_weight(x: &[f32], dyb: &[u16], g: ConvGeom) -> Vec<f32> {
     let Nhwc {
         n,
         h,
@@ -310,57 +316,56 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let (ho, wo) = (g.ho(), g.wo());
     let (hp, wp) = (h + 2 * p, wd + 2 * p);
     let (cout, khw) = (g.cout, g.kh * g.kw);
-    let cout_pad = round16(cout);
-    let bf = |v: f32| to_bf16(v) as u32;
+    let (cout2, cout_pad) = (cout + cout % 2, round16(cout));
+    let xb = rows_to_bf16(x, cin, cin);
     // Pair-interleaved padded input, zero outside (and in the slack the tiles read past).
     const SLACK: usize = 16;
-    let mut xa = vec![0u32; n * hp * wp * cin + SLACK];
+    let body = n * hp * wp * cin;
+    let mut xa: Vec<u32> = uninit(body + SLACK);
+    xa[body..].fill(0);
     let xp = SharedMutU32(xa.as_mut_ptr());
     let px = |col: usize| col.checked_sub(p).filter(|&c| c < wd);
-    crate::par::for_each_sized(n * hp, n * hp * wp * cin, |row| {
+    let zero = vec![0u16; cin];
+    crate::par::for_each_sized(n * hp, body, |row| {
         let (b, y) = (row / hp, row % hp);
-        let Some(iy) = y.checked_sub(p).filter(|&iy| iy < h) else {
-            return;
-        };
         // SAFETY: padded row `row` belongs to this item only.
         let out = unsafe { std::slice::from_raw_parts_mut(xp.get().add(row * wp * cin), wp * cin) };
-        let src =
-            |ix: usize| &x[((b * h + iy) * wd + ix) * cin..((b * h + iy) * wd + ix + 1) * cin];
+        let Some(iy) = y.checked_sub(p).filter(|&iy| iy < h) else {
+            out.fill(0);
+            return;
+        };
+        let src = |col: usize| match px(col) {
+            Some(ix) => &xb[((b * h + iy) * wd + ix) * cin..((b * h + iy) * wd + ix + 1) * cin],
+            None => &zero[..],
+        };
         for col in 0..wp {
             let o = &mut out[col * cin..(col + 1) * cin];
-            if let Some(ix) = px(col) {
-                for (d, &v) in o.iter_mut().zip(src(ix)) {
-                    *d = bf(v);
-                }
-            }
-            if let Some(ix) = px(col + s) {
-                for (d, &v) in o.iter_mut().zip(src(ix)) {
-                    *d |= bf(v) << 16;
-                }
+            for ((d, &lo), &hi) in o.iter_mut().zip(src(col)).zip(src(col + s)) {
+                *d = lo as u32 | (hi as u32) << 16;
             }
         }
     });
     // dy as pixel pairs per output row, and where each pair starts in the padded input.
     let wq = wo.div_ceil(2);
     let q_len = n * ho * wq;
-    let mut db = vec![0u32; q_len * cout_pad];
+    let mut db: Vec<u32> = uninit(q_len * cout_pad);
     let dp = SharedMutU32(db.as_mut_ptr());
+    let zero = vec![0u16; cout];
     crate::par::for_each_sized(n * ho, q_len * cout_pad, |row| {
         // SAFETY: pair row block `row` belongs to this item only.
         let out = unsafe {
             std::slice::from_raw_parts_mut(dp.get().add(row * wq * cout_pad), wq * cout_pad)
         };
+        let pixel = |x: usize| match x < wo {
+            true => &dyb[(row * wo + x) * cout2..(row * wo + x) * cout2 + cout],
+            false => &zero[..],
+        };
         for qx in 0..wq {
-            let o = &mut out[qx * cout_pad..qx * cout_pad + cout];
-            let pix = row * wo + 2 * qx;
-            for (d, &v) in o.iter_mut().zip(&dy[pix * cout..(pix + 1) * cout]) {
-                *d = bf(v);
+            let o = &mut out[qx * cout_pad..(qx + 1) * cout_pad];
+            for ((d, &lo), &hi) in o.iter_mut().zip(pixel(2 * qx)).zip(pixel(2 * qx + 1)) {
+                *d = lo as u32 | (hi as u32) << 16;
             }
-            if 2 * qx + 1 < wo {
-                for (d, &v) in o.iter_mut().zip(&dy[(pix + 1) * cout..(pix + 2) * cout]) {
-                    *d |= bf(v) << 16;
-                }
-            }
+            o[cout..].fill(0);
         }
     });
     let mut k_base = Vec::with_capacity(q_len);
