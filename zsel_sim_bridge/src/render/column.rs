@@ -7,7 +7,7 @@
 //! floor, plain ceiling and one-colour horizontal faces) go through the lane kernels of
 //! [`super::lanes`].
 
-use super::lanes::run_lanes;
+use super::lanes::{run_lanes, FACE_CHUNK};
 use super::texture::Texture;
 use super::trace::{Hit, ViewPrisms, MAX_HITS};
 use super::{Camera, CameraConfig, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
@@ -252,6 +252,7 @@ fn top_span<const AVX2: bool>(
     d: Vec2,
     material: &Shader,
     k_face: f32,
+    buf: &mut FaceTexels,
 ) {
     use crate::scene::Pattern as P;
     let n = rgb.len().min(depth.len()).min(inv_v.len());
@@ -271,15 +272,28 @@ fn top_span<const AVX2: bool>(
         }
         return;
     }
-    // One loop per pattern (the copy is a local whose pattern each arm pins).
+    // One loop per pattern (the copy is a local whose pattern each arm pins): each row's
+    // texel at `o + d·t` into `buf`, then shaded lane-wise.
     let m = *material;
     macro_rules! rows {
         () => {
-            for i in 0..n {
-                let t = dz * inv_v[i];
-                let q = o + d * t;
-                rgb[i] = pack_rgb(m.top_texel(q.x, q.y), k_face * falloff(t));
-                depth[i] = t;
+            for ((rgb, depth), inv_v) in rgb
+                .chunks_mut(FACE_CHUNK)
+                .zip(depth.chunks_mut(FACE_CHUNK))
+                .zip(inv_v.chunks(FACE_CHUNK))
+            {
+                for (j, &iv) in inv_v.iter().enumerate() {
+                    let t = dz * iv;
+                    let q = o + d * t;
+                    buf.put(j, t, m.top_texel(q.x, q.y));
+                }
+                let ch = &buf.ch;
+                let done = run_lanes!(AVX2, patterned_top(rgb, depth, inv_v, ch, dz, k_face));
+                for i in done..rgb.len().min(FACE_CHUNK) {
+                    let t = buf.z[i];
+                    rgb[i] = pack_rgb([ch[0][i], ch[1][i], ch[2][i]], k_face * falloff(t));
+                    depth[i] = t;
+                }
             }
         };
     }
@@ -291,6 +305,30 @@ fn top_span<const AVX2: bool>(
         P::Planks => rows!(),
         P::Leaves => rows!(),
         _ => rows!(),
+    }
+}
+
+/// Per-row unlit texels (channels split) and heights or distances of up to [`FACE_CHUNK`]
+/// rows of a face, for the lane-wise shading kernels.
+struct FaceTexels {
+    z: [f32; FACE_CHUNK],
+    ch: [[f32; FACE_CHUNK]; 3],
+}
+
+impl FaceTexels {
+    fn new() -> Self {
+        FaceTexels {
+            z: [0.0; FACE_CHUNK],
+            ch: [[0.0; FACE_CHUNK]; 3],
+        }
+    }
+
+    #[inline(always)]
+    fn put(&mut self, j: usize, z: f32, c: [f32; 3]) {
+        self.z[j] = z;
+        self.ch[0][j] = c[0];
+        self.ch[1][j] = c[1];
+        self.ch[2][j] = c[2];
     }
 }
 
@@ -315,14 +353,16 @@ impl FaceRun {
         }
     }
 
-    /// Fills `out` (rows with image-plane heights `v`); plain materials take a 4-wide path.
+    /// Fills `out` (rows with image-plane heights `v`); plain materials take a 4-wide path,
+    /// the others gather each row's unlit texel into `buf` and shade them lane-wise.
     #[inline(always)]
-    fn fill<const WALL: bool>(
+    fn fill<const WALL: bool, const AVX2: bool>(
         &self,
         out: &mut [u32],
         v: &[f32],
         material: &Shader,
         mut tc: TexCoord,
+        buf: &mut FaceTexels,
     ) {
         let n = out.len().min(v.len());
         let (out, v) = (&mut out[..n], &v[..n]);
@@ -339,20 +379,13 @@ impl FaceRun {
             return;
         }
         if let Some(mut column) = material.face_column(tc) {
-            // A few colours along the line: each packed once for the unshaded rows.
-            let mut lit = [u32::MAX; 8];
-            for (px, &v) in out.iter_mut().zip(v) {
-                let z = self.eye + v * self.t_in;
-                let i = column.index(z) & 7;
-                let ao = self.ao::<WALL>(z);
-                *px = if ao == 1.0 {
-                    if lit[i] == u32::MAX {
-                        lit[i] = pack_rgb(column.palette[i], self.k0);
-                    }
-                    lit[i]
-                } else {
-                    pack_rgb(column.palette[i], self.k0 * ao)
-                };
+            // A few colours along the line: a palette entry per row.
+            for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
+                for (j, &v) in v.iter().enumerate() {
+                    let z = self.eye + v * self.t_in;
+                    buf.put(j, z, column.palette[column.index(z) & 7]);
+                }
+                self.shade::<WALL, AVX2>(out, buf);
             }
             return;
         }
@@ -361,10 +394,13 @@ impl FaceRun {
         let m = *material;
         macro_rules! rows {
             () => {
-                for (px, &v) in out.iter_mut().zip(v) {
-                    let z = self.eye + v * self.t_in;
-                    tc.v = z;
-                    *px = pack_rgb(m.texel(tc), self.k0 * self.ao::<WALL>(z));
+                for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
+                    for (j, &v) in v.iter().enumerate() {
+                        let z = self.eye + v * self.t_in;
+                        tc.v = z;
+                        buf.put(j, z, m.texel(tc));
+                    }
+                    self.shade::<WALL, AVX2>(out, buf);
                 }
             };
         }
@@ -382,6 +418,19 @@ impl FaceRun {
             P::Panels => rows!(),
             P::Books => rows!(),
             P::Window => rows!(),
+        }
+    }
+
+    /// Shades the first `out.len()` (≤ [`FACE_CHUNK`]) texels of `buf` into `out`:
+    /// `pack_rgb(texel, k0·ao(z))`, lane-wise then per pixel for the tail.
+    #[inline(always)]
+    fn shade<const WALL: bool, const AVX2: bool>(&self, out: &mut [u32], buf: &FaceTexels) {
+        let n = out.len().min(FACE_CHUNK);
+        let z = &buf.z[..n];
+        let done = run_lanes!(AVX2, face(out, z, &buf.ch, self.k0, (WALL, self.ceil)));
+        for i in done..n {
+            let c = [buf.ch[0][i], buf.ch[1][i], buf.ch[2][i]];
+            out[i] = pack_rgb(c, self.k0 * self.ao::<WALL>(z[i]));
         }
     }
 
@@ -705,6 +754,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     let fwd = Vec2::new(c, s);
     let right = Vec2::new(s, -c);
     let mut block_hits = [[Hit::default(); MAX_HITS]; BLOCK];
+    let mut face_buf = FaceTexels::new();
     let mut traced = [(0usize, 0f32); BLOCK];
     let mut runs = [(0usize, 0usize); MAX_RUNS];
     let last_row = h as i32 - 1;
@@ -822,9 +872,21 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                                 k0,
                             };
                             if is_wall {
-                                face.fill::<true>(rgb_run, v_run, material, tc);
+                                face.fill::<true, AVX2>(
+                                    rgb_run,
+                                    v_run,
+                                    material,
+                                    tc,
+                                    &mut face_buf,
+                                );
                             } else {
-                                face.fill::<false>(rgb_run, v_run, material, tc);
+                                face.fill::<false, AVX2>(
+                                    rgb_run,
+                                    v_run,
+                                    material,
+                                    tc,
+                                    &mut face_buf,
+                                );
                             }
                         }
                         if DEPTH {
@@ -874,6 +936,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         d,
                         material,
                         k_face,
+                        &mut face_buf,
                     );
                     if SEM {
                         col.sem[r0..r1].fill(sp);

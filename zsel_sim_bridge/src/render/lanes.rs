@@ -14,6 +14,9 @@ const OFF: f32 = 1_048_576.0;
 #[cfg(target_arch = "x86_64")]
 use super::SemanticPixel;
 
+/// Rows per chunk of the face kernels' texel buffers.
+pub(super) const FACE_CHUNK: usize = 64;
+
 /// A floor texture as the floor kernel reads it: texel (i, j) of a tiling power-of-two grid
 /// is `texels[(j << log2_w) | i]`.
 #[derive(Clone, Copy)]
@@ -138,6 +141,80 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Object-face and material-wall pixels from their unlit texels (`ch[c][i]`:
+        /// channel c of row i), heights `z` and light `k0`: each channel
+        /// `(c·(k0·ao(z))) as u8` with `FaceRun::ao`'s darkening near the floor (and, for
+        /// `wall`s, the ceiling at `ceil`), as `pack_rgb` does per pixel.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn face(
+            out: &mut [u32],
+            z: &[f32],
+            ch: &[[f32; FACE_CHUNK]; 3],
+            k0: f32,
+            (wall, ceil): (bool, f32),
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(z.len()).min(FACE_CHUNK);
+            let (vk0, one, zero, top) = (splat(k0), splat(1.0), splat(0.0), splat(255.0));
+            let mut i = from;
+            while i + N <= n {
+                let vz = load(z.as_ptr().add(i));
+                let ao = if wall {
+                    let a = min(add(splat(0.72), mul(vz, splat(1.1))), one);
+                    let b = min(add(splat(0.8), mul(sub(splat(ceil), vz), one)), one);
+                    mul(a, b)
+                } else {
+                    min(add(splat(0.78), mul(vz, splat(0.9))), one)
+                };
+                let k = mul(vk0, ao);
+                let c = |x: &[f32; FACE_CHUNK]| {
+                    cvtt(min(max(mul(load(x.as_ptr().add(i)), k), zero), top))
+                };
+                let px = or_i(or_i(c(&ch[0]), shl_i(c(&ch[1]), 8)), shl_i(c(&ch[2]), 16));
+                store(out.as_mut_ptr().add(i), px);
+                i += N;
+            }
+            i
+        }
+
+        /// Rows of a patterned horizontal face `dz` from the eye from their unlit texels
+        /// (`ch[c][i]`): depth `t = dz·inv_v` and each channel `(c·(k_face·falloff(t))) as
+        /// u8`, as `top_span`'s per-pixel loop.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn patterned_top(
+            rgb: &mut [u32],
+            depth: &mut [f32],
+            inv_v: &[f32],
+            ch: &[[f32; FACE_CHUNK]; 3],
+            dz: f32,
+            k_face: f32,
+            from: usize,
+        ) -> usize {
+            let n = rgb.len().min(depth.len()).min(inv_v.len()).min(FACE_CHUNK);
+            let (vdz, vk, one, zero, top) =
+                (splat(dz), splat(k_face), splat(1.0), splat(0.0), splat(255.0));
+            let mut i = from;
+            while i + N <= n {
+                let t = mul(vdz, load(inv_v.as_ptr().add(i)));
+                let falloff = div(one, add(one, mul(mul(splat(0.012), t), t)));
+                let k = mul(vk, falloff);
+                let c = |x: &[f32; FACE_CHUNK]| {
+                    cvtt(min(max(mul(load(x.as_ptr().add(i)), k), zero), top))
+                };
+                let px = or_i(or_i(c(&ch[0]), shl_i(c(&ch[1]), 8)), shl_i(c(&ch[2]), 16));
+                store(rgb.as_mut_ptr().add(i), px);
+                store_f(depth.as_mut_ptr().add(i), t);
+                i += N;
+            }
+            i
+        }
+
         /// Plain-ceiling pixels: `packed` shaded by `(k·ao)·256` with
         /// `ao = min(0.72 + (t_term − t)·0.9, 1)` (darker toward the wall ahead).
         ///
@@ -171,7 +248,7 @@ macro_rules! span_kernels {
 /// Four lanes (SSE2).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod sse2 {
-    use super::{SemanticPixel, TileLookup, OFF};
+    use super::{SemanticPixel, TileLookup, FACE_CHUNK, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
 
@@ -269,7 +346,7 @@ pub(super) mod sse2 {
 /// Eight lanes (AVX2; 128-bit halves unpack and pack in place, so pixel order is kept).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod avx2 {
-    use super::{SemanticPixel, TileLookup, OFF};
+    use super::{SemanticPixel, TileLookup, FACE_CHUNK, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
 
