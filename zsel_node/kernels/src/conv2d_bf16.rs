@@ -148,7 +148,7 @@ pub fn backward_input(dyb: &[u16], w: &[f32], g: ConvGeom) -> Vec<f32> {
             zero: &zero,
         };
         row_gemm(
-            &dyb,
+            dyb,
             &a_rows,
             &taps,
             cout2,
