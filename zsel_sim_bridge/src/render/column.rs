@@ -570,6 +570,21 @@ impl Coverage {
     }
 }
 
+/// What a hit covers in its column, worked out before the coverage pass: its room, light,
+/// the rows of its front face (`face_ra..face_rb`, when not inside it) and of its top or
+/// underside (`top_ra..=top_rb` at height `z_face`, brightness `k_face`; empty if none).
+#[derive(Clone, Copy, Default)]
+struct HitRows {
+    room: u8,
+    k0: f32,
+    face_ra: usize,
+    face_rb: usize,
+    z_face: f32,
+    k_face: f32,
+    top_ra: i32,
+    top_rb: i32,
+}
+
 /// One column of the block scratch.
 struct ColumnOut<'a> {
     rgb: &'a mut [u32],
@@ -755,6 +770,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     let right = Vec2::new(s, -c);
     let mut block_hits = [[Hit::default(); MAX_HITS]; BLOCK];
     let mut face_buf = FaceTexels::new();
+    let mut geo = [HitRows::default(); MAX_HITS];
     let mut traced = [(0usize, 0f32); BLOCK];
     let mut runs = [(0usize, 0usize); MAX_RUNS];
     let last_row = h as i32 - 1;
@@ -793,7 +809,61 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 mask: [0u64; super::MAX_HEIGHT / 64],
                 filled: 0,
             };
-            for hit in &hits[..n] {
+            // First the rows each hit covers and its room and light: independent per hit (so
+            // their divisions and room-grid loads overlap), then the coverage pass in order.
+            for (hit, g) in hits[..n].iter().zip(geo.iter_mut()) {
+                let p = &r.prisms[hit.prism as usize];
+                let t_in = hit.t_in;
+                let inside = t_in <= 1e-4;
+                g.room = if p.class == CLASS_WALL {
+                    let q = o + d * (t_in - 0.02).max(0.0);
+                    r.rooms.at(q.x, q.y)
+                } else {
+                    p.room
+                };
+                if !inside {
+                    let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
+                    g.k0 = light * falloff(t_in);
+                    let inv_t = 1.0 / t_in;
+                    g.face_ra =
+                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32)
+                            as usize;
+                    g.face_rb = (floor_clamped(
+                        row_of((p.z0 - eye) * inv_t, cam.tan_v, half_h),
+                        -1,
+                        last_row,
+                    ) + 1) as usize;
+                }
+                // Top face (seen from above) or underside (from below) between the edges.
+                (g.z_face, g.k_face, g.top_ra, g.top_rb) = if p.z1 < eye {
+                    let ra = ceil_clamped(
+                        row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h),
+                        0,
+                        h as i32,
+                    );
+                    let rb = if inside {
+                        last_row
+                    } else {
+                        floor_clamped(row_of((p.z1 - eye) / t_in, cam.tan_v, half_h), -1, last_row)
+                    };
+                    (p.z1, 0.97, ra, rb)
+                } else if p.z0 > eye {
+                    let ra = if inside {
+                        0
+                    } else {
+                        ceil_clamped(row_of((p.z0 - eye) / t_in, cam.tan_v, half_h), 0, h as i32)
+                    };
+                    let rb = floor_clamped(
+                        row_of((p.z0 - eye) / hit.t_out, cam.tan_v, half_h),
+                        -1,
+                        last_row,
+                    );
+                    (p.z0, 0.5, ra, rb)
+                } else {
+                    (0.0, 0.0, 0, -1)
+                };
+            }
+            for (hit, g) in hits[..n].iter().zip(&geo) {
                 if cov.filled >= h {
                     break;
                 }
@@ -801,12 +871,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 let t_in = hit.t_in;
                 let inside = t_in <= 1e-4;
                 let is_wall = p.class == CLASS_WALL;
-                let room = if is_wall {
-                    let q = o + d * (t_in - 0.02).max(0.0);
-                    r.rooms.at(q.x, q.y)
-                } else {
-                    p.room
-                };
+                let room = g.room;
                 let material = if p.material == ROOM_WALL {
                     r.room_wall.get(room as usize).unwrap_or(&FALLBACK)
                 } else {
@@ -814,19 +879,9 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 };
                 let sp = sem_of(p.instance, p.class, room);
                 if !inside {
-                    let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
-                    let k0 = light * falloff(t_in);
+                    let k0 = g.k0;
                     let kf0 = (k0 * 256.0) as u32;
-                    let inv_t = 1.0 / t_in;
-                    let ra =
-                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32)
-                            as usize;
-                    let rb = (floor_clamped(
-                        row_of((p.z0 - eye) * inv_t, cam.tan_v, half_h),
-                        -1,
-                        last_row,
-                    ) + 1) as usize;
-                    let nr = cov.take_runs(ra, rb, &mut runs);
+                    let nr = cov.take_runs(g.face_ra, g.face_rb, &mut runs);
                     let room_wall = p.material == ROOM_WALL && (room as usize) < r.wall_tex.len();
                     let u = if p.material == ROOM_WALL {
                         let q = o + d * t_in;
@@ -897,34 +952,10 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         }
                     }
                 }
-                // Top face (seen from above) or underside (from below) between the edges.
-                let (z_face, k_face, ra, rb) = if p.z1 < eye {
-                    let ra = ceil_clamped(
-                        row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h),
-                        0,
-                        h as i32,
-                    );
-                    let rb = if inside {
-                        last_row
-                    } else {
-                        floor_clamped(row_of((p.z1 - eye) / t_in, cam.tan_v, half_h), -1, last_row)
-                    };
-                    (p.z1, 0.97, ra, rb)
-                } else if p.z0 > eye {
-                    let ra = if inside {
-                        0
-                    } else {
-                        ceil_clamped(row_of((p.z0 - eye) / t_in, cam.tan_v, half_h), 0, h as i32)
-                    };
-                    let rb = floor_clamped(
-                        row_of((p.z0 - eye) / hit.t_out, cam.tan_v, half_h),
-                        -1,
-                        last_row,
-                    );
-                    (p.z0, 0.5, ra, rb)
-                } else {
+                let (z_face, k_face, ra, rb) = (g.z_face, g.k_face, g.top_ra, g.top_rb);
+                if rb < ra {
                     continue;
-                };
+                }
                 let nr = cov.take_runs(ra as usize, (rb + 1).max(0) as usize, &mut runs);
                 for &(r0, r1) in &runs[..nr] {
                     top_span::<AVX2>(
