@@ -95,6 +95,8 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
             cache_key,
             bf16,
             train_bf16,
+            w_tracked: w.track_op(),
+            saved_input: std::sync::OnceLock::new(),
         },
     )
 }
@@ -108,6 +110,10 @@ struct Conv2dOp {
     /// Mixed precision for a differentiated convolution: bf16 products in the forward and
     /// in both gradients.
     train_bf16: bool,
+    /// Whether the weight needs a gradient.
+    w_tracked: bool,
+    /// Mixed precision: the input as rounded by the forward, for the weight gradient.
+    saved_input: std::sync::OnceLock<Vec<u16>>,
 }
 
 impl CustomOp2 for Conv2dOp {
@@ -125,7 +131,14 @@ impl CustomOp2 for Conv2dOp {
         let (x, xd) = nhwc_contiguous(f32_data(s1, self.name())?, l1, self.name())?;
         let w = layout::contiguous(f32_data(s2, self.name())?, l2);
         let g = ConvGeom::check(xd, l2.dims(), self.stride, self.padding)?;
-        let y = if self.bf16 || self.train_bf16 {
+        let y = if self.train_bf16 {
+            let (y, xb) = crate::conv2d_bf16::forward_keeping_input(&x, &w, g, self.cache_key);
+            // Only a weight gradient needs it (dropped with the graph after backward).
+            if self.w_tracked {
+                let _ = self.saved_input.set(xb);
+            }
+            y
+        } else if self.bf16 {
             crate::conv2d_bf16::forward(&x, &w, g, self.cache_key)
         } else {
             forward(&x, &w, g, self.cache_key)
@@ -171,7 +184,14 @@ impl CustomOp2 for Conv2dOp {
                 let dw = with_f32(x, name, |xv, xl| {
                     let x = nhwc_contiguous(xv, xl, name)?.0;
                     Ok(match &dyb {
-                        Some(dyb) => crate::conv2d_bf16::backward_weight(&x, dyb, g),
+                        Some(dyb) => match self.saved_input.get() {
+                            Some(xb) => crate::conv2d_bf16::backward_weight(xb, dyb, g),
+                            None => {
+                                let xb =
+                                    crate::conv2d_bf16::rows_to_bf16(&x, g.x.c, g.x.c + g.x.c % 2);
+                                crate::conv2d_bf16::backward_weight(&xb, dyb, g)
+                            }
+                        },
                         None => backward_weight(&x, &dy, g),
                     })
                 })?;

@@ -19,6 +19,17 @@ pub fn forward(
     g: ConvGeom,
     cache_key: Option<candle_core::TensorId>,
 ) -> Vec<f32> {
+    forward_keeping_input(x, w, g, cache_key).0
+}
+
+/// [`forward`], also returning the input rounded to bf16 (channels padded to even, as
+/// [`backward_weight`] takes it).
+pub fn forward_keeping_input(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> (Vec<f32>, Vec<u16>) {
     let Nhwc {
         n,
         h,
@@ -72,7 +83,7 @@ pub fn forward(
     row_gemm(
         &xb, &a_rows, &taps, cin2, &packed.0, &packed.1, &mut y, &c_rows, border,
     );
-    crate::conv2d::compact_channels(y, m, cout_pad, g.cout)
+    (crate::conv2d::compact_channels(y, m, cout_pad, g.cout), xb)
 }
 
 /// Input gradient in bf16 (mixed-precision training): NHWC bf16 `dyb` (output dims, channels
@@ -172,7 +183,8 @@ fn pack_b(
 ) -> (Vec<u16>, Vec<Panel>) {
     debug_assert!(k.is_multiple_of(2));
     let ps = panels(n_pad, k);
-    let mut buf = vec![0u16; k * n_pad];
+    // Every value is written below (padded columns get f's value too).
+    let mut buf = uninit(k * n_pad);
     let base = SharedMutU16(buf.as_mut_ptr());
     // One item per (panel, block of 64 pair rows).
     const KB: usize = 64;
@@ -211,19 +223,24 @@ fn pack_weights(
     let ps = panels(cout_pad, k);
     // Rounded once (vectorized), then gathered.
     let wb = rows_to_bf16(w, w.len(), w.len());
-    let mut buf = vec![0u16; k * cout_pad];
+    // Every value is written below (zeros for the pad channel and pad columns).
+    let mut buf = uninit(k * cout_pad);
     let base = SharedMutU16(buf.as_mut_ptr());
     crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
         let p = ps[i];
         let nb = p.nv * LANES;
         // SAFETY: panel p's k·nb values belong to this item only.
         let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
-        for co in p.c0..(p.c0 + nb).min(cout) {
-            let j = co - p.c0;
-            for ci in 0..cin {
+        for j in 0..nb {
+            let co = p.c0 + j;
+            for ci in 0..cin2 {
                 for t in 0..khw {
                     let kk = t * cin2 + ci;
-                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = wb[(co * cin + ci) * khw + t];
+                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = if co < cout && ci < cin {
+                        wb[(co * cin + ci) * khw + t]
+                    } else {
+                        0
+                    };
                 }
             }
         }
@@ -299,13 +316,14 @@ fn row_gemm(
     }
 }
 
-/// Weight gradient in bf16 (mixed-precision training): NHWC f32 `x`, NHWC bf16 `dyb` (output
-/// dims, channels padded to even as by [`rows_to_bf16`]) → OIHW f32 gradient. The reduction
+/// Weight gradient in bf16 (mixed-precision training): NHWC bf16 `xb` (the input, channels
+/// padded to even), NHWC bf16 `dyb` (output dims, channels padded to even; both as by
+/// [`rows_to_bf16`]) → OIHW f32 gradient. The reduction
 /// runs over pairs of horizontally adjacent output pixels: `dy` is packed as pixel pairs, and
 /// the zero-padded input as pairs `(x[col], x[col + stride])`, so each 32-bit A load holds the
 /// two pixels' values of one (tap, channel) row. A row with an odd number of pixels pairs its
 /// last one with a zero `dy`.
-pub fn backward_weight(x: &[f32], dyb: &[u16], g: ConvGeom) -> Vec<f32> {
+pub fn backward_weight(xb: &[u16], dyb: &[u16], g: ConvGeom) -> Vec<f32> {
     let Nhwc {
         n,
         h,
@@ -317,7 +335,7 @@ pub fn backward_weight(x: &[f32], dyb: &[u16], g: ConvGeom) -> Vec<f32> {
     let (hp, wp) = (h + 2 * p, wd + 2 * p);
     let (cout, khw) = (g.cout, g.kh * g.kw);
     let (cout2, cout_pad) = (cout + cout % 2, round16(cout));
-    let xb = rows_to_bf16(x, cin, cin);
+    let cin2 = cin + cin % 2;
     // Pair-interleaved padded input, zero outside (and in the slack the tiles read past).
     const SLACK: usize = 16;
     let body = n * hp * wp * cin;
@@ -335,7 +353,7 @@ pub fn backward_weight(x: &[f32], dyb: &[u16], g: ConvGeom) -> Vec<f32> {
             return;
         };
         let src = |col: usize| match px(col) {
-            Some(ix) => &xb[((b * h + iy) * wd + ix) * cin..((b * h + iy) * wd + ix + 1) * cin],
+            Some(ix) => &xb[((b * h + iy) * wd + ix) * cin2..][..cin],
             None => &zero[..],
         };
         for col in 0..wp {
