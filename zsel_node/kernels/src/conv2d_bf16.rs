@@ -125,13 +125,9 @@ pub fn backward_input(dyb: &[u16], w: &[f32], g: ConvGeom) -> Vec<f32> {
             .collect();
         let tap_idx: Vec<usize> = cl.taps.iter().map(|t| t.0).collect();
         // B row ti·cout2 + co, column ci: w[co, ci, tap].
-        let (packed, ps) = pack_b(tap_idx.len() * cout2, cin_pad, |k, ci| {
+        let (packed, ps) = pack_b(&wb, tap_idx.len() * cout2, cin_pad, cin, |k| {
             let (ti, co) = (k / cout2, k % cout2);
-            if co < cout && ci < cin {
-                wb[(co * cin + ci) * khw + tap_idx[ti]]
-            } else {
-                0
-            }
+            (co < cout).then_some((co * cin * khw + tap_idx[ti], khw))
         });
         let (na, nb) = (
             (h - cl.ry).div_ceil(g.stride),
@@ -174,16 +170,19 @@ pub fn backward_input(dyb: &[u16], w: &[f32], g: ConvGeom) -> Vec<f32> {
 }
 
 /// Packs a `k` × `n_pad` B operand (`k` even) as bf16 pairs in the panels of
-/// [`crate::gemm::panels`]: `f(kk, j)` is the bf16 bits of `B[kk, j]` (padded columns
-/// included).
+/// [`crate::gemm::panels`], gathered from `src`: row `kk` is `src[base + j·stride]` for columns
+/// `j < n_valid` when `row(kk)` is `Some((base, stride))`, zero otherwise. Writes are
+/// sequential; items are (panel, block of pair rows).
 fn pack_b(
+    src: &[u16],
     k: usize,
     n_pad: usize,
-    f: impl Fn(usize, usize) -> u16 + Sync,
+    n_valid: usize,
+    row: impl Fn(usize) -> Option<(usize, usize)> + Sync,
 ) -> (Vec<u16>, Vec<Panel>) {
     debug_assert!(k.is_multiple_of(2));
     let ps = panels(n_pad, k);
-    // Every value is written below (padded columns get f's value too).
+    // Every value is written below (zeros included).
     let mut buf = uninit(k * n_pad);
     let base = SharedMutU16(buf.as_mut_ptr());
     // One item per (panel, block of 64 pair rows).
@@ -197,11 +196,22 @@ fn pack_b(
         let dst = unsafe {
             std::slice::from_raw_parts_mut(base.get().add(p.off + q0 * 2 * nb), (q1 - q0) * 2 * nb)
         };
+        let valid = n_valid.saturating_sub(p.c0).min(nb);
         for q in q0..q1 {
-            let row = &mut dst[(q - q0) * 2 * nb..(q - q0 + 1) * 2 * nb];
-            for j in 0..nb {
-                row[2 * j] = f(2 * q, p.c0 + j);
-                row[2 * j + 1] = f(2 * q + 1, p.c0 + j);
+            let out = &mut dst[(q - q0) * 2 * nb..(q - q0 + 1) * 2 * nb];
+            for (half, r) in [row(2 * q), row(2 * q + 1)].into_iter().enumerate() {
+                match r {
+                    Some((b0, st)) => {
+                        let b0 = b0 + p.c0 * st;
+                        for j in 0..valid {
+                            out[2 * j + half] = src[b0 + j * st];
+                        }
+                        for j in valid..nb {
+                            out[2 * j + half] = 0;
+                        }
+                    }
+                    None => (0..nb).for_each(|j| out[2 * j + half] = 0),
+                }
             }
         }
     });
@@ -218,34 +228,12 @@ fn pack_weights(
     cin2: usize,
     khw: usize,
 ) -> (Vec<u16>, Vec<Panel>) {
-    let k = khw * cin2;
-    let cout_pad = round16(cout);
-    let ps = panels(cout_pad, k);
-    // Rounded once (vectorized), then gathered.
+    // Rounded once (vectorized), then gathered: row t·cin2 + ci is w[·, ci, t] (stride cin·khw).
     let wb = rows_to_bf16(w, w.len(), w.len());
-    // Every value is written below (zeros for the pad channel and pad columns).
-    let mut buf = uninit(k * cout_pad);
-    let base = SharedMutU16(buf.as_mut_ptr());
-    crate::par::for_each_sized(ps.len(), k * cout_pad, |i| {
-        let p = ps[i];
-        let nb = p.nv * LANES;
-        // SAFETY: panel p's k·nb values belong to this item only.
-        let dst = unsafe { std::slice::from_raw_parts_mut(base.get().add(p.off), k * nb) };
-        for j in 0..nb {
-            let co = p.c0 + j;
-            for ci in 0..cin2 {
-                for t in 0..khw {
-                    let kk = t * cin2 + ci;
-                    dst[((kk / 2) * nb + j) * 2 + kk % 2] = if co < cout && ci < cin {
-                        wb[(co * cin + ci) * khw + t]
-                    } else {
-                        0
-                    };
-                }
-            }
-        }
-    });
-    (buf, ps)
+    pack_b(&wb, khw * cin2, round16(cout), cout, |kk| {
+        let (t, ci) = (kk / cin2, kk % cin2);
+        (ci < cin).then_some((ci * khw + t, cin * khw))
+    })
 }
 
 /// `C[c_rows[m] + j] = Σ_t Σ_i A[a_rows[m] + taps[t] + i] · B[t·kc + i, j]` (A, B bf16; C f32)
