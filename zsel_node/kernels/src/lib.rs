@@ -17,8 +17,13 @@
 //!
 //! Inference convolutions (plain weights, no gradient) can run in bf16 with f32 accumulation
 //! (AVX512-BF16 `vdpbf16ps`, weights packed to bf16 once): `ZSEL_KERNELS_PRECISION=bf16`,
-//! [`set_inference_precision`] or [`with_inference_precision`]; see `precision`. f32 is the
-//! default and unchanged; bf16 falls back to it on CPUs without AVX512-BF16.
+//! [`set_inference_precision`] or [`with_inference_precision`] (embeddings within cosine
+//! 0.99998 of f32, tests/bf16.rs). Training has a separate, explicit mixed-precision option
+//! (`ZSEL_KERNELS_TRAIN_PRECISION=bf16`, [`set_training_precision`],
+//! [`with_training_precision`]): differentiated convolutions multiply bf16-rounded operands in
+//! the forward pass and both gradients, accumulating in f32; everything else stays f32. See
+//! `precision`. f32 is the default for both and unchanged; bf16 falls back to it on CPUs
+//! without AVX512-BF16.
 //!
 //! Environment switches: `ZSEL_KERNELS_NO_AVX512` (portable loops),
 //! `ZSEL_KERNELS_POOL=rayon|candle` (rayon's pool, or candle's own with `CANDLE_NUM_THREADS` ≥ 2,
