@@ -540,6 +540,30 @@ impl Coverage {
             return 0;
         }
         let (w0, w1) = (lo >> 6, (hi - 1) >> 6);
+        if w1 <= w0 + 1 {
+            // One or two words (every span of a frame up to 128 rows high): all of the
+            // range free is one run, none of it free no run; else the loop below.
+            let b = ((hi - 1) & 63) + 1;
+            let (r0, r1) = if w0 == w1 {
+                ((u64::MAX >> (64 - (b - (lo & 63)))) << (lo & 63), 0)
+            } else {
+                (u64::MAX << (lo & 63), u64::MAX >> (64 - b))
+            };
+            let (m0, m1) = (self.mask[w0], self.mask[w1]);
+            let (m1, r1) = if w0 == w1 { (0, 0) } else { (m1, r1) };
+            if (m0 & r0) | (m1 & r1) == 0 {
+                self.mask[w0] = m0 | r0;
+                if w1 != w0 {
+                    self.mask[w1] = m1 | r1;
+                }
+                self.filled += hi - lo;
+                runs[0] = (lo, hi);
+                return 1;
+            }
+            if (r0 & !m0) | (r1 & !m1) == 0 {
+                return 0;
+            }
+        }
         for wi in w0..=w1 {
             // This word's rows of lo..hi that are still free.
             let a = if wi == w0 { lo & 63 } else { 0 };
