@@ -186,9 +186,12 @@ fn bf16_request_leaves_differentiated_convs_f32() {
     let exact = f32_conv(&x, &w, 1, 1);
     let wv = Var::from_tensor(&w).unwrap();
     let xv = Var::from_tensor(&x).unwrap();
+    // Training precision f32 (its default) regardless of the environment.
+    let train_f32 =
+        |x: &Tensor, w: &Tensor| with_training_precision(Precision::F32, || bf16_conv(x, w, 1, 1));
     for (what, y) in [
-        ("Var weights", bf16_conv(&x, wv.as_tensor(), 1, 1)),
-        ("tracked input", bf16_conv(xv.as_tensor(), &w, 1, 1)),
+        ("Var weights", train_f32(&x, wv.as_tensor())),
+        ("tracked input", train_f32(xv.as_tensor(), &w)),
     ] {
         assert_eq!(max_abs_diff(&y, &exact), 0.0, "{what}");
     }
@@ -488,4 +491,64 @@ fn mixed_precision_training_follows_f32_training() {
         (end16 - end32).abs() <= 0.05 * end32,
         "final loss bf16 {end16} vs f32 {end32}"
     );
+}
+
+/// Child half of [`precision_env_vars_are_read_and_checked`]: does nothing unless run by it.
+#[test]
+fn precision_env_child() {
+    let Ok(mode) = std::env::var("ZSEL_BF16_TEST_CHILD") else {
+        return;
+    };
+    let mut rng = Rng(8);
+    let x = to_nhwc(&rng.normal(&[1, 16, 6, 6], 1.0)).unwrap();
+    let w = rng.normal(&[16, 16, 3, 3], 0.1);
+    let xv = Var::from_tensor(&x).unwrap();
+    match mode.as_str() {
+        "bad" => {
+            let e = conv2d(&x, &w, 1, 1).unwrap_err().to_string();
+            assert!(
+                e.contains("ZSEL_KERNELS_PRECISION") && e.contains("fp8"),
+                "{e}"
+            );
+            let e = conv2d(xv.as_tensor(), &w, 1, 1).unwrap_err().to_string();
+            assert!(
+                e.contains("ZSEL_KERNELS_TRAIN_PRECISION") && e.contains("f16"),
+                "{e}"
+            );
+        }
+        "bf16" => {
+            // The environment's choice applies; a scope still overrides it.
+            let from_env = conv2d(&x, &w, 1, 1).unwrap();
+            let tracked_env = conv2d(xv.as_tensor(), &w, 1, 1).unwrap();
+            let exact = f32_conv(&x, &w, 1, 1);
+            let tracked_exact =
+                with_training_precision(Precision::F32, || conv2d(xv.as_tensor(), &w, 1, 1))
+                    .unwrap();
+            assert_eq!(max_abs_diff(&bf16_conv(&x, &w, 1, 1), &from_env), 0.0);
+            assert_eq!(has_bf16(), max_abs_diff(&from_env, &exact) > 0.0);
+            assert_eq!(has_bf16(), max_abs_diff(&tracked_env, &tracked_exact) > 0.0);
+        }
+        other => panic!("unknown child mode {other}"),
+    }
+}
+
+/// `ZSEL_KERNELS_PRECISION` / `ZSEL_KERNELS_TRAIN_PRECISION` select bf16 in a fresh process,
+/// and an unparsable value makes convolutions fail with an error naming the variable.
+#[test]
+fn precision_env_vars_are_read_and_checked() {
+    for (mode, inference, training) in [("bad", "fp8", "f16"), ("bf16", "bf16", "BF16")] {
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["precision_env_child", "--exact", "--nocapture"])
+            .env("ZSEL_BF16_TEST_CHILD", mode)
+            .env("ZSEL_KERNELS_PRECISION", inference)
+            .env("ZSEL_KERNELS_TRAIN_PRECISION", training)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && text.contains("1 passed"),
+            "child {mode}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
 }
