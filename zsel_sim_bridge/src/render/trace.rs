@@ -291,10 +291,10 @@ impl ViewPrisms {
     /// Casts the rays of the block of columns `c0..c0 + bw` (directions `d`, lanes from
     /// `bw` on ignored): for each column, what [`ViewPrisms::trace`] gives it — `hits[l]`
     /// sorted by entry distance up to the first full-height wall, and in `out[l]` how many
-    /// there are and that wall's distance. Each prism is first tested against all the
-    /// block's rays at once by [`FramePrism::may_hit`] (a superset of the rays that hit it,
-    /// vectorisable); only those rays take the exact per-ray test, in the same order per
-    /// column as the one-column trace, so the hits are the same.
+    /// there are and that wall's distance. Each prism is tested against all the block's
+    /// rays at once — boxes exactly, lane by lane ([`FramePrism::box_lanes`]), cylinders by
+    /// a lane-wise filter ([`FramePrism::cylinder_may_hit`]) then the exact one-ray test —
+    /// and the hits are kept in the one-column trace's order, so they are the same.
     #[inline(always)]
     pub fn trace_block(
         &self,
@@ -331,7 +331,35 @@ impl ViewPrisms {
             }
             // SAFETY: entries index `self.prisms` (both are built together in `prepare`).
             let fp = unsafe { self.prisms.get_unchecked(e.index as usize) };
-            todo &= fp.may_hit(&dx, &dy, &t_term);
+            if !fp.is_cylinder {
+                // Boxes: every lane's exact hit at once.
+                let b = fp.box_lanes(&dx, &dy);
+                todo &= b.hit;
+                while todo != 0 {
+                    let l = todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    let (t_in, pi) = (b.t_in[l], fp.prism);
+                    if t_in > t_term[l] || (t_in == t_term[l] && pi > term[l]) {
+                        continue;
+                    }
+                    if fp.terminator {
+                        t_term[l] = t_in;
+                        term[l] = pi;
+                    }
+                    let hit = Hit {
+                        t_in,
+                        t_out: b.t_out[l],
+                        prism: pi,
+                        normal: Vec2::new(b.nx[l], b.ny[l]),
+                        u: b.u[l],
+                        width: b.width[l],
+                        grounded: fp.grounded,
+                    };
+                    insert_hit(&mut hits[l], &mut n[l], hit);
+                }
+                continue;
+            }
+            todo &= fp.cylinder_may_hit(&dx, &dy, &t_term);
             while todo != 0 {
                 let l = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
@@ -424,6 +452,18 @@ impl ViewPrisms {
     }
 }
 
+/// A box's hits by the rays of a block, lane by lane: bit `l` of `hit` set if ray `l` meets
+/// it ahead of the camera, with what [`FramePrism::intersect`] returns for that ray.
+struct BoxLanes {
+    hit: u32,
+    t_in: [f32; BLOCK],
+    t_out: [f32; BLOCK],
+    nx: [f32; BLOCK],
+    ny: [f32; BLOCK],
+    u: [f32; BLOCK],
+    width: [f32; BLOCK],
+}
+
 /// Sorted insert of `hit` into the first `*n` of `hits` by (distance, scene order), keeping
 /// the nearest [`MAX_HITS`].
 #[inline(always)]
@@ -447,49 +487,83 @@ fn insert_hit(hits: &mut [Hit; MAX_HITS], n: &mut usize, hit: Hit) {
 }
 
 impl FramePrism {
-    /// Bit `l` set for each ray `(dx[l], dy[l])` that may meet the prism ahead of the
-    /// camera nearer than `t_term[l]`: the entry and exit distances of [`Self::intersect`]
-    /// with the same float operations, lane by lane (so it vectorises), without its
-    /// rejection of rays parallel to a slab outside it; a ray it leaves out has no hit
-    /// that [`ViewPrisms::trace`] would keep (NaN distances are kept, for the exact test).
+    /// [`Self::intersect`] of a box for the rays `(dx[l], dy[l])`, with the same float
+    /// operations lane by lane (so it vectorises; the same bits: the block-trace test
+    /// compares them with the one-ray test).
     #[inline(always)]
-    fn may_hit(&self, dx: &[f32; BLOCK], dy: &[f32; BLOCK], t_term: &[f32; BLOCK]) -> u32 {
+    fn box_lanes(&self, dx: &[f32; BLOCK], dy: &[f32; BLOCK]) -> BoxLanes {
+        let ax = self.axis;
+        let (lo, h) = (self.lo, self.half);
+        let (slo, shi) = (self.slab_lo, self.slab_hi);
+        // Rays parallel to a slab miss unless the camera lies inside it.
+        let (out_x, out_y) = (lo.x.abs() > h.x, lo.y.abs() > h.y);
+        let mut b = BoxLanes {
+            hit: 0,
+            t_in: [0.0; BLOCK],
+            t_out: [0.0; BLOCK],
+            nx: [0.0; BLOCK],
+            ny: [0.0; BLOCK],
+            u: [0.0; BLOCK],
+            width: [0.0; BLOCK],
+        };
         let mut keep = [0u32; BLOCK];
-        if self.is_cylinder {
-            let (ox, oy, c) = (self.lo.x, self.lo.y, self.slab_lo.x);
-            for l in 0..BLOCK {
-                let (x, y) = (dx[l], dy[l]);
-                let a = x * x + y * y;
-                let b = ox * x + oy * y;
-                let disc = b * b - a * c;
-                let sq = disc.sqrt();
-                let inv_a = 1.0 / a;
-                let t_in = (-b - sq) * inv_a;
-                let t_out = (-b + sq) * inv_a;
-                let miss = (disc <= 0.0) | (t_out <= 0.0) | (t_in > t_term[l]);
-                keep[l] = !miss as u32;
-            }
-        } else {
-            let ax = self.axis;
-            let (slo, shi) = (self.slab_lo, self.slab_hi);
-            for l in 0..BLOCK {
-                let (x, y) = (dx[l], dy[l]);
-                let ldx = x * ax.x + y * ax.y;
-                let ldy = -x * ax.y + y * ax.x;
-                let (ix, iy) = (1.0 / ldx, 1.0 / ldy);
-                let (ax0, ax1) = (slo.x * ix, shi.x * ix);
-                let (ay0, ay1) = (slo.y * iy, shi.y * iy);
-                let px = ldx.abs() < 1e-9;
-                let py = ldy.abs() < 1e-9;
-                let tx0 = if px { f32::NEG_INFINITY } else { ax0.min(ax1) };
-                let tx1 = if px { f32::INFINITY } else { ax0.max(ax1) };
-                let ty0 = if py { f32::NEG_INFINITY } else { ay0.min(ay1) };
-                let ty1 = if py { f32::INFINITY } else { ay0.max(ay1) };
-                let t_in = tx0.max(ty0);
-                let t_out = tx1.min(ty1);
-                let miss = (t_out <= t_in) | (t_out <= 0.0) | (t_in > t_term[l]);
-                keep[l] = !miss as u32;
-            }
+        for l in 0..BLOCK {
+            let (x, y) = (dx[l], dy[l]);
+            let ldx = x * ax.x + y * ax.y;
+            let ldy = -x * ax.y + y * ax.x;
+            let px = ldx.abs() < 1e-9;
+            let py = ldy.abs() < 1e-9;
+            let (ix, iy) = (1.0 / ldx, 1.0 / ldy);
+            let (ax0, ax1) = (slo.x * ix, shi.x * ix);
+            let (ay0, ay1) = (slo.y * iy, shi.y * iy);
+            let tx0 = if px { f32::NEG_INFINITY } else { ax0.min(ax1) };
+            let tx1 = if px { f32::INFINITY } else { ax0.max(ax1) };
+            let ty0 = if py { f32::NEG_INFINITY } else { ay0.min(ay1) };
+            let ty1 = if py { f32::INFINITY } else { ay0.max(ay1) };
+            let t_in = tx0.max(ty0);
+            let t_out = tx1.min(ty1);
+            let miss = (px & out_x) | (py & out_y) | (t_out <= t_in) | (t_out <= 0.0);
+            keep[l] = !miss as u32;
+            let x_face = tx0 > ty0;
+            let nlx = if x_face { -ldx.signum() } else { 0.0 };
+            let nly = if x_face { 0.0 } else { -ldy.signum() };
+            b.u[l] = if x_face {
+                lo.y + t_in * ldy + h.y
+            } else {
+                lo.x + t_in * ldx + h.x
+            };
+            b.width[l] = if x_face { 2.0 * h.y } else { 2.0 * h.x };
+            b.nx[l] = ax.x * nlx - ax.y * nly;
+            b.ny[l] = ax.y * nlx + ax.x * nly;
+            b.t_in[l] = t_in;
+            b.t_out[l] = t_out;
+        }
+        for (l, &k) in keep.iter().enumerate() {
+            b.hit |= k << l;
+        }
+        b
+    }
+
+    /// Bit `l` set for each ray `(dx[l], dy[l])` that may meet the cylinder ahead of the
+    /// camera nearer than `t_term[l]`: the entry and exit distances of [`Self::intersect`]
+    /// with the same float operations, lane by lane (so it vectorises); a ray it leaves out
+    /// has no hit that [`ViewPrisms::trace`] would keep (NaN distances are kept, for the
+    /// exact test).
+    #[inline(always)]
+    fn cylinder_may_hit(&self, dx: &[f32; BLOCK], dy: &[f32; BLOCK], t_term: &[f32; BLOCK]) -> u32 {
+        let mut keep = [0u32; BLOCK];
+        let (ox, oy, c) = (self.lo.x, self.lo.y, self.slab_lo.x);
+        for l in 0..BLOCK {
+            let (x, y) = (dx[l], dy[l]);
+            let a = x * x + y * y;
+            let b = ox * x + oy * y;
+            let disc = b * b - a * c;
+            let sq = disc.sqrt();
+            let inv_a = 1.0 / a;
+            let t_in = (-b - sq) * inv_a;
+            let t_out = (-b + sq) * inv_a;
+            let miss = (disc <= 0.0) | (t_out <= 0.0) | (t_in > t_term[l]);
+            keep[l] = !miss as u32;
         }
         let mut bits = 0;
         for (l, &k) in keep.iter().enumerate() {
