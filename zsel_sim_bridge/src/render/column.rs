@@ -436,7 +436,8 @@ impl FaceRun {
 
     /// The plain-colour case four rows at a time with the same float ops lane-wise
     /// (`min`/`max` with the constant second, which is what SSE returns for NaN, as
-    /// `f32::min` and the saturating `as u8` do). Returns the rows written (a multiple of 4).
+    /// `f32::min` and the saturating `as u8` do). Returns the rows written: all of them if
+    /// there are at least 4 (the last vector may overlap the one before), else none.
     ///
     /// # Safety
     /// `out` and `v` must have the same length.
@@ -454,7 +455,9 @@ impl FaceRun {
         let (eye, t_in, one) = (c(self.eye), c(self.t_in), c(1.0));
         let (zero, max8) = (_mm_setzero_ps(), c(255.0));
         let mut i = 0;
-        while i + 4 <= n {
+        while i < n && n >= 4 {
+            // The last vector may overlap the one before (same pixels, same values).
+            i = i.min(n - 4);
             let z = _mm_add_ps(eye, _mm_mul_ps(_mm_loadu_ps(v.as_ptr().add(i)), t_in));
             let ao = if WALL {
                 let a = _mm_min_ps(_mm_add_ps(c(0.72), _mm_mul_ps(z, c(1.1))), one);

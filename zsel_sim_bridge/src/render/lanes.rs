@@ -4,8 +4,10 @@
 //! loop). Each kernel does the float operations of its scalar loop in the frame loop lane by
 //! lane, in the same order (no FMA; `min`/`max` with the bound second, which is what SSE
 //! returns for NaN, as `f32::min`/`max` do), so every build gives the same bytes. A kernel
-//! starts at pixel `from`, stops before a partial vector and returns where it stopped; the
-//! scalar loop finishes the span.
+//! starts at pixel `from` and returns where it stopped: at the span's end when the span
+//! holds at least one vector (the last vector may overlap the one before; each pixel
+//! depends on its own inputs only, so those pixels are rewritten with the same values),
+//! else at `from`, and the scalar loop finishes the span.
 
 /// Added before truncating to an integer, so truncation is the floor for coordinates above
 /// −2^20 (see `texture::floor_bounded`).
@@ -58,7 +60,10 @@ macro_rules! span_kernels {
             let vkf = splat_i(kf as i32);
             let (vt, vsem) = (splat(t), splat_i(sem_word as i32));
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let y = add(add(vj0, mul(load(v.as_ptr().add(i)), vdj)), voff);
                 let j = sub_i(cvtt(min(max(y, voff), vhi)), ioff);
                 store(out.as_mut_ptr().add(i), shade(gather(texels, j), vkf));
@@ -93,7 +98,10 @@ macro_rules! span_kernels {
             let (ioff, mu, mv) = (splat_i(OFF as i32), splat_i(tex.mask_u), splat_i(tex.mask_v));
             let (vct, one, zero) = (splat(ct), splat(1.0), splat(0.0));
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let vt = load(t.as_ptr().add(i));
                 let ao = min(add(splat(0.6), mul(sub(vct, vt), splat(1.2))), one);
                 let qx = add(vox, mul(vdx, vt));
@@ -128,7 +136,10 @@ macro_rules! span_kernels {
                 (splat(dz), splat(k_face), splat(1.0), splat(0.0), splat(255.0));
             let c = [splat(colour[0]), splat(colour[1]), splat(colour[2])];
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let t = mul(vdz, load(inv_v.as_ptr().add(i)));
                 let falloff = div(one, add(one, mul(mul(splat(0.012), t), t)));
                 let k = mul(vk, falloff);
@@ -160,7 +171,10 @@ macro_rules! span_kernels {
             let n = out.len().min(z.len()).min(FACE_CHUNK);
             let (vk0, one, zero, top) = (splat(k0), splat(1.0), splat(0.0), splat(255.0));
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let vz = load(z.as_ptr().add(i));
                 let ao = if wall {
                     let a = min(add(splat(0.72), mul(vz, splat(1.1))), one);
@@ -200,7 +214,10 @@ macro_rules! span_kernels {
             let (vdz, vk, one, zero, top) =
                 (splat(dz), splat(k_face), splat(1.0), splat(0.0), splat(255.0));
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let t = mul(vdz, load(inv_v.as_ptr().add(i)));
                 let falloff = div(one, add(one, mul(mul(splat(0.012), t), t)));
                 let k = mul(vk, falloff);
@@ -233,7 +250,10 @@ macro_rules! span_kernels {
             let (vtt, one, zero) = (splat(t_term), splat(1.0), splat(0.0));
             let colour = splat_i(packed as i32);
             let mut i = from;
-            while i + N <= n {
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
                 let vt = load(t.as_ptr().add(i));
                 let ao = min(add(splat(0.72), mul(sub(vtt, vt), splat(0.9))), one);
                 let kf = cvtt(max(mul(mul(load(k.as_ptr().add(i)), ao), splat(256.0)), zero));
