@@ -612,6 +612,31 @@ struct HitRows {
     top_rb: i32,
 }
 
+/// Sets a span's depths to `t` (lane kernels, scalar under 4).
+#[inline(always)]
+fn fill_depth<const AVX2: bool>(depth: &mut [f32], t: f32) {
+    let (p, n) = (depth.as_mut_ptr() as *mut u32, depth.len());
+    let done = run_lanes!(AVX2, fill_words(p, n, t.to_bits()));
+    depth[done..].fill(t);
+}
+
+/// Sets a span's semantic pixels to `sp` (lane kernels, scalar under 4).
+#[inline(always)]
+fn fill_sem<const AVX2: bool>(sem: &mut [SemanticPixel], sp: SemanticPixel) {
+    let (p, n) = (sem.as_mut_ptr() as *mut u32, sem.len());
+    let done = run_lanes!(AVX2, fill_words(p, n, sp.to_bits()));
+    sem[done..].fill(sp);
+}
+
+/// Copies a span's depths from `src` (lane kernels, scalar under 4).
+#[inline(always)]
+fn copy_depth<const AVX2: bool>(depth: &mut [f32], src: &[f32]) {
+    let n = depth.len().min(src.len());
+    let (p, q) = (depth.as_mut_ptr() as *mut u32, src.as_ptr() as *const u32);
+    let done = run_lanes!(AVX2, copy_words(p, q, n));
+    depth[done..n].copy_from_slice(&src[done..n]);
+}
+
 /// One column of the block scratch.
 struct ColumnOut<'a> {
     rgb: &'a mut [u32],
@@ -972,10 +997,10 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                             }
                         }
                         if DEPTH {
-                            depth_run.fill(t_in);
+                            fill_depth::<AVX2>(depth_run, t_in);
                         }
                         if SEM {
-                            sem_run.fill(sp);
+                            fill_sem::<AVX2>(sem_run, sp);
                         }
                     }
                 }
@@ -997,7 +1022,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         &mut face_buf,
                     );
                     if SEM {
-                        col.sem[r0..r1].fill(sp);
+                        fill_sem::<AVX2>(&mut col.sem[r0..r1], sp);
                     }
                 }
             }
@@ -1025,7 +1050,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                     }
                 }
                 if DEPTH {
-                    col.depth[r0..r1].copy_from_slice(ts);
+                    copy_depth::<AVX2>(&mut col.depth[r0..r1], ts);
                 }
                 if SEM {
                     // Stretches of rows over one room.
@@ -1035,7 +1060,7 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         // Distances grow down the ceiling rows.
                         let room_end = ceiling_rooms.end;
                         let end = row + 1 + row_t[row + 1..r1].partition_point(|&t| t < room_end);
-                        col.sem[row..end].fill(sem_of(0, CLASS_CEILING, room));
+                        fill_sem::<AVX2>(&mut col.sem[row..end], sem_of(0, CLASS_CEILING, room));
                         row = end;
                     }
                 }
@@ -1087,12 +1112,12 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         tex,
                     );
                     if SEM {
-                        col.sem[start..end].fill(sem_of(0, CLASS_FLOOR, room));
+                        fill_sem::<AVX2>(&mut col.sem[start..end], sem_of(0, CLASS_FLOOR, room));
                     }
                     end = start;
                 }
                 if DEPTH {
-                    col.depth[r0..r1].copy_from_slice(&row_t[r0..r1]);
+                    copy_depth::<AVX2>(&mut col.depth[r0..r1], &row_t[r0..r1]);
                 }
             }
         }

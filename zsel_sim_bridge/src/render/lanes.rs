@@ -232,6 +232,37 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Sets the `n` words at `dst` to `word` (depths or semantic pixels of a span).
+        ///
+        /// # Safety
+        /// As [`wall`]; `dst` must be writable for `n` words (no alignment needed).
+        $(#[$attr])*
+        pub unsafe fn fill_words(dst: *mut u32, n: usize, word: u32, from: usize) -> usize {
+            let v = splat_i(word as i32);
+            let mut i = from;
+            while i < n && n >= N {
+                i = i.min(n - N);
+                store(dst.add(i), v);
+                i += N;
+            }
+            i
+        }
+
+        /// Copies `n` words from `src` to `dst` (which do not overlap), bits unchanged.
+        ///
+        /// # Safety
+        /// As [`wall`]; `src` readable and `dst` writable for `n` words.
+        $(#[$attr])*
+        pub unsafe fn copy_words(dst: *mut u32, src: *const u32, n: usize, from: usize) -> usize {
+            let mut i = from;
+            while i < n && n >= N {
+                i = i.min(n - N);
+                store(dst.add(i), load_i(src.add(i)));
+                i += N;
+            }
+            i
+        }
+
         /// Plain-ceiling pixels: `packed` shaded by `(k·ao)·256` with
         /// `ao = min(0.72 + (t_term − t)·0.9, 1)` (darker toward the wall ahead).
         ///
@@ -291,6 +322,10 @@ pub(super) mod sse2 {
     #[inline(always)]
     unsafe fn store(p: *mut u32, x: I) {
         _mm_storeu_si128(p as *mut I, x)
+    }
+    #[inline(always)]
+    unsafe fn load_i(p: *const u32) -> I {
+        _mm_loadu_si128(p as *const I)
     }
     #[inline(always)]
     unsafe fn add(a: F, b: F) -> F {
@@ -393,6 +428,11 @@ pub(super) mod avx2 {
     #[inline]
     unsafe fn store(p: *mut u32, x: I) {
         _mm256_storeu_si256(p as *mut I, x)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load_i(p: *const u32) -> I {
+        _mm256_loadu_si256(p as *const I)
     }
     #[target_feature(enable = "avx2")]
     #[inline]
