@@ -54,7 +54,10 @@ pub fn uninit<T: Copy + Default>(n: usize) -> Vec<T> {
 /// Rows of `c` f32 channels (channels-last activations) → rows of `c2 ≥ c` bf16 channels, the
 /// extra channels zero (so bf16 pairs never straddle two pixels).
 pub fn rows_to_bf16(x: &[f32], c: usize, c2: usize) -> Vec<u16> {
-    debug_assert!(c2 >= c && c > 0 && x.len().is_multiple_of(c));
+    if c == 0 || x.is_empty() {
+        return Vec::new();
+    }
+    debug_assert!(c2 >= c && x.len().is_multiple_of(c));
     let rows = x.len() / c;
     // Every value is written below (pad channels included).
     let mut out = uninit(rows * c2);

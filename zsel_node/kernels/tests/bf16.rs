@@ -176,6 +176,21 @@ fn bf16_conv_matches_rounded_reference_and_f32_within_tolerance() {
     }
 }
 
+/// Degenerate shapes (empty batch, no input channels) give the f32 result in bf16 too.
+#[test]
+fn bf16_conv_handles_empty_shapes() {
+    for (n, cin) in [(0usize, 8usize), (2, 0)] {
+        let x = Tensor::zeros((n, 5, 5, cin), DType::F32, &Device::Cpu).unwrap();
+        let w = Tensor::ones((16, cin, 3, 3), DType::F32, &Device::Cpu).unwrap();
+        let (a, b) = (bf16_conv(&x, &w, 1, 1), f32_conv(&x, &w, 1, 1));
+        assert_eq!(a.dims(), b.dims());
+        assert_eq!(a.dims(), &[n, 5, 5, 16]);
+        if n > 0 {
+            assert_eq!(max_abs_diff(&a, &b), 0.0);
+        }
+    }
+}
+
 /// bf16 never touches convolutions that are differentiated: with bf16 requested, `Var` weights
 /// or an input that tracks gradients give exactly the f32 result.
 #[test]
