@@ -145,33 +145,6 @@ fn main() -> Result<()> {
         println!("BENCH ops.add_relu.32x32x32.b{n}.zsel {:.1} us", t * 1e6);
         let t = median(|| zsel_kernels::avg_pool2d(&xz, 3, 2, 1).map(|_| ()))?;
         println!("BENCH ops.avg_pool.32x32x32.b{n}.zsel {:.1} us", t * 1e6);
-        // ResNet9's input: scale by 1/255, normalise per channel, 4×4 space-to-depth — as
-        // three candle ops then ours, and fused.
-        let img = (Tensor::rand(0f32, 255., (n, 3, 128, 128), &dev)?).contiguous()?;
-        let mean = Tensor::from_vec(vec![0.4f32, 0.5, 0.45], (1, 3, 1, 1), &dev)?;
-        let inv_std = Tensor::from_vec(vec![4.0f32, 3.5, 3.8], (1, 3, 1, 1), &dev)?;
-        let t_ops = median(|| {
-            let x = (&img * (1.0 / 255.0))?
-                .broadcast_sub(&mean)?
-                .broadcast_mul(&inv_std)?;
-            zsel_kernels::space_to_depth(&x, 4).map(|_| ())
-        })?;
-        let (m, is) = (
-            mean.flatten_all()?.to_vec1::<f32>()?,
-            inv_std.flatten_all()?.to_vec1::<f32>()?,
-        );
-        let scale: Vec<f32> = is.iter().map(|s| s / 255.0).collect();
-        let shift: Vec<f32> = m.iter().zip(&is).map(|(m, s)| -m * s).collect();
-        let t_fused =
-            median(|| zsel_kernels::space_to_depth_affine(&img, 4, &scale, &shift).map(|_| ()))?;
-        println!(
-            "BENCH ops.input_norm_s2d.128.b{n}.candle_ops_then_zsel {:.1} us",
-            t_ops * 1e6
-        );
-        println!(
-            "BENCH ops.input_norm_s2d.128.b{n}.zsel_fused {:.1} us",
-            t_fused * 1e6
-        );
     }
     Ok(())
 }
