@@ -74,8 +74,9 @@ impl ConvGeom {
 /// bias) → [N, Ho, Wo, Cout], differentiable in both; numerics match `Tensor::conv2d`.
 ///
 /// Inference convolutions (plain weights, an input that tracks no gradient) run in the
-/// precision chosen in [`crate::precision`] (f32 unless bf16 is asked for); an unparsable
-/// `ZSEL_KERNELS_PRECISION` is then an error naming it.
+/// inference precision of [`crate::precision`], differentiated ones in its training precision
+/// (both f32 unless bf16 is asked for); an unparsable `ZSEL_KERNELS_PRECISION` /
+/// `ZSEL_KERNELS_TRAIN_PRECISION` is then an error naming it.
 pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<Tensor> {
     ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
     // Weights that cannot change under us (not a Var, not computed) may keep their packing.
