@@ -1,11 +1,15 @@
 //! The column renderer. With no pitch and a fixed eye height every image column is one ray
-//! on the floor plane: cast it through the frame's view lists ([`super::trace`]), collect
-//! prism hits sorted by distance (up to the first full-height wall), then fill each hit's rows front to back — its front
-//! face, and its top (below eye height) or underside (above) — and the rows left over with
-//! floor or ceiling. Shading: fixed directional light per face, distance falloff, and
-//! ambient-occlusion-like darkening where floor and walls meet. Long spans (room walls,
-//! floor, plain ceiling and one-colour horizontal faces) go through the lane kernels of
-//! [`super::lanes`].
+//! on the floor plane. Columns go in blocks of eight: the block's rays are cast together
+//! through the frame's view lists ([`super::trace`]), giving each column its prism hits
+//! sorted by distance (up to the first full-height wall). Per column, the rows, room and
+//! light of every hit are worked out first (independent per hit, so their divisions and
+//! room-grid loads overlap), then each hit's rows are filled front to back — its front face,
+//! and its top (below eye height) or underside (above) — and the rows left over with floor or
+//! ceiling. Shading: fixed directional light per face, distance falloff, and
+//! ambient-occlusion-like darkening where floor and walls meet. Spans go through the lane
+//! kernels of [`super::lanes`] (room walls, floor, plain ceiling, horizontal faces, shading of
+//! object faces from per-row texels, depth and semantic fills), which do each pixel's float
+//! operations exactly as the scalar code here, so every build writes the same bytes.
 
 use super::lanes::{run_lanes, FACE_CHUNK};
 use super::texture::Texture;

@@ -1,10 +1,12 @@
 //! Ray casting for the column renderer. Once per frame every prism in front of the camera is
 //! projected to the range of image columns it can cover and a lower bound on its depth, and
-//! listed, nearest bound first, in each block of columns it touches ([`ViewPrisms`]). A
-//! column's ray then tests only its block's prisms, in that order, and stops at the first
-//! whose depth bound lies beyond the nearest full-height wall already hit. The per-ray
-//! intersection does the same float operations as a direct ray–prism test (the parts that
-//! depend only on the camera position are computed once per frame), so hits are exact.
+//! listed, nearest bound first, in each block of columns it touches ([`ViewPrisms`]). The
+//! rays of a block are cast together ([`ViewPrisms::trace_block`]): each listed prism is
+//! tested against all eight at once, lane by lane, and each column keeps its hits in list
+//! order, stopping at the first prism whose depth bound lies beyond the nearest full-height
+//! wall it has hit. The intersection does the same float operations as a direct ray–prism
+//! test (the parts that depend only on the camera position are computed once per frame), so
+//! hits are exact; `ViewPrisms::trace`, one ray at a time, is the tests' reference.
 
 use super::transpose::BLOCK;
 use crate::scene::{Footprint, Rect};
@@ -289,7 +291,7 @@ impl ViewPrisms {
     }
 
     /// Casts the rays of the block of columns `c0..c0 + bw` (directions `d`, lanes from
-    /// `bw` on ignored): for each column, what [`ViewPrisms::trace`] gives it — `hits[l]`
+    /// `bw` on ignored): for each column, what `ViewPrisms::trace` gives it — `hits[l]`
     /// sorted by entry distance up to the first full-height wall, and in `out[l]` how many
     /// there are and that wall's distance. Each prism is tested against all the block's
     /// rays at once — boxes exactly, lane by lane ([`FramePrism::box_lanes`]), cylinders by
@@ -547,7 +549,7 @@ impl FramePrism {
     /// Bit `l` set for each ray `(dx[l], dy[l])` that may meet the cylinder ahead of the
     /// camera nearer than `t_term[l]`: the entry and exit distances of [`Self::intersect`]
     /// with the same float operations, lane by lane (so it vectorises); a ray it leaves out
-    /// has no hit that [`ViewPrisms::trace`] would keep (NaN distances are kept, for the
+    /// has no hit that `ViewPrisms::trace` would keep (NaN distances are kept, for the
     /// exact test).
     #[inline(always)]
     fn cylinder_may_hit(&self, dx: &[f32; BLOCK], dy: &[f32; BLOCK], t_term: &[f32; BLOCK]) -> u32 {
