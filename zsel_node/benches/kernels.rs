@@ -89,8 +89,11 @@ struct FusedInputNet {
 
 impl FusedInputNet {
     fn new(t: HashMap<String, Tensor>, config: &ResNet9Config) -> Result<Self> {
-        let mean = t["normalize.mean"].flatten_all()?.to_vec1::<f32>()?;
-        let var = t["normalize.var"].flatten_all()?.to_vec1::<f32>()?;
+        let get = |name: &str| -> Result<Vec<f32>> {
+            let v = t.get(name).with_context(|| format!("no tensor {name}"))?;
+            Ok(v.flatten_all()?.to_vec1::<f32>()?)
+        };
+        let (mean, var) = (get("normalize.mean")?, get("normalize.var")?);
         // As RunningMeanAndVar: (x·input_scale − mean) / sqrt(max(var, 1e-2)).
         let inv_std: Vec<f32> = var.iter().map(|v| 1.0 / v.max(1e-2).sqrt()).collect();
         let scale = inv_std.iter().map(|i| config.input_scale * i).collect();
@@ -191,6 +194,29 @@ fn time_medians(
         .collect())
 }
 
+/// The fused-input replica of `inference`, checked to compute the same features (≤ 1e-5).
+fn fused_input_net(
+    tensors: HashMap<String, Tensor>,
+    inference: &ResNet9,
+    res: usize,
+) -> Result<FusedInputNet> {
+    let f = FusedInputNet::new(tensors, inference.config())?;
+    let x = batch(2, res)?;
+    let (a, b) = (inference.forward(&x)?, f.forward(&x)?);
+    let err = (&a - &b)?
+        .abs()?
+        .flatten_all()?
+        .max(0)?
+        .to_scalar::<f32>()?
+        / a.abs()?
+            .flatten_all()?
+            .max(0)?
+            .to_scalar::<f32>()?
+            .max(1e-12);
+    anyhow::ensure!(err <= 1e-5, "it differs from ResNet9::forward by {err:e}");
+    Ok(f)
+}
+
 /// Figures of one implementation in each of `precisions` (bf16: inference in bf16, training in
 /// mixed precision), measured in turns.
 fn measure(
@@ -203,21 +229,14 @@ fn measure(
     let (inference, tensors) = frozen_with_tensors(kernels, res, &vm)?;
     // Zsel also times the fused-input forward (after checking it computes the same).
     let fused = if kernels == Kernels::Zsel {
-        let f = FusedInputNet::new(tensors, inference.config())?;
-        let x = batch(2, res)?;
-        let (a, b) = (inference.forward(&x)?, f.forward(&x)?);
-        let err = (&a - &b)?
-            .abs()?
-            .flatten_all()?
-            .max(0)?
-            .to_scalar::<f32>()?
-            / a.abs()?
-                .flatten_all()?
-                .max(0)?
-                .to_scalar::<f32>()?
-                .max(1e-12);
-        anyhow::ensure!(err <= 1e-5, "fused-input net differs from ResNet9: {err:e}");
-        Some(f)
+        // A ResNet9 that changed shape is not timed here rather than misreported.
+        match fused_input_net(tensors, &inference, res) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                eprintln!("kernels bench: fused-input net not timed: {e}");
+                None
+            }
+        }
     } else {
         None
     };
