@@ -11,17 +11,13 @@
 //! (on CPUs with AVX512-BF16; timed in turns with f32 in the zsel child, so load from other
 //! processes hits both alike) and training with mixed-precision convolutions, with their
 //! ratios to stock and to zsel f32, and the bf16-vs-f32 embedding cosine (worst image) of the bench
-//! network and the shipped model. The zsel child also times the same network written with
-//! zsel_kernels ops and its input normalisation fused into space-to-depth
-//! (`space_to_depth_affine`; checked to match `ResNet9::forward` first), to show what that
-//! change to `ResNet9` gains. Prints `BENCH <name> <value> <unit>` lines.
+//! network and the shipped model. Prints `BENCH <name> <value> <unit>` lines.
 //! `ZSEL_BENCH_QUICK=1` shortens every measurement (for smoke runs); `ZSEL_BENCH_SKIP_STOCK=1`
 //! times only ours (for profiling).
 
 use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
-use std::collections::HashMap;
 use std::time::{Duration, Instant};
 use zsel_kernels::{with_inference_precision, with_training_precision, Precision};
 use zsel_node::nn::{seeded_var_builder, Kernels, ResNet9, ResNet9Config};
@@ -49,15 +45,6 @@ fn network(kernels: Kernels, res: usize) -> Result<(ResNet9, VarMap)> {
 /// The same network with its weights as plain tensors, as loaded from a model file for inference
 /// (zsel_kernels then keeps packed weights across calls).
 fn frozen(kernels: Kernels, res: usize, vm: &VarMap) -> Result<ResNet9> {
-    Ok(frozen_with_tensors(kernels, res, vm)?.0)
-}
-
-/// [`frozen`], also returning its weight tensors by name.
-fn frozen_with_tensors(
-    kernels: Kernels,
-    res: usize,
-    vm: &VarMap,
-) -> Result<(ResNet9, HashMap<String, Tensor>)> {
     let tensors = vm
         .data()
         .lock()
@@ -65,97 +52,14 @@ fn frozen_with_tensors(
         .iter()
         // `detach` first: a copy of a Var's tensor would still record the Var as its source.
         .map(|(k, v)| Ok((k.clone(), v.as_tensor().detach().copy()?)))
-        .collect::<Result<HashMap<_, _>>>()?;
+        .collect::<Result<std::collections::HashMap<_, _>>>()?;
     let config = ResNet9Config {
         resolution: res,
         kernels,
         ..ResNet9Config::reference()
     };
-    let vb =
-        candle_nn::VarBuilder::from_tensors(tensors.clone(), candle_core::DType::F32, &Device::Cpu);
-    Ok((ResNet9::new(config, vb)?, tensors))
-}
-
-/// The reference ResNet9 forward written directly with zsel_kernels ops, with the input scaling
-/// and normalisation fused into the space-to-depth pass (`space_to_depth_affine`) instead of
-/// three candle ops: what `ResNet9::forward` with `Kernels::Zsel` would time with that change.
-/// Checked against `ResNet9::forward` before it is timed.
-struct FusedInputNet {
-    t: HashMap<String, Tensor>,
-    scale: Vec<f32>,
-    shift: Vec<f32>,
-    groups: usize,
-}
-
-impl FusedInputNet {
-    fn new(t: HashMap<String, Tensor>, config: &ResNet9Config) -> Result<Self> {
-        let get = |name: &str| -> Result<Vec<f32>> {
-            let v = t.get(name).with_context(|| format!("no tensor {name}"))?;
-            Ok(v.flatten_all()?.to_vec1::<f32>()?)
-        };
-        let (mean, var) = (get("normalize.mean")?, get("normalize.var")?);
-        // As RunningMeanAndVar: (x·input_scale − mean) / sqrt(max(var, 1e-2)).
-        let inv_std: Vec<f32> = var.iter().map(|v| 1.0 / v.max(1e-2).sqrt()).collect();
-        let scale = inv_std.iter().map(|i| config.input_scale * i).collect();
-        let shift = mean.iter().zip(&inv_std).map(|(m, i)| -m * i).collect();
-        Ok(FusedInputNet {
-            t,
-            scale,
-            shift,
-            groups: config.num_groups,
-        })
-    }
-
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        use zsel_kernels::{conv2d, group_norm, group_norm_add_relu};
-        let t = |name: String| -> Result<&Tensor> {
-            self.t
-                .get(&name)
-                .with_context(|| format!("no tensor {name}"))
-        };
-        let gn = |x: &Tensor, p: &str, groups: usize, relu: bool| -> Result<Tensor> {
-            let (w, b) = (t(format!("{p}.weight"))?, t(format!("{p}.bias"))?);
-            Ok(group_norm(x, w, b, groups, 1e-5, relu)?)
-        };
-        let g = self.groups;
-        let x = zsel_kernels::space_to_depth_affine(x, 4, &self.scale, &self.shift)?;
-        let mut x = gn(
-            &conv2d(&x, t("stem.conv.weight".into())?, 1, 0)?,
-            "stem.gn",
-            g,
-            true,
-        )?;
-        for i in 1..=4 {
-            let stride = if i == 1 { 1 } else { 2 };
-            let identity = match self.t.get(&format!("layer{i}.downsample.conv.weight")) {
-                Some(w) => {
-                    let pooled = if stride != 1 {
-                        zsel_kernels::avg_pool2d(&x, 3, stride, 1)?
-                    } else {
-                        x.clone()
-                    };
-                    gn(
-                        &conv2d(&pooled, w, 1, 0)?,
-                        &format!("layer{i}.downsample.gn"),
-                        g,
-                        false,
-                    )?
-                }
-                None => x.clone(),
-            };
-            let out = conv2d(&x, t(format!("layer{i}.conv1.weight"))?, stride, 1)?;
-            let out = gn(&out, &format!("layer{i}.gn1"), g, true)?;
-            let out = conv2d(&out, t(format!("layer{i}.conv2.weight"))?, 1, 1)?;
-            let (w, b) = (
-                t(format!("layer{i}.gn2.weight"))?,
-                t(format!("layer{i}.gn2.bias"))?,
-            );
-            x = group_norm_add_relu(&out, w, b, &identity, g, 1e-5)?;
-        }
-        let x = conv2d(&x, t("compression.conv.weight".into())?, 1, 1)?;
-        let x = gn(&x, "compression.gn", 1, true)?;
-        Ok(zsel_kernels::to_nchw(&x)?.flatten_from(1)?)
-    }
+    let vb = candle_nn::VarBuilder::from_tensors(tensors, candle_core::DType::F32, &Device::Cpu);
+    Ok(ResNet9::new(config, vb)?)
 }
 
 #[derive(Clone)]
@@ -194,29 +98,6 @@ fn time_medians(
         .collect())
 }
 
-/// The fused-input replica of `inference`, checked to compute the same features (≤ 1e-5).
-fn fused_input_net(
-    tensors: HashMap<String, Tensor>,
-    inference: &ResNet9,
-    res: usize,
-) -> Result<FusedInputNet> {
-    let f = FusedInputNet::new(tensors, inference.config())?;
-    let x = batch(2, res)?;
-    let (a, b) = (inference.forward(&x)?, f.forward(&x)?);
-    let err = (&a - &b)?
-        .abs()?
-        .flatten_all()?
-        .max(0)?
-        .to_scalar::<f32>()?
-        / a.abs()?
-            .flatten_all()?
-            .max(0)?
-            .to_scalar::<f32>()?
-            .max(1e-12);
-    anyhow::ensure!(err <= 1e-5, "it differs from ResNet9::forward by {err:e}");
-    Ok(f)
-}
-
 /// Figures of one implementation in each of `precisions` (bf16: inference in bf16, training in
 /// mixed precision), measured in turns.
 fn measure(
@@ -224,41 +105,22 @@ fn measure(
     res: usize,
     quick: bool,
     precisions: &[Precision],
-) -> Result<(Vec<Figures>, Vec<Figures>)> {
+) -> Result<Vec<Figures>> {
     let (net, vm) = network(kernels, res)?;
-    let (inference, tensors) = frozen_with_tensors(kernels, res, &vm)?;
-    // Zsel also times the fused-input forward (after checking it computes the same).
-    let fused = if kernels == Kernels::Zsel {
-        // A ResNet9 that changed shape is not timed here rather than misreported.
-        match fused_input_net(tensors, &inference, res) {
-            Ok(f) => Some(f),
-            Err(e) => {
-                eprintln!("kernels bench: fused-input net not timed: {e}");
-                None
-            }
-        }
-    } else {
-        None
-    };
+    let inference = frozen(kernels, res, &vm)?;
     let budget = Duration::from_secs_f64(if quick { 0.2 } else { 2.0 });
     let min = if quick { 2 } else { 5 };
     let fwd = |x: &Tensor| -> Result<Vec<f64>> {
-        let mut fs: Vec<Box<dyn FnMut() -> Result<()> + '_>> = Vec::new();
-        for &p in precisions {
-            let inference = &inference;
-            fs.push(Box::new(move || {
-                with_inference_precision(p, || inference.forward(x))?;
-                Ok(())
-            }));
-        }
-        if let Some(f) = &fused {
-            for &p in precisions {
-                fs.push(Box::new(move || {
-                    with_inference_precision(p, || f.forward(x))?;
+        let mut fs: Vec<Box<dyn FnMut() -> Result<()> + '_>> = precisions
+            .iter()
+            .map(|&p| {
+                let inference = &inference;
+                Box::new(move || {
+                    with_inference_precision(p, || inference.forward(x))?;
                     Ok(())
-                }));
-            }
-        }
+                }) as Box<dyn FnMut() -> Result<()>>
+            })
+            .collect();
         time_medians(min, budget, &mut fs)
     };
     let fwd_b1 = fwd(&batch(1, res)?)?;
@@ -296,22 +158,13 @@ fn measure(
             vec![None; precisions.len()]
         }
     };
-    let n = precisions.len();
-    let figs = (0..n)
+    Ok((0..precisions.len())
         .map(|i| Figures {
             fwd_b1_ms: fwd_b1[i] * 1e3,
             fwd_b16_ips: 16.0 / fwd_b16[i],
             train_b32_ips: train[i],
         })
-        .collect();
-    let fused_figs = (n..fwd_b1.len())
-        .map(|i| Figures {
-            fwd_b1_ms: fwd_b1[i] * 1e3,
-            fwd_b16_ips: 16.0 / fwd_b16[i],
-            train_b32_ips: None,
-        })
-        .collect();
-    Ok((figs, fused_figs))
+        .collect())
 }
 
 /// Seconds per training step at batch 32 (forward, loss, backward and the optimizer update)
@@ -469,9 +322,7 @@ fn shipped_model_bf16_agreement() -> Result<Option<f32>> {
 
 /// Runs one implementation in a child process (each with its own thread-pool settings) and
 /// parses the figures it prints; `bf16` runs inference in bf16 and training in mixed precision.
-/// Each figure set comes labelled by precision (`f32`, `bf16`), `fused-` prefixed for the
-/// fused-input net.
-fn run_child(kernels: Kernels) -> Result<Vec<(usize, String, Figures)>> {
+fn run_child(kernels: Kernels) -> Result<Vec<(usize, Precision, Figures)>> {
     let mut cmd = std::process::Command::new(std::env::current_exe()?);
     cmd.env(CHILD_ENV, kernels.name())
         .env_remove(zsel_kernels::PRECISION_ENV)
@@ -492,11 +343,11 @@ fn run_child(kernels: Kernels) -> Result<Vec<(usize, String, Figures)>> {
     let mut figs = Vec::new();
     for line in String::from_utf8(out.stdout)?.lines() {
         let v: Vec<&str> = line.split_whitespace().collect();
-        if let [res, label, b1, b16, train] = v[..] {
+        if let [res, precision, b1, b16, train] = v[..] {
             let train: f64 = train.parse()?;
             figs.push((
                 res.parse()?,
-                label.to_string(),
+                Precision::parse(precision)?,
                 Figures {
                     fwd_b1_ms: b1.parse()?,
                     fwd_b16_ips: b16.parse()?,
@@ -534,20 +385,13 @@ fn main() -> Result<()> {
             &[Precision::F32]
         };
         for res in RESOLUTIONS {
-            let (figs, fused) = measure(kernels, res, quick, precisions)?;
-            let labelled = precisions
+            for (p, f) in precisions
                 .iter()
-                .map(|p| p.name().to_string())
-                .zip(figs)
-                .chain(
-                    precisions
-                        .iter()
-                        .map(|p| format!("fused-{}", p.name()))
-                        .zip(fused),
-                );
-            for (label, f) in labelled {
+                .zip(measure(kernels, res, quick, precisions)?)
+            {
                 println!(
-                    "{res} {label} {} {} {}",
+                    "{res} {} {} {} {}",
+                    p.name(),
                     f.fwd_b1_ms,
                     f.fwd_b16_ips,
                     f.train_b32_ips.unwrap_or(f64::NAN)
@@ -600,21 +444,17 @@ fn main() -> Result<()> {
         run_child(Kernels::Stock)?
     };
     let zsel_all = run_child(Kernels::Zsel)?;
-    let of = |figs: &[(usize, String, Figures)], label: &str| -> Vec<(usize, Figures)> {
+    let of = |figs: &[(usize, Precision, Figures)], p: Precision| -> Vec<(usize, Figures)> {
         figs.iter()
-            .filter(|f| f.1 == label)
+            .filter(|f| f.1 == p)
             .map(|(r, _, f)| (*r, f.clone()))
             .collect()
     };
     let (stock, zsel, zsel_bf16) = (
-        of(&stock, "f32"),
-        of(&zsel_all, "f32"),
-        of(&zsel_all, "bf16"),
+        of(&stock, Precision::F32),
+        of(&zsel_all, Precision::F32),
+        of(&zsel_all, Precision::Bf16),
     );
-    let fused = [
-        ("zsel_fused_input", of(&zsel_all, "fused-f32")),
-        ("zsel_bf16_fused_input", of(&zsel_all, "fused-bf16")),
-    ];
     let nan = Figures {
         fwd_b1_ms: f64::NAN,
         fwd_b16_ips: f64::NAN,
@@ -660,33 +500,6 @@ fn main() -> Result<()> {
                     z.train_b32_ips.unwrap_or(f64::NAN),
                 );
                 prb("train.b32", "img/s", st, zt, bt, false);
-            }
-        }
-        // The same network with the input normalisation fused into space-to-depth, in the same
-        // precision: ratio to the ResNet9 forward it replicates.
-        for (name, figs) in &fused {
-            let base = if name.contains("bf16") {
-                zsel_bf16.iter().find(|(r, _)| r == res).map(|(_, f)| f)
-            } else {
-                Some(z)
-            };
-            if let (Some((_, f)), Some(base)) = (figs.iter().find(|(r, _)| r == res), base) {
-                println!(
-                    "BENCH kernels.resnet9.fwd.b1.{res}.{name} {:.3} ms",
-                    f.fwd_b1_ms
-                );
-                println!(
-                    "BENCH kernels.resnet9.fwd.b1.{res}.{name}.speedup_vs_unfused {:.2} x",
-                    base.fwd_b1_ms / f.fwd_b1_ms
-                );
-                println!(
-                    "BENCH kernels.resnet9.fwd.b16.{res}.{name} {:.3} img/s",
-                    f.fwd_b16_ips
-                );
-                println!(
-                    "BENCH kernels.resnet9.fwd.b16.{res}.{name}.speedup_vs_unfused {:.2} x",
-                    f.fwd_b16_ips / base.fwd_b16_ips
-                );
             }
         }
         match (s.train_b32_ips, z.train_b32_ips) {
