@@ -61,7 +61,7 @@ pub use precision::{
     training_precision_from_env, with_inference_precision, with_training_precision, Precision,
     PRECISION_ENV, TRAIN_PRECISION_ENV,
 };
-pub use space_to_depth::{space_to_depth, space_to_depth_affine};
+pub use space_to_depth::space_to_depth;
 
 use candle_core::{Result, Tensor};
 

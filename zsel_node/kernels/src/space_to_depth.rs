@@ -12,42 +12,11 @@ pub fn space_to_depth(x: &Tensor, block: usize) -> Result<Tensor> {
     if block == 0 || h % block != 0 || w % block != 0 {
         bail!("zsel space_to_depth: input {h}×{w} is not divisible by the block size {block}")
     }
-    x.apply_op1(SpaceToDepthOp {
-        b: block,
-        affine: None,
-    })
-}
-
-/// [`space_to_depth`] of the per-channel affine map `x·scale[c] + shift[c]` in one pass (e.g. an
-/// encoder's input scaling and normalisation, which stock candle ops do in three single-threaded
-/// passes); differentiable in `x`.
-pub fn space_to_depth_affine(
-    x: &Tensor,
-    block: usize,
-    scale: &[f32],
-    shift: &[f32],
-) -> Result<Tensor> {
-    let (_, c, h, w) = x.dims4()?;
-    if block == 0 || h % block != 0 || w % block != 0 {
-        bail!("zsel space_to_depth: input {h}×{w} is not divisible by the block size {block}")
-    }
-    if scale.len() != c || shift.len() != c {
-        bail!(
-            "zsel space_to_depth_affine: {c} input channels but {} scales and {} shifts",
-            scale.len(),
-            shift.len()
-        )
-    }
-    x.apply_op1(SpaceToDepthOp {
-        b: block,
-        affine: Some((scale.to_vec(), shift.to_vec())),
-    })
+    x.apply_op1(SpaceToDepthOp { b: block })
 }
 
 struct SpaceToDepthOp {
     b: usize,
-    /// Per-channel (scale, shift) applied to the input first.
-    affine: Option<(Vec<f32>, Vec<f32>)>,
 }
 
 /// Moves data between the NHWC input `big` and the NHWC output `small`, one output row (= `b`
@@ -102,23 +71,10 @@ impl CustomOp1 for SpaceToDepthOp {
                 for ch in 0..c {
                     for dy in 0..b {
                         let src = &x[((n * c + ch) * d.h + y * b + dy) * d.w..][..wo * b];
-                        match &self.affine {
-                            None => {
-                                for (ox, px) in src.chunks_exact(b).enumerate() {
-                                    let base = (ox * b + dy) * b * c + ch;
-                                    for (dx, &v) in px.iter().enumerate() {
-                                        o[base + dx * c] = v;
-                                    }
-                                }
-                            }
-                            Some((sc, sh)) => {
-                                let (a, s) = (sc[ch], sh[ch]);
-                                for (ox, px) in src.chunks_exact(b).enumerate() {
-                                    let base = (ox * b + dy) * b * c + ch;
-                                    for (dx, &v) in px.iter().enumerate() {
-                                        o[base + dx * c] = v * a + s;
-                                    }
-                                }
+                        for (ox, px) in src.chunks_exact(b).enumerate() {
+                            let base = (ox * b + dy) * b * c + ch;
+                            for (dx, &v) in px.iter().enumerate() {
+                                o[base + dx * c] = v;
                             }
                         }
                     }
@@ -128,12 +84,6 @@ impl CustomOp1 for SpaceToDepthOp {
         }
         let (x, d) = nchw_as_nhwc(data, l, self.name())?;
         let mut big = x.into_owned();
-        if let Some((sc, sh)) = &self.affine {
-            // NHWC: the channel of element i is i % C.
-            for (i, v) in big.iter_mut().enumerate() {
-                *v = *v * sc[i % d.c] + sh[i % d.c];
-            }
-        }
         let mut out = vec![0f32; d.len()];
         shuffle(&mut big, &mut out, d, b, true);
         Ok((CpuStorage::F32(out), out_shape(d)))
@@ -159,11 +109,6 @@ impl CustomOp1 for SpaceToDepthOp {
             let mut small = dy.into_owned();
             let mut dx = vec![0f32; d.len()];
             shuffle(&mut dx, &mut small, d, b, false);
-            if let Some((sc, _)) = &self.affine {
-                for (i, v) in dx.iter_mut().enumerate() {
-                    *v *= sc[i % c];
-                }
-            }
             Ok(dx)
         })?;
         // The input is NCHW-shaped: hand back the gradient as an NCHW view of NHWC data.

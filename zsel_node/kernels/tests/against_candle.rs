@@ -3,8 +3,7 @@
 
 use candle_core::{DType, Device, Module, Result, Tensor, Var};
 use zsel_kernels::{
-    add_relu, avg_pool2d, conv2d, group_norm, group_norm_add_relu, space_to_depth,
-    space_to_depth_affine, to_nchw, to_nhwc,
+    add_relu, avg_pool2d, conv2d, group_norm, group_norm_add_relu, space_to_depth, to_nchw, to_nhwc,
 };
 
 /// Small deterministic RNG (xorshift64*), so failures reproduce.
@@ -298,49 +297,6 @@ fn avg_pool_3x3_stride2_pad1_matches_stock_reference() {
             },
         );
     }
-}
-
-/// The fused input affine: `space_to_depth_affine(x, s, a, b)` equals stock `x·a + b` per
-/// channel followed by the reference reshape, forward and input gradient, for contiguous and
-/// strided inputs.
-#[test]
-fn space_to_depth_affine_matches_affine_then_reshape() {
-    let mut rng = Rng(19);
-    for case in 0..6 {
-        let (n, c) = (1 + rng.below(2), rng.pick(&[1, 3, 5]));
-        let (h, w) = (4 * (1 + rng.below(5)), 4 * (1 + rng.below(5)));
-        let x = rng.normal(&[n, c, h, w]).affine(100.0, 128.0).unwrap();
-        let scale: Vec<f32> = (0..c).map(|i| 0.004 + 0.001 * i as f32).collect();
-        let shift: Vec<f32> = (0..c).map(|i| -0.5 + 0.1 * i as f32).collect();
-        check(
-            &format!("case {case}: s2d affine n{n} c{c} {h}x{w}"),
-            &[x],
-            &mut rng,
-            |zsel, t| {
-                let x = if case % 2 == 1 {
-                    t[0].transpose(2, 3)?.contiguous()?.transpose(2, 3)?
-                } else {
-                    t[0].clone()
-                };
-                if zsel {
-                    to_nchw(&space_to_depth_affine(&x, 4, &scale, &shift)?)
-                } else {
-                    let a = Tensor::from_vec(scale.clone(), (1, c, 1, 1), &Device::Cpu)?;
-                    let b = Tensor::from_vec(shift.clone(), (1, c, 1, 1), &Device::Cpu)?;
-                    x.broadcast_mul(&a)?
-                        .broadcast_add(&b)?
-                        .reshape((n, c, h / 4, 4, w / 4, 4))?
-                        .permute((0, 3, 5, 1, 2, 4))?
-                        .reshape((n, c * 16, h / 4, w / 4))
-                }
-            },
-        );
-    }
-    let x = Tensor::zeros((1, 3, 8, 8), DType::F32, &Device::Cpu).unwrap();
-    let e = space_to_depth_affine(&x, 4, &[1.0; 2], &[0.0; 3])
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("3 input channels"), "{e}");
 }
 
 #[test]
