@@ -9,6 +9,10 @@
     model_dir: models/zsel-default
     # Encoder kernels: stock (candle's ops) or zsel (our AVX-512 kernels).
     kernels: stock
+    # Convolution precision of the zsel kernels: f32, or bf16 (AVX512-BF16 products with f32
+    # sums, ~1.4-1.5x faster; embeddings agree with f32 to cosine 0.99998; f32 without the
+    # instructions). Ignored by the stock kernels.
+    kernels_precision: f32
     # greedy (most probable action) or sampled (seeded draw); `ros2 param set` may change it.
     # The shipped weights were evaluated with sampled actions (MODEL_CARD.md).
     action_selection: sampled

@@ -18,6 +18,11 @@ pub struct Cli {
     /// Encoder kernels: candle's stock ops or zsel's own.
     #[arg(long, global = true, value_enum, default_value_t = KernelChoice::Stock)]
     pub kernels: KernelChoice,
+    /// Convolution precision of the zsel kernels, for inference and training: `f32`, or `bf16`
+    /// (AVX512-BF16 products, f32 sums; mixed precision in training). Default: f32, or what
+    /// ZSEL_KERNELS_PRECISION / ZSEL_KERNELS_TRAIN_PRECISION say.
+    #[arg(long, global = true)]
+    pub precision: Option<String>,
 }
 
 /// Which implementation the encoders' hot ops use.

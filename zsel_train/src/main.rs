@@ -14,6 +14,11 @@ fn main() {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     pipeline::set_threads(cli.threads)?;
+    if let Some(name) = &cli.precision {
+        let precision = zsel_kernels::Precision::parse(name)?;
+        zsel_kernels::set_inference_precision(precision);
+        zsel_kernels::set_training_precision(precision);
+    }
     let kernels = pipeline::kernels(cli.kernels);
     match cli.command {
         Command::Run(a) => pipeline::run_all(&a, kernels),

@@ -7,6 +7,7 @@ use crate::nn::Kernels;
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 use std::time::Duration;
+use zsel_kernels::Precision;
 use zsel_msgs::ros::{ParamDecl, ParamValue, Params};
 
 /// Parameter names (the keys of `params/zsel_node.yaml`).
@@ -15,6 +16,8 @@ pub mod names {
     pub const MODEL_DIR: &str = "model_dir";
     /// Encoder implementation: `stock` (candle) or `zsel` (our AVX-512 kernels).
     pub const KERNELS: &str = "kernels";
+    /// Convolution precision of the `zsel` kernels at inference: `f32` or `bf16`.
+    pub const KERNELS_PRECISION: &str = "kernels_precision";
     /// `greedy` or `sampled` (run time).
     pub const ACTION_SELECTION: &str = "action_selection";
     /// Seed of the sampler.
@@ -63,6 +66,13 @@ fn kernels_name(v: &ParamValue) -> std::result::Result<(), String> {
     }
 }
 
+fn precision_name(v: &ParamValue) -> std::result::Result<(), String> {
+    match v {
+        ParamValue::String(s) if Precision::parse(s).is_ok() => Ok(()),
+        v => Err(format!("must be \"f32\" or \"bf16\", got {v}")),
+    }
+}
+
 /// Parses a kernels name.
 pub fn parse_kernels(name: &str) -> Result<Kernels> {
     match name {
@@ -87,6 +97,12 @@ pub fn declarations() -> Vec<ParamDecl> {
             "encoder kernels: stock or zsel",
         )
         .checked(kernels_name),
+        ParamDecl::fixed(
+            KERNELS_PRECISION,
+            ParamValue::String("f32".into()),
+            "zsel kernels' convolution precision: f32 or bf16 (AVX512-BF16, else f32)",
+        )
+        .checked(precision_name),
         ParamDecl::runtime(
             ACTION_SELECTION,
             ParamValue::String("greedy".into()),
@@ -155,6 +171,8 @@ pub struct NavConfig {
     pub model_dir: PathBuf,
     /// Encoder kernels.
     pub kernels: Kernels,
+    /// Convolution precision of the zsel kernels.
+    pub precision: Precision,
     /// Initial action selection.
     pub selection: ActionSelection,
     /// Initially enabled.
@@ -183,6 +201,7 @@ impl NavConfig {
         Ok(NavConfig {
             model_dir: PathBuf::from(p.string(MODEL_DIR)),
             kernels: parse_kernels(p.string(KERNELS))?,
+            precision: Precision::parse(p.string(KERNELS_PRECISION))?,
             selection: selection(p.string(ACTION_SELECTION), p.integer(SAMPLE_SEED) as u64),
             enabled: p.bool(ENABLED),
             camera_timeout: Duration::from_secs_f64(p.double(CAMERA_TIMEOUT)),
@@ -225,6 +244,19 @@ mod tests {
         assert!(c.cmd_vel.is_none());
         assert!(c.enabled);
         assert_eq!(c.model_dir, PathBuf::from(DEFAULT_MODEL_DIR));
+        assert_eq!(c.precision, Precision::F32);
         Ok(())
+    }
+
+    #[test]
+    fn kernels_precision_accepts_f32_and_bf16_only() {
+        let decl = declarations()
+            .into_iter()
+            .find(|d| d.name == names::KERNELS_PRECISION)
+            .unwrap();
+        let check = |s: &str| precision_name(&ParamValue::String(s.into()));
+        assert!(check("f32").is_ok() && check("bf16").is_ok());
+        assert!(check("fp8").unwrap_err().contains("bf16"));
+        assert_eq!(decl.default, ParamValue::String("f32".into()));
     }
 }

@@ -92,6 +92,7 @@ pub fn load_agent(config: &NavConfig) -> Result<Agent> {
             dir.display()
         );
     }
+    zsel_kernels::set_inference_precision(config.precision);
     Agent::load(dir, config.kernels)
 }
 
