@@ -42,12 +42,12 @@ decoding:
   stop_threshold: null
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
-  steps: 1130496
+  steps: 2260992
   metrics:
-    imitation_env_steps: 1130496.0
-    imitation_hours: 1.4102226466730552
-    imitation_rounds: 23.0
+    imitation_env_steps: 2260992.0
+    imitation_hours: 2.864304423080277
+    imitation_rounds: 46.0
     pretrain_hours: 0.1395190012283334
     pretrain_images: 72000.0
     pretrain_steps: 1500.0
-  notes: exported from runs/zsel-default by zsel_train export; policy from the imitation checkpoint
+  notes: exported from runs/zsel-default by zsel_train export; policy from the imitation checkpoint; f_O trained with the policy, from the imitation checkpoint
