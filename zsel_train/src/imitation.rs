@@ -245,8 +245,8 @@ pub(crate) mod tests {
     use rand::SeedableRng;
     use zsel_node::nn::{seeded_var_builder, PolicyConfig, ResNet9Config, VisualEncoder};
 
-    /// A tiny frozen encoder and a small policy for loop tests.
-    pub(crate) fn tiny_nets() -> (VisualEncoder, Policy, VarMap) {
+    /// A tiny encoder (32×32 input, 16 features) over variables seeded by `seed`, with them.
+    fn tiny_encoder(seed: u64) -> (VisualEncoder, VarMap) {
         let cfg = ResNet9Config {
             resolution: 32,
             base_planes: 8,
@@ -254,9 +254,14 @@ pub(crate) mod tests {
             flat_size: 64,
             ..ResNet9Config::reference()
         };
-        let enc_vars = VarMap::new();
-        let enc =
-            VisualEncoder::new(cfg, 16, seeded_var_builder(&enc_vars, 11, &Device::Cpu)).unwrap();
+        let vars = VarMap::new();
+        let enc = VisualEncoder::new(cfg, 16, seeded_var_builder(&vars, seed, &Device::Cpu));
+        (enc.unwrap(), vars)
+    }
+
+    /// A tiny frozen encoder and a small policy for loop tests.
+    pub(crate) fn tiny_nets() -> (VisualEncoder, Policy, VarMap) {
+        let (enc, _) = tiny_encoder(11);
         let pol_vars = VarMap::new();
         let pcfg = PolicyConfig {
             embedding_size: 16,
@@ -383,18 +388,9 @@ pub(crate) mod tests {
         );
     }
 
-    /// Encoder and policy over variables, with the encoder's VarMap.
+    /// The encoder that the end-to-end tests train.
     fn trainable_encoder() -> (VisualEncoder, VarMap) {
-        let cfg = ResNet9Config {
-            resolution: 32,
-            base_planes: 8,
-            num_groups: 4,
-            flat_size: 64,
-            ..ResNet9Config::reference()
-        };
-        let vars = VarMap::new();
-        let enc = VisualEncoder::new(cfg, 16, seeded_var_builder(&vars, 21, &Device::Cpu)).unwrap();
-        (enc, vars)
+        tiny_encoder(21)
     }
 
     #[test]
