@@ -6,35 +6,12 @@ use zsel_kernels::{
     add_relu, avg_pool2d, conv2d, group_norm, group_norm_add_relu, space_to_depth, to_nchw, to_nhwc,
 };
 
-/// Small deterministic RNG (xorshift64*), so failures reproduce.
-struct Rng(u64);
+mod common;
+use common::Rng;
 
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
-        v[self.below(v.len())]
-    }
-    fn normal(&mut self, shape: &[usize]) -> Tensor {
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n)
-            .map(|_| {
-                let (a, b) = (
-                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
-                    (self.next() >> 11) as f64 / (1u64 << 53) as f64,
-                );
-                ((-2.0 * (a + 1e-12).ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()) as f32
-            })
-            .collect();
-        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
-    }
+/// N(0, 1) values (the tests here all draw unit-variance tensors).
+fn normal(rng: &mut Rng, shape: &[usize]) -> Tensor {
+    rng.normal(shape, 1.0)
 }
 
 /// Stock convolution in a form whose candle backward works for every shape: candle's conv2d
@@ -110,7 +87,7 @@ fn check(
     let (sv, so) = run(false);
     let (zv, zo) = run(true);
     assert_close(&format!("{what} forward"), &zo, &so);
-    let r = rng.normal(so.dims());
+    let r = normal(rng, so.dims());
     let sg = (&so * &r)
         .unwrap()
         .sum_all()
@@ -138,8 +115,8 @@ fn conv2d_matches_candle_on_random_shapes() {
         let stride = rng.pick(&[1, 2]);
         let pad = if k == 3 { rng.pick(&[0, 1]) } else { 0 };
         let (h, w) = (k + rng.below(14), k + rng.below(14));
-        let x = rng.normal(&[n, cin, h, w]);
-        let wt = (rng.normal(&[cout, cin, k, k]) * 0.2).unwrap();
+        let x = normal(&mut rng, &[n, cin, h, w]);
+        let wt = (normal(&mut rng, &[cout, cin, k, k]) * 0.2).unwrap();
         let what = format!("case {case}: conv2d n{n} {cin}->{cout} {h}x{w} k{k} s{stride} p{pad}");
         check(&what, &[x, wt], &mut rng, |zsel, t| {
             if zsel {
@@ -166,8 +143,8 @@ fn conv2d_matches_candle_on_resnet9_shapes() {
             (256, 32, 3, 1, 2),
             (64, 128, 1, 1, 4),
         ] {
-            let x = rng.normal(&[n, cin, side, side]);
-            let wt = (rng.normal(&[cout, cin, k, k]) * 0.05).unwrap();
+            let x = normal(&mut rng, &[n, cin, side, side]);
+            let wt = (normal(&mut rng, &[cout, cin, k, k]) * 0.05).unwrap();
             let what = format!("conv2d n{n} {cin}->{cout} {side}x{side} k{k} s{s}");
             check(&what, &[x, wt], &mut rng, |zsel, t| {
                 if zsel {
@@ -192,8 +169,8 @@ fn conv2d_with_plain_weights_matches_candle_on_small_maps() {
             (256, 32, 3, 1, 4),
             (64, 128, 1, 1, 4),
         ] {
-            let x = rng.normal(&[n, cin, side, side]);
-            let wt = (rng.normal(&[cout, cin, k, k]) * 0.05).unwrap();
+            let x = normal(&mut rng, &[n, cin, side, side]);
+            let wt = (normal(&mut rng, &[cout, cin, k, k]) * 0.05).unwrap();
             assert!(!wt.track_op());
             let stock = stock_conv(&x, &wt, s, k / 2).unwrap();
             let xz = to_nhwc(&x).unwrap();
@@ -219,9 +196,9 @@ fn group_norm_matches_candle_nn_with_and_without_relu() {
         let c = groups * rng.pick(&[1, 2, 4]);
         let (h, w) = (1 + rng.below(12), 1 + rng.below(12));
         let relu = case % 2 == 0;
-        let x = rng.normal(&[n, c, h, w]).affine(3.0, 0.5).unwrap();
-        let gamma = (rng.normal(&[c]) + 1.0).unwrap();
-        let beta = rng.normal(&[c]);
+        let x = normal(&mut rng, &[n, c, h, w]).affine(3.0, 0.5).unwrap();
+        let gamma = (normal(&mut rng, &[c]) + 1.0).unwrap();
+        let beta = normal(&mut rng, &[c]);
         let what = format!("case {case}: group_norm n{n} c{c} g{groups} {h}x{w} relu {relu}");
         check(&what, &[x, gamma, beta], &mut rng, |zsel, t| {
             if zsel {
@@ -254,10 +231,10 @@ fn group_norm_add_relu_matches_candle_nn_then_add_and_relu() {
         let groups = rng.pick(&[1, 2, 4, 16]);
         let c = groups * rng.pick(&[1, 2, 4]);
         let (h, w) = (1 + rng.below(12), 1 + rng.below(12));
-        let x = rng.normal(&[n, c, h, w]).affine(3.0, 0.5).unwrap();
-        let gamma = (rng.normal(&[c]) + 1.0).unwrap();
-        let beta = rng.normal(&[c]);
-        let res = rng.normal(&[n, c, h, w]);
+        let x = normal(&mut rng, &[n, c, h, w]).affine(3.0, 0.5).unwrap();
+        let gamma = (normal(&mut rng, &[c]) + 1.0).unwrap();
+        let beta = normal(&mut rng, &[c]);
+        let res = normal(&mut rng, &[n, c, h, w]);
         let what = format!("case {case}: group_norm_add_relu n{n} c{c} g{groups} {h}x{w}");
         check(&what, &[x, gamma, beta, res], &mut rng, |zsel, t| {
             if zsel {
@@ -283,7 +260,7 @@ fn avg_pool_3x3_stride2_pad1_matches_stock_reference() {
     for case in 0..8 {
         let (n, c) = (1 + rng.below(3), rng.pick(&[3, 16, 32]));
         let (h, w) = (2 + rng.below(15), 2 + rng.below(15));
-        let x = rng.normal(&[n, c, h, w]);
+        let x = normal(&mut rng, &[n, c, h, w]);
         check(
             &format!("case {case}: avg_pool n{n} c{c} {h}x{w}"),
             &[x],
@@ -305,7 +282,7 @@ fn space_to_depth_matches_reference_reshape() {
     for case in 0..6 {
         let (n, c) = (1 + rng.below(2), rng.pick(&[1, 3, 5]));
         let (h, w) = (4 * (1 + rng.below(5)), 4 * (1 + rng.below(5)));
-        let x = rng.normal(&[n, c, h, w]);
+        let x = normal(&mut rng, &[n, c, h, w]);
         check(
             &format!("case {case}: s2d n{n} c{c} {h}x{w}"),
             &[x],
@@ -333,7 +310,10 @@ fn space_to_depth_matches_reference_reshape() {
 #[test]
 fn add_relu_matches_stock() {
     let mut rng = Rng(11);
-    let (a, b) = (rng.normal(&[2, 16, 5, 7]), rng.normal(&[2, 16, 5, 7]));
+    let (a, b) = (
+        normal(&mut rng, &[2, 16, 5, 7]),
+        normal(&mut rng, &[2, 16, 5, 7]),
+    );
     check("add_relu", &[a, b], &mut rng, |zsel, t| {
         if zsel {
             to_nchw(&add_relu(&to_nhwc(&t[0])?, &to_nhwc(&t[1])?)?)
@@ -347,13 +327,13 @@ fn add_relu_matches_stock() {
 #[test]
 fn chained_block_matches_stock() {
     let mut rng = Rng(13);
-    let x = rng.normal(&[2, 3, 32, 32]);
-    let w0 = (rng.normal(&[32, 48, 1, 1]) * 0.2).unwrap();
-    let w1 = (rng.normal(&[64, 32, 3, 3]) * 0.1).unwrap();
-    let w2 = (rng.normal(&[64, 64, 3, 3]) * 0.1).unwrap();
-    let wd = (rng.normal(&[64, 32, 1, 1]) * 0.2).unwrap();
-    let g = (rng.normal(&[64]) + 1.0).unwrap();
-    let b = rng.normal(&[64]);
+    let x = normal(&mut rng, &[2, 3, 32, 32]);
+    let w0 = (normal(&mut rng, &[32, 48, 1, 1]) * 0.2).unwrap();
+    let w1 = (normal(&mut rng, &[64, 32, 3, 3]) * 0.1).unwrap();
+    let w2 = (normal(&mut rng, &[64, 64, 3, 3]) * 0.1).unwrap();
+    let wd = (normal(&mut rng, &[64, 32, 1, 1]) * 0.2).unwrap();
+    let g = (normal(&mut rng, &[64]) + 1.0).unwrap();
+    let b = normal(&mut rng, &[64]);
     check("block", &[x, w0, w1, w2, wd, g, b], &mut rng, |zsel, t| {
         let gn = |x: &Tensor, groups, relu| -> Result<Tensor> {
             let c = if zsel { x.dim(3)? } else { x.dim(1)? };
@@ -414,7 +394,7 @@ fn non_f32_input_is_an_error_not_a_panic() {
 fn fused_adamw_matches_candle_nn_adamw() {
     use candle_nn::Optimizer;
     let mut rng = Rng(17);
-    let init = rng.normal(&[3, 40_000]);
+    let init = normal(&mut rng, &[3, 40_000]);
     let params = candle_nn::ParamsAdamW {
         lr: 1e-2,
         weight_decay: 0.1,
@@ -427,7 +407,7 @@ fn fused_adamw_matches_candle_nn_adamw() {
     let mut stock = candle_nn::AdamW::new(vec![a.clone()], params.clone()).unwrap();
     let mut ours = zsel_kernels::AdamW::new(vec![b.clone()], params).unwrap();
     for _ in 0..5 {
-        let target = rng.normal(&[3, 40_000]);
+        let target = normal(&mut rng, &[3, 40_000]);
         stock
             .backward_step(
                 &(a.as_tensor() - &target)
@@ -465,8 +445,11 @@ fn fused_adamw_matches_candle_nn_adamw() {
 #[test]
 fn conv2d_weight_cache_follows_in_place_updates() {
     let mut rng = Rng(23);
-    let x = rng.normal(&[2, 16, 9, 9]);
-    let (w0, w1) = (rng.normal(&[32, 16, 3, 3]), rng.normal(&[32, 16, 3, 3]));
+    let x = normal(&mut rng, &[2, 16, 9, 9]);
+    let (w0, w1) = (
+        normal(&mut rng, &[32, 16, 3, 3]),
+        normal(&mut rng, &[32, 16, 3, 3]),
+    );
     let var = Var::from_tensor(&w0).unwrap();
     let shared = var.as_detached_tensor();
     let xs = to_nhwc(&x).unwrap();
