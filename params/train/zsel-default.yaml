@@ -28,7 +28,7 @@ imitation:
   # values hold (a resumed round starts with an empty aggregation buffer).
   num_envs: 16
   steps_per_round: 49152
-  rounds: 60
+  rounds: 120
   beta: 0.5
   beta_decay: 1.0       # rounds 1-12 of session 2 halved beta each round (decay 0.5); from
                         # round 13 on the oracle stays in the loop half of the time

@@ -17,6 +17,9 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use zsel_msgs::{GoalLabel, GoalModality};
 
+mod decoding;
+pub use decoding::{check_threshold, Decoding};
+
 /// The manifest's file name inside a model directory.
 pub const MANIFEST_FILE: &str = "manifest.yaml";
 /// Where the node and the demo look for weights by default (relative to the repository root).
@@ -150,14 +153,6 @@ pub struct Manifest {
     pub provenance: Provenance,
 }
 
-/// Decoding settings that belong to the weights (chosen on validation houses by the trainer).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default, deny_unknown_fields)]
-pub struct Decoding {
-    /// STOP only when its probability reaches this (None: plain greedy / sampling).
-    pub stop_threshold: Option<f32>,
-}
-
 impl Manifest {
     /// A manifest for the reference architecture at `resolution` with every modality, files
     /// named `observation.safetensors`, `policy.safetensors`, `goal_<modality>.safetensors`.
@@ -219,7 +214,15 @@ impl Manifest {
             GoalModality::parse(m).with_context(|| format!("goal_encoders key {m:?}"))?;
         }
         self.labels()?;
+        self.decoding.check()?;
         Ok(())
+    }
+
+    /// Writes the manifest alone into `dir` (atomically), e.g. after decoding was calibrated.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let text = serde_yaml::to_string(self)?;
+        write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
+            .with_context(|| format!("writing {}", dir.join(MANIFEST_FILE).display()))
     }
 
     /// The label vocabulary parsed.
@@ -434,8 +437,7 @@ impl Model {
             };
             save_vars(&part.vars, &dir.join(file), storage)?;
         }
-        let text = serde_yaml::to_string(&manifest)?;
-        write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
+        manifest.write(dir)
     }
 }
 

@@ -103,6 +103,31 @@ pub enum Command {
         #[arg(long)]
         stop_threshold: Option<f32>,
     },
+    /// Choose each goal modality's STOP threshold on validation houses: evaluate the frozen
+    /// agent (sampled) once per candidate, keep per modality the best mean success.
+    CalibrateStop {
+        /// The model folder.
+        #[arg(long, default_value = "models/zsel-default")]
+        model: PathBuf,
+        /// Scenes (use validation houses: the choice must not see the test split).
+        #[command(flatten)]
+        scenes: SceneArgs,
+        /// Episodes per task/modality cell and seed.
+        #[arg(long, default_value_t = 30)]
+        episodes: usize,
+        /// Evaluation seeds.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// Candidate thresholds, `none` for no threshold.
+        #[arg(long, default_value = "none,0.2,0.3,0.4,0.5")]
+        thresholds: String,
+        /// Output stem: writes STEM.md and STEM.json.
+        #[arg(long, default_value = "stop_sweep")]
+        out: PathBuf,
+        /// Write the chosen thresholds into the model's manifest (`decoding`).
+        #[arg(long)]
+        write: bool,
+    },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {
         /// The run folder.

@@ -373,7 +373,11 @@ pub fn summarize(seed: u64, metrics: &[EpisodeMetrics]) -> SeedResult {
     }
 }
 
-/// Evaluates every cell for every agent kind with `agent_for(modality)` giving the ZSEL agent.
+/// Every agent of the table: ZSEL with the random floor and the oracle ceiling.
+pub const ALL_AGENTS: [AgentKind; 3] = [AgentKind::Zsel, AgentKind::Random, AgentKind::Oracle];
+
+/// Evaluates every cell for every agent kind in `kinds`, with `agent_for(modality)` giving the
+/// ZSEL agent.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate<'a>(
     cells: &[EvalCell],
@@ -381,6 +385,7 @@ pub fn evaluate<'a>(
     episodes: usize,
     seeds: u64,
     res: usize,
+    kinds: &[AgentKind],
     agent_for: &dyn Fn(GoalModality) -> Result<Option<EvalAgent<'a>>>,
     log: &dyn Fn(&str),
 ) -> Result<Vec<ResultRow>> {
@@ -388,7 +393,7 @@ pub fn evaluate<'a>(
     let mut rows = Vec::new();
     for cell in cells {
         let agent = agent_for(cell.modality)?;
-        for kind in [AgentKind::Zsel, AgentKind::Random, AgentKind::Oracle] {
+        for &kind in kinds {
             if kind == AgentKind::Zsel && agent.is_none() {
                 log(&format!(
                     "{} {}: no {} encoder in the model; skipped",

@@ -3,6 +3,7 @@
 //! over frozen embeddings, distils one goal encoder per modality, evaluates zero-shot transfer,
 //! and exports the shipped weights. Every stage checkpoints atomically and resumes.
 
+pub mod calibrate_stop;
 pub mod checkpoint;
 pub mod cli;
 pub mod collect;

@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use zsel_train::cli::{Cli, Command};
-use zsel_train::pipeline;
+use zsel_train::{calibrate_stop, pipeline};
 
 fn main() {
     let cli = Cli::parse();
@@ -52,6 +52,24 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             f16,
             stop_threshold,
         } => pipeline::run_export(&run_dir, &out, f16, stop_threshold, kernels),
+        Command::CalibrateStop {
+            model,
+            scenes,
+            episodes,
+            seeds,
+            thresholds,
+            out,
+            write,
+        } => calibrate_stop::run_calibrate_stop(
+            &model,
+            &scenes,
+            episodes,
+            seeds,
+            &calibrate_stop::parse_candidates(&thresholds)?,
+            &out,
+            write,
+            kernels,
+        ),
         Command::Curves { run_dir } => pipeline::redraw_curves(&run_dir),
         Command::Status { run_dir } => pipeline::print_status(&run_dir),
     }

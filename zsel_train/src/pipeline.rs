@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
-use zsel_node::model_files::{Manifest, Model, Part, Storage, MANIFEST_FILE};
+use zsel_node::model_files::{check_threshold, Manifest, Model, Part, Storage, MANIFEST_FILE};
 use zsel_node::nn::{Kernels, VisualEncoder};
 use zsel_sim_bridge::goal::SketchBank;
 use zsel_sim_bridge::scene::{scene_seeds, SceneSplit};
@@ -23,7 +23,7 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::encode_images;
-use crate::eval::{default_cells, evaluate, EvalAgent, SceneSet};
+use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, SceneSet, ALL_AGENTS};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::report::EvalReport;
@@ -63,7 +63,8 @@ pub fn kernels(choice: KernelChoice) -> Kernels {
     }
 }
 
-fn log(msg: &str) {
+/// A timestamped progress line on stderr.
+pub fn log(msg: &str) {
     eprintln!("[{}] {msg}", timestamp());
 }
 
@@ -732,6 +733,92 @@ pub fn print_status(run_dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// A model loaded frozen for evaluation, with the scenes it is evaluated on.
+pub struct EvalSetup {
+    /// The model.
+    pub model: Model,
+    /// The scenes (unhealthy houses dropped).
+    pub scenes: SceneSet,
+}
+
+impl EvalSetup {
+    /// Loads `model_path` frozen and resolves `scenes`.
+    pub fn load(model_path: &Path, scenes: &SceneArgs, kernels: Kernels) -> Result<Self> {
+        let mut model = Model::load(model_path, kernels, &Device::Cpu)?;
+        model.freeze(kernels, &Device::Cpu)?;
+        let mut set = SceneSet::parse(
+            &scenes.split,
+            scenes.scene_seeds.as_deref(),
+            scenes.max_houses,
+        )?;
+        set.seeds = crate::sim_views::healthy_seeds(&set.seeds);
+        if scenes.scene_seeds.is_none() && scenes.split == "train" {
+            log("warning: evaluating on training houses");
+        }
+        Ok(EvalSetup { model, scenes: set })
+    }
+
+    /// The ZSEL agent for goals of modality `m` (None when the model has no encoder for it),
+    /// decoding with STOP threshold `stop_threshold(m)`.
+    pub fn agent_for(
+        &self,
+        m: GoalModality,
+        sample: bool,
+        stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
+    ) -> Option<EvalAgent<'_>> {
+        self.model
+            .goal_encoders
+            .get(&m)
+            .map(
+                |p: &Part<Box<dyn zsel_node::goal::GoalEncoder>>| EvalAgent {
+                    observation: &self.model.observation.net,
+                    policy: &self.model.policy.net,
+                    goal_encoder: p.net.as_ref(),
+                    sample,
+                    stop_threshold: stop_threshold(m),
+                },
+            )
+    }
+
+    /// The model's input resolution.
+    pub fn resolution(&self) -> usize {
+        self.model.manifest.architecture.resolution
+    }
+}
+
+/// The goal modalities of `cells`, each once, in table order.
+pub fn cell_modalities(cells: &[EvalCell]) -> Vec<GoalModality> {
+    let mut modalities = Vec::new();
+    for c in cells {
+        if !modalities.contains(&c.modality) {
+            modalities.push(c.modality);
+        }
+    }
+    modalities
+}
+
+/// How actions are chosen, in words, for a report: `sampled` / `greedy` and the STOP threshold
+/// of each modality in `modalities`.
+pub fn describe_decoding(
+    sample: bool,
+    modalities: &[GoalModality],
+    stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
+) -> String {
+    let mode = if sample { "sampled" } else { "greedy" };
+    let thresholds: Vec<String> = modalities
+        .iter()
+        .filter_map(|&m| stop_threshold(m).map(|t| format!("{} {t}", m.name())))
+        .collect();
+    if thresholds.is_empty() {
+        mode.to_string()
+    } else {
+        format!(
+            "{mode}, STOP when its probability reaches the modality's threshold ({}; none for the others)",
+            thresholds.join(", ")
+        )
+    }
+}
+
 /// `zsel_train eval`.
 #[allow(clippy::too_many_arguments)]
 pub fn run_eval(
@@ -745,46 +832,36 @@ pub fn run_eval(
     stop_threshold: Option<f32>,
     kernels: Kernels,
 ) -> Result<()> {
-    let mut model = Model::load(model_path, kernels, &Device::Cpu)?;
-    model.freeze(kernels, &Device::Cpu)?;
-    let stop_threshold = match stop_threshold.or(model.manifest.decoding.stop_threshold) {
-        Some(t) if t >= 1.0 => None,
-        t => t,
-    };
-    let mut set = SceneSet::parse(
-        &scenes.split,
-        scenes.scene_seeds.as_deref(),
-        scenes.max_houses,
-    )?;
-    set.seeds = crate::sim_views::healthy_seeds(&set.seeds);
-    if scenes.scene_seeds.is_none() && scenes.split == "train" {
-        log("warning: evaluating on training houses");
+    let setup = EvalSetup::load(model_path, scenes, kernels)?;
+    if let Some(t) = stop_threshold {
+        check_threshold(Some(t.min(1.0))).context("--stop-threshold")?;
     }
+    // The command line overrides every modality's threshold (1 or more: none); else the manifest.
+    let decoding = &setup.model.manifest.decoding;
+    let threshold = |m: GoalModality| match stop_threshold {
+        Some(t) if t >= 1.0 => None,
+        Some(t) => Some(t),
+        None => decoding.stop_threshold_for(m),
+    };
     let cells = default_cells(tasks)?;
-    let res = model.manifest.architecture.resolution;
-    let agent_for =
-        |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
-            Ok(model.goal_encoders.get(&m).map(
-                |p: &Part<Box<dyn zsel_node::goal::GoalEncoder>>| EvalAgent {
-                    observation: &model.observation.net,
-                    policy: &model.policy.net,
-                    goal_encoder: p.net.as_ref(),
-                    sample,
-                    stop_threshold,
-                },
-            ))
-        };
-    let rows = evaluate(&cells, &set, episodes, seeds, res, &agent_for, &log)?;
+    let agent_for = |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
+        Ok(setup.agent_for(m, sample, &threshold))
+    };
+    let rows = evaluate(
+        &cells,
+        &setup.scenes,
+        episodes,
+        seeds,
+        setup.resolution(),
+        &ALL_AGENTS,
+        &agent_for,
+        &log,
+    )?;
+    let modalities = cell_modalities(&cells);
     let report = EvalReport {
-        scenes: set.description.clone(),
+        scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
-        decoding: format!(
-            "{}{}",
-            if sample { "sampled" } else { "greedy" },
-            stop_threshold
-                .map(|t| format!(", STOP when its probability ≥ {t}"))
-                .unwrap_or_default()
-        ),
+        decoding: describe_decoding(sample, &modalities, &threshold),
         rows,
     };
     let (md, json) = report.write(out)?;

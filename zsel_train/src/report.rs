@@ -189,7 +189,7 @@ impl EvalReport {
 
 /// `stem` with `suffix` appended (not `with_extension`, which would eat a dotted stem such as
 /// `results_t0.3`).
-fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
+pub fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
     let mut s = stem.as_os_str().to_os_string();
     s.push(suffix);
     PathBuf::from(s)

@@ -6,7 +6,7 @@ use super::selection::select_action;
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder};
-use crate::model_files::Model;
+use crate::model_files::{Decoding, Model};
 use crate::nn::categorical::probabilities;
 use crate::nn::{Policy, SplitMix64, VisualEncoder, NUM_ACTIONS};
 use anyhow::{bail, Context, Result};
@@ -30,7 +30,7 @@ pub struct BatchAgent {
     goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
-    stop_threshold: Option<f32>,
+    decoding: Decoding,
     rng: SplitMix64,
     device: Device,
 }
@@ -62,7 +62,7 @@ impl BatchAgent {
                 .collect(),
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
-            stop_threshold: None,
+            decoding: Decoding::default(),
             rng: SplitMix64::new(0),
             device: Device::Cpu,
         })
@@ -71,21 +71,27 @@ impl BatchAgent {
     /// A batch agent from every part of a model.
     pub fn from_model(model: Model, num_envs: usize) -> Result<Self> {
         let encoders = model.goal_encoders.into_values().map(|p| p.net);
-        let stop_threshold = model.manifest.decoding.stop_threshold;
+        let decoding = model.manifest.decoding.clone();
         let mut agent =
             BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
-        agent.set_stop_threshold(stop_threshold);
+        agent.set_decoding(decoding);
         Ok(agent)
     }
 
-    /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling).
+    /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling), for
+    /// goals of every modality.
     pub fn set_stop_threshold(&mut self, threshold: Option<f32>) {
-        self.stop_threshold = threshold;
+        self.decoding = Decoding::uniform(threshold);
     }
 
-    /// The STOP threshold in use.
-    pub fn stop_threshold(&self) -> Option<f32> {
-        self.stop_threshold
+    /// Decodes with `decoding`'s per-modality STOP thresholds (a model's manifest holds them).
+    pub fn set_decoding(&mut self, decoding: Decoding) {
+        self.decoding = decoding;
+    }
+
+    /// The decoding in use.
+    pub fn decoding(&self) -> &Decoding {
+        &self.decoding
     }
 
     /// Number of environments.
@@ -253,14 +259,15 @@ impl BatchAgent {
             bail!("the policy produced non-finite outputs (probabilities {probs:?}, values {values:?})")
         }
         let mut steps = Vec::with_capacity(n);
-        for (i, p) in probs.iter().enumerate() {
+        for (i, (p, e)) in probs.iter().zip(&episodes).enumerate() {
             let mut probabilities = [0f32; NUM_ACTIONS];
             probabilities.copy_from_slice(p);
             let u = match self.selection {
                 ActionSelection::Greedy => 0.0,
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
-            let id = select_action(&probabilities, self.selection, self.stop_threshold, u);
+            let threshold = self.decoding.stop_threshold_for(e.modality);
+            let id = select_action(&probabilities, self.selection, threshold, u);
             let action = Action::from_id(id as u8).expect("the policy has one output per action");
             steps.push(AgentStep {
                 action,
@@ -331,6 +338,33 @@ mod tests {
             }
         }
         assert_eq!(batch.episode_steps(1), 2);
+        Ok(())
+    }
+
+    #[test]
+    fn each_goal_is_decoded_with_its_modalitys_stop_threshold() -> Result<()> {
+        // Threshold 0 always STOPs; the default (none, greedy) of a fresh policy does not here.
+        let mut m = model();
+        m.manifest
+            .decoding
+            .set_stop_threshold_for(GoalModality::Image, Some(0.0));
+        let mut batch = BatchAgent::from_model(m, 2)?;
+        assert_eq!(
+            batch.decoding().stop_threshold_for(GoalModality::Label),
+            None
+        );
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        for t in 0..3 {
+            let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
+            assert_eq!(got[0].action, Action::Stop, "t {t}");
+            let greedy = select_action(&got[1].probabilities, ActionSelection::Greedy, None, 0.0);
+            assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
+        }
+        batch.set_stop_threshold(None);
+        let got = batch.step(&[frame(7), frame(8)])?;
+        let greedy = select_action(&got[0].probabilities, ActionSelection::Greedy, None, 0.0);
+        assert_eq!(got[0].action.id() as usize, greedy);
         Ok(())
     }
 

@@ -103,6 +103,11 @@ impl Agent {
         self.inner.set_stop_threshold(threshold)
     }
 
+    /// Decodes with `decoding`'s per-modality STOP thresholds.
+    pub fn set_decoding(&mut self, decoding: crate::model_files::Decoding) {
+        self.inner.set_decoding(decoding)
+    }
+
     /// The model resolution frames are resized to.
     pub fn resolution(&self) -> usize {
         self.inner.resolution()

@@ -1,0 +1,107 @@
+//! How a model's action distribution is turned into actions, stored with the weights. An
+//! imitation-trained policy puts a few percent of probability on STOP wherever it is unsure, and
+//! how sure it gets near a goal depends on how sharp the goal's embedding is: an image goal pushes
+//! STOP far higher than a sketch does. So the STOP threshold is chosen per goal modality on
+//! validation houses (`zsel_train calibrate-stop`) and the node and the evaluation both read it here.
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use zsel_msgs::GoalModality;
+
+/// Decoding settings that belong to the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Decoding {
+    /// STOP only when its probability reaches this (None: plain greedy / sampling), for every
+    /// modality not listed in `stop_threshold_by_modality`.
+    pub stop_threshold: Option<f32>,
+    /// Modality name → its own threshold (`null`: none for that modality), overriding
+    /// `stop_threshold`.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub stop_threshold_by_modality: BTreeMap<String, Option<f32>>,
+}
+
+impl Decoding {
+    /// The same threshold (or none) for every modality.
+    pub fn uniform(stop_threshold: Option<f32>) -> Self {
+        Decoding {
+            stop_threshold,
+            stop_threshold_by_modality: BTreeMap::new(),
+        }
+    }
+
+    /// The STOP threshold goals of `modality` are decoded with.
+    pub fn stop_threshold_for(&self, modality: GoalModality) -> Option<f32> {
+        self.stop_threshold_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(self.stop_threshold, |(_, t)| *t)
+    }
+
+    /// Sets `modality`'s own threshold (None: no threshold for it).
+    pub fn set_stop_threshold_for(&mut self, modality: GoalModality, threshold: Option<f32>) {
+        self.stop_threshold_by_modality
+            .insert(modality.name().to_string(), threshold);
+    }
+
+    /// Checks modality names and that every threshold is a probability.
+    pub fn check(&self) -> Result<()> {
+        check_threshold(self.stop_threshold).context("decoding.stop_threshold")?;
+        for (m, t) in &self.stop_threshold_by_modality {
+            GoalModality::parse(m)
+                .with_context(|| format!("decoding.stop_threshold_by_modality key {m:?}"))?;
+            check_threshold(*t)
+                .with_context(|| format!("decoding.stop_threshold_by_modality.{m}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// A threshold must lie in [0, 1] (1 means STOP only at certainty).
+pub fn check_threshold(threshold: Option<f32>) -> Result<()> {
+    match threshold {
+        Some(t) if !(0.0..=1.0).contains(&t) => bail!("{t} is not a probability in [0, 1]"),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_modality_override_wins_over_the_default_and_null_turns_it_off() {
+        let text =
+            "stop_threshold: 0.4\nstop_threshold_by_modality:\n  sketch: null\n  edgemap: 0.2\n";
+        let d: Decoding = serde_yaml::from_str(text).unwrap();
+        d.check().unwrap();
+        assert_eq!(d.stop_threshold_for(GoalModality::Image), Some(0.4));
+        assert_eq!(d.stop_threshold_for(GoalModality::Sketch), None);
+        assert_eq!(d.stop_threshold_for(GoalModality::Edgemap), Some(0.2));
+        let back: Decoding = serde_yaml::from_str(&serde_yaml::to_string(&d).unwrap()).unwrap();
+        assert_eq!(back, d);
+    }
+
+    #[test]
+    fn an_old_manifest_without_overrides_reads_as_uniform() {
+        let d: Decoding = serde_yaml::from_str("stop_threshold: null\n").unwrap();
+        assert_eq!(d, Decoding::uniform(None));
+        assert!(!serde_yaml::to_string(&d).unwrap().contains("by_modality"));
+    }
+
+    #[test]
+    fn bad_modalities_and_thresholds_are_named() {
+        let d: Decoding =
+            serde_yaml::from_str("stop_threshold_by_modality:\n  smell: 0.3\n").unwrap();
+        assert!(format!("{:#}", d.check().unwrap_err()).contains("smell"));
+        let d: Decoding =
+            serde_yaml::from_str("stop_threshold_by_modality:\n  image: 1.5\n").unwrap();
+        let e = format!("{:#}", d.check().unwrap_err());
+        assert!(
+            e.contains("stop_threshold_by_modality.image") && e.contains("1.5"),
+            "{e}"
+        );
+        assert!(Decoding::uniform(Some(-0.1)).check().is_err());
+    }
+}
