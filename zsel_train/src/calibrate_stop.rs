@@ -11,12 +11,11 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use zsel_msgs::GoalModality;
 use zsel_node::model_files::{check_threshold, Decoding, Manifest};
 use zsel_node::nn::Kernels;
 
 use crate::cli::SceneArgs;
-use crate::eval::{default_cells, evaluate, EvalAgent};
+use crate::eval::default_cells;
 use crate::pipeline::{cell_modalities, log, EvalSetup};
 use crate::report::{with_suffix, AgentKind, ResultRow};
 
@@ -166,19 +165,7 @@ pub fn run_calibrate_stop(
             "STOP threshold {}",
             t.map_or("none".to_string(), |t| t.to_string())
         ));
-        let agent_for = |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
-            Ok(setup.agent_for(m, true, &|_| t))
-        };
-        let rows = evaluate(
-            &cells,
-            &setup.scenes,
-            episodes,
-            seeds,
-            setup.resolution(),
-            &[AgentKind::Zsel],
-            &agent_for,
-            &log,
-        )?;
+        let rows = setup.evaluate(&cells, episodes, seeds, &[AgentKind::Zsel], true, &|_| t)?;
         sweep.candidates.push(Candidate {
             stop_threshold: t,
             rows,

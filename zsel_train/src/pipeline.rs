@@ -26,7 +26,7 @@ use crate::embed::encode_images;
 use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, SceneSet, ALL_AGENTS};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
-use crate::report::EvalReport;
+use crate::report::{AgentKind, EvalReport, ResultRow};
 use crate::sim_envs::SimTrainEnvs;
 use crate::sim_views::{view_bank, Houses, SimViewPairs};
 use crate::stage::StageDir;
@@ -784,6 +784,31 @@ impl EvalSetup {
     pub fn resolution(&self) -> usize {
         self.model.manifest.architecture.resolution
     }
+
+    /// Evaluates `cells` for the agents `kinds`, the ZSEL one decoding with `stop_threshold(m)`.
+    pub fn evaluate(
+        &self,
+        cells: &[EvalCell],
+        episodes: usize,
+        seeds: u64,
+        kinds: &[AgentKind],
+        sample: bool,
+        stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
+    ) -> Result<Vec<ResultRow>> {
+        let agent_for = |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
+            Ok(self.agent_for(m, sample, stop_threshold))
+        };
+        evaluate(
+            cells,
+            &self.scenes,
+            episodes,
+            seeds,
+            self.resolution(),
+            kinds,
+            &agent_for,
+            &log,
+        )
+    }
 }
 
 /// The goal modalities of `cells`, each once, in table order.
@@ -844,19 +869,7 @@ pub fn run_eval(
         None => decoding.stop_threshold_for(m),
     };
     let cells = default_cells(tasks)?;
-    let agent_for = |m: GoalModality| -> Result<Option<EvalAgent<'_>>> {
-        Ok(setup.agent_for(m, sample, &threshold))
-    };
-    let rows = evaluate(
-        &cells,
-        &setup.scenes,
-        episodes,
-        seeds,
-        setup.resolution(),
-        &ALL_AGENTS,
-        &agent_for,
-        &log,
-    )?;
+    let rows = setup.evaluate(&cells, episodes, seeds, &ALL_AGENTS, sample, &threshold)?;
     let modalities = cell_modalities(&cells);
     let report = EvalReport {
         scenes: setup.scenes.description.clone(),
