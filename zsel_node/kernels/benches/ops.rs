@@ -3,7 +3,8 @@
 //! and the bf16 inference forward (AVX512-BF16 CPUs; NaN elsewhere).
 //! Prints `BENCH <name> <value> <unit>` lines; RAYON_NUM_THREADS threads (2 unless set).
 //! `ZSEL_OPS_LAYERS` / `ZSEL_OPS_BATCHES` (comma lists) restrict the run; `ZSEL_OPS_ONLY_ZSEL`
-//! skips stock candle, `ZSEL_OPS_FWD_ONLY` the gradients.
+//! skips stock candle, `ZSEL_OPS_FWD_ONLY` the gradients, `ZSEL_OPS_MIN` reports fastest runs
+//! instead of medians (for A/B runs on a loaded machine, e.g. with `ZSEL_KERNELS_NO_WINOGRAD`).
 
 use candle_core::{Device, Result, Tensor, Var};
 use std::time::{Duration, Instant};
@@ -18,7 +19,12 @@ fn median(mut f: impl FnMut() -> Result<()>) -> Result<f64> {
         t.push(s.elapsed().as_secs_f64());
     }
     t.sort_by(|a, b| a.total_cmp(b));
-    Ok(t[t.len() / 2])
+    // `ZSEL_OPS_MIN`: the fastest run instead, which other processes on the cores disturb less.
+    Ok(if std::env::var_os("ZSEL_OPS_MIN").is_some() {
+        t[0]
+    } else {
+        t[t.len() / 2]
+    })
 }
 
 fn main() -> Result<()> {

@@ -102,6 +102,23 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
     )
 }
 
+/// Whether [`conv2d`] of a channels-last `x` with OIHW `w` runs as a Winograd F(2×2, 3×3)
+/// convolution (forward, input gradient, weight gradient) rather than a direct one (for tests
+/// and benchmarks that must know which path they measure).
+pub fn uses_winograd(
+    x: &Tensor,
+    w: &Tensor,
+    stride: usize,
+    padding: usize,
+) -> Result<(bool, bool, bool)> {
+    let g = ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
+    Ok((
+        crate::winograd::applies(&g),
+        crate::winograd::applies_to_input_grad(&g),
+        crate::winograd::applies(&g),
+    ))
+}
+
 struct Conv2dOp {
     stride: usize,
     padding: usize,
@@ -218,6 +235,9 @@ pub fn forward(
     g: ConvGeom,
     cache_key: Option<candle_core::TensorId>,
 ) -> Vec<f32> {
+    if crate::winograd::applies(&g) {
+        return crate::winograd::forward(x, w, g, cache_key);
+    }
     let Nhwc {
         n,
         h,
@@ -445,6 +465,9 @@ pub(crate) fn parity_classes(g: ConvGeom) -> Vec<ParityClass> {
 
 /// Input gradient: NHWC `dy` (output dims), OIHW `w` → NHWC gradient of the input.
 pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    if crate::winograd::applies_to_input_grad(&g) {
+        return crate::winograd::backward_input(dy, w, g);
+    }
     let Nhwc {
         n,
         h,
@@ -531,6 +554,9 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
 
 /// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient of the weight.
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
+    if crate::winograd::applies(&g) {
+        return crate::winograd::backward_weight(x, dy, g);
+    }
     let Nhwc {
         n,
         h,

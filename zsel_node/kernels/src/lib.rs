@@ -48,10 +48,11 @@ mod precision;
 mod space_to_depth;
 mod vecops;
 mod weight_cache;
+mod winograd;
 
 pub use adamw::AdamW;
 pub use add_relu::add_relu;
-pub use conv2d::conv2d;
+pub use conv2d::{conv2d, uses_winograd};
 pub use group_norm::{group_norm, group_norm_add_relu};
 pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;

@@ -25,6 +25,7 @@ macro_rules! multiversion {
         }
     };
 }
+pub(crate) use multiversion;
 
 multiversion! {
     /// Over consecutive pixel rows of `x` (each `k.len()` channels): `s1 += x − k`,

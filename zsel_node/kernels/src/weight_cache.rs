@@ -24,7 +24,8 @@ type Entry = (u64, usize, usize, Arc<dyn Any + Send + Sync>);
 
 #[derive(Default)]
 struct Cache {
-    /// Keyed by tensor and element type, so f32 and bf16 packings of one tensor coexist.
+    /// Keyed by tensor and packing kind (element type and marker), so f32, bf16 and Winograd
+    /// packings of one tensor coexist.
     entries: HashMap<(TensorId, TypeId), Entry>,
     bytes: usize,
 }
@@ -58,8 +59,19 @@ pub fn get_or_pack<T: Send + Sync + 'static>(
     w: &[f32],
     pack: impl FnOnce() -> (Vec<T>, Vec<Panel>),
 ) -> PackedOf<T> {
+    get_or_pack_kind::<T, T>(id, shape_key, w, pack)
+}
+
+/// [`get_or_pack`] for a packing told apart from the others of the same element type by the
+/// marker type `K` (e.g. Winograd-domain weights next to the direct f32 packing).
+pub fn get_or_pack_kind<T: Send + Sync + 'static, K: 'static>(
+    id: TensorId,
+    shape_key: usize,
+    w: &[f32],
+    pack: impl FnOnce() -> (Vec<T>, Vec<Panel>),
+) -> PackedOf<T> {
     let fp = fingerprint(w);
-    let key = (id, TypeId::of::<T>());
+    let key = (id, TypeId::of::<(T, K)>());
     if let Some((f, k, _, p)) = cache().lock().expect("weight cache").entries.get(&key) {
         if *f == fp && *k == shape_key {
             if let Ok(p) = p.clone().downcast::<(Vec<T>, Vec<Panel>)>() {

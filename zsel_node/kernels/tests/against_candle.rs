@@ -7,28 +7,11 @@ use zsel_kernels::{
 };
 
 mod common;
-use common::Rng;
+use common::{assert_close, check, rel_err, stock_conv, Rng};
 
 /// N(0, 1) values (the tests here all draw unit-variance tensors).
 fn normal(rng: &mut Rng, shape: &[usize]) -> Tensor {
     rng.normal(shape, 1.0)
-}
-
-/// Stock convolution in a form whose candle backward works for every shape: candle's conv2d
-/// backward fails unless (h + 2p − k) is a multiple of the stride, so pad explicitly and crop the
-/// rows/columns no output reads (both differentiable) before a padding-free stock conv.
-fn stock_conv(x: &Tensor, w: &Tensor, stride: usize, pad: usize) -> Result<Tensor> {
-    let (_, _, h, wd) = x.dims4()?;
-    let k = w.dim(2)?;
-    let x = x.pad_with_zeros(2, pad, pad)?.pad_with_zeros(3, pad, pad)?;
-    let (ho, wo) = (
-        (h + 2 * pad - k) / stride + 1,
-        (wd + 2 * pad - k) / stride + 1,
-    );
-    let x = x
-        .narrow(2, 0, (ho - 1) * stride + k)?
-        .narrow(3, 0, (wo - 1) * stride + k)?;
-    x.conv2d(w, 0, stride, 1, 1)
 }
 
 /// Stock AvgPool(3, 2, pad 1, count_include_pad): candle has no padded pool and no backward for
@@ -42,66 +25,6 @@ fn stock_avg_pool_3s2p1(x: &Tensor) -> Result<Tensor> {
             .for_each(|v| *v = 1.0 / 9.0);
     }
     stock_conv(x, &Tensor::from_vec(w, (c, c, 3, 3), &Device::Cpu)?, 2, 1)
-}
-
-fn rel_err(ours: &Tensor, stock: &Tensor) -> f32 {
-    assert_eq!(ours.dims(), stock.dims(), "shapes differ");
-    let diff = (ours - stock)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .max(0)
-        .unwrap();
-    let scale = stock.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
-    let (d, s) = (
-        diff.to_scalar::<f32>().unwrap(),
-        scale.to_scalar::<f32>().unwrap(),
-    );
-    d / s.max(1e-12)
-}
-
-fn assert_close(what: &str, ours: &Tensor, stock: &Tensor) {
-    let e = rel_err(ours, stock);
-    assert!(e <= 1e-4, "{what}: relative error {e:e} > 1e-4");
-}
-
-/// Runs `f` on stock and zsel paths with the same inputs; compares outputs and the gradients of
-/// `Σ out · r` with respect to every input.
-fn check(
-    what: &str,
-    inputs: &[Tensor],
-    rng: &mut Rng,
-    f: impl Fn(bool, &[Tensor]) -> Result<Tensor>,
-) {
-    let run = |zsel: bool| {
-        let vars: Vec<Var> = inputs
-            .iter()
-            .map(|t| Var::from_tensor(t).unwrap())
-            .collect();
-        let ts: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
-        let out = f(zsel, &ts).unwrap();
-        (vars, out)
-    };
-    let (sv, so) = run(false);
-    let (zv, zo) = run(true);
-    assert_close(&format!("{what} forward"), &zo, &so);
-    let r = normal(rng, so.dims());
-    let sg = (&so * &r)
-        .unwrap()
-        .sum_all()
-        .unwrap()
-        .backward()
-        .unwrap_or_else(|e| panic!("{what}: stock backward: {e}"));
-    let zg = (&zo * &r).unwrap().sum_all().unwrap().backward().unwrap();
-    for (i, (s, z)) in sv.iter().zip(&zv).enumerate() {
-        let (gs, gz) = (
-            sg.get(s).expect("stock grad"),
-            zg.get(z).expect("zsel grad"),
-        );
-        assert_close(&format!("{what} grad of input {i}"), gz, gs);
-    }
 }
 
 #[test]

@@ -1,0 +1,458 @@
+//! Winograd F(2×2, 3×3) for stride-1 3×3 convolutions: each 2×2 output tile comes from a 4×4
+//! input tile through 16 element-wise products per channel pair instead of 36, i.e. 2.25× fewer
+//! multiplies than the direct convolution (which runs near the cores' FP32 peak, so fewer
+//! FLOPs is what is left). The products are 16 GEMMs (one per tile element ξ) over
+//! transformed tiles, run by the microkernel row tiles.
+//!
+//! Forward and input gradient (a stride-1 convolution of dy with the flipped, transposed
+//! weights) run block by block: a block of tiles is transformed into a per-thread scratch that
+//! stays in L2, multiplied and transformed back before the next block, so the 16× larger
+//! transformed tiles never travel to memory. The weight gradient reduces over all tiles,
+//! `dU[ξ] = Vᵀ[ξ] · D[ξ]`, with the pixel tiles. Relative errors stay at a few f32 ulps of the
+//! tile sums (tests/winograd.rs checks 1e-4 against candle). `ZSEL_KERNELS_NO_WINOGRAD` turns
+//! it off (direct convolutions everywhere).
+
+mod tile;
+
+use crate::conv2d::ConvGeom;
+use crate::gemm::{panels, Panel};
+use crate::layout::{round16, uninit_vec, SharedMut};
+use crate::microkernel::{self, PixelTile, RowTile, LANES};
+use crate::vecops::multiversion;
+use std::cell::RefCell;
+
+/// Fewer tiles than this leave the GEMM rows too short to pay for the transforms.
+const MIN_TILES: usize = 16;
+
+/// Whether a convolution takes the Winograd path: 3×3, stride 1, padding ≤ 2, at least 16
+/// input and output channels and `MIN_TILES` output tiles, AVX-512, not switched off.
+pub fn applies(g: &ConvGeom) -> bool {
+    g.kh == 3
+        && g.kw == 3
+        && g.stride == 1
+        && g.pad <= 2
+        && g.x.c >= 16
+        && g.cout >= 16
+        && Tiles::new(g).count >= MIN_TILES
+        && enabled()
+}
+
+/// Whether the input gradient of `g` takes the Winograd path (it is the Winograd forward of
+/// [`input_grad_geom`]).
+pub fn applies_to_input_grad(g: &ConvGeom) -> bool {
+    g.kh == 3 && g.kw == 3 && g.stride == 1 && g.pad <= 2 && applies(&input_grad_geom(g))
+}
+
+/// `ZSEL_KERNELS_NO_WINOGRAD` unset and AVX-512 present (the portable build keeps the direct
+/// loops, whose summation order the tests pin down); read once.
+fn enabled() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| {
+        microkernel::has_avx512() && std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD").is_none()
+    })
+}
+
+/// The 2×2 output tiles of a convolution, numbered image by image, row-major.
+#[derive(Clone, Copy)]
+pub(crate) struct Tiles {
+    h: usize,
+    w: usize,
+    ho: usize,
+    wo: usize,
+    pad: usize,
+    /// Tiles per image row and per image.
+    tw: usize,
+    per_image: usize,
+    count: usize,
+}
+
+impl Tiles {
+    fn new(g: &ConvGeom) -> Tiles {
+        let (ho, wo) = (g.ho(), g.wo());
+        let (th, tw) = (ho.div_ceil(2), wo.div_ceil(2));
+        Tiles {
+            h: g.x.h,
+            w: g.x.w,
+            ho,
+            wo,
+            pad: g.pad,
+            tw,
+            per_image: th * tw,
+            count: g.x.n * th * tw,
+        }
+    }
+
+    /// (image, first output row, first output column) of tile `t`.
+    #[inline(always)]
+    fn origin(&self, t: usize) -> (usize, usize, usize) {
+        let (b, r) = (t / self.per_image, t % self.per_image);
+        (b, 2 * (r / self.tw), 2 * (r % self.tw))
+    }
+}
+
+/// Marks the Winograd-domain packing in the weight cache (next to the direct f32 packing of the
+/// same tensor, which the same layer may use at another batch size).
+struct WinogradPacking;
+
+/// Forward convolution of NHWC `x` with OIHW `w` → NHWC output (`applies(&g)` must hold);
+/// transformed weights are kept in the weight cache under `cache_key`.
+pub fn forward(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
+    let tl = Tiles::new(&g);
+    let (cin, cout) = (g.x.c, g.cout);
+    let cout_pad = round16(cout);
+    let pack = || pack_weights(w, cout, cin);
+    let packed = match cache_key {
+        Some(id) => crate::weight_cache::get_or_pack_kind::<f32, WinogradPacking>(
+            id,
+            16 * cin * cout_pad,
+            w,
+            pack,
+        ),
+        None => std::sync::Arc::new(pack()),
+    };
+    let (u, ps) = (&packed.0, &packed.1);
+    let tb = block_tiles(tl.count, cin, cout_pad);
+    let mut y = uninit_vec(g.x.n * tl.ho * tl.wo * cout);
+    let yp = SharedMut(y.as_mut_ptr());
+    crate::par::for_each(tl.count.div_ceil(tb), |blk| {
+        let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(tl.count));
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            let (nv, nm) = (16 * tb * cin, 16 * tb * cout_pad);
+            if s.len() < nv + nm {
+                s.resize(nv + nm, 0.0);
+            }
+            let (v, m) = s.split_at_mut(nv);
+            input_tiles(x, cin, &tl, t0, t1, tb, v);
+            block_gemms(v, cin, u, ps, t1 - t0, tb, m, cout_pad);
+            output_tiles(m, cout, cout_pad, &tl, t0, t1, tb, yp);
+        });
+    });
+    y
+}
+
+/// Input gradient through the Winograd forward: `dx = conv(dy, w')`, `w'[ci, co] = w[co, ci]`
+/// rotated by 180°, padding `2 − pad` (`applies_to_input_grad(&g)` must hold).
+pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    let (cin, cout) = (g.x.c, g.cout);
+    let mut wt = uninit_vec(w.len());
+    for co in 0..cout {
+        for ci in 0..cin {
+            let (src, dst) = ((co * cin + ci) * 9, (ci * cout + co) * 9);
+            for k in 0..9 {
+                wt[dst + k] = w[src + 8 - k];
+            }
+        }
+    }
+    forward(dy, &wt, input_grad_geom(&g), None)
+}
+
+/// The forward convolution whose output is the input gradient of the stride-1 3×3 `g`.
+fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
+    ConvGeom {
+        x: g.y(),
+        cout: g.x.c,
+        kh: 3,
+        kw: 3,
+        stride: 1,
+        pad: 2usize.saturating_sub(g.pad),
+    }
+}
+
+/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold).
+pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
+    let tl = Tiles::new(&g);
+    let (cin, cout) = (g.x.c, g.cout);
+    let cout_pad = round16(cout);
+    let count = tl.count;
+    // V[ξ][t][ci] of every tile (slack for the pixel tiles' row reads past the last row) and
+    // D[ξ][t][co] = A dy Aᵀ, built in parallel chunks of tiles.
+    let mut v = uninit_vec(16 * count * cin + LANES);
+    v[16 * count * cin..].fill(0.0);
+    let mut d = uninit_vec(16 * count * cout_pad);
+    const CHUNK: usize = 32;
+    let (vp, dp) = (SharedMut(v.as_mut_ptr()), SharedMut(d.as_mut_ptr()));
+    crate::par::for_each(count.div_ceil(CHUNK), |i| {
+        let (t0, t1) = (i * CHUNK, ((i + 1) * CHUNK).min(count));
+        // Chunk i writes only rows t0..t1 of every ξ block of V and D.
+        input_tiles_shared(x, cin, &tl, t0, t1, vp);
+        output_grad_tiles(dy, cout, cout_pad, &tl, t0, t1, dp);
+    });
+    // dU[ξ][ci][co] = Σ_t V[ξ][t][ci] · D[ξ][t][co]: pixel tiles over blocks of tiles (so a
+    // block of V and D stays in cache while every (panel, channel block) of it is done).
+    let ps = panels(cout_pad, 0);
+    let mut items = Vec::new();
+    for xi in 0..16 {
+        for p in &ps {
+            let mr = microkernel::pixel_tile_height(p.nv);
+            for r0 in (0..cin).step_by(mr) {
+                items.push((xi, *p, mr, r0, mr.min(cin - r0)));
+            }
+        }
+    }
+    let mut du = uninit_vec(16 * cin * cout_pad);
+    let cp = SharedMut(du.as_mut_ptr());
+    const KB: usize = 512;
+    let k_base: Vec<usize> = (0..count).map(|t| t * cin).collect();
+    for k0 in (0..count).step_by(KB) {
+        let k1 = (k0 + KB).min(count);
+        crate::par::for_each(items.len(), |i| {
+            let (xi, p, mr, r0, rows) = items[i];
+            let tile = PixelTile {
+                a: &v,
+                k_base: &k_base[k0..k1],
+                a_off: xi * count * cin + r0,
+                b: &d[(xi * count + k0) * cout_pad + p.c0..],
+                ldb: cout_pad,
+                ldc: cout_pad,
+                rows,
+                accumulate: k0 > 0,
+            };
+            // SAFETY: items write disjoint (ξ, rows, panel) blocks of dU; V has slack.
+            unsafe {
+                microkernel::pixel_tile(
+                    &tile,
+                    p.nv,
+                    mr,
+                    cp.get().add((xi * cin + r0) * cout_pad + p.c0),
+                )
+            };
+        });
+    }
+    // dW[co, ci] = Gᵀ dU[·][ci][co] G.
+    let mut dw = uninit_vec(cout * cin * 9);
+    crate::par::chunks_mut(&mut dw, cin * 9, |co, row| {
+        for ci in 0..cin {
+            let u: [f32; 16] = std::array::from_fn(|xi| du[(xi * cin + ci) * cout_pad + co]);
+            row[ci * 9..ci * 9 + 9].copy_from_slice(&tile::weight_grad(&u));
+        }
+    });
+    dw
+}
+
+thread_local! {
+    /// Per-thread transformed tiles of the block in flight (reused across calls).
+    static SCRATCH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Tiles per block: the block's transformed input and products (16 floats per tile and
+/// channel each) fit in about half of a 1 MiB L2, and there are at least two blocks per
+/// thread; a multiple of 12 (the row-tile heights 6 and 12).
+fn block_tiles(count: usize, cin: usize, cout_pad: usize) -> usize {
+    let by_cache = (128 << 10) / (16 * (cin + cout_pad));
+    let by_threads = count.div_ceil(2 * crate::par::threads());
+    (by_cache.min(by_threads).div_ceil(12) * 12).max(12)
+}
+
+/// Packs the transformed weights `U[ξ] = G w[co, ci] Gᵀ [ξ]` as 16 B operands (rows ci,
+/// columns co, panels of [`panels`]) one after the other, zero in padded columns.
+fn pack_weights(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
+    let cout_pad = round16(cout);
+    let ps = panels(cout_pad, cin);
+    let per = cin * cout_pad;
+    let mut buf = uninit_vec(16 * per);
+    let base = SharedMut(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), 16 * per, |pi| {
+        let p = ps[pi];
+        let nb = p.nv * LANES;
+        for ci in 0..cin {
+            for j in 0..nb {
+                let co = p.c0 + j;
+                let u = if co < cout {
+                    tile::weight(&w[(co * cin + ci) * 9..(co * cin + ci) * 9 + 9])
+                } else {
+                    [0.0; 16]
+                };
+                for (xi, &uv) in u.iter().enumerate() {
+                    // SAFETY: row ci, column j of panel p in block ξ belongs to this item.
+                    unsafe { *base.get().add(xi * per + p.off + ci * nb + j) = uv };
+                }
+            }
+        }
+    });
+    (buf, ps)
+}
+
+/// The 16 products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
+/// (`ld_t` rows per ξ in the scratch), panel by panel so each U panel stays in cache across
+/// the row tiles.
+#[allow(clippy::too_many_arguments)]
+fn block_gemms(
+    v: &[f32],
+    cin: usize,
+    u: &[f32],
+    ps: &[Panel],
+    rows: usize,
+    ld_t: usize,
+    m: &mut [f32],
+    cout_pad: usize,
+) {
+    let cp = m.as_mut_ptr();
+    let per = cin * cout_pad;
+    for xi in 0..16 {
+        let ub = &u[xi * per..(xi + 1) * per];
+        for p in ps {
+            let mr = microkernel::row_tile_height(p.nv);
+            let nb = p.nv * LANES;
+            for m0 in (0..rows).step_by(mr) {
+                let n = mr.min(rows - m0);
+                let (mut ar, mut cr) = ([0usize; 12], [0usize; 12]);
+                for r in 0..mr {
+                    let row = xi * ld_t + m0 + r.min(n - 1);
+                    ar[r] = row * cin;
+                    cr[r] = row * cout_pad + p.c0;
+                }
+                let t = RowTile {
+                    a: v,
+                    a_rows: &ar[..mr],
+                    taps: &[0],
+                    kc: cin,
+                    b: &ub[p.off..p.off + cin * nb],
+                    ldb: nb,
+                    c_rows: &cr[..mr],
+                    rows: n,
+                    accumulate: false,
+                    border: None,
+                };
+                // SAFETY: rows and columns of the tile lie inside v, u and m.
+                unsafe { microkernel::row_tile(&t, p.nv, cp) };
+            }
+        }
+    }
+}
+
+/// Offsets in `x` (NHWC, `cin` channels) of the 16 input pixels of tile `t`, `usize::MAX`
+/// where the tile reaches into the zero padding.
+#[inline(always)]
+fn input_offsets(tl: &Tiles, cin: usize, t: usize) -> [usize; 16] {
+    let (b, oy, ox) = tl.origin(t);
+    let mut src = [usize::MAX; 16];
+    for i in 0..4 {
+        for j in 0..4 {
+            // Wrapping: rows and columns above or left of the input land far outside.
+            let (y, x) = ((oy + i).wrapping_sub(tl.pad), (ox + j).wrapping_sub(tl.pad));
+            if y < tl.h && x < tl.w {
+                src[i * 4 + j] = ((b * tl.h + y) * tl.w + x) * cin;
+            }
+        }
+    }
+    src
+}
+
+/// Transforms tile `t`'s 16 channels from `c0` (`nc` ≤ 16 of them) and hands each of the 16
+/// transformed rows to `store(ξ, values)`.
+#[inline(always)]
+fn transform_input(
+    x: &[f32],
+    src: &[usize; 16],
+    c0: usize,
+    nc: usize,
+    mut store: impl FnMut(usize, &[f32]),
+) {
+    let mut d = [[0f32; 16]; 16];
+    for (dk, &o) in d.iter_mut().zip(src) {
+        if o != usize::MAX {
+            dk[..nc].copy_from_slice(&x[o + c0..o + c0 + nc]);
+        }
+    }
+    for (xi, vk) in tile::input(&d).iter().enumerate() {
+        store(xi, &vk[..nc]);
+    }
+}
+
+multiversion! {
+    /// Transformed input tiles `t0..t1` into the block scratch `v` (`[ξ][t − t0][ci]`, `ld_t`
+    /// rows per ξ).
+    fn input_tiles(x: &[f32], cin: usize, tl: &Tiles, t0: usize, t1: usize, ld_t: usize,
+        v: &mut [f32]) {
+        for t in t0..t1 {
+            let src = input_offsets(tl, cin, t);
+            for c0 in (0..cin).step_by(16) {
+                let nc = (cin - c0).min(16);
+                transform_input(x, &src, c0, nc, |xi, vals| {
+                    let o = (xi * ld_t + t - t0) * cin + c0;
+                    v[o..o + nc].copy_from_slice(vals);
+                });
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// Transformed input tiles `t0..t1` into rows of the whole-convolution `V[ξ][t][ci]`
+    /// behind `v` (`tl.count` rows per ξ); callers own those rows.
+    fn input_tiles_shared(x: &[f32], cin: usize, tl: &Tiles, t0: usize, t1: usize,
+        v: SharedMut) {
+        for t in t0..t1 {
+            let src = input_offsets(tl, cin, t);
+            for c0 in (0..cin).step_by(16) {
+                let nc = (cin - c0).min(16);
+                transform_input(x, &src, c0, nc, |xi, vals| {
+                    let o = (xi * tl.count + t) * cin + c0;
+                    // SAFETY: row (ξ, t) is the caller's; o + nc ≤ 16·count·cin.
+                    unsafe { std::ptr::copy_nonoverlapping(vals.as_ptr(), v.get().add(o), nc) };
+                });
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// Output tiles `t0..t1` from the block's products `m` (`[ξ][t − t0][co]`, `ld_t` rows per
+    /// ξ, row stride `ld`) into the NHWC output behind `y`, dropping pixels past the map edge.
+    fn output_tiles(m: &[f32], cout: usize, ld: usize, tl: &Tiles, t0: usize, t1: usize,
+        ld_t: usize, y: SharedMut) {
+        for t in t0..t1 {
+            let (b, oy, ox) = tl.origin(t);
+            for c0 in (0..cout).step_by(16) {
+                let nc = (cout - c0).min(16);
+                let mut d = [[0f32; 16]; 16];
+                for (xi, dk) in d.iter_mut().enumerate() {
+                    let o = (xi * ld_t + t - t0) * ld + c0;
+                    dk[..nc].copy_from_slice(&m[o..o + nc]);
+                }
+                for (k, yk) in tile::output(&d).iter().enumerate() {
+                    let (yy, xx) = (oy + k / 2, ox + k % 2);
+                    if yy < tl.ho && xx < tl.wo {
+                        let o = ((b * tl.ho + yy) * tl.wo + xx) * cout + c0;
+                        // SAFETY: each output pixel belongs to exactly one tile.
+                        unsafe { std::ptr::copy_nonoverlapping(yk.as_ptr(), y.get().add(o), nc) };
+                    }
+                }
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// `D[ξ][t][co] = (A dy_t Aᵀ)[ξ]` for tiles `t0..t1` into the buffer behind `d`
+    /// (`tl.count` rows per ξ, row stride `ld`, zero in padded columns); output pixels past
+    /// the map edge count as zero gradient.
+    fn output_grad_tiles(dy: &[f32], cout: usize, ld: usize, tl: &Tiles, t0: usize, t1: usize,
+        d: SharedMut) {
+        for t in t0..t1 {
+            let (b, oy, ox) = tl.origin(t);
+            for c0 in (0..ld).step_by(16) {
+                let nc = cout.saturating_sub(c0).min(16);
+                let mut g = [[0f32; 16]; 4];
+                for (k, gk) in g.iter_mut().enumerate() {
+                    let (yy, xx) = (oy + k / 2, ox + k % 2);
+                    if yy < tl.ho && xx < tl.wo && nc > 0 {
+                        let o = ((b * tl.ho + yy) * tl.wo + xx) * cout + c0;
+                        gk[..nc].copy_from_slice(&dy[o..o + nc]);
+                    }
+                }
+                for (xi, dk) in tile::output_grad(&g).iter().enumerate() {
+                    let o = (xi * tl.count + t) * ld + c0;
+                    // SAFETY: row (ξ, t) is the caller's; 16 columns from c0 lie inside ld.
+                    unsafe { std::ptr::copy_nonoverlapping(dk.as_ptr(), d.get().add(o), 16) };
+                }
+            }
+        }
+    }
+}
