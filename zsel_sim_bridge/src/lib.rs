@@ -2,6 +2,7 @@
 //! for Habitat — houses, rendering, navigation, tasks, goals, metrics and vectorized
 //! environments — usable without ROS. The `zsel_sim_bridge` binary wraps it as a ROS 2 node.
 
+pub mod data_dir;
 pub mod env;
 pub mod export;
 pub mod goal;

@@ -61,11 +61,9 @@ pub fn category_folder(category: ObjectCategory) -> String {
     category.name().replace(' ', "_")
 }
 
-/// The drawings shipped in the crate's `data/sketches` folder.
+/// The shipped drawings: `sketches/` of the data folder (see `data_dir`).
 pub fn default_sketch_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("data")
-        .join("sketches")
+    crate::data_dir::data_dir().join("sketches")
 }
 
 #[derive(Deserialize)]
@@ -88,7 +86,11 @@ impl SketchBank {
         for category in ObjectCategory::ALL {
             let folder = dir.join(category_folder(category));
             let entries = std::fs::read_dir(&folder).with_context(|| {
-                format!("sketch folder {} for category {category}", folder.display())
+                format!(
+                    "sketch folder {} for category {category} (set {} to the data folder)",
+                    folder.display(),
+                    crate::data_dir::DATA_DIR_ENV
+                )
             })?;
             let mut files: Vec<PathBuf> = entries
                 .filter_map(|e| e.ok().map(|e| e.path()))

@@ -7,8 +7,8 @@ use lewton::inside_ogg::OggStreamReader;
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
 
-/// Path of the real toilet recording shipped with the crate.
-pub const REAL_TOILET_CLIP: &str = "data/audio/toilet/homedecor_toilet_flush.ogg";
+/// Path of the real toilet recording inside the data folder (see `data_dir`).
+pub const REAL_TOILET_CLIP: &str = "audio/toilet/homedecor_toilet_flush.ogg";
 
 /// Decodes an Ogg Vorbis file into mono f32 samples at its own rate (channels averaged).
 pub fn decode_ogg_mono(path: &Path) -> Result<AudioClip> {
@@ -90,7 +90,7 @@ pub fn resample(clip: &AudioClip, rate: u32) -> AudioClip {
 /// The real toilet flush as an audio goal: mono, 16 kHz, peak-normalized like the synthetic
 /// sources, padded with silence to 4 s, scaled for `distance` metres.
 pub fn real_toilet_clip(distance: f32) -> Result<AudioClip> {
-    let path: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join(REAL_TOILET_CLIP);
+    let path: PathBuf = crate::data_dir::data_dir().join(REAL_TOILET_CLIP);
     let mut clip = resample(&decode_ogg_mono(&path)?, SAMPLE_RATE);
     dsp::normalize_peak(&mut clip.samples, SOURCE_PEAK);
     Ok(cut_clip(&clip, 0, super::loudness_gain(distance)))
@@ -103,8 +103,7 @@ mod tests {
 
     #[test]
     fn real_clip_decodes_to_a_4s_16khz_goal() {
-        let raw =
-            decode_ogg_mono(&Path::new(env!("CARGO_MANIFEST_DIR")).join(REAL_TOILET_CLIP)).unwrap();
+        let raw = decode_ogg_mono(&crate::data_dir::data_dir().join(REAL_TOILET_CLIP)).unwrap();
         assert_eq!(raw.sample_rate, 44_100);
         assert!((raw.seconds() - 3.77).abs() < 0.05, "{} s", raw.seconds());
         let goal = real_toilet_clip(1.0).unwrap();
