@@ -12,7 +12,11 @@
 //! tile sums (tests/winograd.rs checks 1e-4 against candle). `ZSEL_KERNELS_NO_WINOGRAD` turns
 //! it off (direct convolutions everywhere).
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 mod tile;
+
+use tile::Lanes;
 
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
@@ -128,7 +132,7 @@ pub fn forward(
                 s.resize(nv + nm, 0.0);
             }
             let (v, m) = s.split_at_mut(nv);
-            input_tiles(x, cin, &tl, t0, t1, tb, v);
+            input_tiles(x, cin, &tl, t0, t1, SharedMut(v.as_mut_ptr()), t0, tb * cin);
             block_gemms(v, cin, u, ps, t1 - t0, tb, m, cout_pad);
             output_tiles(m, cout, cout_pad, &tl, t0, t1, tb, yp);
         });
@@ -180,7 +184,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     crate::par::for_each(count.div_ceil(CHUNK), |i| {
         let (t0, t1) = (i * CHUNK, ((i + 1) * CHUNK).min(count));
         // Chunk i writes only rows t0..t1 of every ξ block of V and D.
-        input_tiles_shared(x, cin, &tl, t0, t1, vp);
+        input_tiles(x, cin, &tl, t0, t1, vp, 0, count * cin);
         output_grad_tiles(dy, cout, cout_pad, &tl, t0, t1, dp);
     });
     // dU[ξ][ci][co] = Σ_t V[ξ][t][ci] · D[ξ][t][co]: pixel tiles over blocks of tiles (so a
@@ -224,13 +228,10 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
             };
         });
     }
-    // dW[co, ci] = Gᵀ dU[·][ci][co] G.
     let mut dw = uninit_vec(cout * cin * 9);
-    crate::par::chunks_mut(&mut dw, cin * 9, |co, row| {
-        for ci in 0..cin {
-            let u: [f32; 16] = std::array::from_fn(|xi| du[(xi * cin + ci) * cout_pad + co]);
-            row[ci * 9..ci * 9 + 9].copy_from_slice(&tile::weight_grad(&u));
-        }
+    let dwp = SharedMut(dw.as_mut_ptr());
+    crate::par::for_each_sized(cout.div_ceil(LANES), cout * cin * 9, |blk| {
+        unpack_weight_grad(&du, cout, cin, cout_pad, blk * LANES, dwp)
     });
     dw
 }
@@ -258,24 +259,56 @@ fn pack_weights(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
     let mut buf = uninit_vec(16 * per);
     let base = SharedMut(buf.as_mut_ptr());
     crate::par::for_each_sized(ps.len(), 16 * per, |pi| {
-        let p = ps[pi];
+        pack_panel(w, cout, cin, ps[pi], per, base)
+    });
+    (buf, ps)
+}
+
+multiversion! {
+    /// Every ξ block of panel `p` of [`pack_weights`], 16 output channels (one vector of each
+    /// row) at a time; panel `p` is this call's alone.
+    fn pack_panel(w: &[f32], cout: usize, cin: usize, p: Panel, per: usize, base: SharedMut) {
         let nb = p.nv * LANES;
         for ci in 0..cin {
-            for j in 0..nb {
-                let co = p.c0 + j;
-                let u = if co < cout {
-                    tile::weight(&w[(co * cin + ci) * 9..(co * cin + ci) * 9 + 9])
-                } else {
-                    [0.0; 16]
-                };
-                for (xi, &uv) in u.iter().enumerate() {
-                    // SAFETY: row ci, column j of panel p in block ξ belongs to this item.
-                    unsafe { *base.get().add(xi * per + p.off + ci * nb + j) = uv };
+            for v in 0..p.nv {
+                let co0 = p.c0 + v * LANES;
+                let mut g = [[0f32; 16]; 9];
+                for l in 0..LANES.min(cout.saturating_sub(co0)) {
+                    let src = &w[((co0 + l) * cin + ci) * 9..((co0 + l) * cin + ci) * 9 + 9];
+                    for (gk, &s) in g.iter_mut().zip(src) {
+                        gk[l] = s;
+                    }
+                }
+                for (xi, u) in tile::weight(&g).iter().enumerate() {
+                    let o = xi * per + p.off + ci * nb + v * LANES;
+                    // SAFETY: 16 columns of row ci of panel p in block ξ, inside the buffer.
+                    unsafe { std::ptr::copy_nonoverlapping(u.as_ptr(), base.get().add(o), LANES) };
                 }
             }
         }
-    });
-    (buf, ps)
+    }
+}
+
+multiversion! {
+    /// `dW[co, ci] = Gᵀ dU[·][ci][co] G` for the output channels `co0 .. co0 + 16` (rows of
+    /// `du` `ld` floats long) into the OIHW gradient behind `dw`; those rows are this call's.
+    fn unpack_weight_grad(du: &[f32], cout: usize, cin: usize, ld: usize, co0: usize,
+        dw: SharedMut) {
+        let n = (cout - co0).min(LANES);
+        for ci in 0..cin {
+            let u: [Lanes; 16] = std::array::from_fn(|xi| {
+                let o = (xi * cin + ci) * ld + co0;
+                du[o..o + LANES].try_into().expect("16 floats")
+            });
+            let g = tile::weight_grad(&u);
+            for l in 0..n {
+                for (k, gk) in g.iter().enumerate() {
+                    // SAFETY: weight (co0 + l, ci, k) lies inside dw and belongs to this call.
+                    unsafe { *dw.get().add(((co0 + l) * cin + ci) * 9 + k) = gk[l] };
+                }
+            }
+        }
+    }
 }
 
 /// The 16 products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
@@ -344,115 +377,117 @@ fn input_offsets(tl: &Tiles, cin: usize, t: usize) -> [usize; 16] {
     src
 }
 
-/// Transforms tile `t`'s 16 channels from `c0` (`nc` ≤ 16 of them) and hands each of the 16
-/// transformed rows to `store(ξ, values)`.
-#[inline(always)]
-fn transform_input(
+/// Transformed input tiles `t0..t1`: element ξ of tile t's channels from c0 goes to
+/// `v + (t − first)·cin + ξ·stride + c0`; those rows are this call's.
+#[allow(clippy::too_many_arguments)]
+fn input_tiles(
     x: &[f32],
-    src: &[usize; 16],
-    c0: usize,
-    nc: usize,
-    mut store: impl FnMut(usize, &[f32]),
+    cin: usize,
+    tl: &Tiles,
+    t0: usize,
+    t1: usize,
+    v: SharedMut,
+    first: usize,
+    stride: usize,
 ) {
-    let mut d = [[0f32; 16]; 16];
-    for (dk, &o) in d.iter_mut().zip(src) {
-        if o != usize::MAX {
-            dk[..nc].copy_from_slice(&x[o + c0..o + c0 + nc]);
-        }
-    }
-    for (xi, vk) in tile::input(&d).iter().enumerate() {
-        store(xi, &vk[..nc]);
-    }
-}
-
-multiversion! {
-    /// Transformed input tiles `t0..t1` into the block scratch `v` (`[ξ][t − t0][ci]`, `ld_t`
-    /// rows per ξ).
-    fn input_tiles(x: &[f32], cin: usize, tl: &Tiles, t0: usize, t1: usize, ld_t: usize,
-        v: &mut [f32]) {
-        for t in t0..t1 {
-            let src = input_offsets(tl, cin, t);
-            for c0 in (0..cin).step_by(16) {
-                let nc = (cin - c0).min(16);
-                transform_input(x, &src, c0, nc, |xi, vals| {
-                    let o = (xi * ld_t + t - t0) * cin + c0;
-                    v[o..o + nc].copy_from_slice(vals);
-                });
-            }
+    #[cfg(target_arch = "x86_64")]
+    for t in t0..t1 {
+        let src = input_offsets(tl, cin, t);
+        for c0 in (0..cin).step_by(LANES) {
+            let p: [*const f32; 16] = std::array::from_fn(|i| match src[i] {
+                usize::MAX => avx512::ZERO.as_ptr(),
+                o => x[o + c0..].as_ptr(),
+            });
+            // SAFETY: Winograd runs only with AVX-512 (`enabled`); each source row holds the
+            // masked channels; the destination rows are the caller's.
+            unsafe {
+                avx512::input_tile(
+                    &p,
+                    avx512::mask(cin - c0),
+                    v.get().add((t - first) * cin + c0),
+                    stride,
+                )
+            };
         }
     }
 }
 
-multiversion! {
-    /// Transformed input tiles `t0..t1` into rows of the whole-convolution `V[ξ][t][ci]`
-    /// behind `v` (`tl.count` rows per ξ); callers own those rows.
-    fn input_tiles_shared(x: &[f32], cin: usize, tl: &Tiles, t0: usize, t1: usize,
-        v: SharedMut) {
-        for t in t0..t1 {
-            let src = input_offsets(tl, cin, t);
-            for c0 in (0..cin).step_by(16) {
-                let nc = (cin - c0).min(16);
-                transform_input(x, &src, c0, nc, |xi, vals| {
-                    let o = (xi * tl.count + t) * cin + c0;
-                    // SAFETY: row (ξ, t) is the caller's; o + nc ≤ 16·count·cin.
-                    unsafe { std::ptr::copy_nonoverlapping(vals.as_ptr(), v.get().add(o), nc) };
-                });
-            }
+/// Output tiles `t0..t1` from the block's products `m` (element ξ of tile t at
+/// `(ξ·ld_t + t − t0)·ld`) into the NHWC output behind `y`, dropping pixels past the map edge.
+#[allow(clippy::too_many_arguments)]
+fn output_tiles(
+    m: &[f32],
+    cout: usize,
+    ld: usize,
+    tl: &Tiles,
+    t0: usize,
+    t1: usize,
+    ld_t: usize,
+    y: SharedMut,
+) {
+    assert!(m.len() >= (15 * ld_t + t1 - t0) * ld);
+    #[cfg(target_arch = "x86_64")]
+    for t in t0..t1 {
+        let (b, oy, ox) = tl.origin(t);
+        for c0 in (0..cout).step_by(LANES) {
+            let dst: [*mut f32; 4] = std::array::from_fn(|k| {
+                let (yy, xx) = (oy + k / 2, ox + k % 2);
+                if yy < tl.ho && xx < tl.wo {
+                    y.get()
+                        .wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout + c0)
+                } else {
+                    std::ptr::null_mut()
+                }
+            });
+            // SAFETY: AVX-512 (`enabled`); the 16 product rows lie inside m (asserted); each
+            // output pixel belongs to exactly one tile.
+            unsafe {
+                avx512::output_tile(
+                    m.as_ptr().add((t - t0) * ld + c0),
+                    ld_t * ld,
+                    avx512::mask(cout - c0),
+                    &dst,
+                )
+            };
         }
     }
 }
 
-multiversion! {
-    /// Output tiles `t0..t1` from the block's products `m` (`[ξ][t − t0][co]`, `ld_t` rows per
-    /// ξ, row stride `ld`) into the NHWC output behind `y`, dropping pixels past the map edge.
-    fn output_tiles(m: &[f32], cout: usize, ld: usize, tl: &Tiles, t0: usize, t1: usize,
-        ld_t: usize, y: SharedMut) {
-        for t in t0..t1 {
-            let (b, oy, ox) = tl.origin(t);
-            for c0 in (0..cout).step_by(16) {
-                let nc = (cout - c0).min(16);
-                let mut d = [[0f32; 16]; 16];
-                for (xi, dk) in d.iter_mut().enumerate() {
-                    let o = (xi * ld_t + t - t0) * ld + c0;
-                    dk[..nc].copy_from_slice(&m[o..o + nc]);
+/// `D[ξ][t][co] = (A dy_t Aᵀ)[ξ]` for tiles `t0..t1` into the buffer behind `d`
+/// (`tl.count` rows per ξ, row stride `ld`, zero in padded columns); output pixels past the
+/// map edge count as zero gradient. Those rows are this call's.
+#[allow(clippy::too_many_arguments)]
+fn output_grad_tiles(
+    dy: &[f32],
+    cout: usize,
+    ld: usize,
+    tl: &Tiles,
+    t0: usize,
+    t1: usize,
+    d: SharedMut,
+) {
+    #[cfg(target_arch = "x86_64")]
+    for t in t0..t1 {
+        let (b, oy, ox) = tl.origin(t);
+        for c0 in (0..ld).step_by(LANES) {
+            let src: [*const f32; 4] = std::array::from_fn(|k| {
+                let (yy, xx) = (oy + k / 2, ox + k % 2);
+                if yy < tl.ho && xx < tl.wo && c0 < cout {
+                    dy[((b * tl.ho + yy) * tl.wo + xx) * cout + c0..].as_ptr()
+                } else {
+                    avx512::ZERO.as_ptr()
                 }
-                for (k, yk) in tile::output(&d).iter().enumerate() {
-                    let (yy, xx) = (oy + k / 2, ox + k % 2);
-                    if yy < tl.ho && xx < tl.wo {
-                        let o = ((b * tl.ho + yy) * tl.wo + xx) * cout + c0;
-                        // SAFETY: each output pixel belongs to exactly one tile.
-                        unsafe { std::ptr::copy_nonoverlapping(yk.as_ptr(), y.get().add(o), nc) };
-                    }
-                }
-            }
-        }
-    }
-}
-
-multiversion! {
-    /// `D[ξ][t][co] = (A dy_t Aᵀ)[ξ]` for tiles `t0..t1` into the buffer behind `d`
-    /// (`tl.count` rows per ξ, row stride `ld`, zero in padded columns); output pixels past
-    /// the map edge count as zero gradient.
-    fn output_grad_tiles(dy: &[f32], cout: usize, ld: usize, tl: &Tiles, t0: usize, t1: usize,
-        d: SharedMut) {
-        for t in t0..t1 {
-            let (b, oy, ox) = tl.origin(t);
-            for c0 in (0..ld).step_by(16) {
-                let nc = cout.saturating_sub(c0).min(16);
-                let mut g = [[0f32; 16]; 4];
-                for (k, gk) in g.iter_mut().enumerate() {
-                    let (yy, xx) = (oy + k / 2, ox + k % 2);
-                    if yy < tl.ho && xx < tl.wo && nc > 0 {
-                        let o = ((b * tl.ho + yy) * tl.wo + xx) * cout + c0;
-                        gk[..nc].copy_from_slice(&dy[o..o + nc]);
-                    }
-                }
-                for (xi, dk) in tile::output_grad(&g).iter().enumerate() {
-                    let o = (xi * tl.count + t) * ld + c0;
-                    // SAFETY: row (ξ, t) is the caller's; 16 columns from c0 lie inside ld.
-                    unsafe { std::ptr::copy_nonoverlapping(dk.as_ptr(), d.get().add(o), 16) };
-                }
-            }
+            });
+            // SAFETY: AVX-512 (`enabled`); sources hold the masked channels; the 16 columns
+            // from c0 of row (ξ, t) lie inside the caller's buffer.
+            unsafe {
+                avx512::output_grad_tile(
+                    &src,
+                    avx512::mask(cout.saturating_sub(c0)),
+                    d.get().add(t * ld + c0),
+                    tl.count * ld,
+                )
+            };
         }
     }
 }

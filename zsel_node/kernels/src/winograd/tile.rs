@@ -1,13 +1,16 @@
 //! The F(2×2, 3×3) transform matrices applied to one tile, 16 channels at a time (`Lanes`), so
 //! each line compiles to one 16-lane vector operation. The matrices (Lavin & Gray 2016) hold only
-//! 0, ±1 and ±½, so every transform is exact up to one f32 rounding per add.
+//! 0, ±1 and ±½, so every transform is exact up to one f32 rounding per add. Weights are
+//! transformed 16 output channels at a time the same way.
 //!
-//! Tiles are row-major 4×4 (`[i·4 + j]`), output tiles row-major 2×2, weights row-major 3×3.
+//! The tile transforms here are the reference for the vector ones in `avx512` (which run);
+//! the weight transforms run as they are. Tiles are row-major 4×4 (`[i·4 + j]`), output tiles row-major 2×2, weights row-major 3×3.
 
 /// One value per channel of a 16-channel block.
 pub type Lanes = [f32; 16];
 
 /// Input tile `d` (4×4) → `Bᵀ d B`, with `Bᵀ = [1 0 −1 0; 0 1 1 0; 0 −1 1 0; 0 1 0 −1]`.
+#[cfg(test)]
 #[inline(always)]
 pub fn input(d: &[Lanes; 16]) -> [Lanes; 16] {
     let mut t = [[0f32; 16]; 16];
@@ -33,6 +36,7 @@ pub fn input(d: &[Lanes; 16]) -> [Lanes; 16] {
 }
 
 /// Product tile `m` (4×4) → output tile `Aᵀ m A` (2×2), with `Aᵀ = [1 1 1 0; 0 1 −1 −1]`.
+#[cfg(test)]
 #[inline(always)]
 pub fn output(m: &[Lanes; 16]) -> [Lanes; 4] {
     let mut t = [[0f32; 16]; 8];
@@ -54,6 +58,7 @@ pub fn output(m: &[Lanes; 16]) -> [Lanes; 4] {
 }
 
 /// Output-gradient tile `dy` (2×2) → `A dy Aᵀ` (4×4), the gradient of the product tile.
+#[cfg(test)]
 #[inline(always)]
 pub fn output_grad(dy: &[Lanes; 4]) -> [Lanes; 16] {
     let mut t = [[0f32; 16]; 8];
@@ -79,47 +84,57 @@ pub fn output_grad(dy: &[Lanes; 4]) -> [Lanes; 16] {
     g
 }
 
-/// 3×3 weights `g` → `G g Gᵀ` (4×4), with `G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1]`, in f64 so the
-/// transformed weights are the exact values rounded once.
-#[inline]
-pub fn weight(g: &[f32]) -> [f32; 16] {
-    let g: [f64; 9] = std::array::from_fn(|i| g[i] as f64);
-    let mut t = [0f64; 12];
+/// 3×3 weights `g` → `G g Gᵀ` (4×4), with `G = [1 0 0; ½ ½ ½; ½ −½ ½; 0 0 1]`.
+#[inline(always)]
+pub fn weight(g: &[Lanes; 9]) -> [Lanes; 16] {
+    let mut t = [[0f32; 16]; 12];
     for j in 0..3 {
-        let (a, b, c) = (g[j], g[3 + j], g[6 + j]);
-        t[j] = a;
-        t[3 + j] = 0.5 * (a + b + c);
-        t[6 + j] = 0.5 * (a - b + c);
-        t[9 + j] = c;
+        for l in 0..16 {
+            let (a, b, c) = (g[j][l], g[3 + j][l], g[6 + j][l]);
+            t[j][l] = a;
+            t[3 + j][l] = 0.5 * (a + b + c);
+            t[6 + j][l] = 0.5 * (a - b + c);
+            t[9 + j][l] = c;
+        }
     }
-    let mut u = [0f32; 16];
+    let mut u = [[0f32; 16]; 16];
     for i in 0..4 {
-        let (a, b, c) = (t[3 * i], t[3 * i + 1], t[3 * i + 2]);
-        u[4 * i] = a as f32;
-        u[4 * i + 1] = (0.5 * (a + b + c)) as f32;
-        u[4 * i + 2] = (0.5 * (a - b + c)) as f32;
-        u[4 * i + 3] = c as f32;
+        for l in 0..16 {
+            let (a, b, c) = (t[3 * i][l], t[3 * i + 1][l], t[3 * i + 2][l]);
+            u[4 * i][l] = a;
+            u[4 * i + 1][l] = 0.5 * (a + b + c);
+            u[4 * i + 2][l] = 0.5 * (a - b + c);
+            u[4 * i + 3][l] = c;
+        }
     }
     u
 }
 
 /// Gradient of the transformed weights `du` (4×4) → gradient of the 3×3 weights `Gᵀ du G`.
-#[inline]
-pub fn weight_grad(du: &[f32]) -> [f32; 9] {
-    let du: [f64; 16] = std::array::from_fn(|i| du[i] as f64);
-    let mut t = [0f64; 12];
+#[inline(always)]
+pub fn weight_grad(du: &[Lanes; 16]) -> [Lanes; 9] {
+    let mut t = [[0f32; 16]; 12];
     for j in 0..4 {
-        let (a, b, c, d) = (du[j], du[4 + j], du[8 + j], du[12 + j]);
-        t[j] = a + 0.5 * (b + c);
-        t[4 + j] = 0.5 * (b - c);
-        t[8 + j] = 0.5 * (b + c) + d;
+        for l in 0..16 {
+            let (a, b, c, d) = (du[j][l], du[4 + j][l], du[8 + j][l], du[12 + j][l]);
+            t[j][l] = a + 0.5 * (b + c);
+            t[4 + j][l] = 0.5 * (b - c);
+            t[8 + j][l] = 0.5 * (b + c) + d;
+        }
     }
-    let mut g = [0f32; 9];
+    let mut g = [[0f32; 16]; 9];
     for i in 0..3 {
-        let (a, b, c, d) = (t[4 * i], t[4 * i + 1], t[4 * i + 2], t[4 * i + 3]);
-        g[3 * i] = (a + 0.5 * (b + c)) as f32;
-        g[3 * i + 1] = (0.5 * (b - c)) as f32;
-        g[3 * i + 2] = (0.5 * (b + c) + d) as f32;
+        for l in 0..16 {
+            let (a, b, c, d) = (
+                t[4 * i][l],
+                t[4 * i + 1][l],
+                t[4 * i + 2][l],
+                t[4 * i + 3][l],
+            );
+            g[3 * i][l] = a + 0.5 * (b + c);
+            g[3 * i + 1][l] = 0.5 * (b - c);
+            g[3 * i + 2][l] = 0.5 * (b + c) + d;
+        }
     }
     g
 }
@@ -143,12 +158,12 @@ mod tests {
     fn transforms_compose_to_a_direct_3x3_correlation() {
         let (d, g) = (data(16 * 16, 1), data(16 * 9, 2));
         let tile: [Lanes; 16] = std::array::from_fn(|k| std::array::from_fn(|l| d[l * 16 + k]));
-        let v = input(&tile);
+        let taps: [Lanes; 9] = std::array::from_fn(|k| std::array::from_fn(|l| g[l * 9 + k]));
+        let (v, u) = (input(&tile), weight(&taps));
         let mut m = [[0f32; 16]; 16];
-        for l in 0..16 {
-            let u = weight(&g[l * 9..l * 9 + 9]);
-            for k in 0..16 {
-                m[k][l] = u[k] * v[k][l];
+        for k in 0..16 {
+            for l in 0..16 {
+                m[k][l] = u[k][l] * v[k][l];
             }
         }
         let y = output(&m);
@@ -183,10 +198,14 @@ mod tests {
             let rhs: f32 = (0..16).map(|k| m[k][l] * gm[k][l]).sum();
             assert!((lhs - rhs).abs() < 1e-5, "lane {l}: {lhs} vs {rhs}");
         }
-        let (g, du) = (data(9, 5), data(16, 6));
+        let (gd, dud) = (data(9 * 16, 5), data(16 * 16, 6));
+        let g: [Lanes; 9] = std::array::from_fn(|k| std::array::from_fn(|l| gd[k * 16 + l]));
+        let du: [Lanes; 16] = std::array::from_fn(|k| std::array::from_fn(|l| dud[k * 16 + l]));
         let (u, gg) = (weight(&g), weight_grad(&du));
-        let lhs: f32 = u.iter().zip(&du).map(|(a, b)| a * b).sum();
-        let rhs: f32 = g.iter().zip(&gg).map(|(a, b)| a * b).sum();
-        assert!((lhs - rhs).abs() < 1e-5, "{lhs} vs {rhs}");
+        for l in 0..16 {
+            let lhs: f32 = (0..16).map(|k| u[k][l] * du[k][l]).sum();
+            let rhs: f32 = (0..9).map(|k| g[k][l] * gg[k][l]).sum();
+            assert!((lhs - rhs).abs() < 1e-5, "lane {l}: {lhs} vs {rhs}");
+        }
     }
 }
