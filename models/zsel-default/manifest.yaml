@@ -40,6 +40,12 @@ mel:
 storage: f16
 decoding:
   stop_threshold: null
+  stop_threshold_by_modality:
+    audio: null
+    edgemap: 0.2
+    image: 0.5
+    label: 0.2
+    sketch: null
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
   steps: 2260992
