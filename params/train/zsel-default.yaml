@@ -28,20 +28,21 @@ imitation:
   # values hold (a resumed round starts with an empty aggregation buffer).
   num_envs: 16
   steps_per_round: 49152
-  rounds: 120
+  rounds: 120           # open-ended; session 4 ran rounds 57+ with `--precision bf16`
   beta: 0.5
   beta_decay: 1.0       # rounds 1-12 of session 2 halved beta each round (decay 0.5); from
                         # round 13 on the oracle stays in the loop half of the time
   epochs_per_round: 1   # rounds 1-23: 2 (f_O frozen, 600k-step buffer)
   seq_len: 64
   batch: 32             # sequences per training batch (rollouts joined side by side)
-  lr: 1.0e-3
+  lr: 3.0e-4             # rounds 0-61: 1e-3; annealed from round 62 (session 4)
   value_loss_coef: 0.05
   max_buffer_steps: 150000  # rounds 1-23: 600000; pixels are kept now (12 KB per step at 64×64)
   checkpoint_every_s: 240
   # From round 24 (session 3) f_O is trained through the policy's sequences (end to end, as
   # the paper's PPO does); f_G^I stays frozen, so the distilled goal encoders still fit.
-  observation_encoder_lr: 5.0e-4   # rounds 24-30: 1e-4 (label accuracy stayed at 53 %)
+  observation_encoder_lr: 2.5e-4   # rounds 24-30: 1e-4 (label accuracy stayed at 53 %), 31-61: 5e-4;
+                                   # annealed from round 62 (session 4)
   encoder_grad_fraction: 0.25
 
 # PPO as in the official ZER config (config/imagenav/eval_ppo_imagenav_rgb.yaml).
