@@ -13,7 +13,7 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
     let mut rng = Rng(0x3a3a_0f2f);
     for case in 0..20 {
         let n = 1 + rng.below(3);
-        let cin = rng.pick(&[16, 19, 32, 48, 64]);
+        let cin = rng.pick(&[16, 19, 32, 64, 67]);
         let cout = rng.pick(&[16, 21, 32, 40, 64]);
         let pad = rng.pick(&[0, 1, 1, 2]);
         // At least 8×8 outputs, so the map has the 16 tiles Winograd needs even at batch 1.
@@ -28,8 +28,8 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
         if has_avx512() && std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD").is_none() {
             assert_eq!(
                 paths,
-                (true, true, true),
-                "case {case} must take the Winograd path"
+                (true, true, cin >= 64),
+                "case {case} must take the Winograd path (weight gradient from 64 channels)"
             );
         }
         let what = format!("case {case}: winograd conv2d n{n} {cin}->{cout} {h}x{w} p{pad}");

@@ -5,12 +5,9 @@
 
 use std::arch::x86_64::*;
 
-/// Sixteen zeros: the source of taps in the zero padding.
-pub static ZERO: [f32; 16] = [0.0; 16];
-
-/// Mask of the first `nc` (≤ 16) lanes.
+/// Mask of the first `nc` lanes (all 16 from 16 on).
 #[inline(always)]
-pub fn mask(nc: usize) -> __mmask16 {
+fn mask(nc: usize) -> __mmask16 {
     if nc >= 16 {
         0xffff
     } else {
@@ -18,13 +15,21 @@ pub fn mask(nc: usize) -> __mmask16 {
     }
 }
 
-/// `Bᵀ d B` of the 4×4 tile whose element k starts at `src[k]`, element ξ stored at
-/// `dst + ξ·stride`.
+/// `Bᵀ d B` of the 4×4 tile whose element k has its `c` channels at `src[k]`, element ξ stored
+/// at `dst + ξ·stride`, 16 channels at a time.
 ///
 /// # Safety
-/// AVX-512F; the masked lanes of every `src[k]` readable, of every `dst + ξ·stride` writable.
+/// AVX-512F; `c` floats at every `src[k]` readable, at every `dst + ξ·stride` writable.
 #[target_feature(enable = "avx512f")]
-pub unsafe fn input_tile(src: &[*const f32; 16], k: __mmask16, dst: *mut f32, stride: usize) {
+pub unsafe fn input_tile(src: &[*const f32; 16], c: usize, dst: *mut f32, stride: usize) {
+    for c0 in (0..c).step_by(16) {
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe { input_block(&src.map(|p| p.add(c0)), mask(c - c0), dst.add(c0), stride) };
+    }
+}
+
+#[inline(always)]
+unsafe fn input_block(src: &[*const f32; 16], k: __mmask16, dst: *mut f32, stride: usize) {
     // SAFETY: the caller's contract.
     unsafe {
         let d: [__m512; 16] = std::array::from_fn(|i| _mm512_maskz_loadu_ps(k, src[i]));
@@ -50,14 +55,22 @@ pub unsafe fn input_tile(src: &[*const f32; 16], k: __mmask16, dst: *mut f32, st
     }
 }
 
-/// `Aᵀ m A` of the product tile whose element ξ is at `src + ξ·stride`; output element k is
-/// stored at `dst[k]` unless that is null (outside the map).
+/// `Aᵀ m A` of the product tile whose element ξ has its `c` channels at `src + ξ·stride`;
+/// output element k is stored at `dst[k]` unless that is null (outside the map).
 ///
 /// # Safety
-/// AVX-512F; the masked lanes of every source element readable, of every non-null `dst[k]`
-/// writable.
+/// AVX-512F; `c` floats at every source element readable, at every non-null `dst[k]` writable.
 #[target_feature(enable = "avx512f")]
-pub unsafe fn output_tile(src: *const f32, stride: usize, k: __mmask16, dst: &[*mut f32; 4]) {
+pub unsafe fn output_tile(src: *const f32, stride: usize, c: usize, dst: &[*mut f32; 4]) {
+    for c0 in (0..c).step_by(16) {
+        let d = dst.map(|p| if p.is_null() { p } else { p.wrapping_add(c0) });
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe { output_block(src.add(c0), stride, mask(c - c0), &d) };
+    }
+}
+
+#[inline(always)]
+unsafe fn output_block(src: *const f32, stride: usize, k: __mmask16, dst: &[*mut f32; 4]) {
     // SAFETY: the caller's contract.
     unsafe {
         let m: [__m512; 16] =
@@ -83,14 +96,29 @@ pub unsafe fn output_tile(src: *const f32, stride: usize, k: __mmask16, dst: &[*
     }
 }
 
-/// `A dy Aᵀ` of the 2×2 gradient tile whose element k starts at `src[k]`, element ξ stored
-/// (all 16 lanes, zero beyond the mask) at `dst + ξ·stride`.
+/// `A dy Aᵀ` of the 2×2 gradient tile whose element k has its `c` channels at `src[k]`,
+/// element ξ stored at `dst + ξ·stride` padded with zeros to `ld` (a multiple of 16) floats.
 ///
 /// # Safety
-/// AVX-512F; the masked lanes of every `src[k]` readable, 16 floats at every `dst + ξ·stride`
-/// writable.
+/// AVX-512F; `c` floats at every `src[k]` readable, `ld` at every `dst + ξ·stride` writable.
 #[target_feature(enable = "avx512f")]
-pub unsafe fn output_grad_tile(src: &[*const f32; 4], k: __mmask16, dst: *mut f32, stride: usize) {
+pub unsafe fn output_grad_tile(
+    src: &[*const f32; 4],
+    c: usize,
+    ld: usize,
+    dst: *mut f32,
+    stride: usize,
+) {
+    for c0 in (0..ld).step_by(16) {
+        // Past c the masked loads read nothing, so the source pointers are never dereferenced.
+        let s = src.map(|p| p.wrapping_add(c0));
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (loads masked to c).
+        unsafe { output_grad_block(&s, mask(c.saturating_sub(c0)), dst.add(c0), stride) };
+    }
+}
+
+#[inline(always)]
+unsafe fn output_grad_block(src: &[*const f32; 4], k: __mmask16, dst: *mut f32, stride: usize) {
     // SAFETY: the caller's contract.
     unsafe {
         let g: [__m512; 4] = std::array::from_fn(|i| _mm512_maskz_loadu_ps(k, src[i]));
@@ -132,12 +160,12 @@ mod tests {
         if !crate::microkernel::has_avx512() {
             return;
         }
-        let (nc, k) = (13, mask(13));
+        let nc = 13;
         let d: [Lanes; 16] = std::array::from_fn(|i| lanes(i as u32));
         let src: [*const f32; 16] = std::array::from_fn(|i| d[i].as_ptr());
         let mut out = [[0f32; 16]; 16];
         // SAFETY: AVX-512 present; every pointer covers 16 floats.
-        unsafe { input_tile(&src, k, out.as_mut_ptr().cast(), 16) };
+        unsafe { input_tile(&src, nc, out.as_mut_ptr().cast(), 16) };
         let want = tile::input(&d);
         for i in 0..16 {
             assert_eq!(out[i][..nc], want[i][..nc], "input element {i}");
@@ -145,14 +173,14 @@ mod tests {
         let mut y = [[0f32; 16]; 4];
         let dst: [*mut f32; 4] = std::array::from_fn(|i| y[i].as_mut_ptr());
         // SAFETY: as above.
-        unsafe { output_tile(d.as_ptr().cast(), 16, k, &dst) };
+        unsafe { output_tile(d.as_ptr().cast(), 16, nc, &dst) };
         let want = tile::output(&d);
         for i in 0..4 {
             assert_eq!(y[i][..nc], want[i][..nc], "output element {i}");
         }
         let src: [*const f32; 4] = std::array::from_fn(|i| d[i].as_ptr());
         // SAFETY: as above.
-        unsafe { output_grad_tile(&src, k, out.as_mut_ptr().cast(), 16) };
+        unsafe { output_grad_tile(&src, nc, 16, out.as_mut_ptr().cast(), 16) };
         let mut g: [Lanes; 4] = std::array::from_fn(|i| d[i]);
         g.iter_mut().for_each(|v| v[nc..].fill(0.0));
         let want = tile::output_grad(&g);

@@ -47,6 +47,13 @@ pub fn applies_to_input_grad(g: &ConvGeom) -> bool {
     g.kh == 3 && g.kw == 3 && g.stride == 1 && g.pad <= 2 && applies(&input_grad_geom(g))
 }
 
+/// Whether the weight gradient of `g` takes the Winograd path: as [`applies`], with at least 64
+/// input channels (with fewer, the per-tile transforms of x and dy cost more than the saved
+/// products: ResNet9's 32-channel layer measured 76 vs 87 GFLOP/s direct).
+pub fn applies_to_weight_grad(g: &ConvGeom) -> bool {
+    g.x.c >= 64 && applies(g)
+}
+
 /// `ZSEL_KERNELS_NO_WINOGRAD` unset and AVX-512 present (the portable build keeps the direct
 /// loops, whose summation order the tests pin down); read once.
 fn enabled() -> bool {
@@ -168,7 +175,8 @@ fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
     }
 }
 
-/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold).
+/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold; chosen
+/// where [`applies_to_weight_grad`]).
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let tl = Tiles::new(&g);
     let (cin, cout) = (g.x.c, g.cout);
@@ -242,10 +250,11 @@ thread_local! {
 }
 
 /// Tiles per block: the block's transformed input and products (16 floats per tile and
-/// channel each) fit in about half of a 1 MiB L2, and there are at least two blocks per
-/// thread; a multiple of 12 (the row-tile heights 6 and 12).
+/// channel each) take about a quarter of a 1 MiB L2 (measured best among 32 KiB – 1 MiB on
+/// the ResNet9 layers), and there are at least two blocks per thread; a multiple of 12 (the
+/// row-tile heights 6 and 12).
 fn block_tiles(count: usize, cin: usize, cout_pad: usize) -> usize {
-    let by_cache = (128 << 10) / (16 * (cin + cout_pad));
+    let by_cache = (64 << 10) / (16 * (cin + cout_pad));
     let by_threads = count.div_ceil(2 * crate::par::threads());
     (by_cache.min(by_threads).div_ceil(12) * 12).max(12)
 }
@@ -377,8 +386,8 @@ fn input_offsets(tl: &Tiles, cin: usize, t: usize) -> [usize; 16] {
     src
 }
 
-/// Transformed input tiles `t0..t1`: element ξ of tile t's channels from c0 goes to
-/// `v + (t − first)·cin + ξ·stride + c0`; those rows are this call's.
+/// Transformed input tiles `t0..t1`: element ξ of tile t goes to
+/// `v + (t − first)·cin + ξ·stride`; those rows are this call's.
 #[allow(clippy::too_many_arguments)]
 fn input_tiles(
     x: &[f32],
@@ -390,25 +399,17 @@ fn input_tiles(
     first: usize,
     stride: usize,
 ) {
+    let zero = vec![0f32; cin];
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let src = input_offsets(tl, cin, t);
-        for c0 in (0..cin).step_by(LANES) {
-            let p: [*const f32; 16] = std::array::from_fn(|i| match src[i] {
-                usize::MAX => avx512::ZERO.as_ptr(),
-                o => x[o + c0..].as_ptr(),
-            });
-            // SAFETY: Winograd runs only with AVX-512 (`enabled`); each source row holds the
-            // masked channels; the destination rows are the caller's.
-            unsafe {
-                avx512::input_tile(
-                    &p,
-                    avx512::mask(cin - c0),
-                    v.get().add((t - first) * cin + c0),
-                    stride,
-                )
-            };
-        }
+        let p: [*const f32; 16] = std::array::from_fn(|i| match src[i] {
+            usize::MAX => zero.as_ptr(),
+            o => x[o..o + cin].as_ptr(),
+        });
+        // SAFETY: Winograd runs only with AVX-512 (`enabled`); every source row holds cin
+        // floats; the destination rows are the caller's.
+        unsafe { avx512::input_tile(&p, cin, v.get().add((t - first) * cin), stride) };
     }
 }
 
@@ -429,27 +430,17 @@ fn output_tiles(
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        for c0 in (0..cout).step_by(LANES) {
-            let dst: [*mut f32; 4] = std::array::from_fn(|k| {
-                let (yy, xx) = (oy + k / 2, ox + k % 2);
-                if yy < tl.ho && xx < tl.wo {
-                    y.get()
-                        .wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout + c0)
-                } else {
-                    std::ptr::null_mut()
-                }
-            });
-            // SAFETY: AVX-512 (`enabled`); the 16 product rows lie inside m (asserted); each
-            // output pixel belongs to exactly one tile.
-            unsafe {
-                avx512::output_tile(
-                    m.as_ptr().add((t - t0) * ld + c0),
-                    ld_t * ld,
-                    avx512::mask(cout - c0),
-                    &dst,
-                )
-            };
-        }
+        let dst: [*mut f32; 4] = std::array::from_fn(|k| {
+            let (yy, xx) = (oy + k / 2, ox + k % 2);
+            if yy < tl.ho && xx < tl.wo {
+                y.get().wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout)
+            } else {
+                std::ptr::null_mut()
+            }
+        });
+        // SAFETY: AVX-512 (`enabled`); the 16 product rows lie inside m (asserted); each
+        // output pixel belongs to exactly one tile.
+        unsafe { avx512::output_tile(m.as_ptr().add((t - t0) * ld), ld_t * ld, cout, &dst) };
     }
 }
 
@@ -466,28 +457,21 @@ fn output_grad_tiles(
     t1: usize,
     d: SharedMut,
 ) {
+    let zero = vec![0f32; cout];
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        for c0 in (0..ld).step_by(LANES) {
-            let src: [*const f32; 4] = std::array::from_fn(|k| {
-                let (yy, xx) = (oy + k / 2, ox + k % 2);
-                if yy < tl.ho && xx < tl.wo && c0 < cout {
-                    dy[((b * tl.ho + yy) * tl.wo + xx) * cout + c0..].as_ptr()
-                } else {
-                    avx512::ZERO.as_ptr()
-                }
-            });
-            // SAFETY: AVX-512 (`enabled`); sources hold the masked channels; the 16 columns
-            // from c0 of row (ξ, t) lie inside the caller's buffer.
-            unsafe {
-                avx512::output_grad_tile(
-                    &src,
-                    avx512::mask(cout.saturating_sub(c0)),
-                    d.get().add(t * ld + c0),
-                    tl.count * ld,
-                )
-            };
-        }
+        let src: [*const f32; 4] = std::array::from_fn(|k| {
+            let (yy, xx) = (oy + k / 2, ox + k % 2);
+            if yy < tl.ho && xx < tl.wo {
+                let o = ((b * tl.ho + yy) * tl.wo + xx) * cout;
+                dy[o..o + cout].as_ptr()
+            } else {
+                zero.as_ptr()
+            }
+        });
+        // SAFETY: AVX-512 (`enabled`); sources hold cout floats; the ld columns of row (ξ, t)
+        // lie inside the caller's buffer.
+        unsafe { avx512::output_grad_tile(&src, cout, ld, d.get().add(t * ld), tl.count * ld) };
     }
 }
