@@ -10,7 +10,10 @@
 //! offsets with implicit zero padding (no im2col buffer, no padded copy; only the weight
 //! gradient still pads); the input gradient splits strided convolutions into parity classes;
 //! small maps with uncached (`Var`) weights turn the GEMM around so weights need no packing,
-//! plain weights keep their packing across calls (`weight_cache`). Work runs on a small
+//! plain weights keep their packing across calls (`weight_cache`). Stride-1 3×3 convolutions
+//! with at least 16 output tiles run as Winograd F(2×2, 3×3) (`winograd`: 2.25× fewer
+//! multiplies; forward, input gradient, and from 64 input channels the weight gradient), within
+//! the same 1e-4 of stock (tests/winograd.rs); [`uses_winograd`] tells which. Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
 //! candle's own spinning worker pool does not compete with ours for the cores.
@@ -29,7 +32,8 @@
 //! `ZSEL_KERNELS_POOL=rayon|candle` (rayon's pool, or candle's own with `CANDLE_NUM_THREADS` ≥ 2,
 //! instead of ours), `ZSEL_KERNELS_SPIN_US` (how long idle helpers spin before
 //! parking), `ZSEL_KERNELS_NO_WEIGHT_CACHE` (repack weights every call),
-//! `ZSEL_KERNELS_NO_MALLOPT` (keep glibc's heap trimming, see `alloc_tuning`).
+//! `ZSEL_KERNELS_NO_MALLOPT` (keep glibc's heap trimming, see `alloc_tuning`),
+//! `ZSEL_KERNELS_NO_WINOGRAD` (direct convolutions only).
 
 mod adamw;
 mod add_relu;

@@ -105,6 +105,16 @@ impl Tiles {
 /// same tensor, which the same layer may use at another batch size).
 struct WinogradPacking;
 
+/// Where the 3×3 taps of weight (output o, input i) lie in the weight slice: forward weights
+/// as OIHW, input-gradient weights as the OIHW tensor read transposed and rotated by 180°
+/// (so no rotated copy is made).
+#[derive(Clone, Copy)]
+pub(crate) struct Taps {
+    o_stride: usize,
+    i_stride: usize,
+    rotated: bool,
+}
+
 /// Forward convolution of NHWC `x` with OIHW `w` → NHWC output (`applies(&g)` must hold);
 /// transformed weights are kept in the weight cache under `cache_key`.
 pub fn forward(
@@ -113,10 +123,26 @@ pub fn forward(
     g: ConvGeom,
     cache_key: Option<candle_core::TensorId>,
 ) -> Vec<f32> {
+    let taps = Taps {
+        o_stride: g.x.c * 9,
+        i_stride: 9,
+        rotated: false,
+    };
+    convolve(x, w, taps, g, cache_key)
+}
+
+/// [`forward`] with weights read through `taps`.
+fn convolve(
+    x: &[f32],
+    w: &[f32],
+    taps: Taps,
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
     let tl = Tiles::new(&g);
     let (cin, cout) = (g.x.c, g.cout);
     let cout_pad = round16(cout);
-    let pack = || pack_weights(w, cout, cin);
+    let pack = || pack_weights(w, taps, cout, cin);
     let packed = match cache_key {
         Some(id) => crate::weight_cache::get_or_pack_kind::<f32, WinogradPacking>(
             id,
@@ -150,17 +176,13 @@ pub fn forward(
 /// Input gradient through the Winograd forward: `dx = conv(dy, w')`, `w'[ci, co] = w[co, ci]`
 /// rotated by 180°, padding `2 − pad` (`applies_to_input_grad(&g)` must hold).
 pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
-    let (cin, cout) = (g.x.c, g.cout);
-    let mut wt = uninit_vec(w.len());
-    for co in 0..cout {
-        for ci in 0..cin {
-            let (src, dst) = ((co * cin + ci) * 9, (ci * cout + co) * 9);
-            for k in 0..9 {
-                wt[dst + k] = w[src + 8 - k];
-            }
-        }
-    }
-    forward(dy, &wt, input_grad_geom(&g), None)
+    // w'[o = ci, i = co, k] = w[co, ci, 8 − k].
+    let taps = Taps {
+        o_stride: 9,
+        i_stride: g.x.c * 9,
+        rotated: true,
+    };
+    convolve(dy, w, taps, input_grad_geom(&g), None)
 }
 
 /// The forward convolution whose output is the input gradient of the stride-1 3×3 `g`.
@@ -259,16 +281,17 @@ fn block_tiles(count: usize, cin: usize, cout_pad: usize) -> usize {
     (by_cache.min(by_threads).div_ceil(12) * 12).max(12)
 }
 
-/// Packs the transformed weights `U[ξ] = G w[co, ci] Gᵀ [ξ]` as 16 B operands (rows ci,
-/// columns co, panels of [`panels`]) one after the other, zero in padded columns.
-fn pack_weights(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
+/// Packs the transformed weights `U[ξ] = G w[co, ci] Gᵀ [ξ]` (taps of `w` located by `taps`)
+/// as 16 B operands (rows ci, columns co, panels of [`panels`]) one after the other, zero in
+/// padded columns.
+fn pack_weights(w: &[f32], taps: Taps, cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
     let cout_pad = round16(cout);
     let ps = panels(cout_pad, cin);
     let per = cin * cout_pad;
     let mut buf = uninit_vec(16 * per);
     let base = SharedMut(buf.as_mut_ptr());
     crate::par::for_each_sized(ps.len(), 16 * per, |pi| {
-        pack_panel(w, cout, cin, ps[pi], per, base)
+        pack_panel(w, taps, cout, cin, ps[pi], per, base)
     });
     (buf, ps)
 }
@@ -276,16 +299,18 @@ fn pack_weights(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
 multiversion! {
     /// Every ξ block of panel `p` of [`pack_weights`], 16 output channels (one vector of each
     /// row) at a time; panel `p` is this call's alone.
-    fn pack_panel(w: &[f32], cout: usize, cin: usize, p: Panel, per: usize, base: SharedMut) {
+    fn pack_panel(w: &[f32], taps: Taps, cout: usize, cin: usize, p: Panel, per: usize,
+        base: SharedMut) {
         let nb = p.nv * LANES;
         for ci in 0..cin {
             for v in 0..p.nv {
                 let co0 = p.c0 + v * LANES;
                 let mut g = [[0f32; 16]; 9];
                 for l in 0..LANES.min(cout.saturating_sub(co0)) {
-                    let src = &w[((co0 + l) * cin + ci) * 9..((co0 + l) * cin + ci) * 9 + 9];
-                    for (gk, &s) in g.iter_mut().zip(src) {
-                        gk[l] = s;
+                    let o = (co0 + l) * taps.o_stride + ci * taps.i_stride;
+                    let src = &w[o..o + 9];
+                    for (k, gk) in g.iter_mut().enumerate() {
+                        gk[l] = src[if taps.rotated { 8 - k } else { k }];
                     }
                 }
                 for (xi, u) in tile::weight(&g).iter().enumerate() {

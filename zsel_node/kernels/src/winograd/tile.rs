@@ -142,15 +142,7 @@ pub fn weight_grad(du: &[Lanes; 16]) -> [Lanes; 9] {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn data(n: usize, seed: u32) -> Vec<f32> {
-        (0..n)
-            .map(|i| {
-                ((i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed) >> 20) as f32 / 4096.0
-                    - 0.5
-            })
-            .collect()
-    }
+    use crate::microkernel::tests::data;
 
     /// Lane l of every transform sees channel l's values; the direct 3×3 correlation of a 4×4
     /// tile gives the reference 2×2 outputs.
