@@ -24,7 +24,11 @@ fn mask(nc: usize) -> __mmask16 {
 pub unsafe fn input_tile(src: &[*const f32; 16], c: usize, dst: *mut f32, stride: usize) {
     for c0 in (0..c).step_by(16) {
         // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
-        unsafe { input_block(&src.map(|p| p.add(c0)), mask(c - c0), dst.add(c0), stride) };
+        let mut s = [std::ptr::null::<f32>(); 16];
+        for (si, p) in s.iter_mut().zip(src) {
+            *si = p.wrapping_add(c0);
+        }
+        unsafe { input_block(&s, mask(c - c0), dst.add(c0), stride) };
     }
 }
 
@@ -32,7 +36,10 @@ pub unsafe fn input_tile(src: &[*const f32; 16], c: usize, dst: *mut f32, stride
 unsafe fn input_block(src: &[*const f32; 16], k: __mmask16, dst: *mut f32, stride: usize) {
     // SAFETY: the caller's contract.
     unsafe {
-        let d: [__m512; 16] = std::array::from_fn(|i| _mm512_maskz_loadu_ps(k, src[i]));
+        let mut d = [_mm512_setzero_ps(); 16];
+        for i in 0..16 {
+            d[i] = _mm512_maskz_loadu_ps(k, src[i]);
+        }
         let mut t = [_mm512_setzero_ps(); 16];
         for j in 0..4 {
             t[j] = _mm512_sub_ps(d[j], d[8 + j]);
@@ -63,7 +70,10 @@ unsafe fn input_block(src: &[*const f32; 16], k: __mmask16, dst: *mut f32, strid
 #[target_feature(enable = "avx512f")]
 pub unsafe fn output_tile(src: *const f32, stride: usize, c: usize, dst: &[*mut f32; 4]) {
     for c0 in (0..c).step_by(16) {
-        let d = dst.map(|p| if p.is_null() { p } else { p.wrapping_add(c0) });
+        let mut d = [std::ptr::null_mut::<f32>(); 4];
+        for (di, p) in d.iter_mut().zip(dst) {
+            *di = if p.is_null() { *p } else { p.wrapping_add(c0) };
+        }
         // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
         unsafe { output_block(src.add(c0), stride, mask(c - c0), &d) };
     }
@@ -73,8 +83,10 @@ pub unsafe fn output_tile(src: *const f32, stride: usize, c: usize, dst: &[*mut 
 unsafe fn output_block(src: *const f32, stride: usize, k: __mmask16, dst: &[*mut f32; 4]) {
     // SAFETY: the caller's contract.
     unsafe {
-        let m: [__m512; 16] =
-            std::array::from_fn(|i| _mm512_maskz_loadu_ps(k, src.add(i * stride)));
+        let mut m = [_mm512_setzero_ps(); 16];
+        for i in 0..16 {
+            m[i] = _mm512_maskz_loadu_ps(k, src.add(i * stride));
+        }
         let mut t = [_mm512_setzero_ps(); 8];
         for j in 0..4 {
             t[j] = _mm512_add_ps(_mm512_add_ps(m[j], m[4 + j]), m[8 + j]);
@@ -111,7 +123,10 @@ pub unsafe fn output_grad_tile(
 ) {
     for c0 in (0..ld).step_by(16) {
         // Past c the masked loads read nothing, so the source pointers are never dereferenced.
-        let s = src.map(|p| p.wrapping_add(c0));
+        let mut s = [std::ptr::null::<f32>(); 4];
+        for (si, p) in s.iter_mut().zip(src) {
+            *si = p.wrapping_add(c0);
+        }
         // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (loads masked to c).
         unsafe { output_grad_block(&s, mask(c.saturating_sub(c0)), dst.add(c0), stride) };
     }
@@ -121,7 +136,10 @@ pub unsafe fn output_grad_tile(
 unsafe fn output_grad_block(src: &[*const f32; 4], k: __mmask16, dst: *mut f32, stride: usize) {
     // SAFETY: the caller's contract.
     unsafe {
-        let g: [__m512; 4] = std::array::from_fn(|i| _mm512_maskz_loadu_ps(k, src[i]));
+        let mut g = [_mm512_setzero_ps(); 4];
+        for i in 0..4 {
+            g[i] = _mm512_maskz_loadu_ps(k, src[i]);
+        }
         let mut t = [_mm512_setzero_ps(); 8];
         for j in 0..2 {
             let (a, b) = (g[j], g[2 + j]);

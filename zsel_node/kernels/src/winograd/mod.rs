@@ -16,7 +16,6 @@
 mod avx512;
 mod tile;
 
-use tile::Lanes;
 
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
@@ -66,6 +65,7 @@ fn enabled() -> bool {
 /// The 2×2 output tiles of a convolution, numbered image by image, row-major.
 #[derive(Clone, Copy)]
 pub(crate) struct Tiles {
+    n: usize,
     h: usize,
     w: usize,
     ho: usize,
@@ -82,6 +82,7 @@ impl Tiles {
         let (ho, wo) = (g.ho(), g.wo());
         let (th, tw) = (ho.div_ceil(2), wo.div_ceil(2));
         Tiles {
+            n: g.x.n,
             h: g.x.h,
             w: g.x.w,
             ho,
@@ -330,10 +331,11 @@ multiversion! {
         dw: SharedMut) {
         let n = (cout - co0).min(LANES);
         for ci in 0..cin {
-            let u: [Lanes; 16] = std::array::from_fn(|xi| {
+            let mut u = [[0f32; 16]; 16];
+            for (xi, uk) in u.iter_mut().enumerate() {
                 let o = (xi * cin + ci) * ld + co0;
-                du[o..o + LANES].try_into().expect("16 floats")
-            });
+                uk.copy_from_slice(&du[o..o + LANES]);
+            }
             let g = tile::weight_grad(&u);
             for l in 0..n {
                 for (k, gk) in g.iter().enumerate() {
@@ -393,24 +395,6 @@ fn block_gemms(
     }
 }
 
-/// Offsets in `x` (NHWC, `cin` channels) of the 16 input pixels of tile `t`, `usize::MAX`
-/// where the tile reaches into the zero padding.
-#[inline(always)]
-fn input_offsets(tl: &Tiles, cin: usize, t: usize) -> [usize; 16] {
-    let (b, oy, ox) = tl.origin(t);
-    let mut src = [usize::MAX; 16];
-    for i in 0..4 {
-        for j in 0..4 {
-            // Wrapping: rows and columns above or left of the input land far outside.
-            let (y, x) = ((oy + i).wrapping_sub(tl.pad), (ox + j).wrapping_sub(tl.pad));
-            if y < tl.h && x < tl.w {
-                src[i * 4 + j] = ((b * tl.h + y) * tl.w + x) * cin;
-            }
-        }
-    }
-    src
-}
-
 /// Transformed input tiles `t0..t1`: element ξ of tile t goes to
 /// `v + (t − first)·cin + ξ·stride`; those rows are this call's.
 #[allow(clippy::too_many_arguments)]
@@ -425,13 +409,24 @@ fn input_tiles(
     stride: usize,
 ) {
     let zero = vec![0f32; cin];
+    assert!(x.len() >= tl.n * tl.h * tl.w * cin);
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
-        let src = input_offsets(tl, cin, t);
-        let p: [*const f32; 16] = std::array::from_fn(|i| match src[i] {
-            usize::MAX => zero.as_ptr(),
-            o => x[o..o + cin].as_ptr(),
-        });
+        let (b, oy, ox) = tl.origin(t);
+        // Tile elements in the zero padding read the zero row.
+        let mut p = [zero.as_ptr(); 16];
+        for i in 0..4 {
+            // Wrapping: rows and columns above or left of the input land far outside.
+            let y = (oy + i).wrapping_sub(tl.pad);
+            if y < tl.h {
+                for j in 0..4 {
+                    let xx = (ox + j).wrapping_sub(tl.pad);
+                    if xx < tl.w {
+                        p[i * 4 + j] = x.as_ptr().wrapping_add(((b * tl.h + y) * tl.w + xx) * cin);
+                    }
+                }
+            }
+        }
         // SAFETY: Winograd runs only with AVX-512 (`enabled`); every source row holds cin
         // floats; the destination rows are the caller's.
         unsafe { avx512::input_tile(&p, cin, v.get().add((t - first) * cin), stride) };
@@ -455,14 +450,13 @@ fn output_tiles(
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        let dst: [*mut f32; 4] = std::array::from_fn(|k| {
+        let mut dst = [std::ptr::null_mut::<f32>(); 4];
+        for (k, d) in dst.iter_mut().enumerate() {
             let (yy, xx) = (oy + k / 2, ox + k % 2);
             if yy < tl.ho && xx < tl.wo {
-                y.get().wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout)
-            } else {
-                std::ptr::null_mut()
+                *d = y.get().wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout);
             }
-        });
+        }
         // SAFETY: AVX-512 (`enabled`); the 16 product rows lie inside m (asserted); each
         // output pixel belongs to exactly one tile.
         unsafe { avx512::output_tile(m.as_ptr().add((t - t0) * ld), ld_t * ld, cout, &dst) };
@@ -483,18 +477,19 @@ fn output_grad_tiles(
     d: SharedMut,
 ) {
     let zero = vec![0f32; cout];
+    assert!(dy.len() >= tl.n * tl.ho * tl.wo * cout);
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        let src: [*const f32; 4] = std::array::from_fn(|k| {
+        let mut src = [zero.as_ptr(); 4];
+        for (k, s) in src.iter_mut().enumerate() {
             let (yy, xx) = (oy + k / 2, ox + k % 2);
             if yy < tl.ho && xx < tl.wo {
-                let o = ((b * tl.ho + yy) * tl.wo + xx) * cout;
-                dy[o..o + cout].as_ptr()
-            } else {
-                zero.as_ptr()
+                *s = dy
+                    .as_ptr()
+                    .wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout);
             }
-        });
+        }
         // SAFETY: AVX-512 (`enabled`); sources hold cout floats; the ld columns of row (ξ, t)
         // lie inside the caller's buffer.
         unsafe { avx512::output_grad_tile(&src, cout, ld, d.get().add(t * ld), tl.count * ld) };
