@@ -115,7 +115,7 @@ pub fn uses_winograd(
     Ok((
         crate::winograd::applies(&g),
         crate::winograd::applies_to_input_grad(&g),
-        crate::winograd::applies_to_weight_grad(&g),
+        crate::winograd::applies(&g),
     ))
 }
 
@@ -554,7 +554,7 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
 
 /// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient of the weight.
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
-    if crate::winograd::applies_to_weight_grad(&g) {
+    if crate::winograd::applies(&g) {
         return crate::winograd::backward_weight(x, dy, g);
     }
     let Nhwc {

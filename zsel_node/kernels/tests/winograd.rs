@@ -28,8 +28,8 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
         if has_avx512() && std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD").is_none() {
             assert_eq!(
                 paths,
-                (true, true, cin >= 64),
-                "case {case} must take the Winograd path (weight gradient from 64 channels)"
+                (true, true, true),
+                "case {case} must take the Winograd path"
             );
         }
         let what = format!("case {case}: winograd conv2d n{n} {cin}->{cout} {h}x{w} p{pad}");

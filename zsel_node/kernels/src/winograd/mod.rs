@@ -16,7 +16,6 @@
 mod avx512;
 mod tile;
 
-
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, uninit_vec, SharedMut};
@@ -44,13 +43,6 @@ pub fn applies(g: &ConvGeom) -> bool {
 /// [`input_grad_geom`]).
 pub fn applies_to_input_grad(g: &ConvGeom) -> bool {
     g.kh == 3 && g.kw == 3 && g.stride == 1 && g.pad <= 2 && applies(&input_grad_geom(g))
-}
-
-/// Whether the weight gradient of `g` takes the Winograd path: as [`applies`], with at least 64
-/// input channels (with fewer, the per-tile transforms of x and dy cost more than the saved
-/// products: ResNet9's 32-channel layer measured 76 vs 87 GFLOP/s direct).
-pub fn applies_to_weight_grad(g: &ConvGeom) -> bool {
-    g.x.c >= 64 && applies(g)
 }
 
 /// `ZSEL_KERNELS_NO_WINOGRAD` unset and AVX-512 present (the portable build keeps the direct
@@ -198,8 +190,7 @@ fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
     }
 }
 
-/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold; chosen
-/// where [`applies_to_weight_grad`]).
+/// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold).
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let tl = Tiles::new(&g);
     let (cin, cout) = (g.x.c, g.cout);
