@@ -102,21 +102,32 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
     )
 }
 
-/// Whether [`conv2d`] of a channels-last `x` with OIHW `w` runs as a Winograd F(2×2, 3×3)
-/// convolution (forward, input gradient, weight gradient) rather than a direct one (for tests
-/// and benchmarks that must know which path they measure).
+/// The Winograd output tile side (2 for F(2×2, 3×3), 4 for F(4×4, 3×3)) that [`conv2d`] of a
+/// channels-last `x` with OIHW `w` uses in each pass, `None` where it runs a direct
+/// convolution (for tests and benchmarks that must know which path they measure).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WinogradTiles {
+    pub forward: Option<usize>,
+    pub input_grad: Option<usize>,
+    pub weight_grad: Option<usize>,
+}
+
+/// Which passes of [`conv2d`] with these tensors run as Winograd convolutions (f32 path).
 pub fn uses_winograd(
     x: &Tensor,
     w: &Tensor,
     stride: usize,
     padding: usize,
-) -> Result<(bool, bool, bool)> {
+) -> Result<WinogradTiles> {
     let g = ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
-    Ok((
-        crate::winograd::applies(&g),
-        crate::winograd::applies_to_input_grad(&g),
-        crate::winograd::applies(&g),
-    ))
+    let cached = !w.is_variable() && !w.track_op() && crate::weight_cache::enabled();
+    let on = crate::winograd::applies(&g);
+    Ok(WinogradTiles {
+        forward: on.then(|| crate::winograd::tile_size(&g, cached)),
+        input_grad: crate::winograd::applies_to_input_grad(&g)
+            .then(|| crate::winograd::input_grad_tile_size(&g)),
+        weight_grad: on.then_some(2),
+    })
 }
 
 struct Conv2dOp {

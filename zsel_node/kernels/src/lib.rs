@@ -11,9 +11,9 @@
 //! gradient still pads); the input gradient splits strided convolutions into parity classes;
 //! small maps with uncached (`Var`) weights turn the GEMM around so weights need no packing,
 //! plain weights keep their packing across calls (`weight_cache`). Stride-1 3×3 convolutions
-//! with at least 16 output tiles run as Winograd F(2×2, 3×3) (`winograd`: 2.25× fewer
-//! multiplies; forward, input gradient and weight gradient), within
-//! the same 1e-4 of stock (tests/winograd.rs); [`uses_winograd`] tells which. Work runs on a small
+//! with enough output tiles run as Winograd F(4×4, 3×3) or F(2×2, 3×3) (`winograd`: 4× or
+//! 2.25× fewer multiplies; forward and input gradient, F(2×2) weight gradient), within the same
+//! 1e-4 of stock (tests/winograd.rs); [`uses_winograd`] tells which. Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
 //! candle's own spinning worker pool does not compete with ours for the cores.
@@ -56,7 +56,7 @@ mod winograd;
 
 pub use adamw::AdamW;
 pub use add_relu::add_relu;
-pub use conv2d::{conv2d, uses_winograd};
+pub use conv2d::{conv2d, uses_winograd, WinogradTiles};
 pub use group_norm::{group_norm, group_norm_add_relu};
 pub use microkernel::has_avx512;
 pub use pool::avg_pool2d;

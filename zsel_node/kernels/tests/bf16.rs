@@ -163,7 +163,9 @@ fn bf16_conv_handles_empty_shapes() {
 }
 
 /// bf16 never touches convolutions that are differentiated: with bf16 requested, `Var` weights
-/// or an input that tracks gradients give exactly the f32 result.
+/// or an input that tracks gradients give exactly the f32 result of the same tensors (the f32
+/// algorithm may differ from the plain-weight one: cached weights can take another Winograd
+/// tile size).
 #[test]
 fn bf16_request_leaves_differentiated_convs_f32() {
     let mut rng = Rng(5);
@@ -175,11 +177,21 @@ fn bf16_request_leaves_differentiated_convs_f32() {
     // Training precision f32 (its default) regardless of the environment.
     let train_f32 =
         |x: &Tensor, w: &Tensor| with_training_precision(Precision::F32, || bf16_conv(x, w, 1, 1));
-    for (what, y) in [
-        ("Var weights", train_f32(&x, wv.as_tensor())),
-        ("tracked input", train_f32(xv.as_tensor(), &w)),
+    let f32_of =
+        |x: &Tensor, w: &Tensor| with_training_precision(Precision::F32, || f32_conv(x, w, 1, 1));
+    for (what, y, want) in [
+        (
+            "Var weights",
+            train_f32(&x, wv.as_tensor()),
+            f32_of(&x, wv.as_tensor()),
+        ),
+        (
+            "tracked input",
+            train_f32(xv.as_tensor(), &w),
+            f32_of(xv.as_tensor(), &w),
+        ),
     ] {
-        assert_eq!(max_abs_diff(&y, &exact), 0.0, "{what}");
+        assert_eq!(max_abs_diff(&y, &want), 0.0, "{what}");
     }
     if has_bf16() {
         assert!(max_abs_diff(&bf16_conv(&x, &w, 1, 1), &exact) > 0.0);

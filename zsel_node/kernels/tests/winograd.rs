@@ -1,38 +1,50 @@
-//! The Winograd F(2×2, 3×3) path of `conv2d` (stride-1 3×3 convolutions) against stock candle,
-//! forward and both gradients, on random shapes: odd and even map sides (partial edge tiles),
-//! paddings 0–2, channel counts that are not multiples of 16, batches of several images.
+//! The Winograd paths of `conv2d` (stride-1 3×3 convolutions; F(2×2, 3×3) and F(4×4, 3×3))
+//! against stock candle, forward and both gradients, on random shapes: odd and even map sides
+//! (partial edge tiles), paddings 0–2, channel counts that are not multiples of 16, batches of
+//! several images.
 
-use candle_core::Tensor;
+use candle_core::{Tensor, Var};
 use zsel_kernels::{conv2d, has_avx512, to_nchw, to_nhwc, uses_winograd};
 
 mod common;
 use common::{check, stock_conv, Rng};
 
+/// Whether the Winograd paths run here (AVX-512, not switched off).
+fn winograd_on() -> bool {
+    has_avx512() && std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD").is_none()
+}
+
 #[test]
 fn winograd_conv2d_matches_candle_on_random_shapes() {
     let mut rng = Rng(0x3a3a_0f2f);
-    for case in 0..20 {
-        let n = 1 + rng.below(3);
+    let mut seen = std::collections::BTreeSet::new();
+    for case in 0..24 {
+        let n = 1 + rng.below(4);
         let cin = rng.pick(&[16, 19, 32, 64, 67]);
         let cout = rng.pick(&[16, 21, 32, 40, 64]);
         let pad = rng.pick(&[0, 1, 1, 2]);
-        // At least 8×8 outputs, so the map has the 16 tiles Winograd needs even at batch 1.
-        let (h, w) = (
-            8 + 2 - 2 * pad.min(1) + rng.below(12),
-            8 + 2 - 2 * pad.min(1) + rng.below(12),
-        );
+        // At least 8×8 outputs, so the map has the 16 tiles Winograd needs even at batch 1;
+        // up to 33×33, so Var weights also take F(4×4, 3×3).
+        let side = |rng: &mut Rng| 8 + 2 - 2 * pad.min(1) + rng.below(26);
+        let (h, w) = (side(&mut rng), side(&mut rng));
         let x = rng.normal(&[n, cin, h, w], 1.0);
         let wt = (rng.normal(&[cout, cin, 3, 3], 1.0) * 0.2).unwrap();
-        let xz = to_nhwc(&x).unwrap();
-        let paths = uses_winograd(&xz, &wt, 1, pad).unwrap();
-        if has_avx512() && std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD").is_none() {
-            assert_eq!(
-                paths,
-                (true, true, true),
-                "case {case} must take the Winograd path"
+        // `check` differentiates Var copies: ask about those.
+        let (xv, wv) = (
+            Var::from_tensor(&x).unwrap(),
+            Var::from_tensor(&wt).unwrap(),
+        );
+        let paths = uses_winograd(&to_nhwc(xv.as_tensor()).unwrap(), wv.as_tensor(), 1, pad);
+        let paths = paths.unwrap();
+        if winograd_on() {
+            assert!(
+                paths.forward.is_some() && paths.input_grad.is_some(),
+                "case {case} must take the Winograd path: {paths:?}"
             );
+            assert_eq!(paths.weight_grad, Some(2), "case {case}");
+            seen.insert((paths.forward, paths.input_grad));
         }
-        let what = format!("case {case}: winograd conv2d n{n} {cin}->{cout} {h}x{w} p{pad}");
+        let what = format!("case {case}: winograd {paths:?} n{n} {cin}->{cout} {h}x{w} p{pad}");
         check(&what, &[x, wt], &mut rng, |zsel, t| {
             if zsel {
                 to_nchw(&conv2d(&to_nhwc(&t[0])?, &t[1], 1, pad)?)
@@ -40,6 +52,18 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
                 stock_conv(&t[0], &t[1], 1, pad)
             }
         });
+    }
+    if winograd_on() {
+        for m in [2, 4] {
+            assert!(
+                seen.iter().any(|&(f, _)| f == Some(m)),
+                "no case ran the F({m}×{m}) forward: {seen:?}"
+            );
+            assert!(
+                seen.iter().any(|&(_, i)| i == Some(m)),
+                "no case ran the F({m}×{m}) input gradient: {seen:?}"
+            );
+        }
     }
 }
 
@@ -51,6 +75,9 @@ fn winograd_with_cached_weights_matches_candle() {
     let x = rng.normal(&[2, 32, 15, 17], 1.0);
     let w = (rng.normal(&[48, 32, 3, 3], 1.0) * 0.2).unwrap();
     let xz = to_nhwc(&x).unwrap();
+    if winograd_on() {
+        assert_eq!(uses_winograd(&xz, &w, 1, 1).unwrap().forward, Some(4));
+    }
     let ours = |w: &Tensor| to_nchw(&conv2d(&xz, w, 1, 1).unwrap()).unwrap();
     let stock = stock_conv(&x, &w, 1, 1).unwrap();
     let (a, b) = (ours(&w), ours(&w));
@@ -63,8 +90,14 @@ fn winograd_with_cached_weights_matches_candle() {
 #[test]
 fn winograd_relative_error_holds_at_extreme_scales() {
     let mut rng = Rng(5);
-    for (sx, sw) in [(1e4, 1e-4), (1e-3, 10.0)] {
-        let x = (rng.normal(&[1, 64, 16, 16], 1.0) * sx).unwrap();
+    // Batch 1 takes F(2×2, 3×3) with Var weights, batch 4 F(4×4, 3×3).
+    for (n, sx, sw) in [
+        (1, 1e4, 1e-4),
+        (4, 1e4, 1e-4),
+        (1, 1e-3, 10.0),
+        (4, 1e-3, 10.0),
+    ] {
+        let x = (rng.normal(&[n, 64, 16, 16], 1.0) * sx).unwrap();
         let w = (rng.normal(&[64, 64, 3, 3], 1.0) * sw).unwrap();
         check(
             &format!("scales {sx} {sw}"),

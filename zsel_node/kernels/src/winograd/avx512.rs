@@ -1,4 +1,4 @@
-//! The tile transforms of `tile` on 16-channel AVX-512 vectors held in registers, loading
+//! The tile transforms of `tile` (and the F(4×4, 3×3) ones) on 16-channel AVX-512 vectors held in registers, loading
 //! straight from the source rows and storing straight into the transformed rows (masked for a
 //! last block of fewer than 16 channels). Winograd runs only on AVX-512 CPUs, so these are the
 //! transforms in use; `tile` is their reference (tests below).
@@ -163,6 +163,117 @@ unsafe fn output_grad_block(src: &[*const f32; 4], k: __mmask16, dst: *mut f32, 
     }
 }
 
+/// `Bᵀ d` for one column `d` of a 6×6 F(4×4, 3×3) tile, with
+/// `Bᵀ = [4 0 −5 0 1 0; 0 −4 −4 1 1 0; 0 4 −4 −1 1 0; 0 −2 −1 2 1 0; 0 2 −1 −2 1 0; 0 4 0 −5 0 1]`.
+#[inline(always)]
+unsafe fn bt6(d: [__m512; 6]) -> [__m512; 6] {
+    // SAFETY: AVX-512F (the callers' target feature).
+    unsafe {
+        let (four, five, two) = (
+            _mm512_set1_ps(4.0),
+            _mm512_set1_ps(5.0),
+            _mm512_set1_ps(2.0),
+        );
+        let d42 = _mm512_sub_ps(d[4], d[2]);
+        let (d12, d1m2) = (_mm512_add_ps(d[1], d[2]), _mm512_sub_ps(d[1], d[2]));
+        let d34 = _mm512_add_ps(d[3], d[4]);
+        let d13 = _mm512_sub_ps(d[1], d[3]);
+        [
+            _mm512_fnmadd_ps(five, d[2], _mm512_fmadd_ps(four, d[0], d[4])),
+            _mm512_fnmadd_ps(four, d12, d34),
+            _mm512_fmadd_ps(four, d1m2, _mm512_sub_ps(d[4], d[3])),
+            _mm512_fnmadd_ps(two, d13, d42),
+            _mm512_fmadd_ps(two, d13, d42),
+            _mm512_fnmadd_ps(five, d[3], _mm512_fmadd_ps(four, d[1], d[5])),
+        ]
+    }
+}
+
+/// `Aᵀ m` for one column `m` of a 6×6 product tile, with
+/// `Aᵀ = [1 1 1 1 1 0; 0 1 −1 2 −2 0; 0 1 1 4 4 0; 0 1 −1 8 −8 1]`.
+#[inline(always)]
+unsafe fn at6(m: [__m512; 6]) -> [__m512; 4] {
+    // SAFETY: AVX-512F (the callers' target feature).
+    unsafe {
+        let (s12, d12) = (_mm512_add_ps(m[1], m[2]), _mm512_sub_ps(m[1], m[2]));
+        let (s34, d34) = (_mm512_add_ps(m[3], m[4]), _mm512_sub_ps(m[3], m[4]));
+        [
+            _mm512_add_ps(_mm512_add_ps(m[0], s12), s34),
+            _mm512_fmadd_ps(_mm512_set1_ps(2.0), d34, d12),
+            _mm512_fmadd_ps(_mm512_set1_ps(4.0), s34, s12),
+            _mm512_add_ps(_mm512_fmadd_ps(_mm512_set1_ps(8.0), d34, d12), m[5]),
+        ]
+    }
+}
+
+/// F(4×4, 3×3) input transform `Bᵀ d B` of the 6×6 tile whose element k has its `c` channels
+/// at `src[k]`, element ξ stored at `dst + ξ·stride`.
+///
+/// # Safety
+/// As [`input_tile`].
+#[target_feature(enable = "avx512f")]
+pub unsafe fn input_tile_f4(src: &[*const f32; 36], c: usize, dst: *mut f32, stride: usize) {
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 36];
+            for j in 0..6 {
+                let mut col = [_mm512_setzero_ps(); 6];
+                for (i, ci) in col.iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src[6 * i + j].wrapping_add(c0));
+                }
+                for (i, r) in bt6(col).iter().enumerate() {
+                    t[6 * i + j] = *r;
+                }
+            }
+            for i in 0..6 {
+                let mut row = [_mm512_setzero_ps(); 6];
+                row.copy_from_slice(&t[6 * i..6 * i + 6]);
+                for (j, v) in bt6(row).iter().enumerate() {
+                    _mm512_mask_storeu_ps(dst.add((6 * i + j) * stride + c0), k, *v);
+                }
+            }
+        }
+    }
+}
+
+/// F(4×4, 3×3) output transform `Aᵀ m A` of the 6×6 product tile whose element ξ has its `c`
+/// channels at `src + ξ·stride`; output element k (row-major 4×4) is stored at `dst[k]` unless
+/// that is null.
+///
+/// # Safety
+/// As [`output_tile`].
+#[target_feature(enable = "avx512f")]
+pub unsafe fn output_tile_f4(src: *const f32, stride: usize, c: usize, dst: &[*mut f32; 16]) {
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 24];
+            for j in 0..6 {
+                let mut col = [_mm512_setzero_ps(); 6];
+                for (i, ci) in col.iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src.add((6 * i + j) * stride + c0));
+                }
+                for (i, r) in at6(col).iter().enumerate() {
+                    t[6 * i + j] = *r;
+                }
+            }
+            for i in 0..4 {
+                let mut row = [_mm512_setzero_ps(); 6];
+                row.copy_from_slice(&t[6 * i..6 * i + 6]);
+                for (j, y) in at6(row).iter().enumerate() {
+                    let p = dst[4 * i + j];
+                    if !p.is_null() {
+                        _mm512_mask_storeu_ps(p.add(c0), k, *y);
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::tile::{self, Lanes};
@@ -204,6 +315,50 @@ mod tests {
         let want = tile::output_grad(&g);
         for i in 0..16 {
             assert_eq!(out[i], want[i], "output-gradient element {i}");
+        }
+    }
+
+    /// F(4×4, 3×3): input, weight and output transforms compose to the direct 3×3 correlation
+    /// of a 6×6 tile (4×4 outputs per lane), to f32 rounding of the larger coefficients.
+    #[test]
+    fn f4_transforms_compose_to_a_direct_3x3_correlation() {
+        if !crate::microkernel::has_avx512() {
+            return;
+        }
+        let d: Vec<Lanes> = (0..36)
+            .map(|i| lanes(i as u32).map(|v| v / 512.0 - 1.0))
+            .collect();
+        let g: [Lanes; 9] = std::array::from_fn(|i| lanes(100 + i as u32).map(|v| v / 1024.0));
+        let src: [*const f32; 36] = std::array::from_fn(|i| d[i].as_ptr());
+        let mut v = [[0f32; 16]; 36];
+        // SAFETY: AVX-512 present; every pointer covers 16 floats.
+        unsafe { input_tile_f4(&src, 16, v.as_mut_ptr().cast(), 16) };
+        let u = tile::weight_f4(&g);
+        let mut m = [[0f32; 16]; 36];
+        for k in 0..36 {
+            for l in 0..16 {
+                m[k][l] = u[k][l] * v[k][l];
+            }
+        }
+        let mut y = [[0f32; 16]; 16];
+        let dst: [*mut f32; 16] = std::array::from_fn(|i| y[i].as_mut_ptr());
+        // SAFETY: as above.
+        unsafe { output_tile_f4(m.as_ptr().cast(), 16, 16, &dst) };
+        for l in 0..16 {
+            for (o, yo) in y.iter().enumerate() {
+                let (oy, ox) = (o / 4, o % 4);
+                let mut r = 0f64;
+                for ky in 0..3 {
+                    for kx in 0..3 {
+                        r += d[(oy + ky) * 6 + ox + kx][l] as f64 * g[ky * 3 + kx][l] as f64;
+                    }
+                }
+                assert!(
+                    (yo[l] as f64 - r).abs() < 1e-5,
+                    "lane {l} output {o}: {} vs {r}",
+                    yo[l]
+                );
+            }
         }
     }
 }

@@ -1,15 +1,16 @@
-//! Winograd F(2×2, 3×3) for stride-1 3×3 convolutions: each 2×2 output tile comes from a 4×4
-//! input tile through 16 element-wise products per channel pair instead of 36, i.e. 2.25× fewer
-//! multiplies than the direct convolution (which runs near the cores' FP32 peak, so fewer
-//! FLOPs is what is left). The products are 16 GEMMs (one per tile element ξ) over
-//! transformed tiles, run by the microkernel row tiles.
+//! Winograd convolution for stride-1 3×3 layers: F(2×2, 3×3) computes each 2×2 output tile
+//! from a 4×4 input tile with 16 element-wise products per channel pair, F(4×4, 3×3) each 4×4
+//! tile from a 6×6 one with 36, instead of 36 and 144 direct multiplies (2.25× and 4× fewer;
+//! the direct convolution runs near the cores' FP32 peak, so fewer FLOPs is what is left). The
+//! products are one GEMM per tile element ξ over transformed tiles, run by the microkernel row
+//! tiles. F(4×4) is used where a layer still has enough tiles (`tile_size`).
 //!
 //! Forward and input gradient (a stride-1 convolution of dy with the flipped, transposed
 //! weights) run block by block: a block of tiles is transformed into a per-thread scratch that
-//! stays in L2, multiplied and transformed back before the next block, so the 16× larger
-//! transformed tiles never travel to memory. The weight gradient reduces over all tiles,
-//! `dU[ξ] = Vᵀ[ξ] · D[ξ]`, with the pixel tiles. Relative errors stay at a few f32 ulps of the
-//! tile sums (tests/winograd.rs checks 1e-4 against candle). `ZSEL_KERNELS_NO_WINOGRAD` turns
+//! stays in L2, multiplied and transformed back before the next block, so the larger
+//! transformed tiles never travel to memory. The weight gradient (F(2×2) only) reduces over all
+//! tiles, `dU[ξ] = Vᵀ[ξ] · D[ξ]`, with the pixel tiles. Errors stay within the kernels' 1e-4 of
+//! stock candle (tests/winograd.rs, also at extreme scales). `ZSEL_KERNELS_NO_WINOGRAD` turns
 //! it off (direct convolutions everywhere).
 
 #[cfg(target_arch = "x86_64")]
@@ -35,7 +36,7 @@ pub fn applies(g: &ConvGeom) -> bool {
         && g.pad <= 2
         && g.x.c >= 16
         && g.cout >= 16
-        && Tiles::new(g).count >= MIN_TILES
+        && Tiles::new(g, 2).count >= MIN_TILES
         && enabled()
 }
 
@@ -54,9 +55,25 @@ fn enabled() -> bool {
     })
 }
 
-/// The 2×2 output tiles of a convolution, numbered image by image, row-major.
+/// Output tile side of the forward (and input-gradient) transform of `g`: F(4×4, 3×3) (4×
+/// fewer products than direct, 1.8× fewer than F(2×2, 3×3)) when it still has enough tiles
+/// for the GEMM rows, and, for weights transformed on every call (`cached` false), enough to
+/// amortise transforming 36 rather than 16 values per weight; F(2×2, 3×3) otherwise (and
+/// always for weight gradients).
+pub fn tile_size(g: &ConvGeom, cached: bool) -> usize {
+    let tiles = Tiles::new(g, 4).count;
+    if tiles >= if cached { 16 } else { 64 } {
+        4
+    } else {
+        2
+    }
+}
+
+/// The m×m output tiles of a convolution (m = 2 or 4), numbered image by image, row-major.
 #[derive(Clone, Copy)]
 pub(crate) struct Tiles {
+    /// Output tile side; input tiles are (m + 2)².
+    m: usize,
     n: usize,
     h: usize,
     w: usize,
@@ -70,10 +87,11 @@ pub(crate) struct Tiles {
 }
 
 impl Tiles {
-    fn new(g: &ConvGeom) -> Tiles {
+    fn new(g: &ConvGeom, m: usize) -> Tiles {
         let (ho, wo) = (g.ho(), g.wo());
-        let (th, tw) = (ho.div_ceil(2), wo.div_ceil(2));
+        let (th, tw) = (ho.div_ceil(m), wo.div_ceil(m));
         Tiles {
+            m,
             n: g.x.n,
             h: g.x.h,
             w: g.x.w,
@@ -90,7 +108,12 @@ impl Tiles {
     #[inline(always)]
     fn origin(&self, t: usize) -> (usize, usize, usize) {
         let (b, r) = (t / self.per_image, t % self.per_image);
-        (b, 2 * (r / self.tw), 2 * (r % self.tw))
+        (b, self.m * (r / self.tw), self.m * (r % self.tw))
+    }
+
+    /// Elements ξ of a transformed tile: 16 or 36.
+    fn elems(&self) -> usize {
+        (self.m + 2) * (self.m + 2)
     }
 }
 
@@ -132,34 +155,35 @@ fn convolve(
     g: ConvGeom,
     cache_key: Option<candle_core::TensorId>,
 ) -> Vec<f32> {
-    let tl = Tiles::new(&g);
+    let tl = Tiles::new(&g, tile_size(&g, cache_key.is_some()));
+    let e = tl.elems();
     let (cin, cout) = (g.x.c, g.cout);
     let cout_pad = round16(cout);
-    let pack = || pack_weights(w, taps, cout, cin);
+    let pack = || pack_weights(w, taps, cout, cin, tl.m);
     let packed = match cache_key {
         Some(id) => crate::weight_cache::get_or_pack_kind::<f32, WinogradPacking>(
             id,
-            16 * cin * cout_pad,
+            e * cin * cout_pad,
             w,
             pack,
         ),
         None => std::sync::Arc::new(pack()),
     };
     let (u, ps) = (&packed.0, &packed.1);
-    let tb = block_tiles(tl.count, cin, cout_pad);
+    let tb = block_tiles(tl.count, cin, cout_pad, e);
     let mut y = uninit_vec(g.x.n * tl.ho * tl.wo * cout);
     let yp = SharedMut(y.as_mut_ptr());
     crate::par::for_each(tl.count.div_ceil(tb), |blk| {
         let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(tl.count));
         SCRATCH.with(|s| {
             let mut s = s.borrow_mut();
-            let (nv, nm) = (16 * tb * cin, 16 * tb * cout_pad);
+            let (nv, nm) = (e * tb * cin, e * tb * cout_pad);
             if s.len() < nv + nm {
                 s.resize(nv + nm, 0.0);
             }
             let (v, m) = s.split_at_mut(nv);
             input_tiles(x, cin, &tl, t0, t1, SharedMut(v.as_mut_ptr()), t0, tb * cin);
-            block_gemms(v, cin, u, ps, t1 - t0, tb, m, cout_pad);
+            block_gemms(v, cin, u, ps, e, t1 - t0, tb, m, cout_pad);
             output_tiles(m, cout, cout_pad, &tl, t0, t1, tb, yp);
         });
     });
@@ -178,6 +202,11 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     convolve(dy, w, taps, input_grad_geom(&g), None)
 }
 
+/// Output tile side of the input gradient of `g` (weights transformed on every call).
+pub fn input_grad_tile_size(g: &ConvGeom) -> usize {
+    tile_size(&input_grad_geom(g), false)
+}
+
 /// The forward convolution whose output is the input gradient of the stride-1 3×3 `g`.
 fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
     ConvGeom {
@@ -192,7 +221,7 @@ fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
 
 /// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold).
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
-    let tl = Tiles::new(&g);
+    let tl = Tiles::new(&g, 2);
     let (cin, cout) = (g.x.c, g.cout);
     let cout_pad = round16(cout);
     let count = tl.count;
@@ -263,27 +292,34 @@ thread_local! {
     static SCRATCH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
 }
 
-/// Tiles per block: the block's transformed input and products (16 floats per tile and
+/// Tiles per block: the block's transformed input and products (`elems` floats per tile and
 /// channel each) take about a quarter of a 1 MiB L2 (measured best among 32 KiB – 1 MiB on
 /// the ResNet9 layers), and there are at least two blocks per thread; a multiple of 12 (the
 /// row-tile heights 6 and 12).
-fn block_tiles(count: usize, cin: usize, cout_pad: usize) -> usize {
-    let by_cache = (64 << 10) / (16 * (cin + cout_pad));
+fn block_tiles(count: usize, cin: usize, cout_pad: usize, elems: usize) -> usize {
+    let by_cache = (64 << 10) / (elems * (cin + cout_pad));
     let by_threads = count.div_ceil(2 * crate::par::threads());
     (by_cache.min(by_threads).div_ceil(12) * 12).max(12)
 }
 
-/// Packs the transformed weights `U[ξ] = G w[co, ci] Gᵀ [ξ]` (taps of `w` located by `taps`)
-/// as 16 B operands (rows ci, columns co, panels of [`panels`]) one after the other, zero in
-/// padded columns.
-fn pack_weights(w: &[f32], taps: Taps, cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
+/// Packs the transformed weights `U[ξ] = G w[co, ci] Gᵀ [ξ]` of F(m×m, 3×3) (taps of `w`
+/// located by `taps`) as 16 or 36 B operands (rows ci, columns co, panels of [`panels`]) one
+/// after the other, zero in padded columns.
+fn pack_weights(
+    w: &[f32],
+    taps: Taps,
+    cout: usize,
+    cin: usize,
+    m: usize,
+) -> (Vec<f32>, Vec<Panel>) {
     let cout_pad = round16(cout);
     let ps = panels(cout_pad, cin);
     let per = cin * cout_pad;
-    let mut buf = uninit_vec(16 * per);
+    let e = (m + 2) * (m + 2);
+    let mut buf = uninit_vec(e * per);
     let base = SharedMut(buf.as_mut_ptr());
-    crate::par::for_each_sized(ps.len(), 16 * per, |pi| {
-        pack_panel(w, taps, cout, cin, ps[pi], per, base)
+    crate::par::for_each_sized(ps.len(), e * per, |pi| {
+        pack_panel(w, taps, cout, cin, m, ps[pi], per, base)
     });
     (buf, ps)
 }
@@ -291,8 +327,8 @@ fn pack_weights(w: &[f32], taps: Taps, cout: usize, cin: usize) -> (Vec<f32>, Ve
 multiversion! {
     /// Every ξ block of panel `p` of [`pack_weights`], 16 output channels (one vector of each
     /// row) at a time; panel `p` is this call's alone.
-    fn pack_panel(w: &[f32], taps: Taps, cout: usize, cin: usize, p: Panel, per: usize,
-        base: SharedMut) {
+    fn pack_panel(w: &[f32], taps: Taps, cout: usize, cin: usize, m: usize, p: Panel,
+        per: usize, base: SharedMut) {
         let nb = p.nv * LANES;
         for ci in 0..cin {
             for v in 0..p.nv {
@@ -305,7 +341,15 @@ multiversion! {
                         gk[l] = src[if taps.rotated { 8 - k } else { k }];
                     }
                 }
-                for (xi, u) in tile::weight(&g).iter().enumerate() {
+                let (u2, u4);
+                let u: &[tile::Lanes] = if m == 2 {
+                    u2 = tile::weight(&g);
+                    &u2
+                } else {
+                    u4 = tile::weight_f4(&g);
+                    &u4
+                };
+                for (xi, u) in u.iter().enumerate() {
                     let o = xi * per + p.off + ci * nb + v * LANES;
                     // SAFETY: 16 columns of row ci of panel p in block ξ, inside the buffer.
                     unsafe { std::ptr::copy_nonoverlapping(u.as_ptr(), base.get().add(o), LANES) };
@@ -338,7 +382,7 @@ multiversion! {
     }
 }
 
-/// The 16 products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
+/// The `elems` products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
 /// (`ld_t` rows per ξ in the scratch), panel by panel so each U panel stays in cache across
 /// the row tiles.
 #[allow(clippy::too_many_arguments)]
@@ -347,6 +391,7 @@ fn block_gemms(
     cin: usize,
     u: &[f32],
     ps: &[Panel],
+    elems: usize,
     rows: usize,
     ld_t: usize,
     m: &mut [f32],
@@ -354,7 +399,7 @@ fn block_gemms(
 ) {
     let cp = m.as_mut_ptr();
     let per = cin * cout_pad;
-    for xi in 0..16 {
+    for xi in 0..elems {
         let ub = &u[xi * per..(xi + 1) * per];
         for p in ps {
             let mr = microkernel::row_tile_height(p.nv);
@@ -405,22 +450,32 @@ fn input_tiles(
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
         // Tile elements in the zero padding read the zero row.
-        let mut p = [zero.as_ptr(); 16];
-        for i in 0..4 {
+        let side = tl.m + 2;
+        let mut p = [zero.as_ptr(); 36];
+        for i in 0..side {
             // Wrapping: rows and columns above or left of the input land far outside.
             let y = (oy + i).wrapping_sub(tl.pad);
             if y < tl.h {
-                for j in 0..4 {
+                for j in 0..side {
                     let xx = (ox + j).wrapping_sub(tl.pad);
                     if xx < tl.w {
-                        p[i * 4 + j] = x.as_ptr().wrapping_add(((b * tl.h + y) * tl.w + xx) * cin);
+                        p[i * side + j] =
+                            x.as_ptr().wrapping_add(((b * tl.h + y) * tl.w + xx) * cin);
                     }
                 }
             }
         }
         // SAFETY: Winograd runs only with AVX-512 (`enabled`); every source row holds cin
         // floats; the destination rows are the caller's.
-        unsafe { avx512::input_tile(&p, cin, v.get().add((t - first) * cin), stride) };
+        unsafe {
+            let dst = v.get().add((t - first) * cin);
+            if tl.m == 2 {
+                let p: &[*const f32; 16] = p[..16].try_into().expect("16 pointers");
+                avx512::input_tile(p, cin, dst, stride)
+            } else {
+                avx512::input_tile_f4(&p, cin, dst, stride)
+            }
+        };
     }
 }
 
@@ -437,20 +492,29 @@ fn output_tiles(
     ld_t: usize,
     y: SharedMut,
 ) {
-    assert!(m.len() >= (15 * ld_t + t1 - t0) * ld);
+    assert!(m.len() >= ((tl.elems() - 1) * ld_t + t1 - t0) * ld);
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        let mut dst = [std::ptr::null_mut::<f32>(); 4];
-        for (k, d) in dst.iter_mut().enumerate() {
-            let (yy, xx) = (oy + k / 2, ox + k % 2);
+        let mt = tl.m;
+        let mut dst = [std::ptr::null_mut::<f32>(); 16];
+        for (k, d) in dst[..mt * mt].iter_mut().enumerate() {
+            let (yy, xx) = (oy + k / mt, ox + k % mt);
             if yy < tl.ho && xx < tl.wo {
                 *d = y.get().wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout);
             }
         }
-        // SAFETY: AVX-512 (`enabled`); the 16 product rows lie inside m (asserted); each
-        // output pixel belongs to exactly one tile.
-        unsafe { avx512::output_tile(m.as_ptr().add((t - t0) * ld), ld_t * ld, cout, &dst) };
+        // SAFETY: AVX-512 (`enabled`); the product rows lie inside m (asserted); each output
+        // pixel belongs to exactly one tile.
+        unsafe {
+            let src = m.as_ptr().add((t - t0) * ld);
+            if mt == 2 {
+                let dst: &[*mut f32; 4] = dst[..4].try_into().expect("4 pointers");
+                avx512::output_tile(src, ld_t * ld, cout, dst)
+            } else {
+                avx512::output_tile_f4(src, ld_t * ld, cout, &dst)
+            }
+        };
     }
 }
 

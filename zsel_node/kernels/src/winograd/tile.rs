@@ -110,6 +110,40 @@ pub fn weight(g: &[Lanes; 9]) -> [Lanes; 16] {
     u
 }
 
+/// 3×3 weights `g` → `G g Gᵀ` (6×6) of F(4×4, 3×3), with
+/// `G = [¼ 0 0; −⅙ −⅙ −⅙; −⅙ ⅙ −⅙; 1/24 1/12 ⅙; 1/24 −1/12 ⅙; 0 0 1]`.
+#[inline(always)]
+pub fn weight_f4(g: &[Lanes; 9]) -> [Lanes; 36] {
+    #[inline(always)]
+    fn g6(a: f32, b: f32, c: f32) -> [f32; 6] {
+        // Multiplications by the rounded reciprocals (a division per value would dominate the
+        // packing); each transformed weight is off by a few ulps at most.
+        const SIXTH: f32 = 1.0 / 6.0;
+        let (s, e) = (SIXTH * (a + c), (1.0 / 24.0) * a + SIXTH * c);
+        let (bs, bt) = (SIXTH * b, (1.0 / 12.0) * b);
+        [0.25 * a, -(s + bs), bs - s, e + bt, e - bt, c]
+    }
+    let mut t = [[0f32; 16]; 18];
+    for j in 0..3 {
+        for l in 0..16 {
+            let r = g6(g[j][l], g[3 + j][l], g[6 + j][l]);
+            for (i, v) in r.iter().enumerate() {
+                t[3 * i + j][l] = *v;
+            }
+        }
+    }
+    let mut u = [[0f32; 16]; 36];
+    for i in 0..6 {
+        for l in 0..16 {
+            let r = g6(t[3 * i][l], t[3 * i + 1][l], t[3 * i + 2][l]);
+            for (k, v) in r.iter().enumerate() {
+                u[6 * i + k][l] = *v;
+            }
+        }
+    }
+    u
+}
+
 /// Gradient of the transformed weights `du` (4×4) → gradient of the 3×3 weights `Gᵀ du G`.
 #[inline(always)]
 pub fn weight_grad(du: &[Lanes; 16]) -> [Lanes; 9] {
