@@ -7,9 +7,10 @@
 //! and its top (below eye height) or underside (above) — and the rows left over with floor or
 //! ceiling. Shading: fixed directional light per face, distance falloff, and
 //! ambient-occlusion-like darkening where floor and walls meet. Spans go through the lane
-//! kernels of [`super::lanes`] (room walls, floor, plain ceiling, horizontal faces, shading of
-//! object faces from per-row texels, depth and semantic fills), which do each pixel's float
-//! operations exactly as the scalar code here, so every build writes the same bytes.
+//! kernels of [`super::lanes`] (room walls, floor, plain ceiling, horizontal faces, panel
+//! faces, shading of other object faces from per-row texels, depth and semantic fills), which
+//! do each pixel's float operations exactly as the scalar code here, so every build writes
+//! the same bytes.
 
 use super::lanes::{run_lanes, FACE_CHUNK};
 use super::texture::Texture;
@@ -383,6 +384,29 @@ impl FaceRun {
             return;
         }
         if let Some(mut column) = material.face_column(tc) {
+            if let Some(rule) = column.panels() {
+                // Panels: three colours picked by comparisons, lane-wise.
+                let palette = [column.palette[0], column.palette[1], column.palette[2]];
+                let done = run_lanes!(
+                    AVX2,
+                    panels(
+                        out,
+                        v,
+                        (self.eye, self.t_in, self.k0),
+                        (WALL, self.ceil),
+                        rule,
+                        &palette
+                    )
+                );
+                for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
+                    let z = self.eye + v * self.t_in;
+                    *px = pack_rgb(
+                        column.palette[column.index(z) & 7],
+                        self.k0 * self.ao::<WALL>(z),
+                    );
+                }
+                return;
+            }
             // A few colours along the line: a palette entry per row.
             for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
                 for (j, &v) in v.iter().enumerate() {

@@ -1,13 +1,15 @@
-//! Lane-wise span kernels: the per-pixel loops of room walls, floors and plain ceilings
-//! written once ([`span_kernels`]) over a small set of vector operations and instantiated
-//! for SSE2 (4 lanes, part of x86-64) and AVX2 (8 lanes, for the AVX2 build of the frame
-//! loop). Each kernel does the float operations of its scalar loop in the frame loop lane by
-//! lane, in the same order (no FMA; `min`/`max` with the bound second, which is what SSE
-//! returns for NaN, as `f32::min`/`max` do), so every build gives the same bytes. A kernel
-//! starts at pixel `from` and returns where it stopped: at the span's end when the span
-//! holds at least one vector (the last vector may overlap the one before; each pixel
-//! depends on its own inputs only, so those pixels are rewritten with the same values),
-//! else at `from`, and the scalar loop finishes the span.
+//! Lane-wise span kernels: the per-pixel loops of room walls, floors, plain ceilings and
+//! panel faces written once ([`span_kernels`]) over a small set of vector operations and
+//! instantiated for SSE2 (4 lanes, part of x86-64) and AVX2 (8 lanes, for the AVX2 build of
+//! the frame loop). Each kernel does the float operations of its scalar loop in the frame
+//! loop lane by lane, in the same order (no FMA; `min`/`max` with the bound second, which
+//! SSE returns for NaN, as `f32::min`/`max` do; comparisons as selects), so every build gives
+//! the same bytes. A kernel starts at pixel `from` and returns where it stopped: at the
+//! span's end when the span holds at least one vector (the last vector may overlap the one
+//! before; each pixel depends on its own inputs only, so those pixels are rewritten with the
+//! same values), else at `from`, and the scalar loop finishes the span. Faces are shaded in
+//! the kernel that picks their colours (no per-row texel buffer between the two), which
+//! measured faster than buffering.
 
 /// Added before truncating to an integer, so truncation is the floor for coordinates above
 /// −2^20 (see `texture::floor_bounded`).
@@ -232,6 +234,59 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Panel-face pixels (rows at image heights `v`, height `z = eye + v·t_in`): the
+        /// colour `FaceColumn::panels`' rule picks from `palette` (seam, handle or base),
+        /// each channel `(c·(k0·ao(z))) as u8` as the `face` kernel shades.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn panels(
+            out: &mut [u32],
+            v: &[f32],
+            (eye, t_in, k0): (f32, f32, f32),
+            (wall, ceil): (bool, f32),
+            (flags, heights): ([bool; 2], [f32; 3]),
+            palette: &[[f32; 3]; 3],
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(v.len());
+            let (veye, vt, vk0, one, zero, top) =
+                (splat(eye), splat(t_in), splat(k0), splat(1.0), splat(0.0), splat(255.0));
+            let (vmid, vmin, vmax) = (splat(heights[0]), splat(heights[1]), splat(heights[2]));
+            let seam_u = splat_mask(flags[0]);
+            let handle_u = splat_mask(flags[1]);
+            let mut i = from;
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
+                let z = add(veye, mul(load(v.as_ptr().add(i)), vt));
+                let seam = or_f(
+                    seam_u,
+                    or_f(lt(sub(z, vmin), splat(0.04)), lt(sub(vmax, z), splat(0.03))),
+                );
+                let handle = and_f(handle_u, lt(abs(sub(z, vmid)), splat(0.06)));
+                let ao = if wall {
+                    let a = min(add(splat(0.72), mul(z, splat(1.1))), one);
+                    let b = min(add(splat(0.8), mul(sub(splat(ceil), z), one)), one);
+                    mul(a, b)
+                } else {
+                    min(add(splat(0.78), mul(z, splat(0.9))), one)
+                };
+                let k = mul(vk0, ao);
+                let c = |ch: usize| {
+                    let x = select(seam, splat(palette[1][ch]), select(handle, splat(palette[2][ch]), splat(palette[0][ch])));
+                    cvtt(min(max(mul(x, k), zero), top))
+                };
+                let px = or_i(or_i(c(0), shl_i(c(1), 8)), shl_i(c(2), 16));
+                store(out.as_mut_ptr().add(i), px);
+                i += N;
+            }
+            i
+        }
+
         /// Sets the `n` words at `dst` to `word` (depths or semantic pixels of a span).
         ///
         /// # Safety
@@ -383,6 +438,34 @@ pub(super) mod sse2 {
         let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
         _mm_setr_epi32(t(0), t(1), t(2), t(3))
     }
+    /// All-ones lanes where `a < b` (false for NaN, as `<`).
+    #[inline(always)]
+    unsafe fn lt(a: F, b: F) -> F {
+        _mm_cmplt_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn or_f(a: F, b: F) -> F {
+        _mm_or_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn and_f(a: F, b: F) -> F {
+        _mm_and_ps(a, b)
+    }
+    /// `if m { a } else { b }` per lane (`m` all ones or all zeros).
+    #[inline(always)]
+    unsafe fn select(m: F, a: F, b: F) -> F {
+        _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b))
+    }
+    /// |a| (sign bit cleared, as `f32::abs`).
+    #[inline(always)]
+    unsafe fn abs(a: F) -> F {
+        _mm_and_ps(a, _mm_castsi128_ps(_mm_set1_epi32(0x7FFF_FFFF)))
+    }
+    /// All lanes set if `b`.
+    #[inline(always)]
+    unsafe fn splat_mask(b: bool) -> F {
+        _mm_castsi128_ps(_mm_set1_epi32(-(b as i32)))
+    }
     /// Each channel of each packed texel times its lane's `kf` (≤ 256), shifted right by 8:
     /// channel·kf fits 16 bits, so 16-bit lane multiplies give `shade_packed`'s bytes.
     #[inline(always)]
@@ -503,6 +586,36 @@ pub(super) mod avx2 {
         _mm256_storeu_si256(j.as_mut_ptr() as *mut I, idx);
         let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
         _mm256_setr_epi32(t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn lt(a: F, b: F) -> F {
+        _mm256_cmp_ps::<_CMP_LT_OQ>(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn or_f(a: F, b: F) -> F {
+        _mm256_or_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn and_f(a: F, b: F) -> F {
+        _mm256_and_ps(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn select(m: F, a: F, b: F) -> F {
+        _mm256_blendv_ps(b, a, m)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn abs(a: F) -> F {
+        _mm256_and_ps(a, _mm256_castsi256_ps(_mm256_set1_epi32(0x7FFF_FFFF)))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn splat_mask(b: bool) -> F {
+        _mm256_castsi256_ps(_mm256_set1_epi32(-(b as i32)))
     }
     /// As `sse2::shade`, per 128-bit half.
     #[target_feature(enable = "avx2")]

@@ -403,6 +403,23 @@ impl Shader {
 }
 
 impl FaceColumn {
+    /// For a panels column, what [`FaceColumn::index`] decides each row by, for lane-wise
+    /// kernels: `[seam_u, handle_u]` and `[mid, v_min, v_max]`. A row at height `v` is
+    /// entry 1 if `seam_u || v − v_min < 0.04 || v_max − v < 0.03`, else entry 2 if
+    /// `handle_u && |v − mid| < 0.06`, else entry 0.
+    pub fn panels(&self) -> Option<([bool; 2], [f32; 3])> {
+        match self.kind {
+            ColumnKind::Panels {
+                seam_u,
+                handle_u,
+                mid,
+            } => Some(([seam_u, handle_u], [mid, self.v_min, self.v_max])),
+            _ => None,
+        }
+    }
+}
+
+impl FaceColumn {
     /// The palette index of the row at height `v`.
     #[inline(always)]
     pub fn index(&mut self, v: f32) -> usize {
