@@ -126,7 +126,7 @@ pub fn uses_winograd(
         forward: on.then(|| crate::winograd::tile_size(&g, cached)),
         input_grad: crate::winograd::applies_to_input_grad(&g)
             .then(|| crate::winograd::input_grad_tile_size(&g)),
-        weight_grad: on.then_some(2),
+        weight_grad: on.then(|| crate::winograd::weight_grad_tile_size(&g)),
     })
 }
 

@@ -12,7 +12,7 @@
 //! small maps with uncached (`Var`) weights turn the GEMM around so weights need no packing,
 //! plain weights keep their packing across calls (`weight_cache`). Stride-1 3×3 convolutions
 //! with enough output tiles run as Winograd F(4×4, 3×3) or F(2×2, 3×3) (`winograd`: 4× or
-//! 2.25× fewer multiplies; forward and input gradient, F(2×2) weight gradient), within the same
+//! 2.25× fewer multiplies; forward, input gradient and weight gradient), within the same
 //! 1e-4 of stock (tests/winograd.rs); [`uses_winograd`] tells which. Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so

@@ -38,11 +38,12 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
         let paths = paths.unwrap();
         if winograd_on() {
             assert!(
-                paths.forward.is_some() && paths.input_grad.is_some(),
+                paths.forward.is_some()
+                    && paths.input_grad.is_some()
+                    && paths.weight_grad.is_some(),
                 "case {case} must take the Winograd path: {paths:?}"
             );
-            assert_eq!(paths.weight_grad, Some(2), "case {case}");
-            seen.insert((paths.forward, paths.input_grad));
+            seen.insert((paths.forward, paths.input_grad, paths.weight_grad));
         }
         let what = format!("case {case}: winograd {paths:?} n{n} {cin}->{cout} {h}x{w} p{pad}");
         check(&what, &[x, wt], &mut rng, |zsel, t| {
@@ -56,12 +57,16 @@ fn winograd_conv2d_matches_candle_on_random_shapes() {
     if winograd_on() {
         for m in [2, 4] {
             assert!(
-                seen.iter().any(|&(f, _)| f == Some(m)),
+                seen.iter().any(|&(f, _, _)| f == Some(m)),
                 "no case ran the F({m}×{m}) forward: {seen:?}"
             );
             assert!(
-                seen.iter().any(|&(_, i)| i == Some(m)),
+                seen.iter().any(|&(_, i, _)| i == Some(m)),
                 "no case ran the F({m}×{m}) input gradient: {seen:?}"
+            );
+            assert!(
+                seen.iter().any(|&(_, _, w)| w == Some(m)),
+                "no case ran the F({m}×{m}) weight gradient: {seen:?}"
             );
         }
     }

@@ -274,6 +274,63 @@ pub unsafe fn output_tile_f4(src: *const f32, stride: usize, c: usize, dst: &[*m
     }
 }
 
+/// `A d` for one column `d` of a 4×4 output-gradient tile (`A` = (Aᵀ of [`at6`])ᵀ, 6×4).
+#[inline(always)]
+unsafe fn a6(d: [__m512; 4]) -> [__m512; 6] {
+    // SAFETY: AVX-512F (the callers' target feature).
+    unsafe {
+        let (s02, s13) = (_mm512_add_ps(d[0], d[2]), _mm512_add_ps(d[1], d[3]));
+        let e02 = _mm512_fmadd_ps(_mm512_set1_ps(4.0), d[2], d[0]);
+        let e13 = _mm512_fmadd_ps(_mm512_set1_ps(8.0), d[3], _mm512_add_ps(d[1], d[1]));
+        [
+            d[0],
+            _mm512_add_ps(s02, s13),
+            _mm512_sub_ps(s02, s13),
+            _mm512_add_ps(e02, e13),
+            _mm512_sub_ps(e02, e13),
+            d[3],
+        ]
+    }
+}
+
+/// F(4×4, 3×3) `A dy Aᵀ` of the 4×4 gradient tile whose element k has its `c` channels at
+/// `src[k]`, element ξ stored at `dst + ξ·stride` padded with zeros to `ld` floats.
+///
+/// # Safety
+/// As [`output_grad_tile`].
+#[target_feature(enable = "avx512f")]
+pub unsafe fn output_grad_tile_f4(
+    src: &[*const f32; 16],
+    c: usize,
+    ld: usize,
+    dst: *mut f32,
+    stride: usize,
+) {
+    for c0 in (0..ld).step_by(16) {
+        let k = mask(c.saturating_sub(c0));
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (loads masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 24];
+            for j in 0..4 {
+                let mut col = [_mm512_setzero_ps(); 4];
+                for (i, ci) in col.iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src[4 * i + j].wrapping_add(c0));
+                }
+                for (i, r) in a6(col).iter().enumerate() {
+                    t[4 * i + j] = *r;
+                }
+            }
+            for i in 0..6 {
+                let mut row = [_mm512_setzero_ps(); 4];
+                row.copy_from_slice(&t[4 * i..4 * i + 4]);
+                for (j, v) in a6(row).iter().enumerate() {
+                    _mm512_storeu_ps(dst.add((6 * i + j) * stride + c0), *v);
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::tile::{self, Lanes};
@@ -315,6 +372,38 @@ mod tests {
         let want = tile::output_grad(&g);
         for i in 0..16 {
             assert_eq!(out[i], want[i], "output-gradient element {i}");
+        }
+    }
+
+    /// The F(4×4, 3×3) output-gradient transform is the adjoint of the output transform:
+    /// ⟨output_f4(m), dy⟩ = ⟨m, output_grad_f4(dy)⟩ per lane.
+    #[test]
+    fn f4_output_gradient_is_the_adjoint() {
+        if !crate::microkernel::has_avx512() {
+            return;
+        }
+        let m: Vec<Lanes> = (0..36)
+            .map(|i| lanes(i as u32).map(|v| v / 512.0 - 1.0))
+            .collect();
+        let dy: Vec<Lanes> = (0..16)
+            .map(|i| lanes(50 + i as u32).map(|v| v / 512.0))
+            .collect();
+        let mut y = [[0f32; 16]; 16];
+        let dst: [*mut f32; 16] = std::array::from_fn(|i| y[i].as_mut_ptr());
+        let src: [*const f32; 16] = std::array::from_fn(|i| dy[i].as_ptr());
+        let mut gm = [[0f32; 16]; 36];
+        // SAFETY: AVX-512 present; every pointer covers 16 floats.
+        unsafe {
+            output_tile_f4(m.as_ptr().cast(), 16, 16, &dst);
+            output_grad_tile_f4(&src, 16, 16, gm.as_mut_ptr().cast(), 16);
+        }
+        for l in 0..16 {
+            let lhs: f64 = (0..16).map(|k| y[k][l] as f64 * dy[k][l] as f64).sum();
+            let rhs: f64 = (0..36).map(|k| m[k][l] as f64 * gm[k][l] as f64).sum();
+            assert!(
+                (lhs - rhs).abs() < 1e-3 * (1.0 + lhs.abs()),
+                "lane {l}: {lhs} vs {rhs}"
+            );
         }
     }
 

@@ -8,7 +8,7 @@
 //! Forward and input gradient (a stride-1 convolution of dy with the flipped, transposed
 //! weights) run block by block: a block of tiles is transformed into a per-thread scratch that
 //! stays in L2, multiplied and transformed back before the next block, so the larger
-//! transformed tiles never travel to memory. The weight gradient (F(2×2) only) reduces over all
+//! transformed tiles never travel to memory. The weight gradient reduces over all
 //! tiles, `dU[ξ] = Vᵀ[ξ] · D[ξ]`, with the pixel tiles. Errors stay within the kernels' 1e-4 of
 //! stock candle (tests/winograd.rs, also at extreme scales). `ZSEL_KERNELS_NO_WINOGRAD` turns
 //! it off (direct convolutions everywhere).
@@ -58,8 +58,7 @@ fn enabled() -> bool {
 /// Output tile side of the forward (and input-gradient) transform of `g`: F(4×4, 3×3) (4×
 /// fewer products than direct, 1.8× fewer than F(2×2, 3×3)) when it still has enough tiles
 /// for the GEMM rows, and, for weights transformed on every call (`cached` false), enough to
-/// amortise transforming 36 rather than 16 values per weight; F(2×2, 3×3) otherwise (and
-/// always for weight gradients).
+/// amortise transforming 36 rather than 16 values per weight; F(2×2, 3×3) otherwise.
 pub fn tile_size(g: &ConvGeom, cached: bool) -> usize {
     let tiles = Tiles::new(g, 4).count;
     if tiles >= if cached { 16 } else { 64 } {
@@ -202,6 +201,15 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     convolve(dy, w, taps, input_grad_geom(&g), None)
 }
 
+/// Output tile side of the weight gradient of `g`: F(4×4, 3×3) with at least 64 such tiles.
+pub fn weight_grad_tile_size(g: &ConvGeom) -> usize {
+    if Tiles::new(g, 4).count >= 64 {
+        4
+    } else {
+        2
+    }
+}
+
 /// Output tile side of the input gradient of `g` (weights transformed on every call).
 pub fn input_grad_tile_size(g: &ConvGeom) -> usize {
     tile_size(&input_grad_geom(g), false)
@@ -221,15 +229,16 @@ fn input_grad_geom(g: &ConvGeom) -> ConvGeom {
 
 /// Weight gradient: NHWC `x`, NHWC `dy` → OIHW gradient (`applies(&g)` must hold).
 pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
-    let tl = Tiles::new(&g, 2);
+    let tl = Tiles::new(&g, weight_grad_tile_size(&g));
+    let e = tl.elems();
     let (cin, cout) = (g.x.c, g.cout);
     let cout_pad = round16(cout);
     let count = tl.count;
     // V[ξ][t][ci] of every tile (slack for the pixel tiles' row reads past the last row) and
     // D[ξ][t][co] = A dy Aᵀ, built in parallel chunks of tiles.
-    let mut v = uninit_vec(16 * count * cin + LANES);
-    v[16 * count * cin..].fill(0.0);
-    let mut d = uninit_vec(16 * count * cout_pad);
+    let mut v = uninit_vec(e * count * cin + LANES);
+    v[e * count * cin..].fill(0.0);
+    let mut d = uninit_vec(e * count * cout_pad);
     const CHUNK: usize = 32;
     let (vp, dp) = (SharedMut(v.as_mut_ptr()), SharedMut(d.as_mut_ptr()));
     crate::par::for_each(count.div_ceil(CHUNK), |i| {
@@ -242,7 +251,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     // block of V and D stays in cache while every (panel, channel block) of it is done).
     let ps = panels(cout_pad, 0);
     let mut items = Vec::new();
-    for xi in 0..16 {
+    for xi in 0..e {
         for p in &ps {
             let mr = microkernel::pixel_tile_height(p.nv);
             for r0 in (0..cin).step_by(mr) {
@@ -250,7 +259,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
             }
         }
     }
-    let mut du = uninit_vec(16 * cin * cout_pad);
+    let mut du = uninit_vec(e * cin * cout_pad);
     let cp = SharedMut(du.as_mut_ptr());
     const KB: usize = 512;
     let k_base: Vec<usize> = (0..count).map(|t| t * cin).collect();
@@ -282,7 +291,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let mut dw = uninit_vec(cout * cin * 9);
     let dwp = SharedMut(dw.as_mut_ptr());
     crate::par::for_each_sized(cout.div_ceil(LANES), cout * cin * 9, |blk| {
-        unpack_weight_grad(&du, cout, cin, cout_pad, blk * LANES, dwp)
+        unpack_weight_grad(&du, cout, cin, cout_pad, tl.m, blk * LANES, dwp)
     });
     dw
 }
@@ -360,18 +369,22 @@ multiversion! {
 }
 
 multiversion! {
-    /// `dW[co, ci] = Gᵀ dU[·][ci][co] G` for the output channels `co0 .. co0 + 16` (rows of
+    /// `dW[co, ci] = Gᵀ dU[·][ci][co] G` of F(m×m, 3×3) for the output channels `co0 .. co0 + 16` (rows of
     /// `du` `ld` floats long) into the OIHW gradient behind `dw`; those rows are this call's.
-    fn unpack_weight_grad(du: &[f32], cout: usize, cin: usize, ld: usize, co0: usize,
-        dw: SharedMut) {
+    fn unpack_weight_grad(du: &[f32], cout: usize, cin: usize, ld: usize, m: usize,
+        co0: usize, dw: SharedMut) {
         let n = (cout - co0).min(LANES);
         for ci in 0..cin {
-            let mut u = [[0f32; 16]; 16];
-            for (xi, uk) in u.iter_mut().enumerate() {
+            let mut u = [[0f32; 16]; 36];
+            for (xi, uk) in u[..(m + 2) * (m + 2)].iter_mut().enumerate() {
                 let o = (xi * cin + ci) * ld + co0;
                 uk.copy_from_slice(&du[o..o + LANES]);
             }
-            let g = tile::weight_grad(&u);
+            let g = if m == 2 {
+                tile::weight_grad(u[..16].try_into().expect("16 elements"))
+            } else {
+                tile::weight_grad_f4(&u)
+            };
             for l in 0..n {
                 for (k, gk) in g.iter().enumerate() {
                     // SAFETY: weight (co0 + l, ci, k) lies inside dw and belongs to this call.
@@ -536,9 +549,10 @@ fn output_grad_tiles(
     #[cfg(target_arch = "x86_64")]
     for t in t0..t1 {
         let (b, oy, ox) = tl.origin(t);
-        let mut src = [zero.as_ptr(); 4];
-        for (k, s) in src.iter_mut().enumerate() {
-            let (yy, xx) = (oy + k / 2, ox + k % 2);
+        let mt = tl.m;
+        let mut src = [zero.as_ptr(); 16];
+        for (k, s) in src[..mt * mt].iter_mut().enumerate() {
+            let (yy, xx) = (oy + k / mt, ox + k % mt);
             if yy < tl.ho && xx < tl.wo {
                 *s = dy
                     .as_ptr()
@@ -547,6 +561,14 @@ fn output_grad_tiles(
         }
         // SAFETY: AVX-512 (`enabled`); sources hold cout floats; the ld columns of row (ξ, t)
         // lie inside the caller's buffer.
-        unsafe { avx512::output_grad_tile(&src, cout, ld, d.get().add(t * ld), tl.count * ld) };
+        unsafe {
+            let dst = d.get().add(t * ld);
+            if mt == 2 {
+                let src: &[*const f32; 4] = src[..4].try_into().expect("4 pointers");
+                avx512::output_grad_tile(src, cout, ld, dst, tl.count * ld)
+            } else {
+                avx512::output_grad_tile_f4(&src, cout, ld, dst, tl.count * ld)
+            }
+        };
     }
 }

@@ -144,6 +144,50 @@ pub fn weight_f4(g: &[Lanes; 9]) -> [Lanes; 36] {
     u
 }
 
+/// Gradient of the F(4×4, 3×3) transformed weights `du` (6×6) → gradient of the 3×3 weights
+/// `Gᵀ du G` (the adjoint of [`weight_f4`]).
+#[inline(always)]
+pub fn weight_grad_f4(du: &[Lanes; 36]) -> [Lanes; 9] {
+    #[inline(always)]
+    fn gt6(u: [f32; 6]) -> [f32; 3] {
+        const SIXTH: f32 = 1.0 / 6.0;
+        let (s12, d21) = (u[1] + u[2], u[2] - u[1]);
+        let (s34, d34) = (u[3] + u[4], u[3] - u[4]);
+        [
+            0.25 * u[0] - SIXTH * s12 + (1.0 / 24.0) * s34,
+            SIXTH * d21 + (1.0 / 12.0) * d34,
+            SIXTH * (s34 - s12) + u[5],
+        ]
+    }
+    let mut t = [[0f32; 16]; 18];
+    for j in 0..6 {
+        for l in 0..16 {
+            let mut c = [0f32; 6];
+            for (i, ci) in c.iter_mut().enumerate() {
+                *ci = du[6 * i + j][l];
+            }
+            let r = gt6(c);
+            for (i, v) in r.iter().enumerate() {
+                t[6 * i + j][l] = *v;
+            }
+        }
+    }
+    let mut g = [[0f32; 16]; 9];
+    for i in 0..3 {
+        for l in 0..16 {
+            let mut c = [0f32; 6];
+            for (j, cj) in c.iter_mut().enumerate() {
+                *cj = t[6 * i + j][l];
+            }
+            let r = gt6(c);
+            for (k, v) in r.iter().enumerate() {
+                g[3 * i + k][l] = *v;
+            }
+        }
+    }
+    g
+}
+
 /// Gradient of the transformed weights `du` (4×4) → gradient of the 3×3 weights `Gᵀ du G`.
 #[inline(always)]
 pub fn weight_grad(du: &[Lanes; 16]) -> [Lanes; 9] {
@@ -211,8 +255,9 @@ mod tests {
         }
     }
 
-    /// `output_grad` and `weight_grad` are the adjoints of `output` and `weight`:
-    /// ⟨output(m), dy⟩ = ⟨m, output_grad(dy)⟩ and ⟨weight(g), du⟩ = ⟨g, weight_grad(du)⟩.
+    /// `output_grad` and `weight_grad` (also `weight_grad_f4`) are the adjoints of `output` and
+    /// `weight` (`weight_f4`): ⟨output(m), dy⟩ = ⟨m, output_grad(dy)⟩ and
+    /// ⟨weight(g), du⟩ = ⟨g, weight_grad(du)⟩.
     #[test]
     fn gradient_transforms_are_adjoints() {
         let (md, dyd) = (data(16 * 16, 3), data(4 * 16, 4));
@@ -224,7 +269,15 @@ mod tests {
             let rhs: f32 = (0..16).map(|k| m[k][l] * gm[k][l]).sum();
             assert!((lhs - rhs).abs() < 1e-5, "lane {l}: {lhs} vs {rhs}");
         }
-        let (gd, dud) = (data(9 * 16, 5), data(16 * 16, 6));
+        let (gd, dud) = (data(9 * 16, 5), data(36 * 16, 6));
+        let g: [Lanes; 9] = std::array::from_fn(|k| std::array::from_fn(|l| gd[k * 16 + l]));
+        let du: [Lanes; 36] = std::array::from_fn(|k| std::array::from_fn(|l| dud[k * 16 + l]));
+        let (u, gg) = (weight_f4(&g), weight_grad_f4(&du));
+        for l in 0..16 {
+            let lhs: f32 = (0..36).map(|k| u[k][l] * du[k][l]).sum();
+            let rhs: f32 = (0..9).map(|k| g[k][l] * gg[k][l]).sum();
+            assert!((lhs - rhs).abs() < 1e-5, "F4 lane {l}: {lhs} vs {rhs}");
+        }
         let g: [Lanes; 9] = std::array::from_fn(|k| std::array::from_fn(|l| gd[k * 16 + l]));
         let du: [Lanes; 16] = std::array::from_fn(|k| std::array::from_fn(|l| dud[k * 16 + l]));
         let (u, gg) = (weight(&g), weight_grad(&du));
