@@ -407,6 +407,27 @@ impl FaceRun {
                 }
                 return;
             }
+            if let Some(rule) = column.books() {
+                // Bookshelves: board, gap or the shelf's spine colour, lane-wise.
+                let palette = column.palette;
+                let done = run_lanes!(
+                    AVX2,
+                    books(
+                        out,
+                        v,
+                        (self.eye, self.t_in, self.k0),
+                        (WALL, self.ceil),
+                        rule,
+                        &palette,
+                        &mut |row| column.shelf(row)
+                    )
+                );
+                for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
+                    let z = self.eye + v * self.t_in;
+                    *px = pack_rgb(palette[column.index(z) & 7], self.k0 * self.ao::<WALL>(z));
+                }
+                return;
+            }
             // A few colours along the line: a palette entry per row.
             for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
                 for (j, &v) in v.iter().enumerate() {

@@ -154,6 +154,27 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Face pixels of unlit colour `ch` at heights `z` lit by `k0`: each channel
+        /// `(c·(k0·ao(z))) as u8` with `FaceRun::ao`'s darkening near the floor (and, for
+        /// `wall`s, the ceiling at `ceil`), packed 0x00BBGGRR.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        unsafe fn lit_face(z: F, k0: F, (wall, ceil): (bool, f32), ch: [F; 3]) -> I {
+            let one = splat(1.0);
+            let ao = if wall {
+                let a = min(add(splat(0.72), mul(z, splat(1.1))), one);
+                let b = min(add(splat(0.8), mul(sub(splat(ceil), z), one)), one);
+                mul(a, b)
+            } else {
+                min(add(splat(0.78), mul(z, splat(0.9))), one)
+            };
+            let k = mul(k0, ao);
+            let c = |x: F| cvtt(min(max(mul(x, k), splat(0.0)), splat(255.0)));
+            or_i(or_i(c(ch[0]), shl_i(c(ch[1]), 8)), shl_i(c(ch[2]), 16))
+        }
+
         /// Object-face and material-wall pixels from their unlit texels (`ch[c][i]`:
         /// channel c of row i), heights `z` and light `k0`: each channel
         /// `(c·(k0·ao(z))) as u8` with `FaceRun::ao`'s darkening near the floor (and, for
@@ -171,26 +192,15 @@ macro_rules! span_kernels {
             from: usize,
         ) -> usize {
             let n = out.len().min(z.len()).min(FACE_CHUNK);
-            let (vk0, one, zero, top) = (splat(k0), splat(1.0), splat(0.0), splat(255.0));
+            let vk0 = splat(k0);
             let mut i = from;
             while i < n && n >= N {
                 // The last vector may overlap the one before it: its pixels are recomputed
                 // to the same values, so spans take no partial vector and no scalar tail.
                 i = i.min(n - N);
                 let vz = load(z.as_ptr().add(i));
-                let ao = if wall {
-                    let a = min(add(splat(0.72), mul(vz, splat(1.1))), one);
-                    let b = min(add(splat(0.8), mul(sub(splat(ceil), vz), one)), one);
-                    mul(a, b)
-                } else {
-                    min(add(splat(0.78), mul(vz, splat(0.9))), one)
-                };
-                let k = mul(vk0, ao);
-                let c = |x: &[f32; FACE_CHUNK]| {
-                    cvtt(min(max(mul(load(x.as_ptr().add(i)), k), zero), top))
-                };
-                let px = or_i(or_i(c(&ch[0]), shl_i(c(&ch[1]), 8)), shl_i(c(&ch[2]), 16));
-                store(out.as_mut_ptr().add(i), px);
+                let texel = std::array::from_fn(|c| load(ch[c].as_ptr().add(i)));
+                store(out.as_mut_ptr().add(i), lit_face(vz, vk0, (wall, ceil), texel));
                 i += N;
             }
             i
@@ -252,8 +262,7 @@ macro_rules! span_kernels {
             from: usize,
         ) -> usize {
             let n = out.len().min(v.len());
-            let (veye, vt, vk0, one, zero, top) =
-                (splat(eye), splat(t_in), splat(k0), splat(1.0), splat(0.0), splat(255.0));
+            let (veye, vt, vk0) = (splat(eye), splat(t_in), splat(k0));
             let (vmid, vmin, vmax) = (splat(heights[0]), splat(heights[1]), splat(heights[2]));
             let seam_u = splat_mask(flags[0]);
             let handle_u = splat_mask(flags[1]);
@@ -263,24 +272,72 @@ macro_rules! span_kernels {
                 // to the same values, so spans take no partial vector and no scalar tail.
                 i = i.min(n - N);
                 let z = add(veye, mul(load(v.as_ptr().add(i)), vt));
-                let seam = or_f(
+                let seam_rows = or_f(
                     seam_u,
                     or_f(lt(sub(z, vmin), splat(0.04)), lt(sub(vmax, z), splat(0.03))),
                 );
                 let handle = and_f(handle_u, lt(abs(sub(z, vmid)), splat(0.06)));
-                let ao = if wall {
-                    let a = min(add(splat(0.72), mul(z, splat(1.1))), one);
-                    let b = min(add(splat(0.8), mul(sub(splat(ceil), z), one)), one);
-                    mul(a, b)
-                } else {
-                    min(add(splat(0.78), mul(z, splat(0.9))), one)
+                let pick = |c: usize| {
+                    let (base, seam, knob) = (palette[0][c], palette[1][c], palette[2][c]);
+                    select(seam_rows, splat(seam), select(handle, splat(knob), splat(base)))
                 };
-                let k = mul(vk0, ao);
-                let c = |ch: usize| {
-                    let x = select(seam, splat(palette[1][ch]), select(handle, splat(palette[2][ch]), splat(palette[0][ch])));
-                    cvtt(min(max(mul(x, k), zero), top))
+                let px = lit_face(z, vk0, (wall, ceil), [pick(0), pick(1), pick(2)]);
+                store(out.as_mut_ptr().add(i), px);
+                i += N;
+            }
+            i
+        }
+
+        /// Bookshelf-face pixels (rows at image heights `v`, height `z = eye + v·t_in`):
+        /// the colour `FaceColumn::books`' rule picks from `palette` (board, gap or the
+        /// spine of the row's shelf, `shelf(row)` giving a shelf's top and spine entry),
+        /// lit as [`lit_face`]. Stops early (for the scalar loop) at a vector whose rows
+        /// span more than three shelves.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn books(
+            out: &mut [u32],
+            v: &[f32],
+            (eye, t_in, k0): (f32, f32, f32),
+            (wall, ceil): (bool, f32),
+            (board_u, [inv, v_min, v_max]): (bool, [f32; 3]),
+            palette: &[[f32; 3]; 8],
+            shelf: &mut impl FnMut(i32) -> (f32, usize),
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(v.len());
+            let (veye, vt, vk0) = (splat(eye), splat(t_in), splat(k0));
+            let (vinv, vmin, vtop) = (splat(inv), splat(v_min), splat(v_max - 0.04));
+            let board_u = splat_mask(board_u);
+            let mut i = from;
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
+                let z = add(veye, mul(load(v.as_ptr().add(i)), vt));
+                let x = mul(sub(z, vmin), vinv);
+                // floor(x): the truncation, one less where it rounded up.
+                let tr = cvtt(x);
+                let row = add_i(tr, mask_bits(lt(x, cvt_f(tr))));
+                let fv = sub(x, cvt_f(row));
+                let board = or_f(board_u, or_f(lt(fv, splat(0.08)), lt(vtop, z)));
+                // The shelves of this vector's rows: the first lane's and up to two below.
+                let r0 = first_i(row);
+                let (is0, is1) = (eq_i(row, splat_i(r0)), eq_i(row, splat_i(r0.wrapping_sub(1))));
+                if !all(or_f(or_f(is0, is1), eq_i(row, splat_i(r0.wrapping_sub(2))))) {
+                    return i;
+                }
+                let s = [shelf(r0), shelf(r0.wrapping_sub(1)), shelf(r0.wrapping_sub(2))];
+                let by_shelf = |x: [f32; 3]| select(is0, splat(x[0]), select(is1, splat(x[1]), splat(x[2])));
+                let gap = lt(by_shelf([s[0].0, s[1].0, s[2].0]), fv);
+                let pick = |c: usize| {
+                    let spine = by_shelf([palette[s[0].1][c], palette[s[1].1][c], palette[s[2].1][c]]);
+                    select(board, splat(palette[6][c]), select(gap, splat(palette[7][c]), spine))
                 };
-                let px = or_i(or_i(c(0), shl_i(c(1), 8)), shl_i(c(2), 16));
+                let px = lit_face(z, vk0, (wall, ceil), [pick(0), pick(1), pick(2)]);
                 store(out.as_mut_ptr().add(i), px);
                 i += N;
             }
@@ -466,6 +523,35 @@ pub(super) mod sse2 {
     unsafe fn splat_mask(b: bool) -> F {
         _mm_castsi128_ps(_mm_set1_epi32(-(b as i32)))
     }
+    /// Whether every lane of the mask is set.
+    #[inline(always)]
+    unsafe fn all(m: F) -> bool {
+        _mm_movemask_ps(m) == 0xF
+    }
+    /// A mask as integer lanes (-1 where set).
+    #[inline(always)]
+    unsafe fn mask_bits(m: F) -> I {
+        _mm_castps_si128(m)
+    }
+    /// All-ones lanes where `a == b`.
+    #[inline(always)]
+    unsafe fn eq_i(a: I, b: I) -> F {
+        _mm_castsi128_ps(_mm_cmpeq_epi32(a, b))
+    }
+    #[inline(always)]
+    unsafe fn add_i(a: I, b: I) -> I {
+        _mm_add_epi32(a, b)
+    }
+    /// Integer lanes as floats (exact for |x| < 2^24).
+    #[inline(always)]
+    unsafe fn cvt_f(a: I) -> F {
+        _mm_cvtepi32_ps(a)
+    }
+    /// The first lane.
+    #[inline(always)]
+    unsafe fn first_i(a: I) -> i32 {
+        _mm_cvtsi128_si32(a)
+    }
     /// Each channel of each packed texel times its lane's `kf` (≤ 256), shifted right by 8:
     /// channel·kf fits 16 bits, so 16-bit lane multiplies give `shade_packed`'s bytes.
     #[inline(always)]
@@ -616,6 +702,36 @@ pub(super) mod avx2 {
     #[inline]
     unsafe fn splat_mask(b: bool) -> F {
         _mm256_castsi256_ps(_mm256_set1_epi32(-(b as i32)))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn all(m: F) -> bool {
+        _mm256_movemask_ps(m) == 0xFF
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn mask_bits(m: F) -> I {
+        _mm256_castps_si256(m)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn eq_i(a: I, b: I) -> F {
+        _mm256_castsi256_ps(_mm256_cmpeq_epi32(a, b))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn add_i(a: I, b: I) -> I {
+        _mm256_add_epi32(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn cvt_f(a: I) -> F {
+        _mm256_cvtepi32_ps(a)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn first_i(a: I) -> i32 {
+        _mm256_cvtsi256_si32(a)
     }
     /// As `sse2::shade`, per 128-bit half.
     #[target_feature(enable = "avx2")]

@@ -420,6 +420,46 @@ impl FaceColumn {
 }
 
 impl FaceColumn {
+    /// For a books column, what [`FaceColumn::index`] decides each row by, for lane-wise
+    /// kernels: `board_u` and `[inv, v_min, v_max]`. A row at height `v`, with
+    /// `x = (v − v_min)·inv` and `fv = x − floor(x)`, is entry 6 (board) if
+    /// `fv < 0.08 || board_u || v > v_max − 0.04`, else entry 7 (gap) if `fv` is above its
+    /// shelf `floor(x)`'s top, else that shelf's spine ([`FaceColumn::shelf`]).
+    pub fn books(&self) -> Option<(bool, [f32; 3])> {
+        match self.kind {
+            ColumnKind::Books { board_u, inv, .. } => {
+                Some((board_u, [inv, self.v_min, self.v_max]))
+            }
+            _ => None,
+        }
+    }
+
+    /// The top (height fraction above which the gap shows) and spine palette entry of
+    /// shelf `row` of a books column (cached for the last shelf asked); `(0, 7)` for other
+    /// columns.
+    #[inline(always)]
+    pub fn shelf(&mut self, row: i32) -> (f32, usize) {
+        let ColumnKind::Books {
+            book,
+            shelf,
+            top,
+            spine,
+            ..
+        } = &mut self.kind
+        else {
+            return (0.0, 7);
+        };
+        if row != *shelf {
+            *shelf = row;
+            let h = hash2(*book, row, 8);
+            *top = 0.55 + 0.35 * hash2(*book, row, 9);
+            *spine = if h > 0.9 { 7 } else { (h * 6.0) as usize % 6 };
+        }
+        (*top, *spine)
+    }
+}
+
+impl FaceColumn {
     /// The palette index of the row at height `v`.
     #[inline(always)]
     pub fn index(&mut self, v: f32) -> usize {
@@ -438,30 +478,18 @@ impl FaceColumn {
                     0
                 }
             }
-            ColumnKind::Books {
-                board_u,
-                book,
-                inv,
-                shelf,
-                top,
-                spine,
-            } => {
-                let row = ifloor((v - self.v_min) * *inv) as f32;
-                let fv = (v - self.v_min) * *inv - row;
-                if fv < 0.08 || *board_u || v > self.v_max - 0.04 {
+            ColumnKind::Books { board_u, inv, .. } => {
+                let (board_u, inv) = (*board_u, *inv);
+                let row = ifloor((v - self.v_min) * inv) as f32;
+                let fv = (v - self.v_min) * inv - row;
+                if fv < 0.08 || board_u || v > self.v_max - 0.04 {
                     return 6;
                 }
-                let row = row as i32;
-                if row != *shelf {
-                    *shelf = row;
-                    let h = hash2(*book, row, 8);
-                    *top = 0.55 + 0.35 * hash2(*book, row, 9);
-                    *spine = if h > 0.9 { 7 } else { (h * 6.0) as usize % 6 };
-                }
-                if fv > *top {
+                let (top, spine) = self.shelf(row as i32);
+                if fv > top {
                     7
                 } else {
-                    *spine
+                    spine
                 }
             }
         }
