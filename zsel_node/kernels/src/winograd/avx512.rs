@@ -84,8 +84,8 @@ unsafe fn output_block(src: *const f32, stride: usize, k: __mmask16, dst: &[*mut
     // SAFETY: the caller's contract.
     unsafe {
         let mut m = [_mm512_setzero_ps(); 16];
-        for i in 0..16 {
-            m[i] = _mm512_maskz_loadu_ps(k, src.add(i * stride));
+        for (i, mi) in m.iter_mut().enumerate() {
+            *mi = _mm512_maskz_loadu_ps(k, src.add(i * stride));
         }
         let mut t = [_mm512_setzero_ps(); 8];
         for j in 0..4 {
