@@ -438,9 +438,38 @@ impl FaceRun {
             }
             return;
         }
+        let m = *material;
+        use crate::scene::Pattern as P;
+        if let P::Window | P::Screen = m.pattern {
+            // Windows and screens: frame, pane or glass colour by comparisons, lane-wise.
+            let screen = m.pattern == P::Screen;
+            let margin = if screen { 0.035 } else { 0.06 };
+            let rim_u = tc.u < margin
+                || tc.u > tc.width - margin
+                || (!screen && (tc.u - tc.width * 0.5).abs() < 0.025);
+            let span = (tc.v_max - tc.v_min).max(1e-3);
+            let rim = if screen { [18.0, 18.0, 20.0] } else { m.accent };
+            let done = run_lanes!(
+                AVX2,
+                glass(
+                    out,
+                    v,
+                    (self.eye, self.t_in, self.k0),
+                    (WALL, self.ceil),
+                    (screen, rim_u, tc.u / tc.width.max(1e-3)),
+                    [margin, tc.v_min, tc.v_max, span],
+                    [m.base, m.accent, rim]
+                )
+            );
+            for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
+                let z = self.eye + v * self.t_in;
+                tc.v = z;
+                *px = pack_rgb(m.texel(tc), self.k0 * self.ao::<WALL>(z));
+            }
+            return;
+        }
         // One loop per pattern, so the pattern's branch and colour loads leave the loop
         // (the copy is a local whose pattern each arm pins).
-        let m = *material;
         macro_rules! rows {
             () => {
                 for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
@@ -453,7 +482,6 @@ impl FaceRun {
                 }
             };
         }
-        use crate::scene::Pattern as P;
         match m.pattern {
             P::Plain => rows!(),
             P::Speckle => rows!(),

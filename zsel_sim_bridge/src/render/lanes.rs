@@ -344,6 +344,58 @@ macro_rules! span_kernels {
             i
         }
 
+        /// Window or screen face pixels (rows at image heights `v`, height
+        /// `z = eye + v·t_in`) of one vertical line, as `Shader::texel` colours them: the
+        /// frame colour `rim` where `rim_u` (the line lies on the frame) or `z` is within
+        /// `margin` of `v_min`/`v_max`; inside, with `t = (z − v_min)/span`, a window's
+        /// `base·(0.85 + 0.25·t)`, or a screen's `(accent + (base − accent)·t)·glare` with
+        /// glare 1.35 where `|across + t·0.6 − 0.55| < 0.06`. Lit as [`lit_face`].
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn glass(
+            out: &mut [u32],
+            v: &[f32],
+            (eye, t_in, k0): (f32, f32, f32),
+            (wall, ceil): (bool, f32),
+            (screen, rim_u, across): (bool, bool, f32),
+            [margin, v_min, v_max, span]: [f32; 4],
+            [base, accent, rim]: [[f32; 3]; 3],
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(v.len());
+            let (veye, vt, vk0) = (splat(eye), splat(t_in), splat(k0));
+            let (lo, hi) = (splat(v_min + margin), splat(v_max - margin));
+            let (vmin, vspan) = (splat(v_min), splat(span));
+            let rim_u = splat_mask(rim_u);
+            let mut i = from;
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
+                let z = add(veye, mul(load(v.as_ptr().add(i)), vt));
+                let on_rim = or_f(rim_u, or_f(lt(z, lo), lt(hi, z)));
+                let t = div(sub(z, vmin), vspan);
+                let lit = if screen {
+                    let g = abs(sub(add(splat(across), mul(t, splat(0.6))), splat(0.55)));
+                    let glare = select(lt(g, splat(0.06)), splat(1.35), splat(1.0));
+                    [0, 1, 2].map(|c| {
+                        let (b, a) = (splat(base[c]), splat(accent[c]));
+                        mul(add(a, mul(sub(b, a), t)), glare)
+                    })
+                } else {
+                    let k = add(splat(0.85), mul(splat(0.25), t));
+                    [0, 1, 2].map(|c| mul(splat(base[c]), k))
+                };
+                let ch = [0, 1, 2].map(|c| select(on_rim, splat(rim[c]), lit[c]));
+                store(out.as_mut_ptr().add(i), lit_face(z, vk0, (wall, ceil), ch));
+                i += N;
+            }
+            i
+        }
+
         /// Sets the `n` words at `dst` to `word` (depths or semantic pixels of a span).
         ///
         /// # Safety
