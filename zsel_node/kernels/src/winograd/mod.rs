@@ -172,7 +172,12 @@ fn convolve(
     let tb = block_tiles(tl.count, cin, cout_pad, e);
     let mut y = uninit_vec(g.x.n * tl.ho * tl.wo * cout);
     let yp = SharedMut(y.as_mut_ptr());
-    crate::par::for_each(tl.count.div_ceil(tb), |blk| {
+    let blocks = tl.count.div_ceil(tb);
+    if blocks < 2 * crate::par::threads() {
+        convolve_in_phases(x, cin, &tl, u, ps, cout, yp);
+        return y;
+    }
+    crate::par::for_each(blocks, |blk| {
         let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(tl.count));
         SCRATCH.with(|s| {
             let mut s = s.borrow_mut();
@@ -395,6 +400,106 @@ multiversion! {
     }
 }
 
+/// [`convolve`] for maps with too few tiles to give every thread blocks: all tiles are
+/// transformed, then the products run as one parallel job over (ξ, panel, row tile) (plenty of
+/// items even for a single block of tiles), then the outputs are transformed back.
+fn convolve_in_phases(
+    x: &[f32],
+    cin: usize,
+    tl: &Tiles,
+    u: &[f32],
+    ps: &[Panel],
+    cout: usize,
+    y: SharedMut,
+) {
+    let (e, count, cout_pad) = (tl.elems(), tl.count, round16(cout));
+    let mut v = uninit_vec(e * count * cin);
+    let mut m = uninit_vec(e * count * cout_pad);
+    const CHUNK: usize = 4;
+    let chunks = count.div_ceil(CHUNK);
+    let range = |i: usize| (i * CHUNK, ((i + 1) * CHUNK).min(count));
+    let vp = SharedMut(v.as_mut_ptr());
+    crate::par::for_each_sized(chunks, v.len(), |i| {
+        let (t0, t1) = range(i);
+        input_tiles(x, cin, tl, t0, t1, vp, 0, count * cin);
+    });
+    let mut items = Vec::new();
+    for xi in 0..e {
+        for (pi, p) in ps.iter().enumerate() {
+            let mr = microkernel::row_tile_height(p.nv);
+            for m0 in (0..count).step_by(mr) {
+                items.push((xi, pi, m0));
+            }
+        }
+    }
+    let (per, mp) = (cin * cout_pad, SharedMut(m.as_mut_ptr()));
+    crate::par::for_each(items.len(), |i| {
+        let (xi, pi, m0) = items[i];
+        let ub = &u[xi * per..(xi + 1) * per];
+        // SAFETY: items write disjoint (ξ, rows, panel) blocks of m.
+        unsafe {
+            gemm_row_tile(
+                &v,
+                cin,
+                ub,
+                ps[pi],
+                xi * count,
+                m0,
+                count,
+                cout_pad,
+                mp.get(),
+            )
+        };
+    });
+    crate::par::for_each_sized(chunks, m.len(), |i| {
+        let (t0, t1) = range(i);
+        output_tiles(&m[t0 * cout_pad..], cout, cout_pad, tl, t0, t1, count, y);
+    });
+}
+
+/// One row tile of the product GEMM of one ξ: rows `first + m0 ..` (of `rows` in all from
+/// `first`) of `V` times the ξ block `ub` of U, panel `p`, into the same rows of `M` at `m`.
+///
+/// # Safety
+/// The rows and panel columns must lie inside `v`, `ub` and the buffer behind `m`, and no one
+/// else may write them meanwhile.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_row_tile(
+    v: &[f32],
+    cin: usize,
+    ub: &[f32],
+    p: Panel,
+    first: usize,
+    m0: usize,
+    rows: usize,
+    cout_pad: usize,
+    m: *mut f32,
+) {
+    let mr = microkernel::row_tile_height(p.nv);
+    let nb = p.nv * LANES;
+    let n = mr.min(rows - m0);
+    let (mut ar, mut cr) = ([0usize; 12], [0usize; 12]);
+    for r in 0..mr {
+        let row = first + m0 + r.min(n - 1);
+        ar[r] = row * cin;
+        cr[r] = row * cout_pad + p.c0;
+    }
+    let t = RowTile {
+        a: v,
+        a_rows: &ar[..mr],
+        taps: &[0],
+        kc: cin,
+        b: &ub[p.off..p.off + cin * nb],
+        ldb: nb,
+        c_rows: &cr[..mr],
+        rows: n,
+        accumulate: false,
+        border: None,
+    };
+    // SAFETY: the caller's contract.
+    unsafe { microkernel::row_tile(&t, p.nv, m) };
+}
+
 /// The `elems` products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
 /// (`ld_t` rows per ξ in the scratch), panel by panel so each U panel stays in cache across
 /// the row tiles.
@@ -410,35 +515,26 @@ fn block_gemms(
     m: &mut [f32],
     cout_pad: usize,
 ) {
-    let cp = m.as_mut_ptr();
     let per = cin * cout_pad;
+    assert!(v.len() >= elems * ld_t * cin && m.len() >= elems * ld_t * cout_pad);
     for xi in 0..elems {
         let ub = &u[xi * per..(xi + 1) * per];
         for p in ps {
-            let mr = microkernel::row_tile_height(p.nv);
-            let nb = p.nv * LANES;
-            for m0 in (0..rows).step_by(mr) {
-                let n = mr.min(rows - m0);
-                let (mut ar, mut cr) = ([0usize; 12], [0usize; 12]);
-                for r in 0..mr {
-                    let row = xi * ld_t + m0 + r.min(n - 1);
-                    ar[r] = row * cin;
-                    cr[r] = row * cout_pad + p.c0;
-                }
-                let t = RowTile {
-                    a: v,
-                    a_rows: &ar[..mr],
-                    taps: &[0],
-                    kc: cin,
-                    b: &ub[p.off..p.off + cin * nb],
-                    ldb: nb,
-                    c_rows: &cr[..mr],
-                    rows: n,
-                    accumulate: false,
-                    border: None,
+            for m0 in (0..rows).step_by(microkernel::row_tile_height(p.nv)) {
+                // SAFETY: rows xi·ld_t + m0 .. of the block lie inside v and m (asserted).
+                unsafe {
+                    gemm_row_tile(
+                        v,
+                        cin,
+                        ub,
+                        *p,
+                        xi * ld_t,
+                        m0,
+                        rows,
+                        cout_pad,
+                        m.as_mut_ptr(),
+                    )
                 };
-                // SAFETY: rows and columns of the tile lie inside v, u and m.
-                unsafe { microkernel::row_tile(&t, p.nv, cp) };
             }
         }
     }
