@@ -358,8 +358,9 @@ impl FaceRun {
         }
     }
 
-    /// Fills `out` (rows with image-plane heights `v`); plain materials take a 4-wide path,
-    /// the others gather each row's unlit texel into `buf` and shade them lane-wise.
+    /// Fills `out` (rows with image-plane heights `v`): plain, panel, bookshelf, window and
+    /// screen materials are coloured and lit in one lane kernel each; the others gather
+    /// each row's unlit texel into `buf` and shade them lane-wise.
     #[inline(always)]
     fn fill<const WALL: bool, const AVX2: bool>(
         &self,
@@ -372,11 +373,16 @@ impl FaceRun {
         let n = out.len().min(v.len());
         let (out, v) = (&mut out[..n], &v[..n]);
         if material.pattern == crate::scene::Pattern::Plain {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: SSE2 is part of x86-64; the slices have equal lengths.
-            let done = unsafe { self.plain_sse2::<WALL>(out, v, material.base) };
-            #[cfg(not(target_arch = "x86_64"))]
-            let done = 0;
+            let done = run_lanes!(
+                AVX2,
+                plain_face(
+                    out,
+                    v,
+                    (self.eye, self.t_in, self.k0),
+                    (WALL, self.ceil),
+                    material.base
+                )
+            );
             for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
                 let z = self.eye + v * self.t_in;
                 *px = pack_rgb(material.base, self.k0 * self.ao::<WALL>(z));
@@ -509,54 +515,6 @@ impl FaceRun {
             let c = [buf.ch[0][i], buf.ch[1][i], buf.ch[2][i]];
             out[i] = pack_rgb(c, self.k0 * self.ao::<WALL>(z[i]));
         }
-    }
-
-    /// The plain-colour case four rows at a time with the same float ops lane-wise
-    /// (`min`/`max` with the constant second, which is what SSE returns for NaN, as
-    /// `f32::min` and the saturating `as u8` do). Returns the rows written: all of them if
-    /// there are at least 4 (the last vector may overlap the one before), else none.
-    ///
-    /// # Safety
-    /// `out` and `v` must have the same length.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    unsafe fn plain_sse2<const WALL: bool>(
-        &self,
-        out: &mut [u32],
-        v: &[f32],
-        base: [f32; 3],
-    ) -> usize {
-        use std::arch::x86_64::*;
-        let n = out.len();
-        let c = _mm_set1_ps;
-        let (eye, t_in, one) = (c(self.eye), c(self.t_in), c(1.0));
-        let (zero, max8) = (_mm_setzero_ps(), c(255.0));
-        let mut i = 0;
-        while i < n && n >= 4 {
-            // The last vector may overlap the one before (same pixels, same values).
-            i = i.min(n - 4);
-            let z = _mm_add_ps(eye, _mm_mul_ps(_mm_loadu_ps(v.as_ptr().add(i)), t_in));
-            let ao = if WALL {
-                let a = _mm_min_ps(_mm_add_ps(c(0.72), _mm_mul_ps(z, c(1.1))), one);
-                let b = _mm_min_ps(
-                    _mm_add_ps(c(0.8), _mm_mul_ps(_mm_sub_ps(c(self.ceil), z), one)),
-                    one,
-                );
-                _mm_mul_ps(a, b)
-            } else {
-                _mm_min_ps(_mm_add_ps(c(0.78), _mm_mul_ps(z, c(0.9))), one)
-            };
-            let k = _mm_mul_ps(c(self.k0), ao);
-            let ch =
-                |b: f32| _mm_cvttps_epi32(_mm_min_ps(_mm_max_ps(_mm_mul_ps(c(b), k), zero), max8));
-            let px = _mm_or_si128(
-                _mm_or_si128(ch(base[0]), _mm_slli_epi32(ch(base[1]), 8)),
-                _mm_slli_epi32(ch(base[2]), 16),
-            );
-            _mm_storeu_si128(out.as_mut_ptr().add(i) as *mut __m128i, px);
-            i += 4;
-        }
-        i
     }
 }
 

@@ -244,6 +244,35 @@ macro_rules! span_kernels {
             i
         }
 
+        /// One-colour face pixels (rows at image heights `v`, height `z = eye + v·t_in`):
+        /// `colour` lit as [`lit_face`].
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn plain_face(
+            out: &mut [u32],
+            v: &[f32],
+            (eye, t_in, k0): (f32, f32, f32),
+            (wall, ceil): (bool, f32),
+            colour: [f32; 3],
+            from: usize,
+        ) -> usize {
+            let n = out.len().min(v.len());
+            let (veye, vt, vk0) = (splat(eye), splat(t_in), splat(k0));
+            let ch = colour.map(|c| splat(c));
+            let mut i = from;
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its pixels are recomputed
+                // to the same values, so spans take no partial vector and no scalar tail.
+                i = i.min(n - N);
+                let z = add(veye, mul(load(v.as_ptr().add(i)), vt));
+                store(out.as_mut_ptr().add(i), lit_face(z, vk0, (wall, ceil), ch));
+                i += N;
+            }
+            i
+        }
+
         /// Panel-face pixels (rows at image heights `v`, height `z = eye + v·t_in`): the
         /// colour `FaceColumn::panels`' rule picks from `palette` (seam, handle or base),
         /// each channel `(c·(k0·ao(z))) as u8` as the `face` kernel shades.
