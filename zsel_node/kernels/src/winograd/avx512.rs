@@ -163,6 +163,36 @@ unsafe fn output_grad_block(src: &[*const f32; 4], k: __mmask16, dst: *mut f32, 
     }
 }
 
+/// The 3×3 taps of the 16 weights at `w + l·lane_stride` (lanes `l < n`, zero beyond) as 9
+/// lane vectors in `out`, tap k read at offset k (8 − k when `rotated`): one gather per tap
+/// instead of 144 scalar moves.
+///
+/// # Safety
+/// AVX-512F; the 9 floats at `w + l·lane_stride` readable for every `l < n`; `lane_stride`
+/// below 2³¹ / 16.
+#[target_feature(enable = "avx512f")]
+pub unsafe fn gather_taps(
+    w: *const f32,
+    lane_stride: usize,
+    n: usize,
+    rotated: bool,
+    out: &mut [[f32; 16]; 9],
+) {
+    let idx = _mm512_mullo_epi32(
+        _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+        _mm512_set1_epi32(lane_stride as i32),
+    );
+    let k = mask(n);
+    for (t, o) in out.iter_mut().enumerate() {
+        let off = if rotated { 8 - t } else { t };
+        // SAFETY: the caller's contract (only the n masked lanes are read).
+        unsafe {
+            let v = _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), k, idx, w.add(off));
+            _mm512_storeu_ps(o.as_mut_ptr(), v);
+        }
+    }
+}
+
 /// `Bᵀ d` for one column `d` of a 6×6 F(4×4, 3×3) tile, with
 /// `Bᵀ = [4 0 −5 0 1 0; 0 −4 −4 1 1 0; 0 4 −4 −1 1 0; 0 −2 −1 2 1 0; 0 2 −1 −2 1 0; 0 4 0 −5 0 1]`.
 #[inline(always)]

@@ -348,12 +348,15 @@ multiversion! {
             for v in 0..p.nv {
                 let co0 = p.c0 + v * LANES;
                 let mut g = [[0f32; 16]; 9];
-                for l in 0..LANES.min(cout.saturating_sub(co0)) {
-                    let o = (co0 + l) * taps.o_stride + ci * taps.i_stride;
-                    let src = &w[o..o + 9];
-                    for (k, gk) in g.iter_mut().enumerate() {
-                        gk[l] = src[if taps.rotated { 8 - k } else { k }];
-                    }
+                let n = LANES.min(cout.saturating_sub(co0));
+                let o = co0 * taps.o_stride + ci * taps.i_stride;
+                if n > 0 {
+                    assert!(o + (n - 1) * taps.o_stride + 9 <= w.len() && taps.o_stride < 1 << 26);
+                    // SAFETY: AVX-512 (`enabled`); every lane's 9 taps lie inside w (asserted).
+                    #[cfg(target_arch = "x86_64")]
+                    unsafe {
+                        avx512::gather_taps(w[o..].as_ptr(), taps.o_stride, n, taps.rotated, &mut g)
+                    };
                 }
                 let (u2, u4);
                 let u: &[tile::Lanes] = if m == 2 {
