@@ -372,76 +372,33 @@ impl FaceRun {
     ) {
         let n = out.len().min(v.len());
         let (out, v) = (&mut out[..n], &v[..n]);
+        // What the lane kernels take: a row's height and light, and its darkening.
+        let (row, shade) = ((self.eye, self.t_in, self.k0), (WALL, self.ceil));
         if material.pattern == crate::scene::Pattern::Plain {
-            let done = run_lanes!(
-                AVX2,
-                plain_face(
-                    out,
-                    v,
-                    (self.eye, self.t_in, self.k0),
-                    (WALL, self.ceil),
-                    material.base
-                )
-            );
-            for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
-                let z = self.eye + v * self.t_in;
-                *px = pack_rgb(material.base, self.k0 * self.ao::<WALL>(z));
-            }
+            let done = run_lanes!(AVX2, plain_face(out, v, row, shade, material.base));
+            self.finish::<WALL>(&mut out[done..], &v[done..], |_| material.base);
             return;
         }
         if let Some(mut column) = material.face_column(tc) {
             if let Some(rule) = column.panels() {
                 // Panels: three colours picked by comparisons, lane-wise.
                 let palette = [column.palette[0], column.palette[1], column.palette[2]];
-                let done = run_lanes!(
-                    AVX2,
-                    panels(
-                        out,
-                        v,
-                        (self.eye, self.t_in, self.k0),
-                        (WALL, self.ceil),
-                        rule,
-                        &palette
-                    )
-                );
-                for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
-                    let z = self.eye + v * self.t_in;
-                    *px = pack_rgb(
-                        column.palette[column.index(z) & 7],
-                        self.k0 * self.ao::<WALL>(z),
-                    );
-                }
+                let done = run_lanes!(AVX2, panels(out, v, row, shade, rule, &palette));
+                let (out, v) = (&mut out[done..], &v[done..]);
+                self.finish::<WALL>(out, v, |z| column.palette[column.index(z) & 7]);
                 return;
             }
             if let Some(rule) = column.books() {
                 // Bookshelves: board, gap or the shelf's spine colour, lane-wise.
                 let palette = column.palette;
-                let done = run_lanes!(
-                    AVX2,
-                    books(
-                        out,
-                        v,
-                        (self.eye, self.t_in, self.k0),
-                        (WALL, self.ceil),
-                        rule,
-                        &palette,
-                        &mut |row| column.shelf(row)
-                    )
-                );
-                for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
-                    let z = self.eye + v * self.t_in;
-                    *px = pack_rgb(palette[column.index(z) & 7], self.k0 * self.ao::<WALL>(z));
-                }
+                let mut shelf = |shelf_row| column.shelf(shelf_row);
+                let done = run_lanes!(AVX2, books(out, v, row, shade, rule, &palette, &mut shelf));
+                let (out, v) = (&mut out[done..], &v[done..]);
+                self.finish::<WALL>(out, v, |z| palette[column.index(z) & 7]);
                 return;
             }
-            // A few colours along the line: a palette entry per row.
-            for (out, v) in out.chunks_mut(FACE_CHUNK).zip(v.chunks(FACE_CHUNK)) {
-                for (j, &v) in v.iter().enumerate() {
-                    let z = self.eye + v * self.t_in;
-                    buf.put(j, z, column.palette[column.index(z) & 7]);
-                }
-                self.shade::<WALL, AVX2>(out, buf);
-            }
+            // Any other few-colour line: a palette entry per row.
+            self.finish::<WALL>(out, v, |z| column.palette[column.index(z) & 7]);
             return;
         }
         let m = *material;
@@ -460,18 +417,16 @@ impl FaceRun {
                 glass(
                     out,
                     v,
-                    (self.eye, self.t_in, self.k0),
-                    (WALL, self.ceil),
+                    row,
+                    shade,
                     (screen, rim_u, tc.u / tc.width.max(1e-3)),
                     [margin, tc.v_min, tc.v_max, span],
                     [m.base, m.accent, rim]
                 )
             );
-            for (px, &v) in out[done..].iter_mut().zip(&v[done..]) {
-                let z = self.eye + v * self.t_in;
-                tc.v = z;
-                *px = pack_rgb(m.texel(tc), self.k0 * self.ao::<WALL>(z));
-            }
+            self.finish::<WALL>(&mut out[done..], &v[done..], |z| {
+                m.texel(TexCoord { v: z, ..tc })
+            });
             return;
         }
         // One loop per pattern, so the pattern's branch and colour loads leave the loop
@@ -501,6 +456,21 @@ impl FaceRun {
             P::Panels => rows!(),
             P::Books => rows!(),
             P::Window => rows!(),
+        }
+    }
+
+    /// The rows a lane kernel left (`out`, image heights `v`) one at a time:
+    /// `pack_rgb(texel(z), k0·ao(z))` at height `z = eye + v·t_in`.
+    #[inline(always)]
+    fn finish<const WALL: bool>(
+        &self,
+        out: &mut [u32],
+        v: &[f32],
+        mut texel: impl FnMut(f32) -> [f32; 3],
+    ) {
+        for (px, &v) in out.iter_mut().zip(v) {
+            let z = self.eye + v * self.t_in;
+            *px = pack_rgb(texel(z), self.k0 * self.ao::<WALL>(z));
         }
     }
 
