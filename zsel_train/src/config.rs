@@ -115,6 +115,10 @@ pub struct ImitationConfig {
     /// Fraction of each minibatch's steps whose gradient reaches f_O (bounds time and memory).
     #[serde(default = "default_encoder_grad_fraction")]
     pub encoder_grad_fraction: f32,
+    /// Relative Gaussian noise on the goal embeddings the policy is trained on (0: none), so it
+    /// tolerates the distilled encoders' error (see `goal_noise`).
+    #[serde(default)]
+    pub goal_noise: f32,
 }
 
 fn default_encoder_grad_fraction() -> f32 {
@@ -235,6 +239,12 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&i.beta_decay) {
             bail!("imitation.beta_decay ({}) must lie in [0, 1]", i.beta_decay);
+        }
+        if !(0.0..=10.0).contains(&i.goal_noise) {
+            bail!(
+                "imitation.goal_noise ({}) must lie in [0, 10] (relative to the goal's norm)",
+                i.goal_noise
+            );
         }
         if self.pretrain.batch < 2 {
             bail!(

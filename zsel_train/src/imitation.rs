@@ -11,6 +11,7 @@ use zsel_node::nn::{Policy, VisualEncoder};
 
 use crate::embed::hwc_to_nchw;
 
+use crate::goal_noise::perturb_goals;
 use crate::optim::{clip_grad_norm, Adam};
 use crate::ppo::update::minibatch_inputs;
 use crate::rollout::{RecurrentMinibatch, RolloutStorage};
@@ -29,6 +30,8 @@ pub struct ImitationSettings {
     pub value_loss_coef: f32,
     /// Gradient-norm clip.
     pub max_grad_norm: f32,
+    /// Relative noise on the goal embeddings the policy is trained on (0: none; `goal_noise`).
+    pub goal_noise: f32,
 }
 
 /// The observation encoder f_O trained through the policy's sequences (end to end), where the
@@ -177,7 +180,8 @@ pub fn imitation_update(
         }
         pieces.shuffle(rng);
         for group in pieces.chunks(s.merge.max(1)) {
-            let mb = RecurrentMinibatch::concat_envs(group, shape.hidden_layers)?;
+            let mut mb = RecurrentMinibatch::concat_envs(group, shape.hidden_layers)?;
+            perturb_goals(&mut mb.goal, shape.goal_dim, s.goal_noise, rng);
             let [obs, goal, prev, masks, h0] =
                 minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
             let b = mb.num_steps * mb.num_envs;
@@ -347,6 +351,7 @@ pub(crate) mod tests {
             merge: 2,
             value_loss_coef: 0.05,
             max_grad_norm: 1.0,
+            goal_noise: 0.0,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(0);
         let first = imitation_update(
@@ -460,6 +465,7 @@ pub(crate) mod tests {
             merge: 1,
             value_loss_coef: 0.05,
             max_grad_norm: 1.0,
+            goal_noise: 0.0,
         };
         let mut opt = Adam::new(named_vars(&pol_vars), AdamConfig::default()).unwrap();
         let mut enc_opt = Adam::new(

@@ -16,6 +16,7 @@ pub mod embed;
 pub mod envs;
 pub mod eval;
 pub mod font5x7;
+pub mod goal_noise;
 pub mod imitation;
 pub mod optim;
 pub mod pipeline;

@@ -168,6 +168,7 @@ pub fn train_imitation<E: TrainEnvs>(
         merge,
         value_loss_coef: cfg.value_loss_coef,
         max_grad_norm: 1.0,
+        goal_noise: cfg.goal_noise,
     };
     let mut buffer = ImitationBuffer::new(cfg.max_buffer_steps);
     let mut rng = StdRng::seed_from_u64(seed.wrapping_add(state.rounds as u64));
