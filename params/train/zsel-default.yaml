@@ -44,10 +44,11 @@ imitation:
   observation_encoder_lr: 2.5e-4   # rounds 24-30: 1e-4 (label accuracy stayed at 53 %), 31-61: 5e-4;
                                    # annealed from round 62 (session 4)
   encoder_grad_fraction: 0.25
-  # Session 4, from round 75: Gaussian noise on the goal embeddings the policy trains on
-  # (relative std 1.0: cosine to the clean embedding about 0.71), so it tolerates the distilled
-  # encoders' error (their training cosine to f_G^I is 0.39-0.52). Rounds 0-74 had none.
-  goal_noise: 1.0
+  # Gaussian noise on the goal embeddings the policy trains on (relative std; 0: none). Session 4
+  # tried 1.0 for rounds 75-87 (runs/zsel-default/imitation_goal_noise_r87/): on val the policy
+  # then stopped within ~20-50 steps and ImageNav fell to 0-20 %, so `imitation/` was put back to
+  # round 74 and the noise is off. A smaller value (0.2-0.3) is untried.
+  goal_noise: 0.0
 
 # PPO as in the official ZER config (config/imagenav/eval_ppo_imagenav_rgb.yaml).
 ppo:
