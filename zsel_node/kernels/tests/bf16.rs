@@ -10,7 +10,7 @@ use zsel_kernels::{
 };
 
 mod common;
-use common::Rng;
+use common::{max_abs_diff, Rng};
 
 fn bf16_conv(x: &Tensor, w: &Tensor, s: usize, p: usize) -> Tensor {
     with_inference_precision(Precision::Bf16, || conv2d(x, w, s, p)).unwrap()
@@ -52,19 +52,6 @@ fn errors(a: &Tensor, b: &Tensor) -> (f32, f32) {
             .unwrap()
     };
     (l2(&d) / l2(b).max(1e-20), mx(&d) / mx(b).max(1e-20))
-}
-
-fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .max(0)
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap()
 }
 
 /// Random shapes (odd channel counts, padding, strides, 1×1 and 3×3, the ResNet9 layers): the

@@ -53,24 +53,29 @@ pub fn stock_conv(x: &Tensor, w: &Tensor, stride: usize, pad: usize) -> Result<T
     x.conv2d(w, 0, stride, 1, 1)
 }
 
-/// max |ours − stock| / max |stock|, the error measure of every kernel test.
+/// max |a − b| over all elements.
 #[allow(dead_code)]
-pub fn rel_err(ours: &Tensor, stock: &Tensor) -> f32 {
-    assert_eq!(ours.dims(), stock.dims(), "shapes differ");
-    let diff = (ours - stock)
-        .unwrap()
-        .abs()
+pub fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    max_abs(&(a - b).unwrap())
+}
+
+/// max |t| over all elements.
+fn max_abs(t: &Tensor) -> f32 {
+    t.abs()
         .unwrap()
         .flatten_all()
         .unwrap()
         .max(0)
-        .unwrap();
-    let scale = stock.abs().unwrap().flatten_all().unwrap().max(0).unwrap();
-    let (d, s) = (
-        diff.to_scalar::<f32>().unwrap(),
-        scale.to_scalar::<f32>().unwrap(),
-    );
-    d / s.max(1e-12)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// max |ours − stock| / max |stock|, the error measure of every kernel test.
+#[allow(dead_code)]
+pub fn rel_err(ours: &Tensor, stock: &Tensor) -> f32 {
+    assert_eq!(ours.dims(), stock.dims(), "shapes differ");
+    max_abs_diff(ours, stock) / max_abs(stock).max(1e-12)
 }
 
 /// Fails `what` when [`rel_err`] exceeds 1e-4.
