@@ -31,6 +31,8 @@ pub struct BatchAgent {
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
+    /// `decoding` resolved per modality once, so a step does not parse the manifest's names.
+    stop_thresholds: HashMap<GoalModality, Option<f32>>,
     rng: SplitMix64,
     device: Device,
 }
@@ -63,6 +65,7 @@ impl BatchAgent {
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
             decoding: Decoding::default(),
+            stop_thresholds: HashMap::new(),
             rng: SplitMix64::new(0),
             device: Device::Cpu,
         })
@@ -81,11 +84,15 @@ impl BatchAgent {
     /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling), for
     /// goals of every modality.
     pub fn set_stop_threshold(&mut self, threshold: Option<f32>) {
-        self.decoding = Decoding::uniform(threshold);
+        self.set_decoding(Decoding::uniform(threshold));
     }
 
     /// Decodes with `decoding`'s per-modality STOP thresholds (a model's manifest holds them).
     pub fn set_decoding(&mut self, decoding: Decoding) {
+        self.stop_thresholds = GoalModality::ALL
+            .iter()
+            .map(|&m| (m, decoding.stop_threshold_for(m)))
+            .collect();
         self.decoding = decoding;
     }
 
@@ -266,7 +273,7 @@ impl BatchAgent {
                 ActionSelection::Greedy => 0.0,
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
-            let threshold = self.decoding.stop_threshold_for(e.modality);
+            let threshold = self.stop_thresholds.get(&e.modality).copied().flatten();
             let id = select_action(&probabilities, self.selection, threshold, u);
             let action = Action::from_id(id as u8).expect("the policy has one output per action");
             steps.push(AgentStep {
