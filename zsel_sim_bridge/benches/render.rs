@@ -2,7 +2,9 @@
 //! Rendering: frames/s of RGB+depth+semantic (and RGB only) on one thread and on all rayon
 //! threads (set RAYON_NUM_THREADS), over poses sampled in validation houses. The `t1` figures
 //! are per wall-clock second; `t1_cpu_time` per second of CPU the rendering thread actually got,
-//! which is the fair figure on a machine shared with other jobs.
+//! which is the fair figure on a machine shared with other jobs; `t1_best_chunks` counts
+//! each chunk of poses at its fastest of repeated passes, the least disturbed figure there
+//! (for comparing builds).
 //! The vectorized-environment figure is added by its own function below `main`'s render part.
 
 mod vec_env_figure;
@@ -28,7 +30,13 @@ fn workload(houses: usize, poses_per_house: usize) -> Workload {
         let grid = OccupancyGrid::from_scene(&scene, &NavConfig::default());
         for _ in 0..poses_per_house {
             let p = grid.sample_navigable(&mut rng).expect("navigable house");
-            poses.push((h, Pose { position: p, heading: rng.uniform(-std::f32::consts::PI, std::f32::consts::PI) }));
+            poses.push((
+                h,
+                Pose {
+                    position: p,
+                    heading: rng.uniform(-std::f32::consts::PI, std::f32::consts::PI),
+                },
+            ));
         }
         renderers.push(Renderer::new(&scene));
     }
@@ -55,7 +63,17 @@ fn frames_per_s(w: &Workload, cam: &Camera, full: bool, budget: Duration) -> (f6
             if full {
                 w.renderers[h].render(cam, &pose, f.as_mut()).unwrap();
             } else {
-                w.renderers[h].render(cam, &pose, FrameMut { rgb: &mut f.rgb, depth: None, semantic: None }).unwrap();
+                w.renderers[h]
+                    .render(
+                        cam,
+                        &pose,
+                        FrameMut {
+                            rgb: &mut f.rgb,
+                            depth: None,
+                            semantic: None,
+                        },
+                    )
+                    .unwrap();
             }
         }
         n += 256;
@@ -67,6 +85,29 @@ fn frames_per_s(w: &Workload, cam: &Camera, full: bool, budget: Duration) -> (f6
         _ => None,
     };
     (wall, cpu)
+}
+
+/// Frames per second of one thread rendering every pose of `w` in chunks of [`CHUNK`],
+/// pass after pass for about `budget`, counting for each chunk only its fastest pass: on a
+/// machine shared with other jobs, the speed with the least interference (preemption,
+/// caches flushed by others), so two builds compare even when the load changes.
+fn frames_per_s_best_chunks(w: &Workload, cam: &Camera, budget: Duration) -> f64 {
+    const CHUNK: usize = 16;
+    let mut f = Frame::new(cam.width(), cam.height());
+    let chunks = w.poses.len().div_ceil(CHUNK);
+    let mut best = vec![f64::INFINITY; chunks];
+    let start = Instant::now();
+    while start.elapsed() < budget {
+        for (c, poses) in w.poses.chunks(CHUNK).enumerate() {
+            let t0 = Instant::now();
+            for &(h, pose) in poses {
+                w.renderers[h].render(cam, &pose, f.as_mut()).unwrap();
+            }
+            best[c] = best[c].min(t0.elapsed().as_secs_f64());
+        }
+    }
+    std::hint::black_box(&f);
+    w.poses.len() as f64 / best.iter().sum::<f64>()
 }
 
 /// Frames per second with every rayon thread rendering its own share.
@@ -99,26 +140,59 @@ fn render_benches() {
     let budget = Duration::from_millis(1500);
     for size in [128usize, 64] {
         let cam = Camera::new(CameraConfig::with_size(size, size)).unwrap();
-        // Warm up caches and clocks.
-        frames_per_s(&w, &cam, true, Duration::from_millis(200));
-        let (t1, t1_cpu) = frames_per_s(&w, &cam, true, budget);
-        println!("BENCH sim.render.t1.{size} {t1:.0} frames/s");
-        if let Some(c) = t1_cpu {
-            println!("BENCH sim.render.t1_cpu_time.{size} {c:.0} frames/s");
+        let full = wanted(&format!("sim.render.t1.{size}"))
+            || wanted(&format!("sim.render.t1_cpu_time.{size}"));
+        let rgb_only = wanted(&format!("sim.render_rgb.t1.{size}"))
+            || wanted(&format!("sim.render_rgb.t1_cpu_time.{size}"));
+        if full || rgb_only {
+            // Warm up caches and clocks.
+            frames_per_s(&w, &cam, full, Duration::from_millis(200));
         }
-        let (rgb, rgb_cpu) = frames_per_s(&w, &cam, false, budget);
-        println!("BENCH sim.render_rgb.t1.{size} {rgb:.0} frames/s");
-        if let Some(c) = rgb_cpu {
-            println!("BENCH sim.render_rgb.t1_cpu_time.{size} {c:.0} frames/s");
+        if full {
+            let (t1, t1_cpu) = frames_per_s(&w, &cam, true, budget);
+            println!("BENCH sim.render.t1.{size} {t1:.0} frames/s");
+            if let Some(c) = t1_cpu {
+                println!("BENCH sim.render.t1_cpu_time.{size} {c:.0} frames/s");
+            }
         }
-        let tn = frames_per_s_parallel(&w, &cam, budget);
-        println!("BENCH sim.render.tN.{size} {tn:.0} frames/s");
-        println!("BENCH sim.render.threads {} threads", rayon::current_num_threads());
+        if wanted(&format!("sim.render.t1_best_chunks.{size}")) {
+            let best = frames_per_s_best_chunks(&w, &cam, budget);
+            println!("BENCH sim.render.t1_best_chunks.{size} {best:.0} frames/s");
+        }
+        if rgb_only {
+            let (rgb, rgb_cpu) = frames_per_s(&w, &cam, false, budget);
+            println!("BENCH sim.render_rgb.t1.{size} {rgb:.0} frames/s");
+            if let Some(c) = rgb_cpu {
+                println!("BENCH sim.render_rgb.t1_cpu_time.{size} {c:.0} frames/s");
+            }
+        }
+        if wanted(&format!("sim.render.tN.{size}")) {
+            let tn = frames_per_s_parallel(&w, &cam, budget);
+            println!("BENCH sim.render.tN.{size} {tn:.0} frames/s");
+            println!(
+                "BENCH sim.render.threads {} threads",
+                rayon::current_num_threads()
+            );
+        }
     }
+}
+
+/// The figure-name filter: the first argument not starting with `-` (`cargo bench -p
+/// zsel_sim_bridge --bench render -- t1.128` runs only the figures whose names contain
+/// `t1.128`, e.g. for profiling one path); every figure without one.
+fn filter() -> Option<String> {
+    std::env::args().skip(1).find(|a| !a.starts_with('-'))
+}
+
+/// Whether the figure `name` (without the `BENCH ` prefix) is to be measured.
+fn wanted(name: &str) -> bool {
+    filter().is_none_or(|f| name.contains(&f))
 }
 
 fn main() {
     render_benches();
     // Further simulator figures (vectorized env steps/s) go in their own functions, called here.
-    vec_env_figure::vec_env_benches();
+    if wanted("sim.vec_env") {
+        vec_env_figure::vec_env_benches();
+    }
 }
