@@ -68,7 +68,7 @@ macro_rules! span_kernels {
                 i = i.min(n - N);
                 let y = add(add(vj0, mul(load(v.as_ptr().add(i)), vdj)), voff);
                 let j = sub_i(cvtt(min(max(y, voff), vhi)), ioff);
-                store(out.as_mut_ptr().add(i), shade(gather(texels, j), vkf));
+                store(out.as_mut_ptr().add(i), shade(gather_down(texels, j), vkf));
                 store_f(depth.as_mut_ptr().add(i), vt);
                 store(sem.as_mut_ptr().add(i) as *mut u32, vsem);
                 i += N;
@@ -576,6 +576,12 @@ pub(super) mod sse2 {
         let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
         _mm_setr_epi32(t(0), t(1), t(2), t(3))
     }
+    /// `texels[idx]` per lane for indices that do not grow across the lanes (SSE2 has no
+    /// lane permute, so: [`gather`]).
+    #[inline(always)]
+    unsafe fn gather_down(texels: &[u32], idx: I) -> I {
+        gather(texels, idx)
+    }
     /// All-ones lanes where `a < b` (false for NaN, as `<`).
     #[inline(always)]
     unsafe fn lt(a: F, b: F) -> F {
@@ -753,6 +759,36 @@ pub(super) mod avx2 {
         _mm256_storeu_si256(j.as_mut_ptr() as *mut I, idx);
         let t = |k: usize| *texels.get_unchecked(j[k] as usize) as i32;
         _mm256_setr_epi32(t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7))
+    }
+    /// `texels[idx]` per lane for indices that do not grow across the lanes (a room-wall
+    /// column read down the rows). Where the eight indices lie within 8 or 16 texels of
+    /// the last (smallest) one, those texels are loaded as one or two vectors and picked
+    /// by lane permutes, which is fewer instructions than eight scalar loads; wider
+    /// spreads (far walls) take [`gather`]. The same texels either way.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn gather_down(texels: &[u32], idx: I) -> I {
+        let len = texels.len();
+        let first = _mm256_cvtsi256_si32(idx);
+        let last = _mm256_extract_epi32::<7>(idx);
+        // Unsigned, so indices growing across the lanes (never asked for) take `gather`.
+        let spread = first.wrapping_sub(last) as u32;
+        if spread < 16 && len >= 16 {
+            // The window starts at the smallest index, moved down to stay inside `texels`
+            // (then every index is still within 16 of its start: all are < len).
+            let base = (last as usize).min(len - 16);
+            let d = _mm256_sub_epi32(idx, _mm256_set1_epi32(base as i32));
+            let p = texels.as_ptr().add(base);
+            let lo = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p as *const I), d);
+            if (first as usize) < base + 8 {
+                // All within the first eight texels of the window.
+                return lo;
+            }
+            let hi = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(p.add(8) as *const I), d);
+            let upper = _mm256_cmpgt_epi32(d, _mm256_set1_epi32(7));
+            return _mm256_blendv_epi8(lo, hi, upper);
+        }
+        gather(texels, idx)
     }
     #[target_feature(enable = "avx2")]
     #[inline]
