@@ -254,13 +254,29 @@ fn profile_loop(what: &str) -> Result<()> {
     let x = batch(n, res)?;
     let mut opt = zsel_kernels::AdamW::new(vm.all_vars(), ParamsAdamW::default())?;
     let (start, cpu0, mut iters) = (Instant::now(), process_cpu_s(), 0usize);
-    while start.elapsed() < Duration::from_secs(10) {
+    let secs: f64 = std::env::var("ZSEL_BENCH_SECS").map_or(Ok(10.0), |r| r.parse())?;
+    let (mut tf, mut tb, mut fastest) = (0f64, 0f64, f64::INFINITY);
+    while start.elapsed() < Duration::from_secs_f64(secs) {
+        let it = Instant::now();
         let y = net.forward(&x)?;
+        tf += it.elapsed().as_secs_f64();
         if what == "train" {
-            opt.backward_step(&y.sqr()?.mean_all()?)?;
+            let s = Instant::now();
+            let loss = y.sqr()?.mean_all()?;
+            let g = loss.backward()?;
+            tb += s.elapsed().as_secs_f64();
+            opt.step(&g)?;
         }
+        fastest = fastest.min(it.elapsed().as_secs_f64());
         iters += 1;
     }
+    eprintln!(
+        "profile {what} {res}: forward {:.3} ms, backward {:.3} ms wall per iteration; fastest \
+         iteration {:.3} ms",
+        tf * 1e3 / iters as f64,
+        tb * 1e3 / iters as f64,
+        fastest * 1e3
+    );
     // CPU seconds per iteration are robust to other processes sharing the cores.
     eprintln!(
         "profile {what} {res}: {iters} iterations, {:.3} ms wall, {:.3} ms cpu per iteration",

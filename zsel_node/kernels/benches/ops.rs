@@ -2,7 +2,8 @@
 //! forward, input gradient and weight gradient in GFLOP/s, against stock candle's forward conv,
 //! and the bf16 inference forward (AVX512-BF16 CPUs; NaN elsewhere).
 //! Prints `BENCH <name> <value> <unit>` lines; RAYON_NUM_THREADS threads (2 unless set).
-//! `ZSEL_OPS_LAYERS` / `ZSEL_OPS_BATCHES` (comma lists) restrict the run; `ZSEL_OPS_ONLY_ZSEL`
+//! `ZSEL_OPS_LAYERS` / `ZSEL_OPS_BATCHES` (comma lists; batches 1 and 16 by default) choose
+//! what runs; `ZSEL_OPS_ONLY_ZSEL`
 //! skips stock candle, `ZSEL_OPS_FWD_ONLY` the gradients, `ZSEL_OPS_MIN` reports fastest runs
 //! instead of medians (for A/B runs on a loaded machine, e.g. with `ZSEL_KERNELS_NO_WINOGRAD`).
 
@@ -50,10 +51,12 @@ fn main() -> Result<()> {
     let pick = |var: &str, item: &str| {
         std::env::var(var).map_or(true, |v| v.split(',').any(|s| s.trim() == item))
     };
-    for n in [1usize, 16] {
-        if !pick("ZSEL_OPS_BATCHES", &n.to_string()) {
-            continue;
-        }
+    // Batches 1 and 16 unless `ZSEL_OPS_BATCHES` lists others (e.g. 32, the training batch).
+    let batches: Vec<usize> = match std::env::var("ZSEL_OPS_BATCHES") {
+        Ok(v) => v.split(',').filter_map(|s| s.trim().parse().ok()).collect(),
+        Err(_) => vec![1, 16],
+    };
+    for n in batches {
         let mut tot = [0f64; 4];
         for &(name, cin, cout, k, s, side) in &layers {
             if !pick("ZSEL_OPS_LAYERS", name) {

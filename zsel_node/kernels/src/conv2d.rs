@@ -102,9 +102,10 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
     )
 }
 
-/// The Winograd output tile side (2 for F(2×2, 3×3), 4 for F(4×4, 3×3)) that [`conv2d`] of a
-/// channels-last `x` with OIHW `w` uses in each pass, `None` where it runs a direct
-/// convolution (for tests and benchmarks that must know which path they measure).
+/// The Winograd output tile side (2 for F(2×2, 3×3), 4 for F(4×4, 3×3); for stride 2 the
+/// 2×2 or 4×4 output tiles of `winograd::stride2`) that [`conv2d`] of a channels-last `x` with
+/// OIHW `w` uses in each pass, `None` where it runs a direct convolution (for tests and
+/// benchmarks that must know which path they measure). Stride-2 gradients are direct.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WinogradTiles {
     pub forward: Option<usize>,
@@ -121,6 +122,14 @@ pub fn uses_winograd(
 ) -> Result<WinogradTiles> {
     let g = ConvGeom::check(layout::nhwc_dims(x)?, w.dims(), stride, padding)?;
     let cached = !w.is_variable() && !w.track_op() && crate::weight_cache::enabled();
+    #[cfg(target_arch = "x86_64")]
+    if crate::winograd::stride2::applies(&g) {
+        return Ok(WinogradTiles {
+            forward: crate::winograd::stride2::tile_size(&g),
+            input_grad: None,
+            weight_grad: None,
+        });
+    }
     let on = crate::winograd::applies(&g);
     Ok(WinogradTiles {
         forward: on.then(|| crate::winograd::tile_size(&g, cached)),
@@ -248,6 +257,10 @@ pub fn forward(
 ) -> Vec<f32> {
     if crate::winograd::applies(&g) {
         return crate::winograd::forward(x, w, g, cache_key);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if crate::winograd::stride2::applies(&g) {
+        return crate::winograd::stride2::forward(x, w, g, cache_key);
     }
     let Nhwc {
         n,
@@ -568,6 +581,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     if crate::winograd::applies(&g) {
         return crate::winograd::backward_weight(x, dy, g);
     }
+
     let Nhwc {
         n,
         h,

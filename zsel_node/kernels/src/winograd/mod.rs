@@ -15,6 +15,8 @@
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod stride2;
 mod tile;
 
 use crate::conv2d::ConvGeom;

@@ -1,0 +1,653 @@
+//! Winograd for stride-2 3×3 convolutions, forward and weight gradient. Along each axis the
+//! taps split by input parity: `y[o] = w0·x[2o] + w2·x[2o + 2] + w1·x[2o + 1]`, a 2-tap
+//! correlation of the even samples, run as Winograd F(m, 2) (m + 1 products for m outputs),
+//! plus one product per output with the odd samples. An m-output tile then reads 2m + 1 input
+//! samples and has N = 2m + 1 transformed elements, the even part's F(m, 2) ones followed by the
+//! m odd samples untouched; in 2-D the transforms are the tensor products, N² elements per m×m
+//! output tile: 25 per 2×2 (`S2M2`: 6.25 products per output and input channel against 9
+//! direct, 1.44× fewer) or 81 per 4×4 (`S2M4`, points 0, ±1, 2: 5.06, 1.78× fewer). As for
+//! stride 1, the products are one GEMM per element over the tiles' transformed values.
+//! Only the forward pass runs here: measured on the ResNet9 layers, the weight gradient as
+//! `dU[ξ] = Σ_t V[ξ]ᵀ D[ξ]` (reductions over only 64–512 tiles into N² × Cin × Cout values) was
+//! no faster than the direct one, and the input gradient (a transposed convolution) stays
+//! direct too.
+
+use super::avx512::gather_taps;
+use super::{block_tiles, enabled, SCRATCH};
+use crate::conv2d::ConvGeom;
+use crate::gemm::{panels, Panel};
+use crate::layout::{round16, uninit_vec, SharedMut};
+use crate::microkernel::{self, RowTile, LANES};
+use std::arch::x86_64::*;
+
+/// One output-tile size of the stride-2 transforms: 1-D transforms over N = 2m + 1 values.
+pub(crate) trait S2Tile: 'static {
+    /// Outputs per tile side.
+    const M: usize;
+    /// Transformed elements (and input samples) per tile side, 2m + 1.
+    const N: usize;
+    /// `Bᵀ x` of the N input samples of one tile line.
+    ///
+    /// # Safety
+    /// AVX-512F (callers' target feature).
+    unsafe fn bt(x: &[__m512; 9]) -> [__m512; 9];
+    /// `Aᵀ v` of N products → M outputs.
+    ///
+    /// # Safety
+    /// As `bt`.
+    unsafe fn at(v: &[__m512; 9]) -> [__m512; 4];
+    /// `G w` of the 3 taps of one kernel line → N transformed weights.
+    fn g(w: [f32; 3]) -> [f32; 9];
+}
+
+/// 2×2 output tiles (5×5 input tiles): even part F(2, 2), all coefficients 0 and ±1.
+pub(crate) struct S2M2;
+
+impl S2Tile for S2M2 {
+    const M: usize = 2;
+    const N: usize = 5;
+    #[inline(always)]
+    unsafe fn bt(x: &[__m512; 9]) -> [__m512; 9] {
+        // SAFETY: AVX-512F (the callers' target feature).
+        unsafe {
+            let z = _mm512_setzero_ps();
+            [
+                _mm512_sub_ps(x[0], x[2]),
+                x[2],
+                _mm512_sub_ps(x[4], x[2]),
+                x[1],
+                x[3],
+                z,
+                z,
+                z,
+                z,
+            ]
+        }
+    }
+    #[inline(always)]
+    unsafe fn at(v: &[__m512; 9]) -> [__m512; 4] {
+        // SAFETY: as `bt`.
+        unsafe {
+            let z = _mm512_setzero_ps();
+            [
+                _mm512_add_ps(_mm512_add_ps(v[0], v[1]), v[3]),
+                _mm512_add_ps(_mm512_add_ps(v[1], v[2]), v[4]),
+                z,
+                z,
+            ]
+        }
+    }
+    #[inline(always)]
+    fn g(w: [f32; 3]) -> [f32; 9] {
+        [w[0], w[0] + w[2], w[2], w[1], w[1], 0.0, 0.0, 0.0, 0.0]
+    }
+}
+
+/// 4×4 output tiles (9×9 input tiles): even part F(4, 2) with points 0, 1, −1, 2 (and ∞),
+/// `Bᵀ = [2 −1 −2 1 0; 0 −2 −1 1 0; 0 2 −3 1 0; 0 −1 0 1 0; 0 2 −1 −2 1]`,
+/// `G = [½ 0; −½ −½; −⅙ ⅙; ⅙ ⅓; 0 1]`, `Aᵀ = [1 1 1 1 0; 0 1 −1 2 0; 0 1 1 4 0; 0 1 −1 8 1]`.
+pub(crate) struct S2M4;
+
+impl S2Tile for S2M4 {
+    const M: usize = 4;
+    const N: usize = 9;
+    #[inline(always)]
+    unsafe fn bt(x: &[__m512; 9]) -> [__m512; 9] {
+        // SAFETY: AVX-512F (the callers' target feature).
+        unsafe {
+            let (e0, e1, e2, e3, e4) = (x[0], x[2], x[4], x[6], x[8]);
+            let two = _mm512_set1_ps(2.0);
+            let d31 = _mm512_sub_ps(e3, e1);
+            [
+                // 2e0 − e1 − 2e2 + e3
+                _mm512_fmadd_ps(two, _mm512_sub_ps(e0, e2), d31),
+                // −2e1 − e2 + e3
+                _mm512_fnmadd_ps(two, e1, _mm512_sub_ps(e3, e2)),
+                // 2e1 − 3e2 + e3
+                _mm512_fmadd_ps(two, _mm512_sub_ps(e1, e2), _mm512_sub_ps(e3, e2)),
+                d31,
+                // 2e1 − e2 − 2e3 + e4
+                _mm512_fnmadd_ps(two, d31, _mm512_sub_ps(e4, e2)),
+                x[1],
+                x[3],
+                x[5],
+                x[7],
+            ]
+        }
+    }
+    #[inline(always)]
+    unsafe fn at(v: &[__m512; 9]) -> [__m512; 4] {
+        // SAFETY: as `bt`.
+        unsafe {
+            let (s12, d12) = (_mm512_add_ps(v[1], v[2]), _mm512_sub_ps(v[1], v[2]));
+            [
+                _mm512_add_ps(_mm512_add_ps(v[0], s12), _mm512_add_ps(v[3], v[5])),
+                _mm512_add_ps(_mm512_fmadd_ps(_mm512_set1_ps(2.0), v[3], d12), v[6]),
+                _mm512_add_ps(_mm512_fmadd_ps(_mm512_set1_ps(4.0), v[3], s12), v[7]),
+                _mm512_add_ps(
+                    _mm512_fmadd_ps(_mm512_set1_ps(8.0), v[3], d12),
+                    _mm512_add_ps(v[4], v[8]),
+                ),
+            ]
+        }
+    }
+    #[inline(always)]
+    fn g(w: [f32; 3]) -> [f32; 9] {
+        // Multiplications by rounded reciprocals, as in F(4×4, 3×3)'s weight transform.
+        const SIXTH: f32 = 1.0 / 6.0;
+        const THIRD: f32 = 1.0 / 3.0;
+        let (a, b, c) = (w[0], w[1], w[2]);
+        [
+            0.5 * a,
+            -0.5 * (a + c),
+            SIXTH * (c - a),
+            SIXTH * a + THIRD * c,
+            c,
+            b,
+            b,
+            b,
+            b,
+        ]
+    }
+}
+
+/// Whether a convolution takes the stride-2 Winograd forward: 3×3, stride 2, padding ≤ 2, at
+/// least 16 input and output channels, enough tiles ([`tile_size`]), AVX-512, not switched off
+/// (`ZSEL_KERNELS_NO_WINOGRAD`, or `ZSEL_KERNELS_NO_WINOGRAD_STRIDE2` for this path alone).
+pub fn applies(g: &ConvGeom) -> bool {
+    g.kh == 3
+        && g.kw == 3
+        && g.stride == 2
+        && g.pad <= 2
+        && g.x.c >= 16
+        && g.cout >= 16
+        && tile_size(g).is_some()
+        && enabled()
+        && stride2_enabled()
+}
+
+/// `ZSEL_KERNELS_NO_WINOGRAD_STRIDE2` unset (it keeps stride-2 convolutions direct, for A/B
+/// runs in one binary); read once.
+fn stride2_enabled() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD_STRIDE2").is_none())
+}
+
+/// Output tile side for `g`: 4×4 tiles where there are at least 64 of them, else 2×2 tiles
+/// where there are at least 128; `None` (direct) for fewer. Measured on the ResNet9 layers
+/// (one thread): 4×4 tiles beat 2×2 ones at every batch; with fewer tiles (batch 1) the
+/// transforms and the split over threads cost more than the products save.
+pub fn tile_size(g: &ConvGeom) -> Option<usize> {
+    if Tiles::new(g, 4).count >= 64 {
+        Some(4)
+    } else if Tiles::new(g, 2).count >= 128 {
+        Some(2)
+    } else {
+        None
+    }
+}
+
+/// The m×m output tiles of a stride-2 convolution, numbered image by image, row-major.
+#[derive(Clone, Copy)]
+struct Tiles {
+    m: usize,
+    h: usize,
+    w: usize,
+    ho: usize,
+    wo: usize,
+    pad: usize,
+    tw: usize,
+    per_image: usize,
+    count: usize,
+}
+
+impl Tiles {
+    fn new(g: &ConvGeom, m: usize) -> Tiles {
+        let (ho, wo) = (g.ho(), g.wo());
+        let (th, tw) = (ho.div_ceil(m), wo.div_ceil(m));
+        Tiles {
+            m,
+            h: g.x.h,
+            w: g.x.w,
+            ho,
+            wo,
+            pad: g.pad,
+            tw,
+            per_image: th * tw,
+            count: g.x.n * th * tw,
+        }
+    }
+
+    /// (image, first output row, first output column) of tile `t`.
+    #[inline(always)]
+    fn origin(&self, t: usize) -> (usize, usize, usize) {
+        let (b, r) = (t / self.per_image, t % self.per_image);
+        (b, self.m * (r / self.tw), self.m * (r % self.tw))
+    }
+}
+
+/// Marks stride-2 Winograd weights (per tile size) in the weight cache.
+struct Stride2Packing<T>(std::marker::PhantomData<T>);
+
+/// Forward convolution of NHWC `x` with OIHW `w` → NHWC output (`applies(&g)` must hold);
+/// transformed weights are kept in the weight cache under `cache_key`.
+pub fn forward(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
+    if tile_size(&g) == Some(4) {
+        forward_with::<S2M4>(x, w, g, cache_key)
+    } else {
+        forward_with::<S2M2>(x, w, g, cache_key)
+    }
+}
+
+fn forward_with<T: S2Tile>(
+    x: &[f32],
+    w: &[f32],
+    g: ConvGeom,
+    cache_key: Option<candle_core::TensorId>,
+) -> Vec<f32> {
+    let tl = Tiles::new(&g, T::M);
+    let e = T::N * T::N;
+    let (cin, cout) = (g.x.c, g.cout);
+    let cout_pad = round16(cout);
+    let pack = || pack_weights::<T>(w, cout, cin);
+    let packed = match cache_key {
+        Some(id) => crate::weight_cache::get_or_pack_kind::<f32, Stride2Packing<T>>(
+            id,
+            e * cin * cout_pad,
+            w,
+            pack,
+        ),
+        None => std::sync::Arc::new(pack()),
+    };
+    let (u, ps) = (&packed.0, &packed.1);
+    let tb = block_tiles(tl.count, cin, cout_pad, e);
+    let blocks = tl.count.div_ceil(tb);
+    // Too few blocks for every thread: items also split the output channels (panels); each
+    // then transforms its block's input tiles itself, which costs little next to its GEMMs.
+    let groups: Vec<(usize, usize)> = if blocks < 2 * crate::par::threads() {
+        (0..ps.len()).map(|p| (p, p + 1)).collect()
+    } else {
+        vec![(0, ps.len())]
+    };
+    let mut y = uninit_vec(g.x.n * tl.ho * tl.wo * cout);
+    let yp = SharedMut(y.as_mut_ptr());
+    let per = cin * cout_pad;
+    crate::par::for_each(blocks * groups.len(), |item| {
+        let (blk, (p0, p1)) = (item / groups.len(), groups[item % groups.len()]);
+        let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(tl.count));
+        let (c_lo, c_hi) = (ps[p0].c0, ps[p1 - 1].c0 + ps[p1 - 1].nv * LANES);
+        let ld = c_hi - c_lo;
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            let (nv, nm) = (e * tb * cin, e * tb * ld);
+            if s.len() < nv + nm {
+                s.resize(nv + nm, 0.0);
+            }
+            let (v, m) = s.split_at_mut(nv);
+            input_tiles::<T>(x, cin, &tl, t0, t1, SharedMut(v.as_mut_ptr()), t0, tb * cin);
+            let rows = t1 - t0;
+            for xi in 0..e {
+                let ub = &u[xi * per..(xi + 1) * per];
+                for p in &ps[p0..p1] {
+                    let mr = microkernel::row_tile_height(p.nv);
+                    for m0 in (0..rows).step_by(mr) {
+                        // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
+                        // above), panel p's columns inside the ld columns of m.
+                        unsafe { row_tile(v, cin, ub, *p, xi * tb + m0, rows - m0, m, ld, c_lo) };
+                    }
+                }
+            }
+            let nc = c_hi.min(cout).saturating_sub(c_lo);
+            output_tiles::<T>(m, ld, &tl, t0, t1, tb, cout, c_lo, nc, yp);
+        });
+    });
+    y
+}
+
+/// One row tile: rows `first ..` (at most `left`, up to the tile height) of the block's `V`
+/// (`cin` wide) times the ξ block `ub` of U, panel `p`, into the same rows of `m` (`ld` wide,
+/// column 0 = output channel `c_lo`).
+///
+/// # Safety
+/// The rows must lie inside `v` and `m`, and the panel's columns inside m's `ld`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn row_tile(
+    v: &[f32],
+    cin: usize,
+    ub: &[f32],
+    p: Panel,
+    first: usize,
+    left: usize,
+    m: &mut [f32],
+    ld: usize,
+    c_lo: usize,
+) {
+    let mr = microkernel::row_tile_height(p.nv);
+    let nb = p.nv * LANES;
+    let n = mr.min(left);
+    let (mut ar, mut cr) = ([0usize; 12], [0usize; 12]);
+    for r in 0..mr {
+        let row = first + r.min(n - 1);
+        ar[r] = row * cin;
+        cr[r] = row * ld + p.c0 - c_lo;
+    }
+    debug_assert!(cr[n - 1] + nb <= m.len());
+    let t = RowTile {
+        a: v,
+        a_rows: &ar[..mr],
+        taps: &[0],
+        kc: cin,
+        b: &ub[p.off..p.off + cin * nb],
+        ldb: nb,
+        c_rows: &cr[..mr],
+        rows: n,
+        accumulate: false,
+        border: None,
+    };
+    // SAFETY: the caller's contract.
+    unsafe { microkernel::row_tile(&t, p.nv, m.as_mut_ptr()) };
+}
+
+/// Packs `U[ξ] = G w[co, ci] Gᵀ [ξ]` as N² B operands (rows ci, columns co, panels of
+/// [`panels`]) one after the other, zero in padded columns.
+fn pack_weights<T: S2Tile>(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
+    let cout_pad = round16(cout);
+    let ps = panels(cout_pad, cin);
+    let per = cin * cout_pad;
+    let e = T::N * T::N;
+    let mut buf = uninit_vec(e * per);
+    let base = SharedMut(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), e * per, |pi| {
+        // SAFETY: AVX-512 (`applies`); panel pi is this call's alone.
+        unsafe { pack_panel::<T>(w, cout, cin, ps[pi], per, base) }
+    });
+    (buf, ps)
+}
+
+/// Every ξ block of panel `p` of [`pack_weights`], 16 output channels at a time.
+///
+/// # Safety
+/// AVX-512F; panel `p` of the buffer behind `base` is this call's alone.
+#[target_feature(enable = "avx512f")]
+unsafe fn pack_panel<T: S2Tile>(
+    w: &[f32],
+    cout: usize,
+    cin: usize,
+    p: Panel,
+    per: usize,
+    base: SharedMut,
+) {
+    let nb = p.nv * LANES;
+    let n = T::N;
+    for ci in 0..cin {
+        for vv in 0..p.nv {
+            let co0 = p.c0 + vv * LANES;
+            let mut taps = [[0f32; 16]; 9];
+            let lanes = LANES.min(cout.saturating_sub(co0));
+            let o = co0 * cin * 9 + ci * 9;
+            if lanes > 0 {
+                assert!(o + (lanes - 1) * cin * 9 + 9 <= w.len() && cin * 9 < 1 << 26);
+                // SAFETY: AVX-512; every lane's 9 taps lie inside w (asserted).
+                unsafe { gather_taps(w[o..].as_ptr(), cin * 9, lanes, false, &mut taps) };
+            }
+            // Columns first (G along the kernel rows), then rows: u[a·N + b].
+            let mut cols = [[[0f32; 16]; 9]; 3];
+            for kx in 0..3 {
+                for l in 0..16 {
+                    let r = T::g([taps[kx][l], taps[3 + kx][l], taps[6 + kx][l]]);
+                    for a in 0..n {
+                        cols[kx][a][l] = r[a];
+                    }
+                }
+            }
+            for a in 0..n {
+                let mut u = [[0f32; 16]; 9];
+                for l in 0..16 {
+                    let r = T::g([cols[0][a][l], cols[1][a][l], cols[2][a][l]]);
+                    for b in 0..n {
+                        u[b][l] = r[b];
+                    }
+                }
+                for (b, ub) in u[..n].iter().enumerate() {
+                    let off = (a * n + b) * per + p.off + ci * nb + vv * LANES;
+                    // SAFETY: 16 columns of row ci of panel p in block ξ, inside the buffer.
+                    unsafe { std::ptr::copy_nonoverlapping(ub.as_ptr(), base.get().add(off), 16) };
+                }
+            }
+        }
+    }
+}
+
+/// Mask of the first `nc` lanes (all 16 from 16 on).
+#[inline(always)]
+fn mask(nc: usize) -> __mmask16 {
+    if nc >= 16 {
+        0xffff
+    } else {
+        ((1u32 << nc) - 1) as __mmask16
+    }
+}
+
+/// Transformed input tiles `t0..t1`: element ξ of tile t goes to
+/// `v + (t − first)·cin + ξ·stride`; those rows are this call's.
+#[allow(clippy::too_many_arguments)]
+fn input_tiles<T: S2Tile>(
+    x: &[f32],
+    cin: usize,
+    tl: &Tiles,
+    t0: usize,
+    t1: usize,
+    v: SharedMut,
+    first: usize,
+    stride: usize,
+) {
+    let zero = vec![0f32; cin];
+    assert!(x.len() >= (tl.count / tl.per_image) * tl.h * tl.w * cin);
+    let n = T::N;
+    for t in t0..t1 {
+        let (b, oy, ox) = tl.origin(t);
+        let mut p = [zero.as_ptr(); 81];
+        for i in 0..n {
+            // Wrapping: rows and columns above or left of the input land far outside.
+            let y = (2 * oy + i).wrapping_sub(tl.pad);
+            if y < tl.h {
+                for j in 0..n {
+                    let xx = (2 * ox + j).wrapping_sub(tl.pad);
+                    if xx < tl.w {
+                        p[i * n + j] = x.as_ptr().wrapping_add(((b * tl.h + y) * tl.w + xx) * cin);
+                    }
+                }
+            }
+        }
+        // SAFETY: AVX-512 (`applies`); every source row holds cin floats; the destination
+        // rows are the caller's.
+        unsafe { input_tile::<T>(&p, cin, v.get().add((t - first) * cin), stride) };
+    }
+}
+
+/// `Bᵀ d B` of the N×N tile whose element k has its `c` channels at `src[k]`, element ξ stored
+/// at `dst + ξ·stride`.
+///
+/// # Safety
+/// AVX-512F; `c` floats at every `src[k]` readable, at every `dst + ξ·stride` writable.
+#[target_feature(enable = "avx512f")]
+unsafe fn input_tile<T: S2Tile>(src: &[*const f32; 81], c: usize, dst: *mut f32, stride: usize) {
+    let n = T::N;
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 81];
+            for j in 0..n {
+                let mut col = [_mm512_setzero_ps(); 9];
+                for (i, ci) in col[..n].iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src[i * n + j].wrapping_add(c0));
+                }
+                let r = T::bt(&col);
+                for i in 0..n {
+                    t[i * n + j] = r[i];
+                }
+            }
+            for i in 0..n {
+                let mut row = [_mm512_setzero_ps(); 9];
+                row[..n].copy_from_slice(&t[i * n..i * n + n]);
+                let r = T::bt(&row);
+                for (j, vj) in r[..n].iter().enumerate() {
+                    _mm512_mask_storeu_ps(dst.add((i * n + j) * stride + c0), k, *vj);
+                }
+            }
+        }
+    }
+}
+
+/// Output tiles `t0..t1` from the block's products `m` (element ξ of tile t at
+/// `(ξ·ld_t + t − t0)·ld`, column 0 = channel `c_lo`) into channels `c_lo .. c_lo + nc` of the
+/// NHWC output behind `y` (`cout` channels), dropping pixels past the map edge.
+#[allow(clippy::too_many_arguments)]
+fn output_tiles<T: S2Tile>(
+    m: &[f32],
+    ld: usize,
+    tl: &Tiles,
+    t0: usize,
+    t1: usize,
+    ld_t: usize,
+    cout: usize,
+    c_lo: usize,
+    nc: usize,
+    y: SharedMut,
+) {
+    let e = T::N * T::N;
+    assert!(m.len() >= ((e - 1) * ld_t + t1 - t0) * ld && nc <= ld);
+    let mt = T::M;
+    for t in t0..t1 {
+        let (b, oy, ox) = tl.origin(t);
+        let mut dst = [std::ptr::null_mut::<f32>(); 16];
+        for (k, d) in dst[..mt * mt].iter_mut().enumerate() {
+            let (yy, xx) = (oy + k / mt, ox + k % mt);
+            if yy < tl.ho && xx < tl.wo {
+                *d = y
+                    .get()
+                    .wrapping_add(((b * tl.ho + yy) * tl.wo + xx) * cout + c_lo);
+            }
+        }
+        // SAFETY: AVX-512 (`applies`); the product rows lie inside m (asserted); each output
+        // pixel's channels c_lo .. c_lo + nc belong to this tile and item.
+        unsafe { output_tile::<T>(m.as_ptr().add((t - t0) * ld), ld_t * ld, nc, &dst) };
+    }
+}
+
+/// `Aᵀ m A` of the product tile whose element ξ has its `c` channels at `src + ξ·stride`;
+/// output element k (row-major M×M) is stored at `dst[k]` unless that is null.
+///
+/// # Safety
+/// AVX-512F; `c` floats at every source element readable, at every non-null `dst[k]` writable.
+#[target_feature(enable = "avx512f")]
+unsafe fn output_tile<T: S2Tile>(src: *const f32, stride: usize, c: usize, dst: &[*mut f32; 16]) {
+    let (n, mt) = (T::N, T::M);
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 36];
+            for j in 0..n {
+                let mut col = [_mm512_setzero_ps(); 9];
+                for (i, ci) in col[..n].iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src.add((i * n + j) * stride + c0));
+                }
+                let r = T::at(&col);
+                for i in 0..mt {
+                    t[i * n + j] = r[i];
+                }
+            }
+            for i in 0..mt {
+                let mut row = [_mm512_setzero_ps(); 9];
+                row[..n].copy_from_slice(&t[i * n..i * n + n]);
+                let r = T::at(&row);
+                for (j, yj) in r[..mt].iter().enumerate() {
+                    let p = dst[i * mt + j];
+                    if !p.is_null() {
+                        _mm512_mask_storeu_ps(p.add(c0), k, *yj);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lanes(seed: u32) -> [f32; 16] {
+        std::array::from_fn(|l| {
+            (((l as u32 * 2_654_435_761).wrapping_add(seed * 40503) >> 22) as f32) / 512.0 - 1.0
+        })
+    }
+
+    /// Input, weight and output transforms compose to the direct stride-2 3×3 correlation of
+    /// an N×N tile (M×M outputs per lane).
+    fn composes<T: S2Tile>() {
+        let (n, mt) = (T::N, T::M);
+        let d: Vec<[f32; 16]> = (0..n * n).map(|i| lanes(i as u32)).collect();
+        let w: Vec<[f32; 16]> = (0..9).map(|i| lanes(500 + i as u32)).collect();
+        let mut src = [std::ptr::null::<f32>(); 81];
+        for (s, di) in src.iter_mut().zip(&d) {
+            *s = di.as_ptr();
+        }
+        let mut v = vec![[0f32; 16]; n * n];
+        // SAFETY: AVX-512 checked by the caller; every pointer covers 16 floats.
+        unsafe { input_tile::<T>(&src, 16, v.as_mut_ptr().cast(), 16) };
+        // U = G w Gᵀ per lane.
+        let mut m = vec![[0f32; 16]; n * n];
+        for l in 0..16 {
+            let mut cols = [[0f32; 9]; 3];
+            for (kx, c) in cols.iter_mut().enumerate() {
+                *c = T::g([w[kx][l], w[3 + kx][l], w[6 + kx][l]]);
+            }
+            for a in 0..n {
+                let r = T::g([cols[0][a], cols[1][a], cols[2][a]]);
+                for b in 0..n {
+                    m[a * n + b][l] = r[b] * v[a * n + b][l];
+                }
+            }
+        }
+        let mut y = vec![[0f32; 16]; mt * mt];
+        let mut dst = [std::ptr::null_mut::<f32>(); 16];
+        for (p, yi) in dst.iter_mut().zip(y.iter_mut()) {
+            *p = yi.as_mut_ptr();
+        }
+        // SAFETY: as above.
+        unsafe { output_tile::<T>(m.as_ptr().cast(), 16, 16, &dst) };
+        for l in 0..16 {
+            for (o, yo) in y.iter().enumerate() {
+                let (oy, ox) = (o / mt, o % mt);
+                let mut r = 0f64;
+                for ky in 0..3 {
+                    for kx in 0..3 {
+                        r +=
+                            d[(2 * oy + ky) * n + 2 * ox + kx][l] as f64 * w[ky * 3 + kx][l] as f64;
+                    }
+                }
+                assert!(
+                    (yo[l] as f64 - r).abs() < 1e-5,
+                    "M{mt} lane {l} output {o}: {} vs {r}",
+                    yo[l]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn stride2_transforms_compose_to_a_direct_strided_correlation() {
+        if !crate::microkernel::has_avx512() {
+            return;
+        }
+        composes::<S2M2>();
+        composes::<S2M4>();
+    }
+}
