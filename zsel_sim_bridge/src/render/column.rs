@@ -1,9 +1,10 @@
 //! The column renderer. With no pitch and a fixed eye height every image column is one ray
 //! on the floor plane. Columns go in blocks of eight: the block's rays are cast together
 //! through the frame's view lists ([`super::trace`]), giving each column its prism hits
-//! sorted by distance (up to the first full-height wall). Per column, the rows, room and
-//! light of every hit are worked out first (independent per hit, so their divisions and
-//! room-grid loads overlap), then each hit's rows are filled front to back — its front face,
+//! sorted by distance (up to the first full-height wall). The rows and light of every hit of
+//! the block are worked out first, lane-wise over the block's hits ([`super::hit_rows`]),
+//! and per column the hits' rooms (independent per hit, so the room-grid loads overlap);
+//! then each hit's rows are filled front to back — its front face,
 //! and its top (below eye height) or underside (above) — and the rows left over with floor or
 //! ceiling. Shading: fixed directional light per face, distance falloff, and
 //! ambient-occlusion-like darkening where floor and walls meet. Spans go through the lane
@@ -12,6 +13,7 @@
 //! do each pixel's float operations exactly as the scalar code here, so every build writes
 //! the same bytes.
 
+use super::hit_rows::{falloff, HitBatch, RowCamera};
 use super::lanes::{run_lanes, FACE_CHUNK};
 use super::texture::Texture;
 use super::trace::{Hit, ViewPrisms, MAX_HITS};
@@ -19,8 +21,6 @@ use super::{Camera, CameraConfig, Renderer, SemanticPixel, NO_ROOM, ROOM_WALL};
 use crate::scene::{Pose, Shader, TexCoord, CLASS_CEILING, CLASS_FLOOR, CLASS_WALL};
 use glam::Vec2;
 
-/// Light direction on the floor plane for side faces.
-const LIGHT: Vec2 = Vec2::new(0.6, 0.8);
 const FALLBACK: Shader = Shader {
     pattern: crate::scene::Pattern::Plain,
     base: [128.0, 128.0, 128.0],
@@ -28,11 +28,6 @@ const FALLBACK: Shader = Shader {
     scale: 1.0,
     inv_scale: 1.0,
 };
-
-#[inline(always)]
-fn falloff(t: f32) -> f32 {
-    1.0 / (1.0 + 0.012 * t * t)
-}
 
 /// Rooms along one ray: `ends[k]` is where the k-th stretch ends and `rooms[k]` the room
 /// over it (rooms tile the house, so stretches follow each other); replaces a grid lookup
@@ -510,25 +505,6 @@ fn pack_rgb(c: [f32; 3], k: f32) -> u32 {
     }
 }
 
-#[inline(always)]
-fn row_of(v: f32, tan_v: f32, half_h: f32) -> f32 {
-    (1.0 - v / tan_v) * half_h - 0.5
-}
-
-/// Smallest integer ≥ x, clamped to [lo, hi] (no libm call; saturates on huge values).
-#[inline(always)]
-fn ceil_clamped(x: f32, lo: i32, hi: i32) -> i32 {
-    let i = x as i32;
-    (i + (x > i as f32) as i32).clamp(lo, hi)
-}
-
-/// Largest integer ≤ x, clamped to [lo, hi].
-#[inline(always)]
-fn floor_clamped(x: f32, lo: i32, hi: i32) -> i32 {
-    let i = x as i32;
-    (i - (x < i as f32) as i32).clamp(lo, hi)
-}
-
 /// Per-column coverage: which rows already hold the nearest surface.
 struct Coverage {
     mask: [u64; super::MAX_HEIGHT / 64],
@@ -600,21 +576,6 @@ impl Coverage {
         }
         n
     }
-}
-
-/// What a hit covers in its column, worked out before the coverage pass: its room, light,
-/// the rows of its front face (`face_ra..face_rb`, when not inside it) and of its top or
-/// underside (`top_ra..=top_rb` at height `z_face`, brightness `k_face`; empty if none).
-#[derive(Clone, Copy, Default)]
-struct HitRows {
-    room: u8,
-    k0: f32,
-    face_ra: usize,
-    face_rb: usize,
-    z_face: f32,
-    k_face: f32,
-    top_ra: i32,
-    top_rb: i32,
 }
 
 /// Sets a span's depths to `t` (lane kernels, scalar under 4).
@@ -709,6 +670,8 @@ struct Scratch {
     rows: RowTables,
     /// This frame's rooms in view.
     rooms: Vec<RoomInView>,
+    /// What the hits of the current block cover.
+    hit_rows: Box<HitBatch>,
 }
 
 /// What floor and ceiling pixels share along a row (camera and heights only): distance and
@@ -827,10 +790,16 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
     let right = Vec2::new(s, -c);
     let mut block_hits = [[Hit::default(); MAX_HITS]; BLOCK];
     let mut face_buf = FaceTexels::new();
-    let mut geo = [HitRows::default(); MAX_HITS];
+    let mut rooms = [NO_ROOM; MAX_HITS];
+    let mut start = [0usize; BLOCK];
+    let row_cam = RowCamera {
+        eye,
+        tan_v: cam.tan_v,
+        half_h,
+        h: h as i32,
+    };
     let mut traced = [(0usize, 0f32); BLOCK];
     let mut runs = [(0usize, 0usize); MAX_RUNS];
-    let last_row = h as i32 - 1;
     let rows = scratch.rows.prepare(cam, eye, ceil, &r.ceiling);
     let first_floor_row = rows.first_floor_row;
     let (row_t, row_k) = (&rows.t[..h], &rows.k[..h]);
@@ -853,6 +822,10 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
         scratch
             .view
             .trace_block(c0, bw, &ds, &mut block_hits, &mut traced);
+        // What every hit of the block covers, lane-wise over the block's hits.
+        let n_hits = traced.map(|(n, _)| n);
+        let batch = &mut *scratch.hit_rows;
+        batch.compute::<AVX2>(&r.prisms, &block_hits, &n_hits, bw, &mut start, row_cam);
         for lc in 0..bw {
             let col = ColumnOut {
                 rgb: &mut scratch.rgb[lc * h..(lc + 1) * h],
@@ -866,69 +839,26 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 mask: [0u64; super::MAX_HEIGHT / 64],
                 filled: 0,
             };
-            // First the rows each hit covers and its room and light: independent per hit (so
-            // their divisions and room-grid loads overlap), then the coverage pass in order.
-            for (hit, g) in hits[..n].iter().zip(geo.iter_mut()) {
+            // First each hit's room (independent per hit, so the room-grid loads overlap),
+            // then the coverage pass in order.
+            for (hit, room) in hits[..n].iter().zip(rooms.iter_mut()) {
                 let p = &r.prisms[hit.prism as usize];
-                let t_in = hit.t_in;
-                let inside = t_in <= 1e-4;
-                g.room = if p.class == CLASS_WALL {
-                    let q = o + d * (t_in - 0.02).max(0.0);
+                *room = if p.class == CLASS_WALL {
+                    let q = o + d * (hit.t_in - 0.02).max(0.0);
                     r.rooms.at(q.x, q.y)
                 } else {
                     p.room
                 };
-                if !inside {
-                    let light = 0.72 + 0.28 * hit.normal.dot(LIGHT);
-                    g.k0 = light * falloff(t_in);
-                    let inv_t = 1.0 / t_in;
-                    g.face_ra =
-                        ceil_clamped(row_of((p.z1 - eye) * inv_t, cam.tan_v, half_h), 0, h as i32)
-                            as usize;
-                    g.face_rb = (floor_clamped(
-                        row_of((p.z0 - eye) * inv_t, cam.tan_v, half_h),
-                        -1,
-                        last_row,
-                    ) + 1) as usize;
-                }
-                // Top face (seen from above) or underside (from below) between the edges.
-                (g.z_face, g.k_face, g.top_ra, g.top_rb) = if p.z1 < eye {
-                    let ra = ceil_clamped(
-                        row_of((p.z1 - eye) / hit.t_out, cam.tan_v, half_h),
-                        0,
-                        h as i32,
-                    );
-                    let rb = if inside {
-                        last_row
-                    } else {
-                        floor_clamped(row_of((p.z1 - eye) / t_in, cam.tan_v, half_h), -1, last_row)
-                    };
-                    (p.z1, 0.97, ra, rb)
-                } else if p.z0 > eye {
-                    let ra = if inside {
-                        0
-                    } else {
-                        ceil_clamped(row_of((p.z0 - eye) / t_in, cam.tan_v, half_h), 0, h as i32)
-                    };
-                    let rb = floor_clamped(
-                        row_of((p.z0 - eye) / hit.t_out, cam.tan_v, half_h),
-                        -1,
-                        last_row,
-                    );
-                    (p.z0, 0.5, ra, rb)
-                } else {
-                    (0.0, 0.0, 0, -1)
-                };
             }
-            for (hit, g) in hits[..n].iter().zip(&geo) {
+            for (k, (hit, &room)) in hits[..n].iter().zip(&rooms).enumerate() {
                 if cov.filled >= h {
                     break;
                 }
+                let j = start[lc] + k;
                 let p = &r.prisms[hit.prism as usize];
                 let t_in = hit.t_in;
                 let inside = t_in <= 1e-4;
                 let is_wall = p.class == CLASS_WALL;
-                let room = g.room;
                 let material = if p.material == ROOM_WALL {
                     r.room_wall.get(room as usize).unwrap_or(&FALLBACK)
                 } else {
@@ -936,9 +866,10 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                 };
                 let sp = sem_of(p.instance, p.class, room);
                 if !inside {
-                    let k0 = g.k0;
+                    let k0 = batch.k0[j];
                     let kf0 = (k0 * 256.0) as u32;
-                    let nr = cov.take_runs(g.face_ra, g.face_rb, &mut runs);
+                    let (ra, rb) = (batch.face_ra[j] as usize, batch.face_rb[j] as usize);
+                    let nr = cov.take_runs(ra, rb, &mut runs);
                     let room_wall = p.material == ROOM_WALL && (room as usize) < r.wall_tex.len();
                     let u = if p.material == ROOM_WALL {
                         let q = o + d * t_in;
@@ -1009,7 +940,8 @@ fn render_blocks_body<const DEPTH: bool, const SEM: bool, const AVX2: bool>(
                         }
                     }
                 }
-                let (z_face, k_face, ra, rb) = (g.z_face, g.k_face, g.top_ra, g.top_rb);
+                let (z_face, k_face) = (batch.z_face[j], batch.k_face[j]);
+                let (ra, rb) = (batch.top_ra[j], batch.top_rb[j]);
                 if rb < ra {
                     continue;
                 }

@@ -425,6 +425,78 @@ macro_rules! span_kernels {
             i
         }
 
+        /// What hits `from..b.n` of a block cover (see [`HitBatch`]), eight (or four) hits a
+        /// vector, with [`HitBatch::scalar`]'s float operations. Row roundings are exact
+        /// while a row lies within ±2^30: a vector with a used row beyond that (or NaN)
+        /// stops the kernel there, for the scalar code.
+        ///
+        /// # Safety
+        /// As [`wall`].
+        $(#[$attr])*
+        pub unsafe fn hit_rows(b: &mut HitBatch, cam: RowCamera, from: usize) -> usize {
+            let n = b.n.min(HIT_CAP);
+            let (eye, tan_v, half_h) = (splat(cam.eye), splat(cam.tan_v), splat(cam.half_h));
+            let (zero_i, h, last) = (splat_i(0), splat_i(cam.h), splat_i(cam.h - 1));
+            let (one, zero, lim) = (splat(1.0), splat(0.0), splat(1_073_741_824.0));
+            let row = |v: F| sub(mul(sub(one, div(v, tan_v)), half_h), splat(0.5));
+            // ceil and floor of rows within ±2^30: the truncation, one up (down) where it
+            // lies below (above) the value.
+            let ceil = |x: F, lo: I, hi: I| {
+                let i = cvtt(x);
+                min_i(max_i(sub_i(i, mask_bits(lt(cvt_f(i), x))), lo), hi)
+            };
+            let floor = |x: F, lo: I, hi: I| {
+                let i = cvtt(x);
+                min_i(max_i(add_i(i, mask_bits(lt(x, cvt_f(i)))), lo), hi)
+            };
+            let mut i = from;
+            while i < n && n >= N {
+                // The last vector may overlap the one before it: its hits are recomputed to
+                // the same values.
+                i = i.min(n - N);
+                let ld = |a: &[f32; HIT_CAP]| load(a.as_ptr().add(i));
+                let (t_in, t_out, z0, z1) = (ld(&b.t_in), ld(&b.t_out), ld(&b.z0), ld(&b.z1));
+                let inside = le(t_in, splat(1e-4));
+                let dot = add(mul(ld(&b.nx), splat(LIGHT[0])), mul(ld(&b.ny), splat(LIGHT[1])));
+                let light = add(splat(0.72), mul(splat(0.28), dot));
+                let falloff = div(one, add(one, mul(mul(splat(0.012), t_in), t_in)));
+                let inv_t = div(one, t_in);
+                // Rows not used (the face from inside, the top of a prism spanning the eye)
+                // are set to 0 so that they pass the range check.
+                let below = lt(z1, eye);
+                let above = lt(eye, z0);
+                let flat = or_f(below, above);
+                let fa = select(inside, zero, row(mul(sub(z1, eye), inv_t)));
+                let fb = select(inside, zero, row(mul(sub(z0, eye), inv_t)));
+                let num = sub(select(below, z1, z0), eye);
+                let r_out = select(flat, row(div(num, t_out)), zero);
+                let r_in = select(flat, select(inside, zero, row(div(num, t_in))), zero);
+                let small = |x: F| lt(abs(x), lim);
+                let ok = and_f(and_f(small(fa), small(fb)), and_f(small(r_out), small(r_in)));
+                if !all(ok) {
+                    return i;
+                }
+                store_f(b.k0.as_mut_ptr().add(i), mul(light, falloff));
+                let st = |a: &mut [i32; HIT_CAP], x: I| store(a.as_mut_ptr().add(i) as *mut u32, x);
+                st(&mut b.face_ra, ceil(fa, zero_i, h));
+                st(&mut b.face_rb, add_i(floor(fb, splat_i(-1), last), splat_i(1)));
+                let (c_out, f_out) = (ceil(r_out, zero_i, h), floor(r_out, splat_i(-1), last));
+                let (c_in, f_in) = (ceil(r_in, zero_i, h), floor(r_in, splat_i(-1), last));
+                let ra_above = select_i(inside, zero_i, c_in);
+                let rb_below = select_i(inside, last, f_in);
+                let ra = select_i(below, c_out, select_i(above, ra_above, zero_i));
+                let rb = select_i(below, rb_below, select_i(above, f_out, splat_i(-1)));
+                st(&mut b.top_ra, ra);
+                st(&mut b.top_rb, rb);
+                let z_face = select(below, z1, select(above, z0, zero));
+                let k_face = select(below, splat(0.97), select(above, splat(0.5), zero));
+                store_f(b.z_face.as_mut_ptr().add(i), z_face);
+                store_f(b.k_face.as_mut_ptr().add(i), k_face);
+                i += N;
+            }
+            i
+        }
+
         /// Sets the `n` words at `dst` to `word` (depths or semantic pixels of a span).
         ///
         /// # Safety
@@ -492,6 +564,7 @@ macro_rules! span_kernels {
 /// Four lanes (SSE2).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod sse2 {
+    use super::super::hit_rows::{HitBatch, RowCamera, HIT_CAP, LIGHT};
     use super::{SemanticPixel, TileLookup, FACE_CHUNK, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
@@ -587,6 +660,27 @@ pub(super) mod sse2 {
     unsafe fn lt(a: F, b: F) -> F {
         _mm_cmplt_ps(a, b)
     }
+    /// All-ones lanes where `a <= b` (false for NaN, as `<=`).
+    #[inline(always)]
+    unsafe fn le(a: F, b: F) -> F {
+        _mm_cmple_ps(a, b)
+    }
+    /// `if m { a } else { b }` per integer lane.
+    #[inline(always)]
+    unsafe fn select_i(m: F, a: I, b: I) -> I {
+        let m = _mm_castps_si128(m);
+        _mm_or_si128(_mm_and_si128(m, a), _mm_andnot_si128(m, b))
+    }
+    /// Lane-wise larger of two integers (SSE2 has no `pmaxsd`).
+    #[inline(always)]
+    unsafe fn max_i(a: I, b: I) -> I {
+        select_i(_mm_castsi128_ps(_mm_cmpgt_epi32(a, b)), a, b)
+    }
+    /// Lane-wise smaller of two integers.
+    #[inline(always)]
+    unsafe fn min_i(a: I, b: I) -> I {
+        select_i(_mm_castsi128_ps(_mm_cmplt_epi32(a, b)), a, b)
+    }
     #[inline(always)]
     unsafe fn or_f(a: F, b: F) -> F {
         _mm_or_ps(a, b)
@@ -657,6 +751,7 @@ pub(super) mod sse2 {
 /// Eight lanes (AVX2; 128-bit halves unpack and pack in place, so pixel order is kept).
 #[cfg(target_arch = "x86_64")]
 pub(super) mod avx2 {
+    use super::super::hit_rows::{HitBatch, RowCamera, HIT_CAP, LIGHT};
     use super::{SemanticPixel, TileLookup, FACE_CHUNK, OFF};
     use glam::Vec2;
     use std::arch::x86_64::*;
@@ -794,6 +889,30 @@ pub(super) mod avx2 {
     #[inline]
     unsafe fn lt(a: F, b: F) -> F {
         _mm256_cmp_ps::<_CMP_LT_OQ>(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn le(a: F, b: F) -> F {
+        _mm256_cmp_ps::<_CMP_LE_OQ>(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn select_i(m: F, a: I, b: I) -> I {
+        _mm256_castps_si256(_mm256_blendv_ps(
+            _mm256_castsi256_ps(b),
+            _mm256_castsi256_ps(a),
+            m,
+        ))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn max_i(a: I, b: I) -> I {
+        _mm256_max_epi32(a, b)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn min_i(a: I, b: I) -> I {
+        _mm256_min_epi32(a, b)
     }
     #[target_feature(enable = "avx2")]
     #[inline]

@@ -7,6 +7,7 @@
 
 mod accel;
 mod column;
+mod hit_rows;
 mod lanes;
 mod texture;
 mod trace;
