@@ -119,28 +119,29 @@ fn winograd_relative_error_holds_at_extreme_scales() {
     }
 }
 
-/// Stride-2 3×3 convolutions (`winograd::stride2`: 2×2 and 4×4 output tiles, forward only)
-/// against stock candle, forward and both gradients (direct), on random shapes with odd and even
-/// sides, paddings 0–2 and channel counts that are not multiples of 16.
+/// Stride-2 3×3 convolutions (`winograd::stride2`: 4×4 output tiles, forward only) against
+/// stock candle, forward and both gradients (direct), on random shapes with odd and even sides
+/// (partial edge tiles), paddings 0–2 and channel counts that are not multiples of 16.
 #[test]
 fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
     let mut rng = Rng(0x52_0d2);
-    let mut seen = std::collections::BTreeSet::new();
-    for case in 0..20 {
+    let mut winograd_cases = 0;
+    for case in 0..16 {
         let cin = rng.pick(&[16, 19, 32, 64, 67]);
         let cout = rng.pick(&[16, 21, 32, 40, 64]);
         let pad = rng.pick(&[0, 1, 1, 2]);
-        // 16..38 input rows (8×8 to 19×19 outputs) and 2–4 images: 128 or more 2×2 tiles;
-        // every other case 4 images of ≥ 16×16 outputs, 64 or more 4×4 tiles.
-        let side = |rng: &mut Rng| 16 + 2 - 2 * pad.min(1) + rng.below(21);
-        let (mut h, mut w) = (side(&mut rng), side(&mut rng));
-        let n = if case % 2 == 0 {
-            (h, w) = (h.max(33), w.max(33));
-            4
-        } else {
-            (h, w) = (h.min(28), w.min(28));
-            2 + rng.below(3)
+        // 33..50 input rows (16×16 to 25×25 outputs, ≥ 16 tiles of 4×4 per image), 4 images;
+        // every fourth case a small map (batch 1, 8×8 to 11×11 outputs), which stays direct.
+        let small = case % 4 == 3;
+        let side = |rng: &mut Rng| {
+            if small {
+                16 + 2 - 2 * pad.min(1) + rng.below(7)
+            } else {
+                33 + rng.below(18)
+            }
         };
+        let (h, w) = (side(&mut rng), side(&mut rng));
+        let n = if small { 1 } else { 4 };
         let x = rng.normal(&[n, cin, h, w], 1.0);
         let wt = (rng.normal(&[cout, cin, 3, 3], 1.0) * 0.2).unwrap();
         let (xv, wv) = (
@@ -155,7 +156,14 @@ fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
                 paths.input_grad.is_none() && paths.weight_grad.is_none(),
                 "{what}: stride-2 gradients are direct"
             );
-            seen.insert(paths.forward);
+            assert!(
+                paths.forward.is_none() || paths.forward == Some(4),
+                "{what}"
+            );
+            if small {
+                assert_eq!(paths.forward, None, "{what}: batch 1 stays direct");
+            }
+            winograd_cases += paths.forward.is_some() as usize;
         }
         check(&what, &[x, wt], &mut rng, |zsel, t| {
             if zsel {
@@ -166,44 +174,33 @@ fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
         });
     }
     if winograd_on() {
-        for m in [2, 4] {
-            assert!(
-                seen.contains(&Some(m)),
-                "no case ran the stride-2 {m}×{m}-tile path: {seen:?}"
-            );
-        }
+        assert!(
+            winograd_cases >= 6,
+            "only {winograd_cases} cases took the stride-2 Winograd path"
+        );
     }
 }
 
-/// Stride 2 with plain (cached) weights and at extreme scales keeps the relative error; batch 1
-/// (too few tiles) stays direct.
+/// Stride 2 with plain (cached) weights and at extreme scales keeps the relative error.
 #[test]
 fn stride2_winograd_cached_and_extreme_scales() {
     let mut rng = Rng(91);
-    let x = rng.normal(&[4, 32, 31, 30], 1.0);
+    let x = rng.normal(&[4, 32, 35, 34], 1.0);
     let w = (rng.normal(&[48, 32, 3, 3], 1.0) * 0.2).unwrap();
     let xz = to_nhwc(&x).unwrap();
     if winograd_on() {
         assert_eq!(uses_winograd(&xz, &w, 2, 1).unwrap().forward, Some(4));
-        let x1 = to_nhwc(&rng.normal(&[1, 32, 32, 32], 1.0)).unwrap();
-        assert_eq!(uses_winograd(&x1, &w, 2, 1).unwrap().forward, None);
     }
     let ours = |w: &Tensor| to_nchw(&conv2d(&xz, w, 2, 1).unwrap()).unwrap();
     let stock = stock_conv(&x, &w, 2, 1).unwrap();
     let (a, b) = (ours(&w), ours(&w));
     common::assert_close("cached stride-2 winograd forward", &a, &stock);
     common::assert_close("cached stride-2 winograd forward, second call", &b, &stock);
-    // Batch 8: 2×2 tiles (128), batch 16: 4×4 tiles (64).
-    for (n, sx, sw) in [
-        (8, 1e4, 1e-4),
-        (16, 1e4, 1e-4),
-        (8, 1e-3, 10.0),
-        (16, 1e-3, 10.0),
-    ] {
-        let x = (rng.normal(&[n, 64, 16, 16], 1.0) * sx).unwrap();
+    for (sx, sw) in [(1e4, 1e-4), (1e-3, 10.0)] {
+        let x = (rng.normal(&[16, 64, 16, 16], 1.0) * sx).unwrap();
         let w = (rng.normal(&[64, 64, 3, 3], 1.0) * sw).unwrap();
         check(
-            &format!("stride 2, scales {sx} {sw}, batch {n}"),
+            &format!("stride 2, scales {sx} {sw}"),
             &[x, w],
             &mut rng,
             |zsel, t| {

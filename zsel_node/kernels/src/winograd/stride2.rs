@@ -3,10 +3,10 @@
 //! correlation of the even samples, run as Winograd F(m, 2) (m + 1 products for m outputs),
 //! plus one product per output with the odd samples. An m-output tile then reads 2m + 1 input
 //! samples and has N = 2m + 1 transformed elements, the even part's F(m, 2) ones followed by the
-//! m odd samples untouched; in 2-D the transforms are the tensor products, N² elements per m×m
-//! output tile: 25 per 2×2 (`S2M2`: 6.25 products per output and input channel against 9
-//! direct, 1.44× fewer) or 81 per 4×4 (`S2M4`, points 0, ±1, 2: 5.06, 1.78× fewer). As for
-//! stride 1, the products are one GEMM per element over the tiles' transformed values.
+//! m odd samples untouched; in 2-D the transforms are the tensor products. With m = 4 (`S2M4`,
+//! points 0, ±1, 2) that is 81 elements per 4×4 output tile: 5.06 products per output and input
+//! channel against 9 direct, 1.78× fewer. As for stride 1, the products are one GEMM per
+//! element over the tiles' transformed values.
 //! Only the forward pass runs here: measured on the ResNet9 layers, the weight gradient as
 //! `dU[ξ] = Σ_t V[ξ]ᵀ D[ξ]` (reductions over only 64–512 tiles into N² × Cin × Cout values) was
 //! no faster than the direct one, and the input gradient (a transposed convolution) stays
@@ -38,49 +38,6 @@ pub(crate) trait S2Tile: 'static {
     unsafe fn at(v: &[__m512; 9]) -> [__m512; 4];
     /// `G w` of the 3 taps of one kernel line → N transformed weights.
     fn g(w: [f32; 3]) -> [f32; 9];
-}
-
-/// 2×2 output tiles (5×5 input tiles): even part F(2, 2), all coefficients 0 and ±1.
-pub(crate) struct S2M2;
-
-impl S2Tile for S2M2 {
-    const M: usize = 2;
-    const N: usize = 5;
-    #[inline(always)]
-    unsafe fn bt(x: &[__m512; 9]) -> [__m512; 9] {
-        // SAFETY: AVX-512F (the callers' target feature).
-        unsafe {
-            let z = _mm512_setzero_ps();
-            [
-                _mm512_sub_ps(x[0], x[2]),
-                x[2],
-                _mm512_sub_ps(x[4], x[2]),
-                x[1],
-                x[3],
-                z,
-                z,
-                z,
-                z,
-            ]
-        }
-    }
-    #[inline(always)]
-    unsafe fn at(v: &[__m512; 9]) -> [__m512; 4] {
-        // SAFETY: as `bt`.
-        unsafe {
-            let z = _mm512_setzero_ps();
-            [
-                _mm512_add_ps(_mm512_add_ps(v[0], v[1]), v[3]),
-                _mm512_add_ps(_mm512_add_ps(v[1], v[2]), v[4]),
-                z,
-                z,
-            ]
-        }
-    }
-    #[inline(always)]
-    fn g(w: [f32; 3]) -> [f32; 9] {
-        [w[0], w[0] + w[2], w[2], w[1], w[1], 0.0, 0.0, 0.0, 0.0]
-    }
 }
 
 /// 4×4 output tiles (9×9 input tiles): even part F(4, 2) with points 0, 1, −1, 2 (and ∞),
@@ -173,18 +130,24 @@ fn stride2_enabled() -> bool {
     *ON.get_or_init(|| std::env::var_os("ZSEL_KERNELS_NO_WINOGRAD_STRIDE2").is_none())
 }
 
-/// Output tile side for `g`: 4×4 tiles where there are at least 64 of them, else 2×2 tiles
-/// where there are at least 128; `None` (direct) for fewer. Measured on the ResNet9 layers
-/// (one thread): 4×4 tiles beat 2×2 ones at every batch; with fewer tiles (batch 1) the
-/// transforms and the split over threads cost more than the products save.
+/// Output tile side for `g` (4: 4×4 output tiles, 9×9 input tiles) where there are at least
+/// 16 tiles and enough work items (blocks of tiles, times output-channel panels where blocks
+/// are few) for 2 per thread; `None` (direct) otherwise. Measured on the ResNet9 layers (one
+/// thread, batches 1, 16 and 32): 4×4 tiles beat 2×2 ones (F(2, 2), 25 elements) wherever
+/// both applied, and at batch 1 the transforms and the split over threads cost more than the
+/// products save.
 pub fn tile_size(g: &ConvGeom) -> Option<usize> {
-    if Tiles::new(g, 4).count >= 64 {
-        Some(4)
-    } else if Tiles::new(g, 2).count >= 128 {
-        Some(2)
+    let cout_pad = round16(g.cout);
+    let m = S2M4::M;
+    let count = Tiles::new(g, m).count;
+    let blocks = count.div_ceil(block_tiles(count, g.x.c, cout_pad, S2M4::N * S2M4::N));
+    let threads = crate::par::threads();
+    let items = if blocks < 2 * threads {
+        blocks * panels(cout_pad, 0).len()
     } else {
-        None
-    }
+        blocks
+    };
+    (count >= 16 && items >= 2 * threads).then_some(m)
 }
 
 /// The m×m output tiles of a stride-2 convolution, numbered image by image, row-major.
@@ -237,11 +200,7 @@ pub fn forward(
     g: ConvGeom,
     cache_key: Option<candle_core::TensorId>,
 ) -> Vec<f32> {
-    if tile_size(&g) == Some(4) {
-        forward_with::<S2M4>(x, w, g, cache_key)
-    } else {
-        forward_with::<S2M2>(x, w, g, cache_key)
-    }
+    forward_with::<S2M4>(x, w, g, cache_key)
 }
 
 fn forward_with<T: S2Tile>(
@@ -647,7 +606,6 @@ mod tests {
         if !crate::microkernel::has_avx512() {
             return;
         }
-        composes::<S2M2>();
         composes::<S2M4>();
     }
 }
