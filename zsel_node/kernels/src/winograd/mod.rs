@@ -241,6 +241,9 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let (cin, cout) = (g.x.c, g.cout);
     let cout_pad = round16(cout);
     let count = tl.count;
+    if cin + cout_pad <= BLOCKED_WEIGHT_GRAD_MAX_CHANNELS {
+        return backward_weight_blocked(x, dy, g, &tl);
+    }
     // V[ξ][t][ci] of every tile (slack for the pixel tiles' row reads past the last row) and
     // D[ξ][t][co] = A dy Aᵀ, built in parallel chunks of tiles.
     let mut v = uninit_vec(e * count * cin + LANES);
@@ -252,7 +255,7 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
         let (t0, t1) = (i * CHUNK, ((i + 1) * CHUNK).min(count));
         // Chunk i writes only rows t0..t1 of every ξ block of V and D.
         input_tiles(x, cin, &tl, t0, t1, vp, 0, count * cin);
-        output_grad_tiles(dy, cout, cout_pad, &tl, t0, t1, dp);
+        output_grad_tiles(dy, cout, cout_pad, &tl, t0, t1, dp, 0, count * cout_pad);
     });
     // dU[ξ][ci][co] = Σ_t V[ξ][t][ci] · D[ξ][t][co]: pixel tiles over blocks of tiles (so a
     // block of V and D stays in cache while every (panel, channel block) of it is done).
@@ -299,6 +302,105 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let dwp = SharedMut(dw.as_mut_ptr());
     crate::par::for_each_sized(cout.div_ceil(LANES), cout * cin * 9, |blk| {
         unpack_weight_grad(&du, cout, cin, cout_pad, tl.m, blk * LANES, dwp)
+    });
+    dw
+}
+
+/// Layers with at most this many input plus (padded) output channels take
+/// [`backward_weight_blocked`]: their transformed tiles are large next to the products
+/// (`elems` · (cin + cout) floats per tile against `elems` · cin · cout multiply-adds), so
+/// keeping them in cache matters more than long reductions.
+const BLOCKED_WEIGHT_GRAD_MAX_CHANNELS: usize = 128;
+
+/// [`backward_weight`] block by block: each work item transforms a block of tiles (V and D)
+/// into a per-thread scratch that stays in L2 and adds its products into its own partial
+/// `dU`, so the transformed tiles never travel to memory; the partials are summed when the
+/// weight gradient is transformed back. The partials cost `elems · cin · cout` floats each,
+/// hence only for layers with few channels.
+fn backward_weight_blocked(x: &[f32], dy: &[f32], g: ConvGeom, tl: &Tiles) -> Vec<f32> {
+    let e = tl.elems();
+    let (cin, cout) = (g.x.c, g.cout);
+    let cout_pad = round16(cout);
+    let count = tl.count;
+    // Tiles per block: V and D of a block take about 512 KiB, half the L2.
+    let tb = ((128 << 10) / (e * (cin + cout_pad))).clamp(8, 256);
+    let blocks = count.div_ceil(tb);
+    // Two partial sums per thread, each over a contiguous run of blocks (dynamic enough for a
+    // thread the OS deschedules, few enough to sum cheaply).
+    let parts = (2 * crate::par::threads()).min(blocks);
+    let per_part = blocks.div_ceil(parts);
+    let per = e * cin * cout_pad;
+    let mut du = uninit_vec(parts * per);
+    let dp = SharedMut(du.as_mut_ptr());
+    let ps = panels(cout_pad, 0);
+    crate::par::for_each(parts, |part| {
+        // SAFETY: part `part` owns floats part·per .. (part + 1)·per of du.
+        let out = unsafe { std::slice::from_raw_parts_mut(dp.get().add(part * per), per) };
+        let (b0, b1) = (part * per_part, ((part + 1) * per_part).min(blocks));
+        if b0 >= b1 {
+            out.fill(0.0);
+            return;
+        }
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            // V rows carry LANES floats of slack for the pixel tiles' reads past the last row.
+            let (nv, nd) = (e * tb * cin + LANES, e * tb * cout_pad);
+            if s.len() < nv + nd {
+                s.resize(nv + nd, 0.0);
+            }
+            let (v, d) = s.split_at_mut(nv);
+            v[e * tb * cin..].fill(0.0);
+            let k_base: Vec<usize> = (0..tb).map(|t| t * cin).collect();
+            for blk in b0..b1 {
+                let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(count));
+                let (vp, dq) = (SharedMut(v.as_mut_ptr()), SharedMut(d.as_mut_ptr()));
+                input_tiles(x, cin, tl, t0, t1, vp, t0, tb * cin);
+                output_grad_tiles(dy, cout, cout_pad, tl, t0, t1, dq, t0, tb * cout_pad);
+                for xi in 0..e {
+                    for p in &ps {
+                        let mr = microkernel::pixel_tile_height(p.nv);
+                        for r0 in (0..cin).step_by(mr) {
+                            let tile = PixelTile {
+                                a: v,
+                                k_base: &k_base[..t1 - t0],
+                                a_off: xi * tb * cin + r0,
+                                b: &d[xi * tb * cout_pad + p.c0..],
+                                ldb: cout_pad,
+                                ldc: cout_pad,
+                                rows: mr.min(cin - r0),
+                                accumulate: blk > b0,
+                            };
+                            // SAFETY: (ξ, rows, panel) blocks of this part's dU; V has slack.
+                            unsafe {
+                                microkernel::pixel_tile(
+                                    &tile,
+                                    p.nv,
+                                    mr,
+                                    out.as_mut_ptr().add((xi * cin + r0) * cout_pad + p.c0),
+                                )
+                            };
+                        }
+                    }
+                }
+            }
+        });
+    });
+    // Σ over the partials, in parallel over ξ.
+    let (first, rest) = du.split_at_mut(per);
+    let sp = SharedMut(first.as_mut_ptr());
+    crate::par::for_each_sized(e, parts * per, |xi| {
+        let n = cin * cout_pad;
+        // SAFETY: ξ block xi of the first partial is this call's alone.
+        let acc = unsafe { std::slice::from_raw_parts_mut(sp.get().add(xi * n), n) };
+        for part in 1..parts {
+            let o = (part - 1) * per + xi * n;
+            crate::vecops::add_assign(acc, &rest[o..o + n]);
+        }
+    });
+    let mut dw = uninit_vec(cout * cin * 9);
+    let dwp = SharedMut(dw.as_mut_ptr());
+    crate::par::for_each_sized(cout.div_ceil(LANES), cout * cin * 9, |blk| {
+        unpack_weight_grad(first, cout, cin, cout_pad, tl.m, blk * LANES, dwp)
     });
     dw
 }
@@ -632,8 +734,8 @@ fn output_tiles(
     }
 }
 
-/// `D[ξ][t][co] = (A dy_t Aᵀ)[ξ]` for tiles `t0..t1` into the buffer behind `d`
-/// (`tl.count` rows per ξ, row stride `ld`, zero in padded columns); output pixels past the
+/// `D[ξ][t][co] = (A dy_t Aᵀ)[ξ]` for tiles `t0..t1` into the buffer behind `d`: row
+/// `(t − first)·ld + ξ·xi_stride`, `ld` floats, zero in padded columns; output pixels past the
 /// map edge count as zero gradient. Those rows are this call's.
 #[allow(clippy::too_many_arguments)]
 fn output_grad_tiles(
@@ -644,6 +746,8 @@ fn output_grad_tiles(
     t0: usize,
     t1: usize,
     d: SharedMut,
+    first: usize,
+    xi_stride: usize,
 ) {
     let zero = vec![0f32; cout];
     assert!(dy.len() >= tl.n * tl.ho * tl.wo * cout);
@@ -663,12 +767,12 @@ fn output_grad_tiles(
         // SAFETY: AVX-512 (`enabled`); sources hold cout floats; the ld columns of row (ξ, t)
         // lie inside the caller's buffer.
         unsafe {
-            let dst = d.get().add(t * ld);
+            let dst = d.get().add((t - first) * ld);
             if mt == 2 {
                 let src: &[*const f32; 4] = src[..4].try_into().expect("4 pointers");
-                avx512::output_grad_tile(src, cout, ld, dst, tl.count * ld)
+                avx512::output_grad_tile(src, cout, ld, dst, xi_stride)
             } else {
-                avx512::output_grad_tile_f4(&src, cout, ld, dst, tl.count * ld)
+                avx512::output_grad_tile_f4(&src, cout, ld, dst, xi_stride)
             }
         };
     }
