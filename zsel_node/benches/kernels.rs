@@ -235,8 +235,10 @@ fn shipped_model_agreement() -> Result<Option<f32>> {
 }
 
 /// `ZSEL_BENCH_PROFILE=fwd1|fwd16|train` (with `ZSEL_BENCH_RES`, default 128): repeats that
-/// one zsel workload for 10 s, for running under a profiler; prints wall and CPU time per
-/// iteration to stderr.
+/// one zsel workload for `ZSEL_BENCH_SECS` (default 10) seconds, for running under a profiler
+/// or for A/B runs; prints to stderr the forward / backward wall time per iteration, the
+/// fastest iteration (the figure least disturbed by other processes) and CPU time per
+/// iteration.
 fn profile_loop(what: &str) -> Result<()> {
     let res: usize = std::env::var("ZSEL_BENCH_RES").map_or(Ok(128), |r| r.parse())?;
     let (net, vm) = network(Kernels::Zsel, res)?;

@@ -333,6 +333,7 @@ fn pack_weights<T: S2Tile>(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec
 /// # Safety
 /// AVX-512F; panel `p` of the buffer behind `base` is this call's alone.
 #[target_feature(enable = "avx512f")]
+#[allow(clippy::needless_range_loop)] // `a` indexes three column arrays and the output block.
 unsafe fn pack_panel<T: S2Tile>(
     w: &[f32],
     cout: usize,
