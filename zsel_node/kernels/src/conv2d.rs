@@ -105,7 +105,8 @@ pub fn conv2d(x: &Tensor, w: &Tensor, stride: usize, padding: usize) -> Result<T
 /// The Winograd output tile side (2 for F(2×2, 3×3), 4 for F(4×4, 3×3); for stride 2 the
 /// 2×2 or 4×4 output tiles of `winograd::stride2`) that [`conv2d`] of a channels-last `x` with
 /// OIHW `w` uses in each pass, `None` where it runs a direct convolution (for tests and
-/// benchmarks that must know which path they measure). Stride-2 gradients are direct.
+/// benchmarks that must know which path they measure). Stride-2 weight gradients are direct,
+/// and so are stride-2 input gradients unless the padding is 1.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WinogradTiles {
     pub forward: Option<usize>,
@@ -124,9 +125,10 @@ pub fn uses_winograd(
     let cached = !w.is_variable() && !w.track_op() && crate::weight_cache::enabled();
     #[cfg(target_arch = "x86_64")]
     if crate::winograd::stride2::applies(&g) {
+        let m = crate::winograd::stride2::tile_size(&g);
         return Ok(WinogradTiles {
-            forward: crate::winograd::stride2::tile_size(&g),
-            input_grad: None,
+            forward: m,
+            input_grad: m.filter(|_| crate::winograd::stride2::applies_to_input_grad(&g)),
             weight_grad: None,
         });
     }
@@ -491,6 +493,10 @@ pub(crate) fn parity_classes(g: ConvGeom) -> Vec<ParityClass> {
 pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     if crate::winograd::applies_to_input_grad(&g) {
         return crate::winograd::backward_input(dy, w, g);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if crate::winograd::stride2::applies_to_input_grad(&g) {
+        return crate::winograd::stride2::backward_input(dy, w, g);
     }
     let Nhwc {
         n,

@@ -13,9 +13,9 @@
 //! plain weights keep their packing across calls (`weight_cache`). Stride-1 3×3 convolutions
 //! with enough output tiles run as Winograd F(4×4, 3×3) or F(2×2, 3×3) (`winograd`: 4× or
 //! 2.25× fewer multiplies; forward, input gradient and weight gradient), within the same
-//! 1e-4 of stock (tests/winograd.rs); stride-2 3×3 forward convolutions with enough tiles
-//! run as Winograd too (`winograd::stride2`: F(m, 2) on the even input samples, 1.44–1.78×
-//! fewer multiplies); [`uses_winograd`] tells which. Work runs on a small
+//! 1e-4 of stock (tests/winograd.rs); stride-2 3×3 convolutions with enough tiles run their
+//! forward pass and (padding 1) input gradient as Winograd too (`winograd::stride2`: F(4, 2)
+//! on the even samples, 1.78× fewer multiplies); [`uses_winograd`] tells which. Work runs on a small
 //! pool in which the calling thread takes part (`par`; `ZSEL_KERNELS_THREADS`, else
 //! `RAYON_NUM_THREADS`). Processes using these kernels run best with `CANDLE_NUM_THREADS=1`, so
 //! candle's own spinning worker pool does not compete with ours for the cores.

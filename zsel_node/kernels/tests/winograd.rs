@@ -119,13 +119,14 @@ fn winograd_relative_error_holds_at_extreme_scales() {
     }
 }
 
-/// Stride-2 3×3 convolutions (`winograd::stride2`: 4×4 output tiles, forward only) against
-/// stock candle, forward and both gradients (direct), on random shapes with odd and even sides
-/// (partial edge tiles), paddings 0–2 and channel counts that are not multiples of 16.
+/// Stride-2 3×3 convolutions (`winograd::stride2`: 4×4 output tiles forward, 8×8 input-gradient
+/// tiles at padding 1; the weight gradient direct) against stock candle, forward and both
+/// gradients, on random shapes with odd and even sides (partial edge tiles), paddings 0–2 and
+/// channel counts that are not multiples of 16.
 #[test]
 fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
     let mut rng = Rng(0x52_0d2);
-    let mut winograd_cases = 0;
+    let (mut winograd_cases, mut input_grad_cases) = (0, 0);
     for case in 0..16 {
         let cin = rng.pick(&[16, 19, 32, 64, 67]);
         let cout = rng.pick(&[16, 21, 32, 40, 64]);
@@ -153,9 +154,16 @@ fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
         let what = format!("s2 case {case}: winograd {paths:?} n{n} {cin}->{cout} {h}x{w} p{pad}");
         if winograd_on() {
             assert!(
-                paths.input_grad.is_none() && paths.weight_grad.is_none(),
-                "{what}: stride-2 gradients are direct"
+                paths.weight_grad.is_none(),
+                "{what}: stride-2 weight gradients are direct"
             );
+            let want = if pad == 1 && h >= 16 && w >= 16 {
+                paths.forward
+            } else {
+                None
+            };
+            assert_eq!(paths.input_grad, want, "{what}: input gradient path");
+            input_grad_cases += paths.input_grad.is_some() as usize;
             assert!(
                 paths.forward.is_none() || paths.forward == Some(4),
                 "{what}"
@@ -175,8 +183,9 @@ fn stride2_winograd_conv2d_matches_candle_on_random_shapes() {
     }
     if winograd_on() {
         assert!(
-            winograd_cases >= 6,
-            "only {winograd_cases} cases took the stride-2 Winograd path"
+            winograd_cases >= 6 && input_grad_cases >= 3,
+            "only {winograd_cases} cases took the stride-2 Winograd path, {input_grad_cases} \
+             its input gradient"
         );
     }
 }

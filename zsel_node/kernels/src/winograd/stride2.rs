@@ -1,4 +1,4 @@
-//! Winograd for stride-2 3×3 convolutions, forward and weight gradient. Along each axis the
+//! Winograd for stride-2 3×3 convolutions, forward pass and input gradient. Along each axis the
 //! taps split by input parity: `y[o] = w0·x[2o] + w2·x[2o + 2] + w1·x[2o + 1]`, a 2-tap
 //! correlation of the even samples, run as Winograd F(m, 2) (m + 1 products for m outputs),
 //! plus one product per output with the odd samples. An m-output tile then reads 2m + 1 input
@@ -7,10 +7,10 @@
 //! points 0, ±1, 2) that is 81 elements per 4×4 output tile: 5.06 products per output and input
 //! channel against 9 direct, 1.78× fewer. As for stride 1, the products are one GEMM per
 //! element over the tiles' transformed values.
-//! Only the forward pass runs here: measured on the ResNet9 layers, the weight gradient as
-//! `dU[ξ] = Σ_t V[ξ]ᵀ D[ξ]` (reductions over only 64–512 tiles into N² × Cin × Cout values) was
-//! no faster than the direct one, and the input gradient (a transposed convolution) stays
-//! direct too.
+//! The input gradient at padding 1 reuses the same 9 elements per axis (see [`backward_input`]):
+//! 8×8 gradient tiles from 5×5 dy tiles. The weight gradient stays direct: measured on the
+//! ResNet9 layers, `dU[ξ] = Σ_t V[ξ]ᵀ D[ξ]` (reductions over only 64–512 tiles into N² × Cin ×
+//! Cout values) was no faster.
 
 use super::avx512::gather_taps;
 use super::{block_tiles, enabled, SCRATCH};
@@ -268,6 +268,215 @@ fn forward_with<T: S2Tile>(
     y
 }
 
+/// Whether the input gradient of `g` takes the stride-2 Winograd path: as [`applies`], with
+/// padding 1 (where each output-parity class of the gradient is a fixed set of taps) and
+/// input maps of at least 16×16 (4 or more 8×8 gradient tiles per image; with a single tile
+/// per image, as in ResNet9's layer4 at 8×8, it measured slower than the direct gradient).
+pub fn applies_to_input_grad(g: &ConvGeom) -> bool {
+    g.pad == 1 && g.x.h >= 16 && g.x.w >= 16 && applies(g)
+}
+
+/// Input gradient: NHWC `dy`, OIHW `w` → NHWC gradient of the input
+/// (`applies_to_input_grad(&g)` must hold). Along each axis (padding 1)
+/// `dx[2a] = w1·dy[a]` and `dx[2a + 1] = w2·dy[a] + w0·dy[a + 1]`: the odd outputs are the
+/// F(4, 2) correlation of dy with the reversed taps (w2, w0), the even ones dy times w1, so a
+/// 5-sample dy line gives 8 dx samples through the same 9 elements (and the same weight
+/// transform, of the 180°-rotated kernel) as the forward's 4×4 tiles; dx tiles are 8×8 and do
+/// not overlap.
+pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
+    const N: usize = S2M4::N;
+    let e = N * N;
+    let (cin, cout) = (g.x.c, g.cout);
+    let (h, wd, ho, wo) = (g.x.h, g.x.w, g.ho(), g.wo());
+    let (th, tw) = (h.div_ceil(8), wd.div_ceil(8));
+    let count = g.x.n * th * tw;
+    let cin_pad = round16(cin);
+    // U'[ξ] = G w'[ci, co] Gᵀ: rows co, columns ci, w' = w transposed and rotated by 180°.
+    let (u, ps) = pack_weights_grad(w, cout, cin);
+    let tb = block_tiles(count, cout, cin_pad, e);
+    let blocks = count.div_ceil(tb);
+    let groups: Vec<(usize, usize)> = if blocks < 2 * crate::par::threads() {
+        (0..ps.len()).map(|p| (p, p + 1)).collect()
+    } else {
+        vec![(0, ps.len())]
+    };
+    let mut dx = uninit_vec(g.x.n * h * wd * cin);
+    let dxp = SharedMut(dx.as_mut_ptr());
+    let per = cout * cin_pad;
+    let zero = vec![0f32; cout];
+    crate::par::for_each(blocks * groups.len(), |item| {
+        let (blk, (p0, p1)) = (item / groups.len(), groups[item % groups.len()]);
+        let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(count));
+        let (c_lo, c_hi) = (ps[p0].c0, ps[p1 - 1].c0 + ps[p1 - 1].nv * LANES);
+        let ld = c_hi - c_lo;
+        SCRATCH.with(|s| {
+            let mut s = s.borrow_mut();
+            let (nv, nm) = (e * tb * cout, e * tb * ld);
+            if s.len() < nv + nm {
+                s.resize(nv + nm, 0.0);
+            }
+            let (v, m) = s.split_at_mut(nv);
+            for t in t0..t1 {
+                let (b, r) = (t / (th * tw), t % (th * tw));
+                let (a0, b0) = (4 * (r / tw), 4 * (r % tw));
+                let mut src = [zero.as_ptr(); 25];
+                for i in 0..5 {
+                    for j in 0..5 {
+                        if a0 + i < ho && b0 + j < wo {
+                            src[i * 5 + j] =
+                                dy[((b * ho + a0 + i) * wo + b0 + j) * cout..].as_ptr();
+                        }
+                    }
+                }
+                // SAFETY: AVX-512 (`applies`); every source holds cout floats; rows
+                // (t − t0) of every ξ block of v are this item's.
+                unsafe {
+                    grad_input_tile(&src, cout, v.as_mut_ptr().add((t - t0) * cout), tb * cout)
+                };
+            }
+            let rows = t1 - t0;
+            for xi in 0..e {
+                let ub = &u[xi * per..(xi + 1) * per];
+                for p in &ps[p0..p1] {
+                    let mr = microkernel::row_tile_height(p.nv);
+                    for m0 in (0..rows).step_by(mr) {
+                        // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
+                        // above), panel p's columns inside the ld columns of m.
+                        unsafe { row_tile(v, cout, ub, *p, xi * tb + m0, rows - m0, m, ld, c_lo) };
+                    }
+                }
+            }
+            let nc = c_hi.min(cin).saturating_sub(c_lo);
+            for t in t0..t1 {
+                let (b, r) = (t / (th * tw), t % (th * tw));
+                let (y0, x0) = (8 * (r / tw), 8 * (r % tw));
+                let mut dst = [std::ptr::null_mut::<f32>(); 64];
+                for (k, d) in dst.iter_mut().enumerate() {
+                    let (yy, xx) = (y0 + k / 8, x0 + k % 8);
+                    if yy < h && xx < wd {
+                        *d = dxp
+                            .get()
+                            .wrapping_add(((b * h + yy) * wd + xx) * cin + c_lo);
+                    }
+                }
+                // SAFETY: AVX-512; the product rows lie inside m; each dx pixel's channels
+                // c_lo .. c_lo + nc belong to this tile and item alone.
+                unsafe { grad_output_tile(m.as_ptr().add((t - t0) * ld), tb * ld, nc, &dst) };
+            }
+        });
+    });
+    dx
+}
+
+/// [`pack_weights`] for the input gradient: `U'[ξ]` of the transposed, 180°-rotated kernel,
+/// rows co (K), columns ci (panels of [`panels`] over the padded input channels).
+fn pack_weights_grad(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec<Panel>) {
+    let cin_pad = round16(cin);
+    let ps = panels(cin_pad, cout);
+    let per = cout * cin_pad;
+    let e = S2M4::N * S2M4::N;
+    let mut buf = uninit_vec(e * per);
+    let base = SharedMut(buf.as_mut_ptr());
+    crate::par::for_each_sized(ps.len(), e * per, |pi| {
+        // SAFETY: AVX-512 (`applies`); panel pi is this call's alone.
+        unsafe { pack_panel_with::<S2M4>(w, cin, cout, cin * 9, 9, true, ps[pi], per, base) }
+    });
+    (buf, ps)
+}
+
+/// `Bᵀ`-side transform of the input gradient for one 5×5 dy tile (element k's `c` channels
+/// at `src[k]`): along each axis the 5 samples feed the F(4, 2) input transform (elements
+/// 0–4) and the first 4 are kept as they are (elements 5–8); element ξ stored at
+/// `dst + ξ·stride`.
+///
+/// # Safety
+/// AVX-512F; `c` floats at every `src[k]` readable, at every `dst + ξ·stride` writable.
+#[target_feature(enable = "avx512f")]
+unsafe fn grad_input_tile(src: &[*const f32; 25], c: usize, dst: *mut f32, stride: usize) {
+    const N: usize = S2M4::N;
+    // Samples d0..d4 as S2M4's even samples, d0..d3 as its odd ones.
+    #[inline(always)]
+    unsafe fn line(d: &[__m512; 5]) -> [__m512; 9] {
+        let x = [d[0], d[0], d[1], d[1], d[2], d[2], d[3], d[3], d[4]];
+        // SAFETY: AVX-512F (the caller's target feature).
+        unsafe { S2M4::bt(&x) }
+    }
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 45];
+            for j in 0..5 {
+                let mut col = [_mm512_setzero_ps(); 5];
+                for (i, ci) in col.iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src[i * 5 + j].wrapping_add(c0));
+                }
+                let r = line(&col);
+                for i in 0..N {
+                    t[i * 5 + j] = r[i];
+                }
+            }
+            for i in 0..N {
+                let mut row = [_mm512_setzero_ps(); 5];
+                row.copy_from_slice(&t[i * 5..i * 5 + 5]);
+                let r = line(&row);
+                for (j, vj) in r.iter().enumerate() {
+                    _mm512_mask_storeu_ps(dst.add((i * N + j) * stride + c0), k, *vj);
+                }
+            }
+        }
+    }
+}
+
+/// Output side of the input gradient: the 81 products of a tile (element ξ's `c` channels at
+/// `src + ξ·stride`) → the 8×8 dx tile, along each axis odd samples `2j + 1` from the F(4, 2)
+/// output transform of elements 0–4 and even samples `2j` from element 5 + j; dx element k
+/// (row-major 8×8) stored at `dst[k]` unless that is null.
+///
+/// # Safety
+/// AVX-512F; `c` floats at every source element readable, at every non-null `dst[k]` writable.
+#[target_feature(enable = "avx512f")]
+unsafe fn grad_output_tile(src: *const f32, stride: usize, c: usize, dst: &[*mut f32; 64]) {
+    const N: usize = S2M4::N;
+    #[inline(always)]
+    unsafe fn line(m: &[__m512; 9]) -> [__m512; 8] {
+        // SAFETY: AVX-512F (the caller's target feature).
+        unsafe {
+            let z = _mm512_setzero_ps();
+            let odd = S2M4::at(&[m[0], m[1], m[2], m[3], m[4], z, z, z, z]);
+            [m[5], odd[0], m[6], odd[1], m[7], odd[2], m[8], odd[3]]
+        }
+    }
+    for c0 in (0..c).step_by(16) {
+        let k = mask(c - c0);
+        // SAFETY: the caller's contract, for channels c0 .. c0 + 16 (masked to c).
+        unsafe {
+            let mut t = [_mm512_setzero_ps(); 72];
+            for j in 0..N {
+                let mut col = [_mm512_setzero_ps(); 9];
+                for (i, ci) in col.iter_mut().enumerate() {
+                    *ci = _mm512_maskz_loadu_ps(k, src.add((i * N + j) * stride + c0));
+                }
+                let r = line(&col);
+                for i in 0..8 {
+                    t[i * N + j] = r[i];
+                }
+            }
+            for i in 0..8 {
+                let mut row = [_mm512_setzero_ps(); 9];
+                row.copy_from_slice(&t[i * N..i * N + N]);
+                let r = line(&row);
+                for (j, yj) in r.iter().enumerate() {
+                    let p = dst[i * 8 + j];
+                    if !p.is_null() {
+                        _mm512_mask_storeu_ps(p.add(c0), k, *yj);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// One row tile: rows `first ..` (at most `left`, up to the tile height) of the block's `V`
 /// (`cin` wide) times the ξ block `ub` of U, panel `p`, into the same rows of `m` (`ld` wide,
 /// column 0 = output channel `c_lo`).
@@ -323,59 +532,65 @@ fn pack_weights<T: S2Tile>(w: &[f32], cout: usize, cin: usize) -> (Vec<f32>, Vec
     let base = SharedMut(buf.as_mut_ptr());
     crate::par::for_each_sized(ps.len(), e * per, |pi| {
         // SAFETY: AVX-512 (`applies`); panel pi is this call's alone.
-        unsafe { pack_panel::<T>(w, cout, cin, ps[pi], per, base) }
+        unsafe { pack_panel_with::<T>(w, cout, cin, 9, cin * 9, false, ps[pi], per, base) }
     });
     (buf, ps)
 }
 
-/// Every ξ block of panel `p` of [`pack_weights`], 16 output channels at a time.
+/// Every ξ block of panel `p` of [`pack_weights`] (or [`pack_weights_grad`]), 16 columns at
+/// a time: row r, column j of block ξ is the transform of the 9 taps at
+/// `w[j·col_stride + r·row_stride ..]` (read rotated by 180° when `rotated`).
 ///
 /// # Safety
 /// AVX-512F; panel `p` of the buffer behind `base` is this call's alone.
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::needless_range_loop)] // `a` indexes three column arrays and the output block.
-unsafe fn pack_panel<T: S2Tile>(
+#[allow(clippy::too_many_arguments)]
+unsafe fn pack_panel_with<T: S2Tile>(
     w: &[f32],
-    cout: usize,
-    cin: usize,
+    cols: usize,
+    rows: usize,
+    row_stride: usize,
+    col_stride: usize,
+    rotated: bool,
     p: Panel,
     per: usize,
     base: SharedMut,
 ) {
     let nb = p.nv * LANES;
     let n = T::N;
-    for ci in 0..cin {
+    for r in 0..rows {
         for vv in 0..p.nv {
-            let co0 = p.c0 + vv * LANES;
+            let j0 = p.c0 + vv * LANES;
             let mut taps = [[0f32; 16]; 9];
-            let lanes = LANES.min(cout.saturating_sub(co0));
-            let o = co0 * cin * 9 + ci * 9;
+            let lanes = LANES.min(cols.saturating_sub(j0));
+            let o = j0 * col_stride + r * row_stride;
             if lanes > 0 {
-                assert!(o + (lanes - 1) * cin * 9 + 9 <= w.len() && cin * 9 < 1 << 26);
+                assert!(o + (lanes - 1) * col_stride + 9 <= w.len() && col_stride < 1 << 26);
                 // SAFETY: AVX-512; every lane's 9 taps lie inside w (asserted).
-                unsafe { gather_taps(w[o..].as_ptr(), cin * 9, lanes, false, &mut taps) };
+                unsafe { gather_taps(w[o..].as_ptr(), col_stride, lanes, rotated, &mut taps) };
             }
             // Columns first (G along the kernel rows), then rows: u[a·N + b].
-            let mut cols = [[[0f32; 16]; 9]; 3];
+            let mut tc = [[[0f32; 16]; 9]; 3];
             for kx in 0..3 {
                 for l in 0..16 {
-                    let r = T::g([taps[kx][l], taps[3 + kx][l], taps[6 + kx][l]]);
+                    let g = T::g([taps[kx][l], taps[3 + kx][l], taps[6 + kx][l]]);
                     for a in 0..n {
-                        cols[kx][a][l] = r[a];
+                        tc[kx][a][l] = g[a];
                     }
                 }
             }
             for a in 0..n {
                 let mut u = [[0f32; 16]; 9];
                 for l in 0..16 {
-                    let r = T::g([cols[0][a][l], cols[1][a][l], cols[2][a][l]]);
+                    let g = T::g([tc[0][a][l], tc[1][a][l], tc[2][a][l]]);
                     for b in 0..n {
-                        u[b][l] = r[b];
+                        u[b][l] = g[b];
                     }
                 }
                 for (b, ub) in u[..n].iter().enumerate() {
-                    let off = (a * n + b) * per + p.off + ci * nb + vv * LANES;
-                    // SAFETY: 16 columns of row ci of panel p in block ξ, inside the buffer.
+                    let off = (a * n + b) * per + p.off + r * nb + vv * LANES;
+                    // SAFETY: 16 columns of row r of panel p in block ξ, inside the buffer.
                     unsafe { std::ptr::copy_nonoverlapping(ub.as_ptr(), base.get().add(off), 16) };
                 }
             }
