@@ -6,8 +6,8 @@
 use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig};
 use crate::nn::init::SplitMix64;
 use crate::nn::{
-    frozen_var_builder, seeded_var_builder, Kernels, Policy, PolicyConfig, ResNet9Config,
-    VisualEncoder,
+    frozen_var_builder, seeded_var_builder, Kernels, Policy, PolicyConfig, ReachHead,
+    ResNet9Config, VisualEncoder,
 };
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use zsel_msgs::{GoalLabel, GoalModality};
 
 mod decoding;
-pub use decoding::{check_threshold, Decoding};
+pub use decoding::{check_threshold, Decoding, StopSource, DEFAULT_REACH_THRESHOLD};
 
 /// The manifest's file name inside a model directory.
 pub const MANIFEST_FILE: &str = "manifest.yaml";
@@ -137,6 +137,9 @@ pub struct Manifest {
     pub policy: String,
     /// Modality name → file of its goal encoder.
     pub goal_encoders: BTreeMap<String, String>,
+    /// File of the reach head (see `nn::reach_head`), if the model has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach_head: Option<String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -171,6 +174,7 @@ impl Manifest {
                     )
                 })
                 .collect(),
+            reach_head: None,
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -215,6 +219,12 @@ impl Manifest {
         }
         self.labels()?;
         self.decoding.check()?;
+        if self.decoding.stop_source == StopSource::ReachHead && self.reach_head.is_none() {
+            bail!("decoding.stop_source is reach_head but the manifest names no reach_head file")
+        }
+        if self.reach_head.is_some() && self.goal_encoder_file(GoalModality::Image).is_none() {
+            bail!("reach_head needs an image goal encoder (it embeds the view with f_G^I)")
+        }
         Ok(())
     }
 
@@ -279,6 +289,8 @@ pub struct Model {
     pub policy: Part<Policy>,
     /// One encoder per modality in the manifest.
     pub goal_encoders: HashMap<GoalModality, Part<Box<dyn GoalEncoder>>>,
+    /// The reach head, if the manifest names one.
+    pub reach_head: Option<Part<ReachHead>>,
 }
 
 /// A seed for one part, so parts with equal tensor names still get different values.
@@ -316,6 +328,14 @@ fn build_policy(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<Policy>> {
     Ok(Part { net, vars })
 }
 
+/// A freshly initialised reach head for `m`'s embedding size.
+pub fn build_reach_head(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<ReachHead>> {
+    let vars = VarMap::new();
+    let vb = seeded_var_builder(&vars, part_seed(seed, "reach_head"), dev);
+    let net = ReachHead::new(m.architecture.embedding_size, vb)?;
+    Ok(Part { net, vars })
+}
+
 fn build_goal(
     m: &Manifest,
     modality: GoalModality,
@@ -343,11 +363,16 @@ impl Model {
         for m in manifest.modalities() {
             goal_encoders.insert(m, build_goal(&manifest, m, kernels, seed, device)?);
         }
+        let reach_head = match manifest.reach_head {
+            Some(_) => Some(build_reach_head(&manifest, seed, device)?),
+            None => None,
+        };
         Ok(Model {
             manifest,
             observation,
             policy,
             goal_encoders,
+            reach_head,
         })
     }
 
@@ -369,11 +394,20 @@ impl Model {
                 load_goal_encoder_from(&manifest, dir, m, kernels, device)?,
             );
         }
+        let reach_head = match &manifest.reach_head {
+            Some(file) => {
+                let part = build_reach_head(&manifest, 0, device)?;
+                load_vars(&part.vars, &dir.join(file), device)?;
+                Some(part)
+            }
+            None => None,
+        };
         Ok(Model {
             manifest,
             observation,
             policy,
             goal_encoders,
+            reach_head,
         })
     }
 
@@ -402,6 +436,12 @@ impl Model {
         for (modality, part) in self.goal_encoders.iter_mut() {
             part.net =
                 build_goal_encoder(*modality, &cfg, frozen_var_builder(&part.vars, device)?)?;
+        }
+        if let Some(part) = self.reach_head.as_mut() {
+            part.net = ReachHead::new(
+                m.architecture.embedding_size,
+                frozen_var_builder(&part.vars, device)?,
+            )?;
         }
         Ok(())
     }
@@ -436,6 +476,16 @@ impl Model {
                 }
             };
             save_vars(&part.vars, &dir.join(file), storage)?;
+        }
+        match &self.reach_head {
+            Some(part) => {
+                let file = manifest
+                    .reach_head
+                    .get_or_insert_with(|| "reach_head.safetensors".into())
+                    .clone();
+                save_vars(&part.vars, &dir.join(file), storage)?;
+            }
+            None => manifest.reach_head = None,
         }
         manifest.write(dir)
     }

@@ -6,9 +6,9 @@ use super::selection::select_action;
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder};
-use crate::model_files::{Decoding, Model};
+use crate::model_files::{Decoding, Model, StopSource};
 use crate::nn::categorical::probabilities;
-use crate::nn::{Policy, SplitMix64, VisualEncoder, NUM_ACTIONS};
+use crate::nn::{Policy, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS};
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
@@ -28,6 +28,7 @@ pub struct BatchAgent {
     observation: VisualEncoder,
     policy: Policy,
     goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
+    reach_head: Option<ReachHead>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
@@ -62,6 +63,7 @@ impl BatchAgent {
                 .into_iter()
                 .map(|e| (e.modality(), e))
                 .collect(),
+            reach_head: None,
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
             decoding: Decoding::default(),
@@ -77,23 +79,48 @@ impl BatchAgent {
         let decoding = model.manifest.decoding.clone();
         let mut agent =
             BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
-        agent.set_decoding(decoding);
+        agent.reach_head = model.reach_head.map(|p| p.net);
+        agent.set_decoding(decoding)?;
         Ok(agent)
+    }
+
+    /// Plugs in (or removes) the reach head that `StopSource::ReachHead` decoding uses.
+    pub fn set_reach_head(&mut self, head: Option<ReachHead>) -> Result<()> {
+        if self.decoding.stop_source == StopSource::ReachHead && head.is_none() {
+            bail!("the decoding takes STOP from the reach head; set another decoding first")
+        }
+        self.reach_head = head;
+        Ok(())
     }
 
     /// STOP only when its probability reaches `threshold` (None: plain greedy / sampling), for
     /// goals of every modality.
     pub fn set_stop_threshold(&mut self, threshold: Option<f32>) {
-        self.set_decoding(Decoding::uniform(threshold));
+        self.set_decoding(Decoding::uniform(threshold))
+            .expect("policy-sourced decoding needs no reach head");
     }
 
-    /// Decodes with `decoding`'s per-modality STOP thresholds (a model's manifest holds them).
-    pub fn set_decoding(&mut self, decoding: Decoding) {
+    /// Decodes with `decoding`'s per-modality STOP thresholds (a model's manifest holds them);
+    /// an error, changing nothing, if it takes STOP from a reach head this agent lacks.
+    pub fn set_decoding(&mut self, decoding: Decoding) -> Result<()> {
+        decoding.check()?;
+        let from_head = decoding.stop_source == StopSource::ReachHead;
+        if from_head && self.reach_head.is_none() {
+            bail!("decoding.stop_source is reach_head but this agent has no reach head")
+        }
         self.stop_thresholds = GoalModality::ALL
             .iter()
-            .map(|&m| (m, decoding.stop_threshold_for(m)))
+            .map(|&m| {
+                let t = if from_head {
+                    Some(decoding.reach_threshold_for(m))
+                } else {
+                    decoding.stop_threshold_for(m)
+                };
+                (m, t)
+            })
             .collect();
         self.decoding = decoding;
+        Ok(())
     }
 
     /// The decoding in use.
@@ -257,6 +284,18 @@ impl BatchAgent {
             .to_dtype(DType::F32)?
             .to_vec2::<f32>()?;
         let values = out.values.to_vec1::<f32>()?;
+        let reach: Option<Vec<f32>> = match &self.reach_head {
+            Some(head) => {
+                let image = self
+                    .goal_encoders
+                    .get(&GoalModality::Image)
+                    .context("the reach head needs the image-goal encoder to embed the view")?;
+                let view = image.forward(&pixels)?;
+                Some(head.probabilities(&view, &goals)?.to_vec1::<f32>()?)
+            }
+            None => None,
+        };
+        let from_head = self.decoding.stop_source == StopSource::ReachHead;
         if probs
             .iter()
             .flatten()
@@ -274,12 +313,19 @@ impl BatchAgent {
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
             let threshold = self.stop_thresholds.get(&e.modality).copied().flatten();
-            let id = select_action(&probabilities, self.selection, threshold, u);
+            let p_reach = reach.as_ref().map(|r| r[i]);
+            // With the reach head deciding, its probability stands in for the policy's STOP.
+            let mut decide = probabilities;
+            if let (true, Some(p)) = (from_head, p_reach) {
+                decide[Action::Stop as usize] = p;
+            }
+            let id = select_action(&decide, self.selection, threshold, u);
             let action = Action::from_id(id as u8).expect("the policy has one output per action");
             steps.push(AgentStep {
                 action,
                 probabilities,
                 value: values[i],
+                reach: p_reach,
             });
         }
         for (i, (slot, s)) in self.episodes.iter_mut().zip(&steps).enumerate() {
@@ -345,6 +391,44 @@ mod tests {
             }
         }
         assert_eq!(batch.episode_steps(1), 2);
+        Ok(())
+    }
+
+    #[test]
+    fn the_reach_head_decides_stop_when_the_decoding_says_so() -> Result<()> {
+        let mut m = model();
+        m.manifest.reach_head = Some("reach_head.safetensors".into());
+        m.reach_head = Some(crate::model_files::build_reach_head(&m.manifest, 3, &Device::Cpu)?);
+        m.manifest.decoding.stop_source = StopSource::ReachHead;
+        // Image: any reach probability passes 0; label: none reaches 1 (a fresh head is unsure).
+        m.manifest
+            .decoding
+            .set_stop_threshold_for(GoalModality::Image, Some(0.0));
+        m.manifest
+            .decoding
+            .set_stop_threshold_for(GoalModality::Label, Some(1.0));
+        let mut batch = BatchAgent::from_model(m, 2)?;
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        for t in 0..3 {
+            let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
+            let p = got[1].reach.expect("the model has a reach head");
+            assert!((0.0..1.0).contains(&p), "reach probability {p}");
+            assert_eq!(got[0].action, Action::Stop, "t {t}");
+            assert_ne!(got[1].action, Action::Stop, "t {t}");
+            // The label goal's action is the greedy choice among the moves.
+            let mut moves = got[1].probabilities;
+            moves[Action::Stop as usize] = 0.0;
+            let greedy = select_action(&moves, ActionSelection::Greedy, None, 0.0);
+            assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
+        }
+        // Without the head the reach decoding is refused and the agent keeps its decoding.
+        assert!(batch.set_reach_head(None).is_err());
+        let mut plain = BatchAgent::from_model(model(), 1)?;
+        let mut d = Decoding::default();
+        d.stop_source = StopSource::ReachHead;
+        assert!(plain.set_decoding(d).is_err());
+        assert_eq!(plain.decoding().stop_source, StopSource::Policy);
         Ok(())
     }
 

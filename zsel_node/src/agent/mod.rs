@@ -39,6 +39,8 @@ pub struct AgentStep {
     pub probabilities: [f32; NUM_ACTIONS],
     /// The critic's value estimate.
     pub value: f32,
+    /// The reach head's probability that a STOP here succeeds (models with a reach head).
+    pub reach: Option<f32>,
 }
 
 /// The runtime agent for one episode at a time (a `BatchAgent` of one).
@@ -103,8 +105,9 @@ impl Agent {
         self.inner.set_stop_threshold(threshold)
     }
 
-    /// Decodes with `decoding`'s per-modality STOP thresholds.
-    pub fn set_decoding(&mut self, decoding: crate::model_files::Decoding) {
+    /// Decodes with `decoding`'s per-modality STOP thresholds (an error if it takes STOP from
+    /// a reach head the agent lacks).
+    pub fn set_decoding(&mut self, decoding: crate::model_files::Decoding) -> Result<()> {
         self.inner.set_decoding(decoding)
     }
 

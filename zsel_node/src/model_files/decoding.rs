@@ -9,6 +9,21 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use zsel_msgs::GoalModality;
 
+/// Where the STOP decision comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum StopSource {
+    /// The policy's own STOP probability.
+    #[default]
+    Policy,
+    /// The model's reach head: STOP when its probability reaches the modality's threshold
+    /// (0.5 where none is set); the policy's STOP is never taken.
+    ReachHead,
+}
+
+/// The threshold on the reach head's probability where a modality sets none.
+pub const DEFAULT_REACH_THRESHOLD: f32 = 0.5;
+
 /// Decoding settings that belong to the weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -20,6 +35,8 @@ pub struct Decoding {
     /// `stop_threshold`.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub stop_threshold_by_modality: BTreeMap<String, Option<f32>>,
+    /// Which probability the thresholds apply to.
+    pub stop_source: StopSource,
 }
 
 impl Decoding {
@@ -28,6 +45,7 @@ impl Decoding {
         Decoding {
             stop_threshold,
             stop_threshold_by_modality: BTreeMap::new(),
+            stop_source: StopSource::Policy,
         }
     }
 
@@ -37,6 +55,12 @@ impl Decoding {
             .iter()
             .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
             .map_or(self.stop_threshold, |(_, t)| *t)
+    }
+
+    /// The threshold on the reach head's probability for `modality` (see [`StopSource`]).
+    pub fn reach_threshold_for(&self, modality: GoalModality) -> f32 {
+        self.stop_threshold_for(modality)
+            .unwrap_or(DEFAULT_REACH_THRESHOLD)
     }
 
     /// Sets `modality`'s own threshold (None: no threshold for it).
@@ -88,6 +112,20 @@ mod tests {
         let d: Decoding = serde_yaml::from_str("stop_threshold: null\n").unwrap();
         assert_eq!(d, Decoding::uniform(None));
         assert!(!serde_yaml::to_string(&d).unwrap().contains("by_modality"));
+        assert_eq!(d.stop_source, StopSource::Policy);
+    }
+
+    #[test]
+    fn the_reach_head_source_reads_back_and_defaults_its_threshold() {
+        let text = "stop_source: reach_head\nstop_threshold_by_modality:\n  image: 0.9\n";
+        let d: Decoding = serde_yaml::from_str(text).unwrap();
+        assert_eq!(d.stop_source, StopSource::ReachHead);
+        assert_eq!(d.reach_threshold_for(GoalModality::Image), 0.9);
+        assert_eq!(
+            d.reach_threshold_for(GoalModality::Label),
+            DEFAULT_REACH_THRESHOLD
+        );
+        assert!(serde_yaml::from_str::<Decoding>("stop_source: oracle\n").is_err());
     }
 
     #[test]
