@@ -11,7 +11,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
-use zsel_node::model_files::{check_threshold, Decoding, Manifest};
+use zsel_node::model_files::{check_threshold, Decoding, Manifest, StopSource};
 use zsel_node::nn::Kernels;
 
 use crate::cli::SceneArgs;
@@ -39,6 +39,18 @@ pub struct StopSweep {
     pub candidates: Vec<Candidate>,
     /// Modality name → chosen threshold.
     pub chosen: BTreeMap<String, Option<f32>>,
+    /// Which probability the thresholds apply to (`none` means 0.5 for the reach head).
+    #[serde(default)]
+    pub stop_source: StopSource,
+}
+
+/// Parses `--stop-source`.
+pub fn parse_stop_source(text: &str) -> Result<StopSource> {
+    match text {
+        "policy" => Ok(StopSource::Policy),
+        "reach_head" => Ok(StopSource::ReachHead),
+        t => bail!("--stop-source must be policy or reach_head, got {t:?}"),
+    }
 }
 
 /// Parses `none,0.2,0.3` into candidate thresholds.
@@ -92,9 +104,9 @@ impl StopSweep {
     pub fn to_markdown(&self) -> String {
         let name = |t: Option<f32>| t.map_or("none".to_string(), |t| t.to_string());
         let mut out = format!(
-            "STOP-threshold sweep · scenes: {} · weights: {} · actions sampled\n\n\
+            "STOP-threshold sweep · scenes: {} · weights: {} · STOP from: {:?} · actions sampled\n\n\
              Success / SPL in %, mean over seeds.\n\n",
-            self.scenes, self.weights
+            self.scenes, self.weights, self.stop_source
         );
         let Some(first) = self.candidates.first() else {
             return out;
@@ -144,6 +156,7 @@ pub fn run_calibrate_stop(
     candidates: &[Option<f32>],
     out: &Path,
     write: bool,
+    stop_source: Option<&str>,
     kernels: Kernels,
 ) -> Result<()> {
     if scenes.scene_seeds.is_none() && scenes.split == "test" {
@@ -152,13 +165,17 @@ pub fn run_calibrate_stop(
              (or an explicit --scene-seeds range)"
         )
     }
-    let setup = EvalSetup::load(model_path, scenes, kernels)?;
+    let mut setup = EvalSetup::load(model_path, scenes, kernels)?;
+    if let Some(s) = stop_source {
+        setup.set_stop_source(parse_stop_source(s)?)?;
+    }
     let cells = default_cells(&[])?;
     let mut sweep = StopSweep {
         scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
         candidates: Vec::new(),
         chosen: BTreeMap::new(),
+        stop_source: setup.stop_source,
     };
     for &t in candidates {
         log(&format!(
@@ -184,6 +201,7 @@ pub fn run_calibrate_stop(
     if write {
         let mut manifest = Manifest::read(model_path)?;
         let mut decoding = Decoding::uniform(None);
+        decoding.stop_source = setup.stop_source;
         for m in cell_modalities(&cells) {
             if let Some(t) = sweep.chosen.get(m.name()) {
                 decoding.set_stop_threshold_for(m, *t);
@@ -246,6 +264,7 @@ mod tests {
             weights: "w".into(),
             candidates: sweep.to_vec(),
             chosen,
+            stop_source: StopSource::Policy,
         }
         .to_markdown();
         assert!(md.contains("| none |") && md.contains("image 0.4"), "{md}");

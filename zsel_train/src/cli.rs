@@ -127,6 +127,32 @@ pub enum Command {
         /// Write the chosen thresholds into the model's manifest (`decoding`).
         #[arg(long)]
         write: bool,
+        /// Which probability the thresholds apply to: `policy` (its STOP) or `reach_head`;
+        /// default: the manifest's `decoding.stop_source`.
+        #[arg(long)]
+        stop_source: Option<String>,
+    },
+    /// Fit the model's reach head (STOP from "a STOP here succeeds", view and goal in f_G^I's
+    /// space) on rendered pairs from training houses; writes it into the model folder.
+    TrainReachHead {
+        /// The model folder (its f_G^I embeds the pairs; the head is written into it).
+        #[arg(long, default_value = "models/zsel-default")]
+        model: PathBuf,
+        /// Training houses: the first N of the train split (the last 5 % are held out).
+        #[arg(long, default_value_t = 1000)]
+        houses: usize,
+        /// Goal views per house (each with one positive and up to three negative views).
+        #[arg(long, default_value_t = 60)]
+        goals_per_house: usize,
+        /// Passes over the pairs.
+        #[arg(long, default_value_t = 6)]
+        epochs: usize,
+        /// AdamW learning rate.
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Seed of poses, initialisation and order.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

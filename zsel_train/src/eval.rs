@@ -15,7 +15,8 @@ use rayon::prelude::*;
 use zsel_msgs::{Action, GoalModality};
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal, GoalEncoder};
-use zsel_node::nn::{Policy, VisualEncoder};
+use zsel_node::model_files::DEFAULT_REACH_THRESHOLD;
+use zsel_node::nn::{Policy, ReachHead, VisualEncoder};
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalData, GoalSampling, GoalSplit};
 use zsel_sim_bridge::metrics::EpisodeMetrics;
@@ -154,6 +155,18 @@ pub struct EvalAgent<'a> {
     pub sample: bool,
     /// STOP only when its probability reaches this.
     pub stop_threshold: Option<f32>,
+    /// With a reach head, STOP comes from it: when its probability reaches `stop_threshold`
+    /// (`DEFAULT_REACH_THRESHOLD` if none); the policy's STOP is never taken.
+    pub reach: Option<ReachStop<'a>>,
+}
+
+/// The reach head and the image-goal encoder that embeds the view for it.
+#[derive(Clone, Copy)]
+pub struct ReachStop<'a> {
+    /// The head.
+    pub head: &'a ReachHead,
+    /// f_G^I.
+    pub view_encoder: &'a dyn GoalEncoder,
 }
 
 /// Episodes of a cell for one evaluation seed: `count` of them spread over the scene set.
@@ -305,9 +318,23 @@ pub fn run_episodes(
                 (AgentKind::Zsel, Some(a)) => {
                     let o = encode_images(&|x| a.observation.forward(x), &obs, n, res, 32, &dev)?;
                     let e = a.observation.embedding_size();
+                    let o = Tensor::from_vec(o, (n, e), &dev)?;
+                    let goal = goal_emb.as_ref().expect("agent has a goal embedding");
+                    let reach: Option<Vec<f32>> = match a.reach {
+                        Some(r) => {
+                            let v = encode_images(&|x| r.view_encoder.forward(x), &obs, n, res, 32, &dev)?;
+                            let v = Tensor::from_vec(v, (n, e), &dev)?;
+                            Some(r.head.probabilities(&v, goal)?.to_vec1()?)
+                        }
+                        None => None,
+                    };
+                    let threshold = match reach {
+                        Some(_) => Some(a.stop_threshold.unwrap_or(DEFAULT_REACH_THRESHOLD)),
+                        None => a.stop_threshold,
+                    };
                     let out = a.policy.forward_step(
-                        &Tensor::from_vec(o, (n, e), &dev)?,
-                        goal_emb.as_ref().expect("agent has a goal embedding"),
+                        &o,
+                        goal,
                         &Tensor::from_slice(&prev, n, &dev)?,
                         &Tensor::from_slice(&masks, n, &dev)?,
                         hidden.as_ref().expect("agent has a hidden state"),
@@ -321,10 +348,14 @@ pub fn run_episodes(
                     };
                     probs
                         .iter()
-                        .map(|p| {
-                            let p: [f32; 4] = p[..].try_into().expect("four actions");
+                        .enumerate()
+                        .map(|(i, p)| {
+                            let mut p: [f32; 4] = p[..].try_into().expect("four actions");
+                            if let Some(r) = &reach {
+                                p[Action::Stop as usize] = r[i];
+                            }
                             let u = rng.random::<f32>();
-                            Action::ALL[select_action(&p, selection, a.stop_threshold, u)]
+                            Action::ALL[select_action(&p, selection, threshold, u)]
                         })
                         .collect()
                 }

@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use zsel_train::cli::{Cli, Command};
-use zsel_train::{calibrate_stop, pipeline};
+use zsel_train::{calibrate_stop, pipeline, train_reach};
 
 fn main() {
     let cli = Cli::parse();
@@ -60,6 +60,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             thresholds,
             out,
             write,
+            stop_source,
         } => calibrate_stop::run_calibrate_stop(
             &model,
             &scenes,
@@ -68,6 +69,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             &calibrate_stop::parse_candidates(&thresholds)?,
             &out,
             write,
+            stop_source.as_deref(),
+            kernels,
+        ),
+        Command::TrainReachHead {
+            model,
+            houses,
+            goals_per_house,
+            epochs,
+            lr,
+            seed,
+        } => train_reach::run_train_reach_head(
+            &model,
+            &train_reach::ReachTraining {
+                houses,
+                goals_per_house,
+                epochs,
+                lr,
+                batch: 512,
+                seed,
+            },
             kernels,
         ),
         Command::Curves { run_dir } => pipeline::redraw_curves(&run_dir),

@@ -10,7 +10,9 @@ use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
-use zsel_node::model_files::{check_threshold, Manifest, Model, Part, Storage, MANIFEST_FILE};
+use zsel_node::model_files::{
+    check_threshold, Manifest, Model, Part, StopSource, Storage, MANIFEST_FILE,
+};
 use zsel_node::nn::{Kernels, VisualEncoder};
 use zsel_sim_bridge::goal::SketchBank;
 use zsel_sim_bridge::scene::{scene_seeds, SceneSplit};
@@ -23,7 +25,9 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::encode_images;
-use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, SceneSet, ALL_AGENTS};
+use crate::eval::{
+    default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS,
+};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::report::{AgentKind, EvalReport, ResultRow};
@@ -739,6 +743,8 @@ pub struct EvalSetup {
     pub model: Model,
     /// The scenes (unhealthy houses dropped).
     pub scenes: SceneSet,
+    /// Where STOP comes from (the manifest's decoding unless changed with `set_stop_source`).
+    pub stop_source: StopSource,
 }
 
 impl EvalSetup {
@@ -755,7 +761,21 @@ impl EvalSetup {
         if scenes.scene_seeds.is_none() && scenes.split == "train" {
             log("warning: evaluating on training houses");
         }
-        Ok(EvalSetup { model, scenes: set })
+        let stop_source = model.manifest.decoding.stop_source;
+        Ok(EvalSetup {
+            model,
+            scenes: set,
+            stop_source,
+        })
+    }
+
+    /// Takes STOP from the policy or from the model's reach head (an error if it has none).
+    pub fn set_stop_source(&mut self, source: StopSource) -> Result<()> {
+        if source == StopSource::ReachHead && self.model.reach_head.is_none() {
+            bail!("the model has no reach head (train one with `zsel_train train-reach-head`)")
+        }
+        self.stop_source = source;
+        Ok(())
     }
 
     /// The ZSEL agent for goals of modality `m` (None when the model has no encoder for it),
@@ -776,8 +796,20 @@ impl EvalSetup {
                     goal_encoder: p.net.as_ref(),
                     sample,
                     stop_threshold: stop_threshold(m),
+                    reach: match self.stop_source {
+                        StopSource::ReachHead => self.reach_stop(),
+                        StopSource::Policy => None,
+                    },
                 },
             )
+    }
+
+    /// The reach head with the image-goal encoder it embeds views with, if the model has both.
+    pub fn reach_stop(&self) -> Option<ReachStop<'_>> {
+        Some(ReachStop {
+            head: &self.model.reach_head.as_ref()?.net,
+            view_encoder: self.model.goal_encoders.get(&GoalModality::Image)?.net.as_ref(),
+        })
     }
 
     /// The model's input resolution.

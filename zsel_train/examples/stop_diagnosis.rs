@@ -1,0 +1,211 @@
+//! Is it the walking or the stopping? Runs a model's policy on validation episodes with STOP
+//! never taken (sampled, STOP masked out) for the full step limit, and records at every step
+//! whether a STOP there would have succeeded, the policy's STOP probability and (models with a
+//! reach head) the head's probability. Prints how many episodes ever reach a successful-stop
+//! place (the navigation ceiling) and, per threshold, the success that "STOP at the first step
+//! whose probability reaches t" would have had on these paths, for the policy and the head.
+//!
+//! `cargo run --release -p zsel_train --example stop_diagnosis -- MODEL_DIR [EPISODES] [TASK]`
+//! (TASK: imagenav (default, medium), objectnav, roomnav)
+
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use zsel_msgs::{Action, GoalModality};
+use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::nn::categorical::probabilities;
+use zsel_sim_bridge::env::{Env, EnvConfig};
+use zsel_sim_bridge::goal::{GoalSampling, GoalSplit};
+use zsel_sim_bridge::nav::NavConfig;
+use zsel_sim_bridge::render::{CameraConfig, FrameMut};
+use zsel_sim_bridge::task::{Difficulty, TaskKind, WorldCache};
+use zsel_train::cli::SceneArgs;
+use zsel_train::embed::encode_images;
+use zsel_train::eval::{cell_episodes, to_node_goal, EvalCell};
+use zsel_train::pipeline::EvalSetup;
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = args
+        .get(1)
+        .context("usage: stop_diagnosis MODEL_DIR [EPISODES] [TASK]")?;
+    let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(30);
+    let cell = match args.get(3).map(String::as_str).unwrap_or("imagenav") {
+        "imagenav" => EvalCell {
+            task: TaskKind::ImageNav,
+            modality: GoalModality::Image,
+            difficulty: Some(Difficulty::Medium),
+        },
+        "objectnav" => EvalCell {
+            task: TaskKind::ObjectNav,
+            modality: GoalModality::Label,
+            difficulty: None,
+        },
+        "roomnav" => EvalCell {
+            task: TaskKind::RoomNav,
+            modality: GoalModality::Label,
+            difficulty: None,
+        },
+        t => anyhow::bail!("TASK must be imagenav, objectnav or roomnav, got {t:?}"),
+    };
+    let scenes = SceneArgs {
+        split: "val".into(),
+        scene_seeds: None,
+        max_houses: Some(30),
+    };
+    let setup = EvalSetup::load(Path::new(dir), &scenes, zsel_node::nn::Kernels::Zsel)?;
+    let agent = setup
+        .agent_for(cell.modality, true, &|_| None)
+        .context("model has no encoder for the modality")?;
+    let res = setup.resolution();
+    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
+    let episodes = cell_episodes(&cell, &setup.scenes, 0, count, &worlds)?;
+    let config = EnvConfig {
+        camera: CameraConfig::with_size(res, res),
+        sampling: GoalSampling::Fixed,
+        goal_split: GoalSplit::Test,
+        modality: Some(cell.modality),
+        ..EnvConfig::default()
+    };
+    let dev = Device::Cpu;
+    let len = res * res * 3;
+    let n = episodes.len();
+    let mut envs: Vec<Env> = (0..n)
+        .map(|i| Env::new(config, worlds.clone(), 77 + i as u64))
+        .collect::<Result<_>>()?;
+    let mut obs = vec![0u8; n * len];
+    let mut goals = Vec::new();
+    for (i, (env, ep)) in envs.iter_mut().zip(&episodes).enumerate() {
+        let g = env.reset(
+            ep,
+            FrameMut {
+                rgb: &mut obs[i * len..(i + 1) * len],
+                depth: None,
+                semantic: None,
+            },
+        )?;
+        goals.push(agent.goal_encoder.prepare(&to_node_goal(&g)?)?);
+    }
+    let goal_emb = agent.goal_encoder.forward(&Tensor::stack(&goals, 0)?)?;
+    let mut hidden = agent.policy.zero_state(n, &dev)?;
+    let mut rng = StdRng::seed_from_u64(5);
+    let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
+    // Per episode and step: (a STOP here succeeds, p(STOP), reach head p).
+    let mut trace: Vec<Vec<(bool, f32, f32)>> = vec![Vec::new(); n];
+    let reach = setup.reach_stop();
+    let mut done = vec![false; n];
+    while done.iter().any(|d| !d) {
+        let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;
+        let e = agent.observation.embedding_size();
+        let out = agent.policy.forward_step(
+            &Tensor::from_vec(o, (n, e), &dev)?,
+            &goal_emb,
+            &Tensor::from_slice(&prev, n, &dev)?,
+            &Tensor::from_slice(&masks, n, &dev)?,
+            &hidden,
+        )?;
+        hidden = out.hidden.detach();
+        let probs: Vec<Vec<f32>> = probabilities(&out.logits)?.to_vec2()?;
+        let p_reach: Vec<f32> = match reach {
+            Some(r) => {
+                let v = encode_images(&|x| r.view_encoder.forward(x), &obs, n, res, 32, &dev)?;
+                r.head
+                    .probabilities(&Tensor::from_vec(v, (n, e), &dev)?, &goal_emb)?
+                    .to_vec1()?
+            }
+            None => vec![0.0; n],
+        };
+        for i in 0..n {
+            if done[i] {
+                continue;
+            }
+            let env = &mut envs[i];
+            let here = env.pose().context("pose")?.position;
+            let ok = env
+                .target()
+                .zip(env.world())
+                .map(|(t, w)| t.reached(w, here))
+                .unwrap_or(false);
+            trace[i].push((ok, probs[i][0], p_reach[i]));
+            let p: [f32; 4] = probs[i][..].try_into()?;
+            let a = select_action(
+                &p,
+                ActionSelection::Sample { seed: 0 },
+                Some(2.0),
+                rng.random(),
+            );
+            prev[i] = a as u32;
+            let info = env.step(
+                Action::ALL[a],
+                FrameMut {
+                    rgb: &mut obs[i * len..(i + 1) * len],
+                    depth: None,
+                    semantic: None,
+                },
+            )?;
+            done[i] = info.done;
+        }
+        masks = vec![1.0; n];
+    }
+    let reached: Vec<Option<usize>> = trace
+        .iter()
+        .map(|t| t.iter().position(|(ok, _, _)| *ok))
+        .collect();
+    let ever = reached.iter().filter(|r| r.is_some()).count();
+    let mut first: Vec<usize> = reached.iter().flatten().copied().collect();
+    first.sort();
+    println!(
+        "{} {}: {n} episodes; a successful STOP place is reached in {ever} ({:.1} %), first at step \
+         (median) {:?}",
+        cell.task,
+        cell.modality,
+        100.0 * ever as f64 / n as f64,
+        first.get(first.len() / 2)
+    );
+    let (mut p_in, mut n_in, mut p_out, mut n_out) = (0.0f64, 0usize, 0.0f64, 0usize);
+    for t in &trace {
+        for &(ok, p, _) in t {
+            if ok {
+                p_in += p as f64;
+                n_in += 1;
+            } else {
+                p_out += p as f64;
+                n_out += 1;
+            }
+        }
+    }
+    println!(
+        "mean p(STOP): {:.3} at successful-stop places ({n_in} steps), {:.3} elsewhere ({n_out} \
+         steps)",
+        p_in / n_in.max(1) as f64,
+        p_out / n_out.max(1) as f64
+    );
+    let sources: &[(&str, fn(&(bool, f32, f32)) -> f32)] = if reach.is_some() {
+        &[("policy p(STOP)", |s| s.1), ("reach head", |s| s.2)]
+    } else {
+        &[("policy p(STOP)", |s| s.1)]
+    };
+    for (name, prob) in sources {
+        for t in [0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98] {
+            let (mut success, mut early) = (0, 0);
+            for tr in &trace {
+                match tr.iter().find(|s| prob(s) >= t) {
+                    Some(s) if s.0 => success += 1,
+                    Some(_) => early += 1,
+                    None => {}
+                }
+            }
+            println!(
+                "{name} threshold {t}: success {:.1} %, wrong STOP {:.1} %, never {:.1} %",
+                100.0 * success as f64 / n as f64,
+                100.0 * early as f64 / n as f64,
+                100.0 * (n - success - early) as f64 / n as f64
+            );
+        }
+    }
+    Ok(())
+}

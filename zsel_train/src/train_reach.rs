@@ -1,0 +1,273 @@
+//! `zsel_train train-reach-head`: fits a model's reach head (see `zsel_node::nn::reach_head`)
+//! on offline rendered pairs from training houses, with f_G^I frozen, and writes it into the
+//! model folder (`reach_head.safetensors`, the manifest's `reach_head`, and `reach_head.json`
+//! saying how it was trained). The decoding is left as it was: `calibrate-stop --stop-source
+//! reach_head --write` chooses the thresholds on validation houses and switches it over.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::Serialize;
+use zsel_msgs::GoalModality;
+use zsel_node::model_files::{build_reach_head, save_vars, Manifest, Model};
+use zsel_node::nn::{Kernels, ReachHead};
+
+use crate::config::SceneSet as SceneSetConfig;
+use crate::pipeline::{log, train_houses};
+use crate::pretrain::bce_with_logits;
+use crate::reach_pairs::{reach_pairs, ReachPairs};
+use crate::sim_views::Houses;
+
+/// File the head is written to inside the model folder.
+pub const REACH_HEAD_FILE: &str = "reach_head.safetensors";
+
+/// How to train the head.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReachTraining {
+    /// Training houses (the first N of the train split; the last 5 % are held out).
+    pub houses: usize,
+    /// Goal views per house.
+    pub goals_per_house: usize,
+    /// Passes over the pairs.
+    pub epochs: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Pairs per optimiser step.
+    pub batch: usize,
+    /// Seed of poses, initialisation and order.
+    pub seed: u64,
+}
+
+/// Loss and accuracy on pairs.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ReachScore {
+    /// Mean BCE.
+    pub loss: f64,
+    /// Accuracy at probability 0.5.
+    pub accuracy: f64,
+    /// Share of negatives above probability 0.9 (false STOPs at a high threshold).
+    pub negatives_above_0_9: f64,
+    /// Share of positives above probability 0.9.
+    pub positives_above_0_9: f64,
+}
+
+/// What `reach_head.json` records.
+#[derive(Debug, Serialize)]
+struct ReachReport {
+    settings: ReachTraining,
+    train_pairs: usize,
+    held_out_pairs: usize,
+    epoch_loss: Vec<f64>,
+    held_out: ReachScore,
+    data_seconds: f64,
+    train_seconds: f64,
+}
+
+fn rows(x: &[f32], idx: &[u32], e: usize) -> Vec<f32> {
+    idx.iter()
+        .flat_map(|&i| x[i as usize * e..(i as usize + 1) * e].iter().copied())
+        .collect()
+}
+
+/// Logits of `head` for views `idx` of `pairs`.
+fn logits(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Tensor> {
+    let e = pairs.embedding_size;
+    let views = Tensor::from_vec(rows(&pairs.views, idx, e), (idx.len(), e), dev)?;
+    let goal_rows: Vec<u32> = idx.iter().map(|&i| pairs.goal_of[i as usize]).collect();
+    let goals = Tensor::from_vec(rows(&pairs.goals, &goal_rows, e), (idx.len(), e), dev)?;
+    Ok(head.logits(&views, &goals)?)
+}
+
+fn targets(pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Tensor> {
+    let y: Vec<f32> = idx.iter().map(|&i| pairs.labels[i as usize]).collect();
+    Ok(Tensor::from_vec(y, idx.len(), dev)?)
+}
+
+/// Loss and accuracy of `head` on every pair.
+pub fn score(head: &ReachHead, pairs: &ReachPairs, dev: &Device) -> Result<ReachScore> {
+    let (mut loss, mut right, mut neg_hi, mut pos_hi) = (0.0, 0usize, 0usize, 0usize);
+    let all: Vec<u32> = (0..pairs.len() as u32).collect();
+    for chunk in all.chunks(2048) {
+        let z = logits(head, pairs, chunk, dev)?;
+        loss += bce_with_logits(&z, &targets(pairs, chunk, dev)?)?.to_scalar::<f32>()? as f64
+            * chunk.len() as f64;
+        let p: Vec<f32> = candle_nn::ops::sigmoid(&z)?.to_vec1()?;
+        for (&i, p) in chunk.iter().zip(p) {
+            let positive = pairs.labels[i as usize] > 0.5;
+            right += ((p >= 0.5) == positive) as usize;
+            neg_hi += (!positive && p >= 0.9) as usize;
+            pos_hi += (positive && p >= 0.9) as usize;
+        }
+    }
+    let n = pairs.len().max(1) as f64;
+    let positives = pairs.labels.iter().filter(|y| **y > 0.5).count().max(1) as f64;
+    Ok(ReachScore {
+        loss: loss / n,
+        accuracy: right as f64 / n,
+        negatives_above_0_9: neg_hi as f64 / (n - positives).max(1.0),
+        positives_above_0_9: pos_hi as f64 / positives,
+    })
+}
+
+/// Trains a fresh reach head on `train`; returns it with the mean loss of every epoch.
+pub fn fit(
+    model: &Model,
+    train: &ReachPairs,
+    settings: &ReachTraining,
+    dev: &Device,
+) -> Result<(zsel_node::model_files::Part<ReachHead>, Vec<f64>)> {
+    let part = build_reach_head(&model.manifest, settings.seed, dev)?;
+    let mut opt = AdamW::new(
+        part.vars.all_vars(),
+        ParamsAdamW {
+            lr: settings.lr,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let mut rng = StdRng::seed_from_u64(settings.seed);
+    let mut order: Vec<u32> = (0..train.len() as u32).collect();
+    let mut epoch_loss = Vec::new();
+    for epoch in 0..settings.epochs {
+        order.shuffle(&mut rng);
+        let (mut total, mut steps) = (0.0, 0usize);
+        for b in order.chunks(settings.batch.max(1)) {
+            let loss = bce_with_logits(&logits(&part.net, train, b, dev)?, &targets(train, b, dev)?)?;
+            opt.backward_step(&loss)?;
+            total += loss.to_scalar::<f32>()? as f64;
+            steps += 1;
+        }
+        let mean = total / steps.max(1) as f64;
+        log(&format!("reach head epoch {epoch}: loss {mean:.4}"));
+        epoch_loss.push(mean);
+    }
+    Ok((part, epoch_loss))
+}
+
+/// The command: pairs, training, held-out score, files.
+pub fn run_train_reach_head(model_dir: &Path, settings: &ReachTraining, kernels: Kernels) -> Result<()> {
+    let dev = Device::Cpu;
+    let mut model = Model::load(model_dir, kernels, &dev)?;
+    model.freeze(kernels, &dev)?;
+    let encoder = model
+        .goal_encoders
+        .get(&GoalModality::Image)
+        .context("the model has no image goal encoder to embed views with")?
+        .net
+        .as_ref();
+    let seeds = train_houses(
+        &SceneSetConfig {
+            split: Some("train".into()),
+            count: Some(settings.houses),
+            seeds: None,
+        },
+        settings.houses,
+    )?;
+    let held = (seeds.len() / 20).max(1);
+    let (train_seeds, held_seeds) = seeds.split_at(seeds.len() - held);
+    let t0 = Instant::now();
+    let arch = &model.manifest.architecture;
+    let make = |s: &[u64], salt: u64| -> Result<ReachPairs> {
+        reach_pairs(
+            &Houses::generate(s)?,
+            encoder,
+            arch.embedding_size,
+            arch.resolution,
+            settings.goals_per_house,
+            settings.seed ^ salt,
+        )
+    };
+    let train = make(train_seeds, 0)?;
+    let held_out = make(held_seeds, 0x5eed)?;
+    let data_seconds = t0.elapsed().as_secs_f64();
+    log(&format!(
+        "reach head: {} training pairs from {} houses, {} held out from {}, in {data_seconds:.0} s",
+        train.len(),
+        train_seeds.len(),
+        held_out.len(),
+        held_seeds.len()
+    ));
+    let t1 = Instant::now();
+    let (part, epoch_loss) = fit(&model, &train, settings, &dev)?;
+    let train_seconds = t1.elapsed().as_secs_f64();
+    let held_score = score(&part.net, &held_out, &dev)?;
+    log(&format!("reach head on held-out houses: {held_score:?}"));
+    let mut manifest = Manifest::read(model_dir)?;
+    save_vars(&part.vars, &model_dir.join(REACH_HEAD_FILE), manifest.storage)?;
+    manifest.reach_head = Some(REACH_HEAD_FILE.into());
+    manifest.write(model_dir)?;
+    let report = ReachReport {
+        settings: settings.clone(),
+        train_pairs: train.len(),
+        held_out_pairs: held_out.len(),
+        epoch_loss,
+        held_out: held_score,
+        data_seconds,
+        train_seconds,
+    };
+    let json = model_dir.join("reach_head.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    log(&format!(
+        "wrote {} and {}",
+        model_dir.join(REACH_HEAD_FILE).display(),
+        json.display()
+    ));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zsel_node::model_files::Manifest;
+
+    #[test]
+    fn fitting_separates_matching_from_unrelated_pairs() {
+        // Toy pairs: a positive view equals its goal, a negative is another goal's embedding.
+        let dev = Device::Cpu;
+        let model = Model::init(Manifest::reference(32), 1, Kernels::Stock, &dev).unwrap();
+        let e = model.manifest.architecture.embedding_size;
+        let mut pairs = ReachPairs {
+            embedding_size: e,
+            goals: Vec::new(),
+            views: Vec::new(),
+            goal_of: Vec::new(),
+            labels: Vec::new(),
+        };
+        let mut rng = StdRng::seed_from_u64(2);
+        let g: usize = 64;
+        for _ in 0..g * e {
+            pairs.goals.push(rand::Rng::random::<f32>(&mut rng));
+        }
+        for i in 0..g {
+            let own = pairs.goals[i * e..(i + 1) * e].to_vec();
+            let other = pairs.goals[((i + 1) % g) * e..((i + 1) % g + 1) * e].to_vec();
+            for (v, y) in [(own, 1.0), (other, 0.0)] {
+                pairs.views.extend(v);
+                pairs.goal_of.push(i as u32);
+                pairs.labels.push(y);
+            }
+        }
+        let settings = ReachTraining {
+            houses: 0,
+            goals_per_house: 0,
+            epochs: 30,
+            lr: 3e-3,
+            batch: 32,
+            seed: 4,
+        };
+        let fresh = build_reach_head(&model.manifest, 9, &dev).unwrap();
+        let before = score(&fresh.net, &pairs, &dev).unwrap();
+        let (part, losses) = fit(&model, &pairs, &settings, &dev).unwrap();
+        let after = score(&part.net, &pairs, &dev).unwrap();
+        assert!(losses.last().unwrap() < &losses[0], "{losses:?}");
+        assert!(after.accuracy > 0.95 && after.loss < before.loss, "{before:?} -> {after:?}");
+    }
+
+}
