@@ -597,7 +597,17 @@ pub fn backward_weight(x: &[f32], dy: &[f32], g: ConvGeom) -> Vec<f32> {
     let (p, s) = (g.pad, g.stride);
     let (ho, wo) = (g.ho(), g.wo());
     let (hp, wp) = (h + 2 * p, wd + 2 * p);
-    let xpad = pad_nhwc(x, g.x, p, p, p, p, 16);
+    // The pixel tiles read whole tile heights of channels; without padding and with channel
+    // counts they divide, they never read past the input, which is then used in place (the
+    // stem's 1×1 convolution: no 6 MB copy per training step at batch 32).
+    let heights_fit = crate::gemm::panels(round16(g.cout), 0)
+        .iter()
+        .all(|pn| cin % crate::microkernel::pixel_tile_height(pn.nv) == 0);
+    let xpad: std::borrow::Cow<[f32]> = if p == 0 && heights_fit {
+        x.into()
+    } else {
+        pad_nhwc(x, g.x, p, p, p, p, 16).into()
+    };
     let cout = g.cout;
     let cout_pad = round16(cout);
     let dyp: std::borrow::Cow<[f32]> = if cout_pad == cout {
