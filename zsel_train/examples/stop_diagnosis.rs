@@ -15,49 +15,60 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use zsel_msgs::{Action, GoalModality};
+use zsel_msgs::Action;
 use zsel_node::agent::{select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalSampling, GoalSplit};
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::{CameraConfig, FrameMut};
-use zsel_sim_bridge::task::{Difficulty, TaskKind, WorldCache};
+use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
 use zsel_train::embed::encode_images;
-use zsel_train::eval::{cell_episodes, to_node_goal, EvalCell};
+use zsel_train::eval::{cell_episodes, default_cells, to_node_goal, EvalCell};
 use zsel_train::pipeline::EvalSetup;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let dir = args
         .get(1)
-        .context("usage: stop_diagnosis MODEL_DIR [EPISODES] [TASK]")?;
+        .context("usage: stop_diagnosis MODEL_DIR [EPISODES] [CELL|all]")?;
     let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(30);
-    let cell = match args.get(3).map(String::as_str).unwrap_or("imagenav") {
-        "imagenav" => EvalCell {
-            task: TaskKind::ImageNav,
-            modality: GoalModality::Image,
-            difficulty: Some(Difficulty::Medium),
-        },
-        "objectnav" => EvalCell {
-            task: TaskKind::ObjectNav,
-            modality: GoalModality::Label,
-            difficulty: None,
-        },
-        "roomnav" => EvalCell {
-            task: TaskKind::RoomNav,
-            modality: GoalModality::Label,
-            difficulty: None,
-        },
-        t => anyhow::bail!("TASK must be imagenav, objectnav or roomnav, got {t:?}"),
-    };
+    let wanted = args
+        .get(3)
+        .map(String::as_str)
+        .unwrap_or("imagenav/image/medium");
     let scenes = SceneArgs {
         split: "val".into(),
         scene_seeds: None,
         max_houses: Some(30),
     };
     let setup = EvalSetup::load(Path::new(dir), &scenes, zsel_node::nn::Kernels::Zsel)?;
+    let cells: Vec<EvalCell> = default_cells(&[])?
+        .into_iter()
+        .filter(|c| wanted == "all" || cell_name(c) == wanted)
+        .collect();
+    if cells.is_empty() {
+        let names: Vec<String> = default_cells(&[])?.iter().map(cell_name).collect();
+        anyhow::bail!("CELL must be all or one of {names:?}, got {wanted:?}");
+    }
+    for cell in &cells {
+        diagnose(&setup, cell, count)?;
+    }
+    Ok(())
+}
+
+/// `task/modality[/difficulty]`.
+fn cell_name(c: &EvalCell) -> String {
+    match c.difficulty {
+        Some(_) => format!("{}/{}/{}", c.task, c.modality, c.difficulty_name()),
+        None => format!("{}/{}", c.task, c.modality),
+    }
+}
+
+/// One cell's STOP-masked paths and the threshold tables.
+fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
+    let cell = *cell;
     let agent = setup
         .agent_for(cell.modality, true, &|_| None)
         .context("model has no encoder for the modality")?;
@@ -159,10 +170,9 @@ fn main() -> Result<()> {
     let mut first: Vec<usize> = reached.iter().flatten().copied().collect();
     first.sort();
     println!(
-        "{} {}: {n} episodes; a successful STOP place is reached in {ever} ({:.1} %), first at step \
+        "{}: {n} episodes; a successful STOP place is reached in {ever} ({:.1} %), first at step \
          (median) {:?}",
-        cell.task,
-        cell.modality,
+        cell_name(&cell),
         100.0 * ever as f64 / n as f64,
         first.get(first.len() / 2)
     );
@@ -190,7 +200,10 @@ fn main() -> Result<()> {
         &[("policy p(STOP)", |s| s.1)]
     };
     for (name, prob) in sources {
-        for t in [0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98] {
+        let mut best = (0usize, f32::NAN);
+        for t in [
+            0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99,
+        ] {
             let (mut success, mut early) = (0, 0);
             for tr in &trace {
                 match tr.iter().find(|s| prob(s) >= t) {
@@ -205,7 +218,16 @@ fn main() -> Result<()> {
                 100.0 * early as f64 / n as f64,
                 100.0 * (n - success - early) as f64 / n as f64
             );
+            if success > best.0 {
+                best = (success, t);
+            }
         }
+        println!(
+            "BEST {} {name}: threshold {} success {:.1} %",
+            cell_name(&cell),
+            best.1,
+            100.0 * best.0 as f64 / n as f64
+        );
     }
     Ok(())
 }

@@ -322,7 +322,14 @@ pub fn run_episodes(
                     let goal = goal_emb.as_ref().expect("agent has a goal embedding");
                     let reach: Option<Vec<f32>> = match a.reach {
                         Some(r) => {
-                            let v = encode_images(&|x| r.view_encoder.forward(x), &obs, n, res, 32, &dev)?;
+                            let v = encode_images(
+                                &|x| r.view_encoder.forward(x),
+                                &obs,
+                                n,
+                                res,
+                                32,
+                                &dev,
+                            )?;
                             let v = Tensor::from_vec(v, (n, e), &dev)?;
                             Some(r.head.probabilities(&v, goal)?.to_vec1()?)
                         }
@@ -509,6 +516,52 @@ mod tests {
         assert_eq!(summarize(0, &oracle).success, 1.0);
         let random = run_episodes(AgentKind::Random, None, &cell, &eps, worlds, 32, 4, 1).unwrap();
         assert!(summarize(0, &random).success <= 0.5);
+    }
+
+    #[test]
+    fn with_a_reach_head_stop_comes_from_it_alone() {
+        use zsel_node::model_files::{build_reach_head, Manifest, Model};
+        use zsel_node::nn::Kernels;
+        let dev = Device::Cpu;
+        let model = Model::init(Manifest::reference(32), 5, Kernels::Stock, &dev).unwrap();
+        let head = build_reach_head(&model.manifest, 6, &dev).unwrap();
+        let scenes = SceneSet::parse("test", None, Some(2)).unwrap();
+        let worlds = Arc::new(WorldCache::new(NavConfig::default(), 4));
+        let cell = EvalCell {
+            task: TaskKind::ImageNav,
+            modality: GoalModality::Image,
+            difficulty: Some(Difficulty::Easy),
+        };
+        let eps = cell_episodes(&cell, &scenes, 0, 2, &worlds).unwrap();
+        let run = |threshold: f32| {
+            let agent = EvalAgent {
+                observation: &model.observation.net,
+                policy: &model.policy.net,
+                goal_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+                sample: true,
+                stop_threshold: Some(threshold),
+                reach: Some(ReachStop {
+                    head: &head.net,
+                    view_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+                }),
+            };
+            run_episodes(
+                AgentKind::Zsel,
+                Some(&agent),
+                &cell,
+                &eps,
+                worlds.clone(),
+                32,
+                2,
+                3,
+            )
+            .unwrap()
+        };
+        // Threshold 0: the head's first probability already reaches it.
+        assert!(run(0.0).iter().all(|m| m.steps == 1));
+        // Threshold 1: a fresh head never gets there, and the policy's STOP is masked.
+        let full = run(1.0);
+        assert!(full.iter().zip(&eps).all(|(m, e)| m.steps == e.max_steps));
     }
 
     #[test]

@@ -25,9 +25,7 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::encode_images;
-use crate::eval::{
-    default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS,
-};
+use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::report::{AgentKind, EvalReport, ResultRow};
@@ -808,7 +806,12 @@ impl EvalSetup {
     pub fn reach_stop(&self) -> Option<ReachStop<'_>> {
         Some(ReachStop {
             head: &self.model.reach_head.as_ref()?.net,
-            view_encoder: self.model.goal_encoders.get(&GoalModality::Image)?.net.as_ref(),
+            view_encoder: self
+                .model
+                .goal_encoders
+                .get(&GoalModality::Image)?
+                .net
+                .as_ref(),
         })
     }
 

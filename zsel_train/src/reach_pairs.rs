@@ -55,13 +55,7 @@ impl ReachPairs {
 /// The goal pose's views: (pose, positive?).
 fn plan_views(world: &World, goal: Pose, rng: &mut SimRng) -> Result<Vec<(Pose, bool)>> {
     let mut views = vec![(
-        nearby_pose(
-            world,
-            goal,
-            POSITIVE_RADIUS_M,
-            POSITIVE_HEADING_DEG,
-            rng,
-        ),
+        nearby_pose(world, goal, POSITIVE_RADIUS_M, POSITIVE_HEADING_DEG, rng),
         true,
     )];
     let far = |q: &Pose| (q.position - goal.position).length() >= NEGATIVE_MIN_DISTANCE_M;

@@ -138,7 +138,8 @@ pub fn fit(
         order.shuffle(&mut rng);
         let (mut total, mut steps) = (0.0, 0usize);
         for b in order.chunks(settings.batch.max(1)) {
-            let loss = bce_with_logits(&logits(&part.net, train, b, dev)?, &targets(train, b, dev)?)?;
+            let loss =
+                bce_with_logits(&logits(&part.net, train, b, dev)?, &targets(train, b, dev)?)?;
             opt.backward_step(&loss)?;
             total += loss.to_scalar::<f32>()? as f64;
             steps += 1;
@@ -151,7 +152,11 @@ pub fn fit(
 }
 
 /// The command: pairs, training, held-out score, files.
-pub fn run_train_reach_head(model_dir: &Path, settings: &ReachTraining, kernels: Kernels) -> Result<()> {
+pub fn run_train_reach_head(
+    model_dir: &Path,
+    settings: &ReachTraining,
+    kernels: Kernels,
+) -> Result<()> {
     let dev = Device::Cpu;
     let mut model = Model::load(model_dir, kernels, &dev)?;
     model.freeze(kernels, &dev)?;
@@ -199,7 +204,11 @@ pub fn run_train_reach_head(model_dir: &Path, settings: &ReachTraining, kernels:
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
     let mut manifest = Manifest::read(model_dir)?;
-    save_vars(&part.vars, &model_dir.join(REACH_HEAD_FILE), manifest.storage)?;
+    save_vars(
+        &part.vars,
+        &model_dir.join(REACH_HEAD_FILE),
+        manifest.storage,
+    )?;
     manifest.reach_head = Some(REACH_HEAD_FILE.into());
     manifest.write(model_dir)?;
     let report = ReachReport {
@@ -267,7 +276,9 @@ mod tests {
         let (part, losses) = fit(&model, &pairs, &settings, &dev).unwrap();
         let after = score(&part.net, &pairs, &dev).unwrap();
         assert!(losses.last().unwrap() < &losses[0], "{losses:?}");
-        assert!(after.accuracy > 0.95 && after.loss < before.loss, "{before:?} -> {after:?}");
+        assert!(
+            after.accuracy > 0.95 && after.loss < before.loss,
+            "{before:?} -> {after:?}"
+        );
     }
-
 }

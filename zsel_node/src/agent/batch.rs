@@ -398,7 +398,11 @@ mod tests {
     fn the_reach_head_decides_stop_when_the_decoding_says_so() -> Result<()> {
         let mut m = model();
         m.manifest.reach_head = Some("reach_head.safetensors".into());
-        m.reach_head = Some(crate::model_files::build_reach_head(&m.manifest, 3, &Device::Cpu)?);
+        m.reach_head = Some(crate::model_files::build_reach_head(
+            &m.manifest,
+            3,
+            &Device::Cpu,
+        )?);
         m.manifest.decoding.stop_source = StopSource::ReachHead;
         // Image: any reach probability passes 0; label: none reaches 1 (a fresh head is unsure).
         m.manifest

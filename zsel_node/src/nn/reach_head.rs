@@ -76,7 +76,9 @@ mod tests {
         assert_eq!(p.len(), 3);
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
         assert!(head.logits(&obs, &goal.narrow(0, 0, 2)?).is_err());
-        assert!(head.logits(&obs.narrow(1, 0, 4)?, &goal.narrow(1, 0, 4)?).is_err());
+        assert!(head
+            .logits(&obs.narrow(1, 0, 4)?, &goal.narrow(1, 0, 4)?)
+            .is_err());
         Ok(())
     }
 }
