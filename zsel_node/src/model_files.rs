@@ -219,8 +219,8 @@ impl Manifest {
         }
         self.labels()?;
         self.decoding.check()?;
-        if self.decoding.stop_source == StopSource::ReachHead && self.reach_head.is_none() {
-            bail!("decoding.stop_source is reach_head but the manifest names no reach_head file")
+        if self.decoding.uses_reach_head() && self.reach_head.is_none() {
+            bail!("decoding takes STOP from reach_head but the manifest names no reach_head file")
         }
         if self.reach_head.is_some() && self.goal_encoder_file(GoalModality::Image).is_none() {
             bail!("reach_head needs an image goal encoder (it embeds the view with f_G^I)")

@@ -166,16 +166,15 @@ pub fn run_calibrate_stop(
         )
     }
     let mut setup = EvalSetup::load(model_path, scenes, kernels)?;
-    if let Some(s) = stop_source {
-        setup.set_stop_source(parse_stop_source(s)?)?;
-    }
+    let source = parse_stop_source(stop_source.unwrap_or("policy"))?;
+    setup.set_stop_source(source)?;
     let cells = default_cells(&[])?;
     let mut sweep = StopSweep {
         scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
         candidates: Vec::new(),
         chosen: BTreeMap::new(),
-        stop_source: setup.stop_source,
+        stop_source: source,
     };
     for &t in candidates {
         log(&format!(
@@ -201,7 +200,7 @@ pub fn run_calibrate_stop(
     if write {
         let mut manifest = Manifest::read(model_path)?;
         let mut decoding = Decoding::uniform(None);
-        decoding.stop_source = setup.stop_source;
+        decoding.stop_source = source;
         for m in cell_modalities(&cells) {
             if let Some(t) = sweep.chosen.get(m.name()) {
                 decoding.set_stop_threshold_for(m, *t);

@@ -127,8 +127,8 @@ pub enum Command {
         /// Write the chosen thresholds into the model's manifest (`decoding`).
         #[arg(long)]
         write: bool,
-        /// Which probability the thresholds apply to: `policy` (its STOP) or `reach_head`;
-        /// default: the manifest's `decoding.stop_source`.
+        /// Which probability the thresholds apply to: `policy` (its STOP, the default) or
+        /// `reach_head`; `--write` stores it as the decoding's `stop_source`.
         #[arg(long)]
         stop_source: Option<String>,
     },

@@ -741,8 +741,9 @@ pub struct EvalSetup {
     pub model: Model,
     /// The scenes (unhealthy houses dropped).
     pub scenes: SceneSet,
-    /// Where STOP comes from (the manifest's decoding unless changed with `set_stop_source`).
-    pub stop_source: StopSource,
+    /// Where STOP comes from for every modality, overriding the manifest's decoding
+    /// (`set_stop_source`); None: the manifest's per-modality choice.
+    pub stop_source: Option<StopSource>,
 }
 
 impl EvalSetup {
@@ -759,11 +760,10 @@ impl EvalSetup {
         if scenes.scene_seeds.is_none() && scenes.split == "train" {
             log("warning: evaluating on training houses");
         }
-        let stop_source = model.manifest.decoding.stop_source;
         Ok(EvalSetup {
             model,
             scenes: set,
-            stop_source,
+            stop_source: None,
         })
     }
 
@@ -772,8 +772,14 @@ impl EvalSetup {
         if source == StopSource::ReachHead && self.model.reach_head.is_none() {
             bail!("the model has no reach head (train one with `zsel_train train-reach-head`)")
         }
-        self.stop_source = source;
+        self.stop_source = Some(source);
         Ok(())
+    }
+
+    /// Where goals of `m` take STOP from.
+    pub fn stop_source_for(&self, m: GoalModality) -> StopSource {
+        self.stop_source
+            .unwrap_or_else(|| self.model.manifest.decoding.stop_source_for(m))
     }
 
     /// The ZSEL agent for goals of modality `m` (None when the model has no encoder for it),
@@ -794,7 +800,7 @@ impl EvalSetup {
                     goal_encoder: p.net.as_ref(),
                     sample,
                     stop_threshold: stop_threshold(m),
-                    reach: match self.stop_source {
+                    reach: match self.stop_source_for(m) {
                         StopSource::ReachHead => self.reach_stop(),
                         StopSource::Policy => None,
                     },

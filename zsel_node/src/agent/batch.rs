@@ -32,8 +32,9 @@ pub struct BatchAgent {
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
-    /// `decoding` resolved per modality once, so a step does not parse the manifest's names.
-    stop_thresholds: HashMap<GoalModality, Option<f32>>,
+    /// `decoding` resolved per modality once, so a step does not parse the manifest's names:
+    /// the threshold and whether the reach head decides STOP.
+    stop_thresholds: HashMap<GoalModality, (Option<f32>, bool)>,
     rng: SplitMix64,
     device: Device,
 }
@@ -86,7 +87,7 @@ impl BatchAgent {
 
     /// Plugs in (or removes) the reach head that `StopSource::ReachHead` decoding uses.
     pub fn set_reach_head(&mut self, head: Option<ReachHead>) -> Result<()> {
-        if self.decoding.stop_source == StopSource::ReachHead && head.is_none() {
+        if self.decoding.uses_reach_head() && head.is_none() {
             bail!("the decoding takes STOP from the reach head; set another decoding first")
         }
         self.reach_head = head;
@@ -104,19 +105,17 @@ impl BatchAgent {
     /// an error, changing nothing, if it takes STOP from a reach head this agent lacks.
     pub fn set_decoding(&mut self, decoding: Decoding) -> Result<()> {
         decoding.check()?;
-        let from_head = decoding.stop_source == StopSource::ReachHead;
-        if from_head && self.reach_head.is_none() {
-            bail!("decoding.stop_source is reach_head but this agent has no reach head")
+        if decoding.uses_reach_head() && self.reach_head.is_none() {
+            bail!("the decoding takes STOP from a reach head but this agent has none")
         }
         self.stop_thresholds = GoalModality::ALL
             .iter()
             .map(|&m| {
-                let t = if from_head {
-                    Some(decoding.reach_threshold_for(m))
-                } else {
-                    decoding.stop_threshold_for(m)
+                let entry = match decoding.stop_source_for(m) {
+                    StopSource::ReachHead => (Some(decoding.reach_threshold_for(m)), true),
+                    StopSource::Policy => (decoding.stop_threshold_for(m), false),
                 };
-                (m, t)
+                (m, entry)
             })
             .collect();
         self.decoding = decoding;
@@ -284,8 +283,14 @@ impl BatchAgent {
             .to_dtype(DType::F32)?
             .to_vec2::<f32>()?;
         let values = out.values.to_vec1::<f32>()?;
+        // The head costs one more ResNet9 pass: run it only when some goal's STOP comes from it.
+        let any_from_head = episodes.iter().any(|e| {
+            self.stop_thresholds
+                .get(&e.modality)
+                .is_some_and(|(_, from_head)| *from_head)
+        });
         let reach: Option<Vec<f32>> = match &self.reach_head {
-            Some(head) => {
+            Some(head) if any_from_head => {
                 let image = self
                     .goal_encoders
                     .get(&GoalModality::Image)
@@ -293,9 +298,8 @@ impl BatchAgent {
                 let view = image.forward(&pixels)?;
                 Some(head.probabilities(&view, &goals)?.to_vec1::<f32>()?)
             }
-            None => None,
+            _ => None,
         };
-        let from_head = self.decoding.stop_source == StopSource::ReachHead;
         if probs
             .iter()
             .flatten()
@@ -312,7 +316,11 @@ impl BatchAgent {
                 ActionSelection::Greedy => 0.0,
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
-            let threshold = self.stop_thresholds.get(&e.modality).copied().flatten();
+            let (threshold, from_head) = self
+                .stop_thresholds
+                .get(&e.modality)
+                .copied()
+                .unwrap_or((None, false));
             let p_reach = reach.as_ref().map(|r| r[i]);
             // With the reach head deciding, its probability stands in for the policy's STOP.
             let mut decide = probabilities;

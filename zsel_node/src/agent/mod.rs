@@ -39,7 +39,8 @@ pub struct AgentStep {
     pub probabilities: [f32; NUM_ACTIONS],
     /// The critic's value estimate.
     pub value: f32,
-    /// The reach head's probability that a STOP here succeeds (models with a reach head).
+    /// The reach head's probability that a STOP here succeeds (computed when some goal of the
+    /// batch takes STOP from the head).
     pub reach: Option<f32>,
 }
 

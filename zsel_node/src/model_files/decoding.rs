@@ -35,8 +35,13 @@ pub struct Decoding {
     /// `stop_threshold`.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub stop_threshold_by_modality: BTreeMap<String, Option<f32>>,
-    /// Which probability the thresholds apply to.
+    /// Which probability the thresholds apply to, for every modality not listed in
+    /// `stop_source_by_modality`.
     pub stop_source: StopSource,
+    /// Modality name → its own STOP source, overriding `stop_source` (the reach head helps
+    /// image goals, whose embeddings are sharp, more than the distilled ones).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub stop_source_by_modality: BTreeMap<String, StopSource>,
 }
 
 impl Decoding {
@@ -46,6 +51,7 @@ impl Decoding {
             stop_threshold,
             stop_threshold_by_modality: BTreeMap::new(),
             stop_source: StopSource::Policy,
+            stop_source_by_modality: BTreeMap::new(),
         }
     }
 
@@ -55,6 +61,29 @@ impl Decoding {
             .iter()
             .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
             .map_or(self.stop_threshold, |(_, t)| *t)
+    }
+
+    /// Where goals of `modality` take STOP from.
+    pub fn stop_source_for(&self, modality: GoalModality) -> StopSource {
+        self.stop_source_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(self.stop_source, |(_, s)| *s)
+    }
+
+    /// Sets `modality`'s own STOP source.
+    pub fn set_stop_source_for(&mut self, modality: GoalModality, source: StopSource) {
+        self.stop_source_by_modality
+            .insert(modality.name().to_string(), source);
+    }
+
+    /// Whether any modality takes STOP from the reach head.
+    pub fn uses_reach_head(&self) -> bool {
+        self.stop_source == StopSource::ReachHead
+            || self
+                .stop_source_by_modality
+                .values()
+                .any(|s| *s == StopSource::ReachHead)
     }
 
     /// The threshold on the reach head's probability for `modality` (see [`StopSource`]).
@@ -77,6 +106,10 @@ impl Decoding {
                 .with_context(|| format!("decoding.stop_threshold_by_modality key {m:?}"))?;
             check_threshold(*t)
                 .with_context(|| format!("decoding.stop_threshold_by_modality.{m}"))?;
+        }
+        for m in self.stop_source_by_modality.keys() {
+            GoalModality::parse(m)
+                .with_context(|| format!("decoding.stop_source_by_modality key {m:?}"))?;
         }
         Ok(())
     }
@@ -126,6 +159,20 @@ mod tests {
             DEFAULT_REACH_THRESHOLD
         );
         assert!(serde_yaml::from_str::<Decoding>("stop_source: oracle\n").is_err());
+        let mixed: Decoding =
+            serde_yaml::from_str("stop_source_by_modality:\n  image: reach_head\n").unwrap();
+        assert_eq!(
+            mixed.stop_source_for(GoalModality::Image),
+            StopSource::ReachHead
+        );
+        assert_eq!(
+            mixed.stop_source_for(GoalModality::Audio),
+            StopSource::Policy
+        );
+        assert!(mixed.uses_reach_head() && !d.stop_source_by_modality.contains_key("label"));
+        let bad: Decoding =
+            serde_yaml::from_str("stop_source_by_modality:\n  smell: policy\n").unwrap();
+        assert!(format!("{:#}", bad.check().unwrap_err()).contains("stop_source_by_modality"));
     }
 
     #[test]
