@@ -434,6 +434,17 @@ mod tests {
             let greedy = select_action(&moves, ActionSelection::Greedy, None, 0.0);
             assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
         }
+        // Per modality: image from the head, label from the policy (no threshold: greedy).
+        let mut mixed = Decoding::default();
+        mixed.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        mixed.set_stop_threshold_for(GoalModality::Image, Some(0.0));
+        batch.set_decoding(mixed)?;
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        let got = batch.step(&[frame(5), frame(6)])?;
+        assert_eq!(got[0].action, Action::Stop);
+        let greedy = select_action(&got[1].probabilities, ActionSelection::Greedy, None, 0.0);
+        assert_eq!(got[1].action.id() as usize, greedy);
         // Without the head the reach decoding is refused and the agent keeps its decoding.
         assert!(batch.set_reach_head(None).is_err());
         let mut plain = BatchAgent::from_model(model(), 1)?;
