@@ -18,6 +18,7 @@ goal_encoders:
   image: goal_image.safetensors
   label: goal_label.safetensors
   sketch: goal_sketch.safetensors
+reach_head: reach_head.safetensors
 label_vocabulary:
 - bed
 - chair
@@ -43,9 +44,12 @@ decoding:
   stop_threshold_by_modality:
     audio: null
     edgemap: 0.2
-    image: 0.5
+    image: 0.95
     label: 0.2
     sketch: null
+  stop_source: policy
+  stop_source_by_modality:
+    image: reach_head
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
   steps: 2260992

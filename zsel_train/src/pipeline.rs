@@ -11,7 +11,8 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
 use zsel_node::model_files::{
-    check_threshold, Manifest, Model, Part, StopSource, Storage, MANIFEST_FILE,
+    check_threshold, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
+    MANIFEST_FILE,
 };
 use zsel_node::nn::{Kernels, VisualEncoder};
 use zsel_sim_bridge::goal::SketchBank;
@@ -864,16 +865,24 @@ pub fn cell_modalities(cells: &[EvalCell]) -> Vec<GoalModality> {
 }
 
 /// How actions are chosen, in words, for a report: `sampled` / `greedy` and the STOP threshold
-/// of each modality in `modalities`.
+/// of each modality in `modalities`, marked where it applies to the reach head.
 pub fn describe_decoding(
     sample: bool,
     modalities: &[GoalModality],
     stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
+    stop_source: &dyn Fn(GoalModality) -> StopSource,
 ) -> String {
     let mode = if sample { "sampled" } else { "greedy" };
     let thresholds: Vec<String> = modalities
         .iter()
-        .filter_map(|&m| stop_threshold(m).map(|t| format!("{} {t}", m.name())))
+        .filter_map(|&m| match stop_source(m) {
+            StopSource::ReachHead => Some(format!(
+                "{} {} on the reach head",
+                m.name(),
+                stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD)
+            )),
+            StopSource::Policy => stop_threshold(m).map(|t| format!("{} {t}", m.name())),
+        })
         .collect();
     if thresholds.is_empty() {
         mode.to_string()
@@ -915,7 +924,9 @@ pub fn run_eval(
     let report = EvalReport {
         scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
-        decoding: describe_decoding(sample, &modalities, &threshold),
+        decoding: describe_decoding(sample, &modalities, &threshold, &|m| {
+            setup.stop_source_for(m)
+        }),
         rows,
     };
     let (md, json) = report.write(out)?;
