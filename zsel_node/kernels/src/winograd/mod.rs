@@ -70,10 +70,11 @@ pub fn tile_size(g: &ConvGeom, cached: bool) -> usize {
     }
 }
 
-/// The m×m output tiles of a convolution (m = 2 or 4), numbered image by image, row-major.
+/// The m×m output tiles of a convolution (m = 2 or 4; stride 1 here, 2 in `stride2`), numbered
+/// image by image, row-major.
 #[derive(Clone, Copy)]
 pub(crate) struct Tiles {
-    /// Output tile side; input tiles are (m + 2)².
+    /// Output tile side; input tiles are (m + 2)² at stride 1.
     m: usize,
     n: usize,
     h: usize,

@@ -13,7 +13,7 @@
 //! Cout values) was no faster.
 
 use super::avx512::gather_taps;
-use super::{block_tiles, enabled, SCRATCH};
+use super::{block_tiles, enabled, Tiles, SCRATCH};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, uninit_vec, SharedMut};
@@ -148,45 +148,6 @@ pub fn tile_size(g: &ConvGeom) -> Option<usize> {
         blocks
     };
     (count >= 16 && items >= 2 * threads).then_some(m)
-}
-
-/// The m×m output tiles of a stride-2 convolution, numbered image by image, row-major.
-#[derive(Clone, Copy)]
-struct Tiles {
-    m: usize,
-    h: usize,
-    w: usize,
-    ho: usize,
-    wo: usize,
-    pad: usize,
-    tw: usize,
-    per_image: usize,
-    count: usize,
-}
-
-impl Tiles {
-    fn new(g: &ConvGeom, m: usize) -> Tiles {
-        let (ho, wo) = (g.ho(), g.wo());
-        let (th, tw) = (ho.div_ceil(m), wo.div_ceil(m));
-        Tiles {
-            m,
-            h: g.x.h,
-            w: g.x.w,
-            ho,
-            wo,
-            pad: g.pad,
-            tw,
-            per_image: th * tw,
-            count: g.x.n * th * tw,
-        }
-    }
-
-    /// (image, first output row, first output column) of tile `t`.
-    #[inline(always)]
-    fn origin(&self, t: usize) -> (usize, usize, usize) {
-        let (b, r) = (t / self.per_image, t % self.per_image);
-        (b, self.m * (r / self.tw), self.m * (r % self.tw))
-    }
 }
 
 /// Marks stride-2 Winograd weights (per tile size) in the weight cache.
