@@ -10,7 +10,7 @@ use zsel_msgs::GoalModality;
 use zsel_node::agent::Agent;
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal};
-use zsel_node::model_files::{Manifest, Model};
+use zsel_node::model_files::{build_reach_head, Manifest, Model, StopSource};
 use zsel_node::nn::{Kernels, SplitMix64};
 
 const THREADS_ENV: &str = "ZSEL_BENCH_THREADS";
@@ -111,6 +111,22 @@ fn run_child(threads: usize) -> Result<()> {
             println!(
                 "BENCH agent.step{tag}.frozen.{t}.p99 {:.3} ms",
                 percentile(&mut steps, 0.99)
+            );
+            // An image goal whose STOP comes from the reach head: one more ResNet9 pass (f_G^I).
+            let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+            model.manifest.reach_head = Some("reach_head.safetensors".into());
+            model.reach_head = Some(build_reach_head(&model.manifest, 8, &Device::Cpu)?);
+            model
+                .manifest
+                .decoding
+                .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+            model.freeze(kernels, &Device::Cpu)?;
+            let mut agent = Agent::from_model(model)?;
+            agent.reset(&Goal::Image(frame.clone()))?;
+            let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
+            println!(
+                "BENCH agent.step{tag}.frozen.reach_head.{t}.p50 {:.3} ms",
+                percentile(&mut steps, 0.50)
             );
         }
 
