@@ -28,6 +28,20 @@ use zsel_train::embed::encode_images;
 use zsel_train::eval::{cell_episodes, default_cells, to_node_goal, EvalCell};
 use zsel_train::pipeline::EvalSetup;
 
+/// Which probability of a step a threshold applies to.
+type Probability = fn(&StepRecord) -> f32;
+
+/// One step of a STOP-masked path.
+#[derive(Clone, Copy)]
+struct StepRecord {
+    /// A STOP here would have succeeded.
+    success: bool,
+    /// The policy's STOP probability.
+    p_stop: f32,
+    /// The reach head's probability (0 without a head).
+    p_reach: f32,
+}
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let dir = args
@@ -105,8 +119,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     let mut hidden = agent.policy.zero_state(n, &dev)?;
     let mut rng = StdRng::seed_from_u64(5);
     let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
-    // Per episode and step: (a STOP here succeeds, p(STOP), reach head p).
-    let mut trace: Vec<Vec<(bool, f32, f32)>> = vec![Vec::new(); n];
+    let mut trace: Vec<Vec<StepRecord>> = vec![Vec::new(); n];
     let reach = setup.reach_stop();
     let mut done = vec![false; n];
     while done.iter().any(|d| !d) {
@@ -141,7 +154,11 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                 .zip(env.world())
                 .map(|(t, w)| t.reached(w, here))
                 .unwrap_or(false);
-            trace[i].push((ok, probs[i][0], p_reach[i]));
+            trace[i].push(StepRecord {
+                success: ok,
+                p_stop: probs[i][0],
+                p_reach: p_reach[i],
+            });
             let p: [f32; 4] = probs[i][..].try_into()?;
             let a = select_action(
                 &p,
@@ -164,7 +181,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     }
     let reached: Vec<Option<usize>> = trace
         .iter()
-        .map(|t| t.iter().position(|(ok, _, _)| *ok))
+        .map(|t| t.iter().position(|s| s.success))
         .collect();
     let ever = reached.iter().filter(|r| r.is_some()).count();
     let mut first: Vec<usize> = reached.iter().flatten().copied().collect();
@@ -178,7 +195,12 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     );
     let (mut p_in, mut n_in, mut p_out, mut n_out) = (0.0f64, 0usize, 0.0f64, 0usize);
     for t in &trace {
-        for &(ok, p, _) in t {
+        for &StepRecord {
+            success: ok,
+            p_stop: p,
+            ..
+        } in t
+        {
             if ok {
                 p_in += p as f64;
                 n_in += 1;
@@ -194,10 +216,13 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
         p_in / n_in.max(1) as f64,
         p_out / n_out.max(1) as f64
     );
-    let sources: &[(&str, fn(&(bool, f32, f32)) -> f32)] = if reach.is_some() {
-        &[("policy p(STOP)", |s| s.1), ("reach head", |s| s.2)]
+    let sources: &[(&str, Probability)] = if reach.is_some() {
+        &[
+            ("policy p(STOP)", |s| s.p_stop),
+            ("reach head", |s| s.p_reach),
+        ]
     } else {
-        &[("policy p(STOP)", |s| s.1)]
+        &[("policy p(STOP)", |s| s.p_stop)]
     };
     for (name, prob) in sources {
         let mut best = (0usize, f32::NAN);
@@ -207,7 +232,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
             let (mut success, mut early) = (0, 0);
             for tr in &trace {
                 match tr.iter().find(|s| prob(s) >= t) {
-                    Some(s) if s.0 => success += 1,
+                    Some(s) if s.success => success += 1,
                     Some(_) => early += 1,
                     None => {}
                 }

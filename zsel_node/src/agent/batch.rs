@@ -448,8 +448,10 @@ mod tests {
         // Without the head the reach decoding is refused and the agent keeps its decoding.
         assert!(batch.set_reach_head(None).is_err());
         let mut plain = BatchAgent::from_model(model(), 1)?;
-        let mut d = Decoding::default();
-        d.stop_source = StopSource::ReachHead;
+        let d = Decoding {
+            stop_source: StopSource::ReachHead,
+            ..Decoding::default()
+        };
         assert!(plain.set_decoding(d).is_err());
         assert_eq!(plain.decoding().stop_source, StopSource::Policy);
         Ok(())
