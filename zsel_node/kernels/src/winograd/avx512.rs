@@ -7,7 +7,7 @@ use std::arch::x86_64::*;
 
 /// Mask of the first `nc` lanes (all 16 from 16 on).
 #[inline(always)]
-fn mask(nc: usize) -> __mmask16 {
+pub(super) fn mask(nc: usize) -> __mmask16 {
     if nc >= 16 {
         0xffff
     } else {

@@ -12,7 +12,7 @@
 //! ResNet9 layers, `dU[ξ] = Σ_t V[ξ]ᵀ D[ξ]` (reductions over only 64–512 tiles into N² × Cin ×
 //! Cout values) was no faster.
 
-use super::avx512::gather_taps;
+use super::avx512::{gather_taps, mask};
 use super::{block_tiles, enabled, Tiles, SCRATCH};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
@@ -556,16 +556,6 @@ unsafe fn pack_panel_with<T: S2Tile>(
                 }
             }
         }
-    }
-}
-
-/// Mask of the first `nc` lanes (all 16 from 16 on).
-#[inline(always)]
-fn mask(nc: usize) -> __mmask16 {
-    if nc >= 16 {
-        0xffff
-    } else {
-        ((1u32 << nc) - 1) as __mmask16
     }
 }
 
