@@ -18,14 +18,13 @@ use rand::{Rng, SeedableRng};
 use zsel_msgs::Action;
 use zsel_node::agent::{select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
-use zsel_sim_bridge::env::{Env, EnvConfig};
-use zsel_sim_bridge::goal::{GoalSampling, GoalSplit};
+use zsel_sim_bridge::env::Env;
 use zsel_sim_bridge::nav::NavConfig;
-use zsel_sim_bridge::render::{CameraConfig, FrameMut};
+use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
 use zsel_train::embed::encode_images;
-use zsel_train::eval::{cell_episodes, default_cells, to_node_goal, EvalCell};
+use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, to_node_goal, EvalCell};
 use zsel_train::pipeline::EvalSetup;
 
 /// Which probability of a step a threshold applies to.
@@ -89,13 +88,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     let res = setup.resolution();
     let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
     let episodes = cell_episodes(&cell, &setup.scenes, 0, count, &worlds)?;
-    let config = EnvConfig {
-        camera: CameraConfig::with_size(res, res),
-        sampling: GoalSampling::Fixed,
-        goal_split: GoalSplit::Test,
-        modality: Some(cell.modality),
-        ..EnvConfig::default()
-    };
+    let config = eval_env_config(&cell, res);
     let dev = Device::Cpu;
     let len = res * res * 3;
     let n = episodes.len();

@@ -239,6 +239,18 @@ pub fn to_node_goal(g: &GoalData) -> Result<Goal<'static>> {
     })
 }
 
+/// The environment an evaluation cell runs in: `res`² frames, the goal fixed by the episode id,
+/// held-out goal material (sketches, clips) and the cell's modality.
+pub fn eval_env_config(cell: &EvalCell, res: usize) -> EnvConfig {
+    EnvConfig {
+        camera: CameraConfig::with_size(res, res),
+        sampling: GoalSampling::Fixed,
+        goal_split: GoalSplit::Test,
+        modality: Some(cell.modality),
+        ..EnvConfig::default()
+    }
+}
+
 /// Runs `episodes` with `agent` (None = random or oracle by `kind`), `batch` at a time.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episodes(
@@ -251,13 +263,7 @@ pub fn run_episodes(
     batch: usize,
     seed: u64,
 ) -> Result<Vec<EpisodeMetrics>> {
-    let config = EnvConfig {
-        camera: CameraConfig::with_size(res, res),
-        sampling: GoalSampling::Fixed,
-        goal_split: GoalSplit::Test,
-        modality: Some(cell.modality),
-        ..EnvConfig::default()
-    };
+    let config = eval_env_config(cell, res);
     let mut results = Vec::with_capacity(episodes.len());
     let len = res * res * 3;
     let dev = Device::Cpu;
