@@ -137,9 +137,15 @@ pub struct Manifest {
     pub policy: String,
     /// Modality name → file of its goal encoder.
     pub goal_encoders: BTreeMap<String, String>,
-    /// File of the reach head (see `nn::reach_head`), if the model has one.
+    /// File of the reach head (see `nn::reach_head`), if the model has one: it serves every
+    /// modality not listed in `reach_head_by_modality`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reach_head: Option<String>,
+    /// Modality name → file of a reach head trained on that modality's own goal embeddings
+    /// (a distilled embedding is blurrier than the image goal's, so a head fitted to it does
+    /// better than the image-goal head), overriding `reach_head`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub reach_head_by_modality: BTreeMap<String, String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -175,6 +181,7 @@ impl Manifest {
                 })
                 .collect(),
             reach_head: None,
+            reach_head_by_modality: BTreeMap::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -219,11 +226,22 @@ impl Manifest {
         }
         self.labels()?;
         self.decoding.check()?;
-        if self.decoding.uses_reach_head() && self.reach_head.is_none() {
-            bail!("decoding takes STOP from reach_head but the manifest names no reach_head file")
+        for m in self.reach_head_by_modality.keys() {
+            GoalModality::parse(m).with_context(|| format!("reach_head_by_modality key {m:?}"))?;
         }
-        if self.reach_head.is_some() && self.goal_encoder_file(GoalModality::Image).is_none() {
-            bail!("reach_head needs an image goal encoder (it embeds the view with f_G^I)")
+        for m in GoalModality::ALL {
+            if self.decoding.stop_source_for(m) == StopSource::ReachHead
+                && self.reach_head_file(m).is_none()
+            {
+                bail!(
+                    "decoding takes STOP for {m} goals from a reach head but the manifest names \
+                     none for them (reach_head or reach_head_by_modality.{m})"
+                )
+            }
+        }
+        let any_head = self.reach_head.is_some() || !self.reach_head_by_modality.is_empty();
+        if any_head && self.goal_encoder_file(GoalModality::Image).is_none() {
+            bail!("a reach head needs an image goal encoder (it embeds the view with f_G^I)")
         }
         Ok(())
     }
@@ -261,6 +279,23 @@ impl Manifest {
             .map(|(_, f)| f.as_str())
     }
 
+    /// The reach head file goals of `modality` use: their own, else the shared one.
+    pub fn reach_head_file(&self, modality: GoalModality) -> Option<&str> {
+        self.reach_head_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map(|(_, f)| f.as_str())
+            .or(self.reach_head.as_deref())
+    }
+
+    /// The modalities with a reach head of their own.
+    pub fn reach_head_modalities(&self) -> Vec<GoalModality> {
+        self.reach_head_by_modality
+            .keys()
+            .filter_map(|k| GoalModality::parse(k).ok())
+            .collect()
+    }
+
     /// The modalities the model has encoders for.
     pub fn modalities(&self) -> Vec<GoalModality> {
         self.goal_encoders
@@ -291,6 +326,8 @@ pub struct Model {
     pub goal_encoders: HashMap<GoalModality, Part<Box<dyn GoalEncoder>>>,
     /// The reach head, if the manifest names one.
     pub reach_head: Option<Part<ReachHead>>,
+    /// The reach heads of `reach_head_by_modality`.
+    pub reach_heads_by_modality: HashMap<GoalModality, Part<ReachHead>>,
 }
 
 /// A seed for one part, so parts with equal tensor names still get different values.
@@ -367,12 +404,18 @@ impl Model {
             Some(_) => Some(build_reach_head(&manifest, seed, device)?),
             None => None,
         };
+        let mut reach_heads_by_modality = HashMap::new();
+        for m in manifest.reach_head_modalities() {
+            let salt = part_seed(seed, m.name());
+            reach_heads_by_modality.insert(m, build_reach_head(&manifest, salt, device)?);
+        }
         Ok(Model {
             manifest,
             observation,
             policy,
             goal_encoders,
             reach_head,
+            reach_heads_by_modality,
         })
     }
 
@@ -394,21 +437,35 @@ impl Model {
                 load_goal_encoder_from(&manifest, dir, m, kernels, device)?,
             );
         }
-        let reach_head = match &manifest.reach_head {
-            Some(file) => {
-                let part = build_reach_head(&manifest, 0, device)?;
-                load_vars(&part.vars, &dir.join(file), device)?;
-                Some(part)
-            }
-            None => None,
+        let load_head = |file: &str| -> Result<Part<ReachHead>> {
+            let part = build_reach_head(&manifest, 0, device)?;
+            load_vars(&part.vars, &dir.join(file), device)?;
+            Ok(part)
         };
+        let reach_head = manifest.reach_head.as_deref().map(load_head).transpose()?;
+        let mut reach_heads_by_modality = HashMap::new();
+        for m in manifest.reach_head_modalities() {
+            let file = manifest
+                .reach_head_file(m)
+                .expect("listed in reach_head_by_modality");
+            reach_heads_by_modality.insert(m, load_head(file)?);
+        }
         Ok(Model {
             manifest,
             observation,
             policy,
             goal_encoders,
             reach_head,
+            reach_heads_by_modality,
         })
+    }
+
+    /// The reach head goals of `modality` use: their own, else the shared one.
+    pub fn reach_head_for(&self, modality: GoalModality) -> Option<&ReachHead> {
+        self.reach_heads_by_modality
+            .get(&modality)
+            .or(self.reach_head.as_ref())
+            .map(|p| &p.net)
     }
 
     /// Replaces the policy with a freshly initialised one built from the manifest's architecture
@@ -437,7 +494,11 @@ impl Model {
             part.net =
                 build_goal_encoder(*modality, &cfg, frozen_var_builder(&part.vars, device)?)?;
         }
-        if let Some(part) = self.reach_head.as_mut() {
+        let heads = self
+            .reach_head
+            .iter_mut()
+            .chain(self.reach_heads_by_modality.values_mut());
+        for part in heads {
             part.net = ReachHead::new(
                 m.architecture.embedding_size,
                 frozen_var_builder(&part.vars, device)?,
@@ -486,6 +547,14 @@ impl Model {
                 save_vars(&part.vars, &dir.join(file), storage)?;
             }
             None => manifest.reach_head = None,
+        }
+        manifest.reach_head_by_modality.clear();
+        for (m, part) in &self.reach_heads_by_modality {
+            let file = format!("reach_head_{}.safetensors", m.name());
+            save_vars(&part.vars, &dir.join(&file), storage)?;
+            manifest
+                .reach_head_by_modality
+                .insert(m.name().to_string(), file);
         }
         manifest.write(dir)
     }
@@ -660,6 +729,62 @@ mod tests {
         assert_eq!(loaded.goal_encoders.len(), 2);
         std::fs::remove_dir_all(&dir)?;
         Ok(())
+    }
+
+    #[test]
+    fn a_modalitys_own_reach_head_round_trips_and_overrides_the_shared_one() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("reach_heads");
+        let mut manifest = small_manifest();
+        manifest.reach_head = Some("reach_head.safetensors".into());
+        manifest
+            .reach_head_by_modality
+            .insert("label".into(), "reach_head_label.safetensors".into());
+        manifest
+            .decoding
+            .set_stop_source_for(GoalModality::Label, StopSource::ReachHead);
+        let model = Model::init(manifest, 4, Kernels::Stock, &dev)?;
+        model.save(&dir)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        assert_eq!(loaded.manifest, model.manifest);
+        assert!(dir.join("reach_head_label.safetensors").is_file());
+        let (v, g) = (
+            Tensor::rand(0f32, 1., (2, 128), &dev)?,
+            Tensor::rand(0f32, 1., (2, 128), &dev)?,
+        );
+        let p = |m: &Model, modality| -> Result<Vec<f32>> {
+            let head = m
+                .reach_head_for(modality)
+                .expect("a head for every modality");
+            Ok(head.probabilities(&v, &g)?.to_vec1()?)
+        };
+        assert_eq!(
+            p(&loaded, GoalModality::Label)?,
+            p(&model, GoalModality::Label)?
+        );
+        assert_ne!(
+            p(&loaded, GoalModality::Label)?,
+            p(&loaded, GoalModality::Image)?
+        );
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn a_reach_head_decoding_needs_a_head_for_that_modality() {
+        let mut m = small_manifest();
+        m.reach_head_by_modality
+            .insert("label".into(), "reach_head_label.safetensors".into());
+        m.decoding
+            .set_stop_source_for(GoalModality::Label, StopSource::ReachHead);
+        m.check().unwrap();
+        m.decoding
+            .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        let err = format!("{:#}", m.check().unwrap_err());
+        assert!(err.contains("image goals"), "{err}");
+        m.reach_head_by_modality
+            .insert("smell".into(), "x.safetensors".into());
+        assert!(m.check().is_err());
     }
 
     #[test]

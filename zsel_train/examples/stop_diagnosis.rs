@@ -113,7 +113,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     let mut rng = StdRng::seed_from_u64(5);
     let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
     let mut trace: Vec<Vec<StepRecord>> = vec![Vec::new(); n];
-    let reach = setup.reach_stop();
+    let reach = setup.reach_stop(cell.modality);
     let mut done = vec![false; n];
     while done.iter().any(|d| !d) {
         let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;

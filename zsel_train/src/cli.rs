@@ -138,10 +138,17 @@ pub enum Command {
         /// The model folder (its f_G^I embeds the pairs; the head is written into it).
         #[arg(long, default_value = "models/zsel-default")]
         model: PathBuf,
+        /// The goal modality the head serves: `image` fits the shared head; `label`, `sketch`,
+        /// `audio` (goal regions of categories and rooms) and `edgemap` (goal poses) fit their
+        /// own, fed with their own encoder's goal embeddings.
+        #[arg(long, default_value = "image")]
+        modality: String,
         /// Training houses: the first N of the train split (the last 5 % are held out).
         #[arg(long, default_value_t = 1000)]
         houses: usize,
-        /// Goal views per house (each with one positive and up to three negative views).
+        /// Goal views per house (each with one positive and up to three negative views); for
+        /// label, sketch and audio: goals per category and room type in the house (each with
+        /// two positive and three negative views).
         #[arg(long, default_value_t = 60)]
         goals_per_house: usize,
         /// Passes over the pairs.

@@ -4,6 +4,7 @@
 //! and exports the shipped weights. Every stage checkpoints atomically and resumes.
 
 pub mod calibrate_stop;
+pub mod category_reach_pairs;
 pub mod checkpoint;
 pub mod cli;
 pub mod collect;
@@ -22,13 +23,13 @@ pub mod optim;
 pub mod pipeline;
 pub mod ppo;
 pub mod pretrain;
-pub mod reach_pairs;
 pub mod progress;
+pub mod reach_pairs;
 pub mod report;
 pub mod rollout;
 pub mod sim_envs;
 pub mod sim_views;
 pub mod stage;
 pub mod train_imitation;
-pub mod train_reach;
 pub mod train_ppo;
+pub mod train_reach;

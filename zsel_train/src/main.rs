@@ -74,6 +74,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ),
         Command::TrainReachHead {
             model,
+            modality,
             houses,
             goals_per_house,
             epochs,
@@ -82,6 +83,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => train_reach::run_train_reach_head(
             &model,
             &train_reach::ReachTraining {
+                modality: zsel_msgs::GoalModality::parse(&modality)?,
                 houses,
                 goals_per_house,
                 epochs,

@@ -770,7 +770,10 @@ impl EvalSetup {
 
     /// Takes STOP from the policy or from the model's reach head (an error if it has none).
     pub fn set_stop_source(&mut self, source: StopSource) -> Result<()> {
-        if source == StopSource::ReachHead && self.model.reach_head.is_none() {
+        let headless = GoalModality::ALL
+            .iter()
+            .all(|&m| self.model.reach_head_for(m).is_none());
+        if source == StopSource::ReachHead && headless {
             bail!("the model has no reach head (train one with `zsel_train train-reach-head`)")
         }
         self.stop_source = Some(source);
@@ -802,17 +805,18 @@ impl EvalSetup {
                     sample,
                     stop_threshold: stop_threshold(m),
                     reach: match self.stop_source_for(m) {
-                        StopSource::ReachHead => self.reach_stop(),
+                        StopSource::ReachHead => self.reach_stop(m),
                         StopSource::Policy => None,
                     },
                 },
             )
     }
 
-    /// The reach head with the image-goal encoder it embeds views with, if the model has both.
-    pub fn reach_stop(&self) -> Option<ReachStop<'_>> {
+    /// The reach head goals of `m` use, with the image-goal encoder it embeds views with, if
+    /// the model has both.
+    pub fn reach_stop(&self, m: GoalModality) -> Option<ReachStop<'_>> {
         Some(ReachStop {
-            head: &self.model.reach_head.as_ref()?.net,
+            head: self.model.reach_head_for(m)?,
             view_encoder: self
                 .model
                 .goal_encoders

@@ -1,19 +1,21 @@
-//! Offline data for the reach head: in training houses, goal views at random poses and views
-//! around each — one within 0.9 m in the open and within 30° of the goal's heading (a STOP
+//! Offline data for the reach head of a pose goal (image, edgemap): in training houses, goal
+//! views at random poses and views around each — one within 0.9 m in the open and within 30° of the goal's heading (a STOP
 //! there succeeds and the agent looks where the goal photo was taken: positive), one 1.2–3 m
-//! away at any heading and two anywhere else in the house (negatives). Goal and views are
-//! embedded with the frozen image-goal encoder f_G^I as they are rendered, so only embeddings
-//! are kept (no interaction with any task, no pixels in memory).
+//! away at any heading and two anywhere else in the house (negatives). Views are embedded with
+//! the frozen image-goal encoder f_G^I, goals with their modality's encoder, house by house, so
+//! only embeddings are kept (no interaction with any task, no pixels in memory).
 
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use candle_core::Tensor;
 use rayon::prelude::*;
-use zsel_node::frame::{Frame, PixelEncoding};
-use zsel_node::goal::{Goal, GoalEncoder};
-use zsel_sim_bridge::render::FrameMut;
+use zsel_msgs::GoalModality;
+use zsel_node::goal::GoalEncoder;
+use zsel_sim_bridge::goal::{edgemap, EdgeParams, GoalData};
+use zsel_sim_bridge::render::{Camera, FrameMut};
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::World;
 
+use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
 
 /// Positives lie within this distance (m) of the goal pose (success needs < 1 m).
@@ -78,15 +80,71 @@ fn plan_views(world: &World, goal: Pose, rng: &mut SimRng) -> Result<Vec<(Pose, 
     Ok(views)
 }
 
-/// Renders and embeds `goals_per_house` goals with their views in every house of `houses`.
+/// Renders `pose` in `world` as RGB (and depth when `depth` is asked for).
+pub(crate) fn render_view(
+    world: &World,
+    cam: &Camera,
+    pose: &Pose,
+    depth: bool,
+) -> Result<(image::RgbImage, Vec<f32>)> {
+    let res = cam.width();
+    let mut rgb = vec![0u8; res * cam.height() * 3];
+    let mut d = vec![0f32; if depth { res * cam.height() } else { 0 }];
+    world
+        .renderer
+        .render(
+            cam,
+            pose,
+            FrameMut {
+                rgb: &mut rgb,
+                depth: depth.then_some(d.as_mut_slice()),
+                semantic: None,
+            },
+        )
+        .map_err(|e| anyhow::anyhow!("rendering scene {}: {e}", world.scene.seed()))?;
+    let img = image::RgbImage::from_raw(res as u32, cam.height() as u32, rgb)
+        .context("rendered frame does not match the camera")?;
+    Ok((img, d))
+}
+
+/// The encoder input of `pose`'s view in `world` as an image goal (what f_G^I embeds).
+pub(crate) fn view_input(
+    world: &World,
+    cam: &Camera,
+    pose: &Pose,
+    encoder: &dyn GoalEncoder,
+) -> Result<Tensor> {
+    let (img, _) = render_view(world, cam, pose, false)?;
+    encoder.prepare(&to_node_goal(&GoalData::Image(img))?)
+}
+
+/// Embeds prepared inputs in chunks of 64: row-major [inputs, E].
+pub(crate) fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
+    let mut out = Vec::new();
+    for chunk in inputs.chunks(64) {
+        let y = encoder.forward(&Tensor::stack(chunk, 0)?)?;
+        out.extend(y.flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok(out)
+}
+
+/// Renders and embeds `goals_per_house` goal poses with their views in every house of
+/// `houses`. Views are embedded by `view_encoder` (f_G^I); goals by `goal_encoder` from the goal
+/// pose's view as its modality sees it: the image itself (ImageNav) or its edgemap (ViewNav).
+#[allow(clippy::too_many_arguments)]
 pub fn reach_pairs(
     houses: &Houses,
-    encoder: &dyn GoalEncoder,
+    view_encoder: &dyn GoalEncoder,
+    goal_encoder: &dyn GoalEncoder,
     embedding_size: usize,
     res: usize,
     goals_per_house: usize,
     seed: u64,
 ) -> Result<ReachPairs> {
+    let modality = goal_encoder.modality();
+    if !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
+        bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
+    }
     let cam = camera(res)?;
     let mut out = ReachPairs {
         embedding_size,
@@ -97,58 +155,39 @@ pub fn reach_pairs(
     };
     for world in &houses.worlds {
         let mut rng = SimRng::new(seed ^ world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut poses = Vec::new();
+        let mut goal_poses = Vec::new();
         let mut plan = Vec::new();
         for g in 0..goals_per_house {
             let goal = random_pose(world, &mut rng)?;
-            poses.push(goal);
+            goal_poses.push(goal);
             for (p, positive) in plan_views(world, goal, &mut rng)? {
                 plan.push((g, p, positive));
-                poses.push(p);
             }
         }
-        let frames: Vec<Tensor> = poses
+        let goal_inputs: Vec<Tensor> = goal_poses
             .par_iter()
             .map(|p| {
-                let mut rgb = vec![0u8; res * res * 3];
-                world
-                    .renderer
-                    .render(
-                        &cam,
-                        p,
-                        FrameMut {
-                            rgb: &mut rgb,
-                            depth: None,
-                            semantic: None,
-                        },
-                    )
-                    .map_err(|e| anyhow::anyhow!("rendering scene {}: {e}", world.scene.seed()))?;
-                let frame = Frame::packed(res as u32, res as u32, PixelEncoding::Rgb8, rgb)?;
-                encoder.prepare(&Goal::Image(frame))
+                let data = match modality {
+                    GoalModality::Edgemap => {
+                        let (img, depth) = render_view(world, &cam, p, true)?;
+                        GoalData::Edgemap(edgemap(&img, Some(&depth), &EdgeParams::default()))
+                    }
+                    _ => GoalData::Image(render_view(world, &cam, p, false)?.0),
+                };
+                goal_encoder.prepare(&to_node_goal(&data)?)
             })
             .collect::<Result<_>>()?;
-        let mut embedded = Vec::with_capacity(frames.len() * embedding_size);
-        for chunk in frames.chunks(64) {
-            let y = encoder.forward(&Tensor::stack(chunk, 0)?)?;
-            embedded.extend(y.flatten_all()?.to_vec1::<f32>()?);
-        }
-        // Rows: goal 0, its views, goal 1, its views, ... (the order `poses` was built in).
+        let view_inputs: Vec<Tensor> = plan
+            .par_iter()
+            .map(|(_, p, _)| view_input(world, &cam, p, view_encoder))
+            .collect::<Result<_>>()?;
         let base = (out.goals.len() / embedding_size) as u32;
-        let mut row = 0;
-        let mut next = plan.iter().peekable();
-        for g in 0..goals_per_house {
-            let r = &embedded[row * embedding_size..(row + 1) * embedding_size];
-            out.goals.extend_from_slice(r);
-            row += 1;
-            while let Some((_, _, positive)) = next.next_if(|(pg, _, _)| *pg == g) {
-                let r = &embedded[row * embedding_size..(row + 1) * embedding_size];
-                out.views.extend_from_slice(r);
-                out.goal_of.push(base + g as u32);
-                out.labels.push(*positive as u8 as f32);
-                row += 1;
-            }
+        out.goals.extend(embed(goal_encoder, &goal_inputs)?);
+        out.views.extend(embed(view_encoder, &view_inputs)?);
+        for (g, _, positive) in &plan {
+            out.goal_of.push(base + *g as u32);
+            out.labels.push(*positive as u8 as f32);
         }
-        anyhow::ensure!(row == poses.len(), "reach pairs: rows out of step");
     }
     Ok(out)
 }

@@ -17,22 +17,36 @@ use serde::Serialize;
 use zsel_msgs::GoalModality;
 use zsel_node::model_files::{build_reach_head, save_vars, Manifest, Model};
 use zsel_node::nn::{Kernels, ReachHead};
+use zsel_sim_bridge::goal::SketchBank;
 
+use crate::category_reach_pairs::category_reach_pairs;
 use crate::config::SceneSet as SceneSetConfig;
 use crate::pipeline::{log, train_houses};
 use crate::pretrain::bce_with_logits;
 use crate::reach_pairs::{reach_pairs, ReachPairs};
 use crate::sim_views::Houses;
 
-/// File the head is written to inside the model folder.
+/// File the shared (image-goal) head is written to inside the model folder.
 pub const REACH_HEAD_FILE: &str = "reach_head.safetensors";
+
+/// File the head of `modality` is written to: the shared one for images, else its own.
+pub fn reach_head_file(modality: GoalModality) -> String {
+    match modality {
+        GoalModality::Image => REACH_HEAD_FILE.to_string(),
+        m => format!("reach_head_{}.safetensors", m.name()),
+    }
+}
 
 /// How to train the head.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReachTraining {
+    /// The goal modality the head serves: `image` writes the shared head (`reach_head`), any
+    /// other its own (`reach_head_by_modality`).
+    pub modality: GoalModality,
     /// Training houses (the first N of the train split; the last 5 % are held out).
     pub houses: usize,
-    /// Goal views per house.
+    /// Goal views per house (image, edgemap); for label, sketch and audio: goals per category
+    /// and room type the house has.
     pub goals_per_house: usize,
     /// Passes over the pairs.
     pub epochs: usize,
@@ -160,12 +174,21 @@ pub fn run_train_reach_head(
     let dev = Device::Cpu;
     let mut model = Model::load(model_dir, kernels, &dev)?;
     model.freeze(kernels, &dev)?;
-    let encoder = model
-        .goal_encoders
-        .get(&GoalModality::Image)
-        .context("the model has no image goal encoder to embed views with")?
-        .net
-        .as_ref();
+    let modality = settings.modality;
+    let encoder_of = |m: GoalModality| -> Result<&dyn zsel_node::goal::GoalEncoder> {
+        Ok(model
+            .goal_encoders
+            .get(&m)
+            .with_context(|| format!("the model has no {m} goal encoder"))?
+            .net
+            .as_ref())
+    };
+    let view_encoder = encoder_of(GoalModality::Image).context("views are embedded with f_G^I")?;
+    let goal_encoder = encoder_of(modality)?;
+    let sketches = match modality {
+        GoalModality::Sketch => Some(SketchBank::load_default()?),
+        _ => None,
+    };
     let seeds = train_houses(
         &SceneSetConfig {
             split: Some("train".into()),
@@ -179,14 +202,28 @@ pub fn run_train_reach_head(
     let t0 = Instant::now();
     let arch = &model.manifest.architecture;
     let make = |s: &[u64], salt: u64| -> Result<ReachPairs> {
-        reach_pairs(
-            &Houses::generate(s)?,
-            encoder,
+        let houses = Houses::generate(s)?;
+        let (e, res, n, seed) = (
             arch.embedding_size,
             arch.resolution,
             settings.goals_per_house,
             settings.seed ^ salt,
-        )
+        );
+        match modality {
+            GoalModality::Image | GoalModality::Edgemap => {
+                reach_pairs(&houses, view_encoder, goal_encoder, e, res, n, seed)
+            }
+            _ => category_reach_pairs(
+                &houses,
+                view_encoder,
+                goal_encoder,
+                sketches.as_ref(),
+                e,
+                res,
+                n,
+                seed,
+            ),
+        }
     };
     let train = make(train_seeds, 0)?;
     let held_out = make(held_seeds, 0x5eed)?;
@@ -204,12 +241,16 @@ pub fn run_train_reach_head(
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
     let mut manifest = Manifest::read(model_dir)?;
-    save_vars(
-        &part.vars,
-        &model_dir.join(REACH_HEAD_FILE),
-        manifest.storage,
-    )?;
-    manifest.reach_head = Some(REACH_HEAD_FILE.into());
+    let file = reach_head_file(modality);
+    save_vars(&part.vars, &model_dir.join(&file), manifest.storage)?;
+    match modality {
+        GoalModality::Image => manifest.reach_head = Some(file.clone()),
+        m => {
+            manifest
+                .reach_head_by_modality
+                .insert(m.name().to_string(), file.clone());
+        }
+    }
     manifest.write(model_dir)?;
     let report = ReachReport {
         settings: settings.clone(),
@@ -220,12 +261,12 @@ pub fn run_train_reach_head(
         data_seconds,
         train_seconds,
     };
-    let json = model_dir.join("reach_head.json");
+    let json = model_dir.join(file.replace(".safetensors", ".json"));
     std::fs::write(&json, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", json.display()))?;
     log(&format!(
         "wrote {} and {}",
-        model_dir.join(REACH_HEAD_FILE).display(),
+        model_dir.join(&file).display(),
         json.display()
     ));
     Ok(())
@@ -264,6 +305,7 @@ mod tests {
             }
         }
         let settings = ReachTraining {
+            modality: GoalModality::Image,
             houses: 0,
             goals_per_house: 0,
             epochs: 30,

@@ -28,7 +28,8 @@ pub struct BatchAgent {
     observation: VisualEncoder,
     policy: Policy,
     goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
-    reach_head: Option<ReachHead>,
+    /// The reach head each modality's STOP may come from (absent: none for it).
+    reach_heads: HashMap<GoalModality, ReachHead>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
@@ -64,7 +65,7 @@ impl BatchAgent {
                 .into_iter()
                 .map(|e| (e.modality(), e))
                 .collect(),
-            reach_head: None,
+            reach_heads: HashMap::new(),
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
             decoding: Decoding::default(),
@@ -76,21 +77,29 @@ impl BatchAgent {
 
     /// A batch agent from every part of a model.
     pub fn from_model(model: Model, num_envs: usize) -> Result<Self> {
-        let encoders = model.goal_encoders.into_values().map(|p| p.net);
         let decoding = model.manifest.decoding.clone();
+        let reach_heads: HashMap<GoalModality, ReachHead> = GoalModality::ALL
+            .iter()
+            .filter_map(|&m| Some((m, model.reach_head_for(m)?.clone())))
+            .collect();
+        let encoders = model.goal_encoders.into_values().map(|p| p.net);
         let mut agent =
             BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
-        agent.reach_head = model.reach_head.map(|p| p.net);
+        agent.reach_heads = reach_heads;
         agent.set_decoding(decoding)?;
         Ok(agent)
     }
 
-    /// Plugs in (or removes) the reach head that `StopSource::ReachHead` decoding uses.
+    /// Plugs in (or removes) the reach head that `StopSource::ReachHead` decoding uses, for
+    /// goals of every modality.
     pub fn set_reach_head(&mut self, head: Option<ReachHead>) -> Result<()> {
         if self.decoding.uses_reach_head() && head.is_none() {
             bail!("the decoding takes STOP from the reach head; set another decoding first")
         }
-        self.reach_head = head;
+        self.reach_heads = match head {
+            Some(h) => GoalModality::ALL.iter().map(|&m| (m, h.clone())).collect(),
+            None => HashMap::new(),
+        };
         Ok(())
     }
 
@@ -105,8 +114,12 @@ impl BatchAgent {
     /// an error, changing nothing, if it takes STOP from a reach head this agent lacks.
     pub fn set_decoding(&mut self, decoding: Decoding) -> Result<()> {
         decoding.check()?;
-        if decoding.uses_reach_head() && self.reach_head.is_none() {
-            bail!("the decoding takes STOP from a reach head but this agent has none")
+        for m in GoalModality::ALL {
+            if decoding.stop_source_for(m) == StopSource::ReachHead
+                && !self.reach_heads.contains_key(&m)
+            {
+                bail!("the decoding takes STOP for {m} goals from a reach head but this agent has none for them")
+            }
         }
         self.stop_thresholds = GoalModality::ALL
             .iter()
@@ -120,6 +133,32 @@ impl BatchAgent {
             .collect();
         self.decoding = decoding;
         Ok(())
+    }
+
+    /// Each episode's reach probability from its modality's head (0 where it has none), rows of
+    /// one modality going through their head together.
+    fn reach_probabilities(
+        &self,
+        view: &Tensor,
+        goals: &Tensor,
+        episodes: &[&Episode],
+    ) -> Result<Vec<f32>> {
+        let mut out = vec![0f32; episodes.len()];
+        for (m, head) in &self.reach_heads {
+            let rows: Vec<u32> = (0..episodes.len() as u32)
+                .filter(|&i| episodes[i as usize].modality == *m)
+                .collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let idx = Tensor::new(rows.as_slice(), &self.device)?;
+            let p =
+                head.probabilities(&view.index_select(&idx, 0)?, &goals.index_select(&idx, 0)?)?;
+            for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
+                out[i as usize] = p;
+            }
+        }
+        Ok(out)
     }
 
     /// The decoding in use.
@@ -289,16 +328,14 @@ impl BatchAgent {
                 .get(&e.modality)
                 .is_some_and(|(_, from_head)| *from_head)
         });
-        let reach: Option<Vec<f32>> = match &self.reach_head {
-            Some(head) if any_from_head => {
-                let image = self
-                    .goal_encoders
-                    .get(&GoalModality::Image)
-                    .context("the reach head needs the image-goal encoder to embed the view")?;
-                let view = image.forward(&pixels)?;
-                Some(head.probabilities(&view, &goals)?.to_vec1::<f32>()?)
-            }
-            _ => None,
+        let reach: Option<Vec<f32>> = if any_from_head && !self.reach_heads.is_empty() {
+            let image = self
+                .goal_encoders
+                .get(&GoalModality::Image)
+                .context("the reach head needs the image-goal encoder to embed the view")?;
+            Some(self.reach_probabilities(&image.forward(&pixels)?, &goals, &episodes)?)
+        } else {
+            None
         };
         if probs
             .iter()
@@ -454,6 +491,38 @@ mod tests {
         };
         assert!(plain.set_decoding(d).is_err());
         assert_eq!(plain.decoding().stop_source, StopSource::Policy);
+        Ok(())
+    }
+
+    #[test]
+    fn a_modalitys_own_reach_head_decides_its_stop_alone() -> Result<()> {
+        let mut m = model();
+        m.manifest
+            .reach_head_by_modality
+            .insert("label".into(), "reach_head_label.safetensors".into());
+        m.reach_heads_by_modality.insert(
+            GoalModality::Label,
+            crate::model_files::build_reach_head(&m.manifest, 5, &Device::Cpu)?,
+        );
+        let d = &mut m.manifest.decoding;
+        d.set_stop_source_for(GoalModality::Label, StopSource::ReachHead);
+        d.set_stop_threshold_for(GoalModality::Label, Some(0.0));
+        let mut batch = BatchAgent::from_model(m, 2)?;
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        let got = batch.step(&[frame(1), frame(2)])?;
+        assert_eq!(got[1].action, Action::Stop);
+        assert!(got[1].reach.is_some_and(|p| p > 0.0 && p < 1.0));
+        let greedy = select_action(&got[0].probabilities, ActionSelection::Greedy, None, 0.0);
+        assert_eq!(
+            got[0].action.id() as usize,
+            greedy,
+            "image goals keep the policy's STOP"
+        );
+        // Image goals have no head here, so taking their STOP from one is refused.
+        let mut all = batch.decoding().clone();
+        all.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        assert!(batch.set_decoding(all).is_err());
         Ok(())
     }
 
