@@ -220,7 +220,8 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
     for (name, prob) in sources {
         let mut best = (0usize, f32::NAN);
         for t in [
-            0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99,
+            0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.93, 0.95, 0.97,
+            0.98, 0.99,
         ] {
             let (mut success, mut early) = (0, 0);
             for tr in &trace {

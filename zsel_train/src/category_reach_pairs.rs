@@ -2,10 +2,11 @@
 //! sketch, audio). The image-goal head fires on views that match one photo; a distilled label
 //! or sketch embedding is blurrier, so its head learns from its own embeddings. In training
 //! houses, for every goal category and room type the house has, views where a STOP succeeds
-//! (anywhere in the goal region: within 1 m of an instance with it in sight, inside a room of
-//! the type; any heading) and views where it does not — one near the region, two anywhere.
-//! Labels come from the task's own success test (`GoalTarget::reached`) at rendered poses:
-//! no episode and no agent, the kind of data the goal encoders are distilled from.
+//! (in the goal region: inside a room of the type at any heading; within 1 m of an instance,
+//! with it in sight and in the view) and views where it does not — near the region (one per
+//! object, three per room) and two anywhere. Success comes from the task's own test
+//! (`GoalTarget::reached`) at rendered poses: no episode and no agent, the kind of data the goal
+//! encoders are distilled from.
 
 use anyhow::{bail, Context, Result};
 use candle_core::Tensor;
@@ -15,12 +16,13 @@ use rayon::prelude::*;
 use zsel_msgs::{GoalLabel, GoalModality, ObjectCategory, RoomType};
 use zsel_node::goal::GoalEncoder;
 use zsel_sim_bridge::goal::{audio_goal, GoalData, GoalSplit, SketchBank};
+use zsel_sim_bridge::render::Camera;
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::{EpisodeGoal, GoalTarget, World};
 
 use crate::eval::to_node_goal;
 use crate::reach_pairs::{embed, view_input, ReachPairs, NEAR_NEGATIVE_RADIUS_M};
-use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
+use crate::sim_views::{camera, nearby_pose, random_pose, render_labelled, Houses};
 
 /// Positive views per goal (the region is large and seen from every heading).
 const POSITIVES_PER_GOAL: usize = 2;
@@ -72,33 +74,94 @@ fn goal_data(
     })
 }
 
-/// The views of one goal: (pose, a STOP there succeeds).
-fn plan_views(world: &World, target: &GoalTarget, rng: &mut SimRng) -> Result<Vec<(Pose, bool)>> {
-    let mut views = Vec::new();
-    let heading = |rng: &mut SimRng| rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
-    for _ in 0..POSITIVES_PER_GOAL {
-        let cell = target.region
-            [(rng.next_f32() * target.region.len() as f32) as usize % target.region.len()];
+/// Near negatives per room goal (one per object goal): a room's border is a doorway that
+/// looks much like its inside, and the agent crosses many of them. (Three per object goal too
+/// was tried: no better on validation houses.)
+pub const ROOM_NEAR_NEGATIVES: usize = 3;
+
+/// An object goal's positive must show this much of its category: a STOP within 1 m of an
+/// instance succeeds at any heading, but only a view that shows it can tell.
+pub const MIN_POSITIVE_FRACTION: f32 = 0.02;
+
+/// A positive view of `label`'s goal region: a region cell at a random heading (rooms), or at
+/// the first of four headings a quarter turn apart that shows the category (objects; `None`
+/// if none does).
+fn positive_view(
+    world: &World,
+    cam: &Camera,
+    label: GoalLabel,
+    target: &GoalTarget,
+    rng: &mut SimRng,
+) -> Result<Option<Pose>> {
+    let cell =
+        target.region[(rng.next_f32() * target.region.len() as f32) as usize % target.region.len()];
+    let start = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
+    let GoalLabel::Object(category) = label else {
+        return Ok(Some(Pose {
+            position: cell,
+            heading: start,
+        }));
+    };
+    for k in 0..4 {
         let pose = Pose {
             position: cell,
-            heading: heading(rng),
+            heading: start + k as f32 * std::f32::consts::FRAC_PI_2,
         };
-        views.push((pose, target.reached(world, pose.position)));
+        if render_labelled(world, cam, pose)?.shows(category, MIN_POSITIVE_FRACTION) {
+            return Ok(Some(pose));
+        }
     }
-    let anchor = views[0].0;
-    for _ in 0..6 {
+    Ok(None)
+}
+
+/// The views of one goal: (pose, a STOP there succeeds).
+fn plan_views(
+    world: &World,
+    cam: &Camera,
+    label: GoalLabel,
+    target: &GoalTarget,
+    rng: &mut SimRng,
+) -> Result<Vec<(Pose, bool)>> {
+    let mut views = Vec::new();
+    for _ in 0..2 * POSITIVES_PER_GOAL {
+        if views.len() == POSITIVES_PER_GOAL {
+            break;
+        }
+        if let Some(pose) = positive_view(world, cam, label, target, rng)? {
+            views.push((pose, true));
+        }
+    }
+    let near_wanted = match label {
+        GoalLabel::Room(_) => ROOM_NEAR_NEGATIVES,
+        GoalLabel::Object(_) => 1,
+    };
+    let mut near = 0;
+    for _ in 0..6 * near_wanted {
+        if near == near_wanted {
+            break;
+        }
+        let cell = target.region
+            [(rng.next_f32() * target.region.len() as f32) as usize % target.region.len()];
+        let anchor = Pose {
+            position: cell,
+            heading: 0.0,
+        };
         let q = nearby_pose(world, anchor, NEAR_NEGATIVE_RADIUS_M, 180.0, rng);
         if !target.reached(world, q.position) {
             views.push((q, false));
-            break;
+            near += 1;
         }
     }
+    let mut negatives = 0;
     for _ in 0..8 {
-        if views.len() >= POSITIVES_PER_GOAL + 3 {
+        if negatives == 2 {
             break;
         }
         let q = random_pose(world, rng)?;
-        views.push((q, target.reached(world, q.position)));
+        if !target.reached(world, q.position) {
+            views.push((q, false));
+            negatives += 1;
+        }
     }
     Ok(views)
 }
@@ -143,7 +206,7 @@ pub fn category_reach_pairs(
                 let data = goal_data(modality, *label, sketches, &mut goal_rng)?;
                 let g = goal_inputs.len();
                 goal_inputs.push(goal_encoder.prepare(&to_node_goal(&data)?)?);
-                for (p, positive) in plan_views(world, target, &mut rng)? {
+                for (p, positive) in plan_views(world, &cam, *label, target, &mut rng)? {
                     plan.push((g, p, positive));
                 }
             }
@@ -181,12 +244,16 @@ mod tests {
             .iter()
             .all(|(l, _)| matches!(l, GoalLabel::Object(_))));
         let mut rng = SimRng::new(5);
+        let cam = camera(64).unwrap();
         let (mut pos, mut neg) = (0, 0);
-        for (_, target) in &goals {
-            let views = plan_views(world, target, &mut rng).unwrap();
-            assert!(views[..POSITIVES_PER_GOAL].iter().all(|v| v.1), "{views:?}");
+        for (label, target) in &goals {
+            let views = plan_views(world, &cam, *label, target, &mut rng).unwrap();
             for (p, positive) in views {
                 assert_eq!(positive, target.reached(world, p.position));
+                if let (true, GoalLabel::Object(c)) = (positive, label) {
+                    let shown = render_labelled(world, &cam, p).unwrap();
+                    assert!(shown.shows(*c, MIN_POSITIVE_FRACTION), "{label:?} at {p:?}");
+                }
                 if positive {
                     pos += 1
                 } else {
