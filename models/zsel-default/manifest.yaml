@@ -19,6 +19,10 @@ goal_encoders:
   label: goal_label.safetensors
   sketch: goal_sketch.safetensors
 reach_head: reach_head.safetensors
+reach_head_by_modality:
+  edgemap: reach_head_edgemap.safetensors
+  label: reach_head_label.safetensors
+  sketch: reach_head_sketch.safetensors
 label_vocabulary:
 - bed
 - chair
@@ -43,13 +47,16 @@ decoding:
   stop_threshold: null
   stop_threshold_by_modality:
     audio: null
-    edgemap: 0.2
+    edgemap: 0.65
     image: 0.95
-    label: 0.2
-    sketch: null
+    label: 0.95
+    sketch: 0.8
   stop_source: policy
   stop_source_by_modality:
+    edgemap: reach_head
     image: reach_head
+    label: reach_head
+    sketch: reach_head
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
   steps: 2260992
