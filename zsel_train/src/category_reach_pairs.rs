@@ -9,10 +9,8 @@
 //! encoders are distilled from.
 
 use anyhow::{bail, Context, Result};
-use candle_core::Tensor;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
 use zsel_msgs::{GoalLabel, GoalModality, ObjectCategory, RoomType};
 use zsel_node::goal::GoalEncoder;
 use zsel_sim_bridge::goal::{audio_goal, GoalData, GoalSplit, SketchBank};
@@ -21,7 +19,7 @@ use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::{EpisodeGoal, GoalTarget, World};
 
 use crate::eval::to_node_goal;
-use crate::reach_pairs::{embed, view_input, ReachPairs, NEAR_NEGATIVE_RADIUS_M};
+use crate::reach_pairs::{ReachPairs, NEAR_NEGATIVE_RADIUS_M};
 use crate::sim_views::{camera, nearby_pose, random_pose, render_labelled, Houses};
 
 /// Positive views per goal (the region is large and seen from every heading).
@@ -187,13 +185,7 @@ pub fn category_reach_pairs(
         bail!("category reach pairs are for label, sketch and audio goals, not {modality}")
     }
     let cam = camera(res)?;
-    let mut out = ReachPairs {
-        embedding_size,
-        goals: Vec::new(),
-        views: Vec::new(),
-        goal_of: Vec::new(),
-        labels: Vec::new(),
-    };
+    let mut out = ReachPairs::new(embedding_size);
     for world in &houses.worlds {
         let salt = world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15);
         let mut rng = SimRng::new(seed ^ salt);
@@ -211,17 +203,7 @@ pub fn category_reach_pairs(
                 }
             }
         }
-        let view_inputs: Vec<Tensor> = plan
-            .par_iter()
-            .map(|(_, p, _)| view_input(world, &cam, p, view_encoder))
-            .collect::<Result<_>>()?;
-        let base = (out.goals.len() / embedding_size) as u32;
-        out.goals.extend(embed(goal_encoder, &goal_inputs)?);
-        out.views.extend(embed(view_encoder, &view_inputs)?);
-        for (g, _, positive) in &plan {
-            out.goal_of.push(base + *g as u32);
-            out.labels.push(*positive as u8 as f32);
-        }
+        out.push_house(world, &cam, view_encoder, goal_encoder, &goal_inputs, &plan)?;
     }
     Ok(out)
 }

@@ -43,6 +43,42 @@ pub struct ReachPairs {
 }
 
 impl ReachPairs {
+    /// No pairs yet, for `embedding_size`-wide embeddings.
+    pub fn new(embedding_size: usize) -> Self {
+        ReachPairs {
+            embedding_size,
+            goals: Vec::new(),
+            views: Vec::new(),
+            goal_of: Vec::new(),
+            labels: Vec::new(),
+        }
+    }
+
+    /// Appends one house's goals (prepared encoder inputs) and their planned views
+    /// (goal index, pose, positive?), rendering the views and embedding everything.
+    pub(crate) fn push_house(
+        &mut self,
+        world: &World,
+        cam: &Camera,
+        view_encoder: &dyn GoalEncoder,
+        goal_encoder: &dyn GoalEncoder,
+        goal_inputs: &[Tensor],
+        plan: &[(usize, Pose, bool)],
+    ) -> Result<()> {
+        let view_inputs: Vec<Tensor> = plan
+            .par_iter()
+            .map(|(_, p, _)| view_input(world, cam, p, view_encoder))
+            .collect::<Result<_>>()?;
+        let base = (self.goals.len() / self.embedding_size) as u32;
+        self.goals.extend(embed(goal_encoder, goal_inputs)?);
+        self.views.extend(embed(view_encoder, &view_inputs)?);
+        for (g, _, positive) in plan {
+            self.goal_of.push(base + *g as u32);
+            self.labels.push(*positive as u8 as f32);
+        }
+        Ok(())
+    }
+
     /// Number of views.
     pub fn len(&self) -> usize {
         self.labels.len()
@@ -108,7 +144,7 @@ pub(crate) fn render_view(
 }
 
 /// The encoder input of `pose`'s view in `world` as an image goal (what f_G^I embeds).
-pub(crate) fn view_input(
+fn view_input(
     world: &World,
     cam: &Camera,
     pose: &Pose,
@@ -119,7 +155,7 @@ pub(crate) fn view_input(
 }
 
 /// Embeds prepared inputs in chunks of 64: row-major [inputs, E].
-pub(crate) fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
+fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
     let mut out = Vec::new();
     for chunk in inputs.chunks(64) {
         let y = encoder.forward(&Tensor::stack(chunk, 0)?)?;
@@ -146,13 +182,7 @@ pub fn reach_pairs(
         bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
     }
     let cam = camera(res)?;
-    let mut out = ReachPairs {
-        embedding_size,
-        goals: Vec::new(),
-        views: Vec::new(),
-        goal_of: Vec::new(),
-        labels: Vec::new(),
-    };
+    let mut out = ReachPairs::new(embedding_size);
     for world in &houses.worlds {
         let mut rng = SimRng::new(seed ^ world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut goal_poses = Vec::new();
@@ -177,17 +207,7 @@ pub fn reach_pairs(
                 goal_encoder.prepare(&to_node_goal(&data)?)
             })
             .collect::<Result<_>>()?;
-        let view_inputs: Vec<Tensor> = plan
-            .par_iter()
-            .map(|(_, p, _)| view_input(world, &cam, p, view_encoder))
-            .collect::<Result<_>>()?;
-        let base = (out.goals.len() / embedding_size) as u32;
-        out.goals.extend(embed(goal_encoder, &goal_inputs)?);
-        out.views.extend(embed(view_encoder, &view_inputs)?);
-        for (g, _, positive) in &plan {
-            out.goal_of.push(base + *g as u32);
-            out.labels.push(*positive as u8 as f32);
-        }
+        out.push_house(world, &cam, view_encoder, goal_encoder, &goal_inputs, &plan)?;
     }
     Ok(out)
 }

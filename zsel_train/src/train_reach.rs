@@ -283,13 +283,7 @@ mod tests {
         let dev = Device::Cpu;
         let model = Model::init(Manifest::reference(32), 1, Kernels::Stock, &dev).unwrap();
         let e = model.manifest.architecture.embedding_size;
-        let mut pairs = ReachPairs {
-            embedding_size: e,
-            goals: Vec::new(),
-            views: Vec::new(),
-            goal_of: Vec::new(),
-            labels: Vec::new(),
-        };
+        let mut pairs = ReachPairs::new(e);
         let mut rng = StdRng::seed_from_u64(2);
         let g: usize = 64;
         for _ in 0..g * e {
