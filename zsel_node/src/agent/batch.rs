@@ -135,15 +135,15 @@ impl BatchAgent {
         Ok(())
     }
 
-    /// Each episode's reach probability from its modality's head (0 where it has none), rows of
-    /// one modality going through their head together.
+    /// Each episode's reach probability from its modality's head (None where it has none),
+    /// rows of one modality going through their head together.
     fn reach_probabilities(
         &self,
         view: &Tensor,
         goals: &Tensor,
         episodes: &[&Episode],
-    ) -> Result<Vec<f32>> {
-        let mut out = vec![0f32; episodes.len()];
+    ) -> Result<Vec<Option<f32>>> {
+        let mut out = vec![None; episodes.len()];
         for (m, head) in &self.reach_heads {
             let rows: Vec<u32> = (0..episodes.len() as u32)
                 .filter(|&i| episodes[i as usize].modality == *m)
@@ -155,7 +155,7 @@ impl BatchAgent {
             let p =
                 head.probabilities(&view.index_select(&idx, 0)?, &goals.index_select(&idx, 0)?)?;
             for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
-                out[i as usize] = p;
+                out[i as usize] = Some(p);
             }
         }
         Ok(out)
@@ -328,7 +328,7 @@ impl BatchAgent {
                 .get(&e.modality)
                 .is_some_and(|(_, from_head)| *from_head)
         });
-        let reach: Option<Vec<f32>> = if any_from_head && !self.reach_heads.is_empty() {
+        let reach: Option<Vec<Option<f32>>> = if any_from_head && !self.reach_heads.is_empty() {
             let image = self
                 .goal_encoders
                 .get(&GoalModality::Image)
@@ -358,7 +358,7 @@ impl BatchAgent {
                 .get(&e.modality)
                 .copied()
                 .unwrap_or((None, false));
-            let p_reach = reach.as_ref().map(|r| r[i]);
+            let p_reach = reach.as_ref().and_then(|r| r[i]);
             // With the reach head deciding, its probability stands in for the policy's STOP.
             let mut decide = probabilities;
             if let (true, Some(p)) = (from_head, p_reach) {
@@ -513,6 +513,7 @@ mod tests {
         let got = batch.step(&[frame(1), frame(2)])?;
         assert_eq!(got[1].action, Action::Stop);
         assert!(got[1].reach.is_some_and(|p| p > 0.0 && p < 1.0));
+        assert_eq!(got[0].reach, None, "image goals have no head here");
         let greedy = select_action(&got[0].probabilities, ActionSelection::Greedy, None, 0.0);
         assert_eq!(
             got[0].action.id() as usize,

@@ -40,7 +40,7 @@ pub struct AgentStep {
     /// The critic's value estimate.
     pub value: f32,
     /// The reach head's probability that a STOP here succeeds (computed when some goal of the
-    /// batch takes STOP from the head).
+    /// batch takes STOP from a head, for goals whose modality has one).
     pub reach: Option<f32>,
 }
 
