@@ -39,6 +39,9 @@ struct StepRecord {
     p_stop: f32,
     /// The reach head's probability (0 without a head).
     p_reach: f32,
+    /// The smaller of this step's and the previous step's head probability: a STOP rule that
+    /// needs the head sure on two views in a row.
+    p_reach_twice: f32,
 }
 
 fn main() -> Result<()> {
@@ -147,10 +150,12 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                 .zip(env.world())
                 .map(|(t, w)| t.reached(w, here))
                 .unwrap_or(false);
+            let before = trace[i].last().map_or(0.0, |s| s.p_reach);
             trace[i].push(StepRecord {
                 success: ok,
                 p_stop: probs[i][0],
                 p_reach: p_reach[i],
+                p_reach_twice: before.min(p_reach[i]),
             });
             let p: [f32; 4] = probs[i][..].try_into()?;
             let a = select_action(
@@ -213,6 +218,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
         &[
             ("policy p(STOP)", |s| s.p_stop),
             ("reach head", |s| s.p_reach),
+            ("reach head twice", |s| s.p_reach_twice),
         ]
     } else {
         &[("policy p(STOP)", |s| s.p_stop)]
