@@ -49,7 +49,7 @@ decoding:
     audio: null
     edgemap: 0.65
     image: 0.95
-    label: 0.95
+    label: 0.93
     sketch: 0.8
   stop_source: policy
   stop_source_by_modality:
@@ -57,6 +57,8 @@ decoding:
     image: reach_head
     label: reach_head
     sketch: reach_head
+  reach_steps_by_modality:
+    label: 2
 provenance:
   recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
   steps: 2260992

@@ -29,7 +29,7 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::encode_images;
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -158,6 +158,8 @@ pub struct EvalAgent<'a> {
     /// With a reach head, STOP comes from it: when its probability reaches `stop_threshold`
     /// (`DEFAULT_REACH_THRESHOLD` if none); the policy's STOP is never taken.
     pub reach: Option<ReachStop<'a>>,
+    /// On how many steps in a row the reach probability must reach the threshold.
+    pub reach_steps: u32,
 }
 
 /// The reach head and the image-goal encoder that embeds the view for it.
@@ -312,6 +314,7 @@ pub fn run_episodes(
         let mut prev = vec![0u32; n];
         let mut masks = vec![0f32; n];
         let mut done = vec![false; n];
+        let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -365,7 +368,10 @@ pub fn run_episodes(
                         .map(|(i, p)| {
                             let mut p: [f32; 4] = p[..].try_into().expect("four actions");
                             if let Some(r) = &reach {
-                                p[Action::Stop as usize] = r[i];
+                                let recent = &mut reach_recent[i];
+                                p[Action::Stop as usize] =
+                                    reach_in_a_row(r[i], recent, a.reach_steps);
+                                recent.push(r[i]);
                             }
                             let u = rng.random::<f32>();
                             Action::ALL[select_action(&p, selection, threshold, u)]
@@ -539,7 +545,7 @@ mod tests {
             difficulty: Some(Difficulty::Easy),
         };
         let eps = cell_episodes(&cell, &scenes, 0, 2, &worlds).unwrap();
-        let run = |threshold: f32| {
+        let run = |threshold: f32, reach_steps: u32| {
             let agent = EvalAgent {
                 observation: &model.observation.net,
                 policy: &model.policy.net,
@@ -550,6 +556,7 @@ mod tests {
                     head: &head.net,
                     view_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
                 }),
+                reach_steps,
             };
             run_episodes(
                 AgentKind::Zsel,
@@ -563,10 +570,12 @@ mod tests {
             )
             .unwrap()
         };
-        // Threshold 0: the head's first probability already reaches it.
-        assert!(run(0.0).iter().all(|m| m.steps == 1));
+        // Threshold 0: the head's first probability already reaches it; with three steps in a
+        // row, its third.
+        assert!(run(0.0, 1).iter().all(|m| m.steps == 1));
+        assert!(run(0.0, 3).iter().all(|m| m.steps == 3));
         // Threshold 1: a fresh head never gets there, and the policy's STOP is masked.
-        let full = run(1.0);
+        let full = run(1.0, 1);
         assert!(full.iter().zip(&eps).all(|(m, e)| m.steps == e.max_steps));
     }
 

@@ -808,6 +808,7 @@ impl EvalSetup {
                         StopSource::ReachHead => self.reach_stop(m),
                         StopSource::Policy => None,
                     },
+                    reach_steps: self.model.manifest.decoding.reach_steps_for(m),
                 },
             )
     }
@@ -875,15 +876,20 @@ pub fn describe_decoding(
     modalities: &[GoalModality],
     stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
     stop_source: &dyn Fn(GoalModality) -> StopSource,
+    reach_steps: &dyn Fn(GoalModality) -> u32,
 ) -> String {
     let mode = if sample { "sampled" } else { "greedy" };
     let thresholds: Vec<String> = modalities
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head",
+                "{} {} on the reach head{}",
                 m.name(),
-                stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD)
+                stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
+                match reach_steps(m) {
+                    1 => String::new(),
+                    n => format!(", {n} steps in a row"),
+                }
             )),
             StopSource::Policy => stop_threshold(m).map(|t| format!("{} {t}", m.name())),
         })
@@ -928,9 +934,13 @@ pub fn run_eval(
     let report = EvalReport {
         scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
-        decoding: describe_decoding(sample, &modalities, &threshold, &|m| {
-            setup.stop_source_for(m)
-        }),
+        decoding: describe_decoding(
+            sample,
+            &modalities,
+            &threshold,
+            &|m| setup.stop_source_for(m),
+            &|m| decoding.reach_steps_for(m),
+        ),
         rows,
     };
     let (md, json) = report.write(out)?;

@@ -2,7 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::select_action;
+use super::selection::{reach_in_a_row, select_action};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder};
@@ -21,7 +21,12 @@ struct Episode {
     hidden: Tensor,
     prev_action: Option<Action>,
     steps: u64,
+    /// The reach head's last probabilities, oldest first (a few, for `reach_steps`).
+    reach_recent: Vec<f32>,
 }
+
+/// How many reach probabilities an episode keeps.
+const REACH_HISTORY: usize = 8;
 
 /// N plug & play episodes sharing f_O, the goal encoders and π.
 pub struct BatchAgent {
@@ -34,8 +39,8 @@ pub struct BatchAgent {
     selection: ActionSelection,
     decoding: Decoding,
     /// `decoding` resolved per modality once, so a step does not parse the manifest's names:
-    /// the threshold and whether the reach head decides STOP.
-    stop_thresholds: HashMap<GoalModality, (Option<f32>, bool)>,
+    /// the threshold, whether the reach head decides STOP, and on how many steps in a row.
+    stop_thresholds: HashMap<GoalModality, (Option<f32>, bool, u32)>,
     rng: SplitMix64,
     device: Device,
 }
@@ -125,8 +130,12 @@ impl BatchAgent {
             .iter()
             .map(|&m| {
                 let entry = match decoding.stop_source_for(m) {
-                    StopSource::ReachHead => (Some(decoding.reach_threshold_for(m)), true),
-                    StopSource::Policy => (decoding.stop_threshold_for(m), false),
+                    StopSource::ReachHead => (
+                        Some(decoding.reach_threshold_for(m)),
+                        true,
+                        decoding.reach_steps_for(m),
+                    ),
+                    StopSource::Policy => (decoding.stop_threshold_for(m), false, 1),
                 };
                 (m, entry)
             })
@@ -260,6 +269,7 @@ impl BatchAgent {
             hidden,
             prev_action: None,
             steps: 0,
+            reach_recent: Vec::new(),
         });
         Ok(())
     }
@@ -326,7 +336,7 @@ impl BatchAgent {
         let any_from_head = episodes.iter().any(|e| {
             self.stop_thresholds
                 .get(&e.modality)
-                .is_some_and(|(_, from_head)| *from_head)
+                .is_some_and(|(_, from_head, _)| *from_head)
         });
         let reach: Option<Vec<Option<f32>>> = if any_from_head && !self.reach_heads.is_empty() {
             let image = self
@@ -353,16 +363,16 @@ impl BatchAgent {
                 ActionSelection::Greedy => 0.0,
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
-            let (threshold, from_head) = self
+            let (threshold, from_head, reach_steps) = self
                 .stop_thresholds
                 .get(&e.modality)
                 .copied()
-                .unwrap_or((None, false));
+                .unwrap_or((None, false, 1));
             let p_reach = reach.as_ref().and_then(|r| r[i]);
             // With the reach head deciding, its probability stands in for the policy's STOP.
             let mut decide = probabilities;
             if let (true, Some(p)) = (from_head, p_reach) {
-                decide[Action::Stop as usize] = p;
+                decide[Action::Stop as usize] = reach_in_a_row(p, &e.reach_recent, reach_steps);
             }
             let id = select_action(&decide, self.selection, threshold, u);
             let action = Action::from_id(id as u8).expect("the policy has one output per action");
@@ -378,6 +388,12 @@ impl BatchAgent {
             e.hidden = out.hidden.narrow(1, i, 1)?;
             e.prev_action = Some(s.action);
             e.steps += 1;
+            if let Some(p) = s.reach {
+                if e.reach_recent.len() == REACH_HISTORY {
+                    e.reach_recent.remove(0);
+                }
+                e.reach_recent.push(p);
+            }
         }
         Ok(steps)
     }
@@ -520,6 +536,15 @@ mod tests {
             greedy,
             "image goals keep the policy's STOP"
         );
+        // Two steps in a row: the first step of an episode never STOPs, the second does.
+        let mut twice = batch.decoding().clone();
+        twice.reach_steps_by_modality.insert("label".into(), 2);
+        batch.set_decoding(twice)?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        let first = batch.step(&[frame(3), frame(4)])?;
+        assert_ne!(first[1].action, Action::Stop);
+        let second = batch.step(&[frame(5), frame(6)])?;
+        assert_eq!(second[1].action, Action::Stop);
         // Image goals have no head here, so taking their STOP from one is refused.
         let mut all = batch.decoding().clone();
         all.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);

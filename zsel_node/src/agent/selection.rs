@@ -32,6 +32,19 @@ pub fn select_action(
     }
 }
 
+/// The reach probability a STOP decision sees when the head must be sure on `steps` views in a
+/// row: the smallest of this step's `p` and the last `steps − 1` of `recent` (oldest first);
+/// −∞, which no threshold reaches, until there are that many.
+pub fn reach_in_a_row(p: f32, recent: &[f32], steps: u32) -> f32 {
+    let need = steps.max(1) as usize - 1;
+    if recent.len() < need {
+        return f32::NEG_INFINITY;
+    }
+    recent[recent.len() - need..]
+        .iter()
+        .fold(p, |m, &q| m.min(q))
+}
+
 /// Index of the largest entry (ties → lowest index).
 pub fn argmax(p: &[f32]) -> usize {
     (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
@@ -57,6 +70,15 @@ pub fn sample(p: &[f32], u: f32) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reach_in_a_row_is_the_smallest_of_the_last_steps() {
+        assert_eq!(reach_in_a_row(0.9, &[], 1), 0.9);
+        assert_eq!(reach_in_a_row(0.9, &[], 2), f32::NEG_INFINITY);
+        assert_eq!(reach_in_a_row(0.9, &[0.2, 0.95], 2), 0.9);
+        assert_eq!(reach_in_a_row(0.99, &[0.2, 0.95], 3), 0.2);
+        assert_eq!(reach_in_a_row(0.99, &[0.2, 0.95], 2), 0.95);
+    }
 
     #[test]
     fn sample_and_argmax_follow_the_distribution() {

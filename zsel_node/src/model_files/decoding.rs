@@ -42,6 +42,11 @@ pub struct Decoding {
     /// image goals, whose embeddings are sharp, more than the distilled ones).
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub stop_source_by_modality: BTreeMap<String, StopSource>,
+    /// Modality name → on how many steps in a row its reach head must reach the threshold
+    /// before STOP (1 where none is set): one sure view of a look-alike is a common wrong STOP
+    /// for label goals, two in a row much rarer.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub reach_steps_by_modality: BTreeMap<String, u32>,
 }
 
 impl Decoding {
@@ -52,7 +57,16 @@ impl Decoding {
             stop_threshold_by_modality: BTreeMap::new(),
             stop_source: StopSource::Policy,
             stop_source_by_modality: BTreeMap::new(),
+            reach_steps_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// On how many steps in a row the reach head must reach the threshold for `modality`.
+    pub fn reach_steps_for(&self, modality: GoalModality) -> u32 {
+        self.reach_steps_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(1, |(_, n)| (*n).max(1))
     }
 
     /// The STOP threshold goals of `modality` are decoded with.
@@ -111,6 +125,13 @@ impl Decoding {
             GoalModality::parse(m)
                 .with_context(|| format!("decoding.stop_source_by_modality key {m:?}"))?;
         }
+        for (m, n) in &self.reach_steps_by_modality {
+            GoalModality::parse(m)
+                .with_context(|| format!("decoding.reach_steps_by_modality key {m:?}"))?;
+            if *n == 0 {
+                bail!("decoding.reach_steps_by_modality.{m} is 0; it counts steps, 1 or more")
+            }
+        }
         Ok(())
     }
 }
@@ -126,6 +147,17 @@ pub fn check_threshold(threshold: Option<f32>) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reach_steps_default_to_one_and_zero_is_refused() {
+        let d: Decoding = serde_yaml::from_str("reach_steps_by_modality:\n  label: 2\n").unwrap();
+        d.check().unwrap();
+        assert_eq!(d.reach_steps_for(GoalModality::Label), 2);
+        assert_eq!(d.reach_steps_for(GoalModality::Image), 1);
+        let zero: Decoding =
+            serde_yaml::from_str("reach_steps_by_modality:\n  label: 0\n").unwrap();
+        assert!(format!("{:#}", zero.check().unwrap_err()).contains("label"));
+    }
 
     #[test]
     fn a_modality_override_wins_over_the_default_and_null_turns_it_off() {
