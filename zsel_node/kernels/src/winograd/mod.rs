@@ -555,6 +555,7 @@ fn convolve_in_phases(
                 m0,
                 count,
                 cout_pad,
+                0,
                 mp.get(),
             )
         };
@@ -566,13 +567,14 @@ fn convolve_in_phases(
 }
 
 /// One row tile of the product GEMM of one ξ: rows `first + m0 ..` (of `rows` in all from
-/// `first`) of `V` times the ξ block `ub` of U, panel `p`, into the same rows of `M` at `m`.
+/// `first`) of `V` (`cin` wide) times the ξ block `ub` of U, panel `p`, into the same rows of
+/// `M` at `m` (`ld` wide, column 0 = output channel `c_lo`: a block of the output channels).
 ///
 /// # Safety
 /// The rows and panel columns must lie inside `v`, `ub` and the buffer behind `m`, and no one
 /// else may write them meanwhile.
 #[allow(clippy::too_many_arguments)]
-unsafe fn gemm_row_tile(
+pub(super) unsafe fn gemm_row_tile(
     v: &[f32],
     cin: usize,
     ub: &[f32],
@@ -580,7 +582,8 @@ unsafe fn gemm_row_tile(
     first: usize,
     m0: usize,
     rows: usize,
-    cout_pad: usize,
+    ld: usize,
+    c_lo: usize,
     m: *mut f32,
 ) {
     let mr = microkernel::row_tile_height(p.nv);
@@ -590,7 +593,7 @@ unsafe fn gemm_row_tile(
     for r in 0..mr {
         let row = first + m0 + r.min(n - 1);
         ar[r] = row * cin;
-        cr[r] = row * cout_pad + p.c0;
+        cr[r] = row * ld + p.c0 - c_lo;
     }
     let t = RowTile {
         a: v,
@@ -640,6 +643,7 @@ fn block_gemms(
                         m0,
                         rows,
                         cout_pad,
+                        0,
                         m.as_mut_ptr(),
                     )
                 };

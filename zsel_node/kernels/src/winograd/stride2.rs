@@ -13,11 +13,11 @@
 //! Cout values) was no faster.
 
 use super::avx512::{gather_taps, mask};
-use super::{block_tiles, enabled, Tiles, SCRATCH};
+use super::{block_tiles, enabled, gemm_row_tile, Tiles, SCRATCH};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, uninit_vec, SharedMut};
-use crate::microkernel::{self, RowTile, LANES};
+use crate::microkernel::{self, LANES};
 use std::arch::x86_64::*;
 
 /// One output-tile size of the stride-2 transforms: 1-D transforms over N = 2m + 1 values.
@@ -218,7 +218,20 @@ fn forward_with<T: S2Tile>(
                     for m0 in (0..rows).step_by(mr) {
                         // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
                         // above), panel p's columns inside the ld columns of m.
-                        unsafe { row_tile(v, cin, ub, *p, xi * tb + m0, rows - m0, m, ld, c_lo) };
+                        unsafe {
+                            gemm_row_tile(
+                                v,
+                                cin,
+                                ub,
+                                *p,
+                                xi * tb,
+                                m0,
+                                rows,
+                                ld,
+                                c_lo,
+                                m.as_mut_ptr(),
+                            )
+                        };
                     }
                 }
             }
@@ -303,7 +316,20 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
                     for m0 in (0..rows).step_by(mr) {
                         // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
                         // above), panel p's columns inside the ld columns of m.
-                        unsafe { row_tile(v, cout, ub, *p, xi * tb + m0, rows - m0, m, ld, c_lo) };
+                        unsafe {
+                            gemm_row_tile(
+                                v,
+                                cout,
+                                ub,
+                                *p,
+                                xi * tb,
+                                m0,
+                                rows,
+                                ld,
+                                c_lo,
+                                m.as_mut_ptr(),
+                            )
+                        };
                     }
                 }
             }
@@ -436,50 +462,6 @@ unsafe fn grad_output_tile(src: *const f32, stride: usize, c: usize, dst: &[*mut
             }
         }
     }
-}
-
-/// One row tile: rows `first ..` (at most `left`, up to the tile height) of the block's `V`
-/// (`cin` wide) times the ξ block `ub` of U, panel `p`, into the same rows of `m` (`ld` wide,
-/// column 0 = output channel `c_lo`).
-///
-/// # Safety
-/// The rows must lie inside `v` and `m`, and the panel's columns inside m's `ld`.
-#[allow(clippy::too_many_arguments)]
-unsafe fn row_tile(
-    v: &[f32],
-    cin: usize,
-    ub: &[f32],
-    p: Panel,
-    first: usize,
-    left: usize,
-    m: &mut [f32],
-    ld: usize,
-    c_lo: usize,
-) {
-    let mr = microkernel::row_tile_height(p.nv);
-    let nb = p.nv * LANES;
-    let n = mr.min(left);
-    let (mut ar, mut cr) = ([0usize; 12], [0usize; 12]);
-    for r in 0..mr {
-        let row = first + r.min(n - 1);
-        ar[r] = row * cin;
-        cr[r] = row * ld + p.c0 - c_lo;
-    }
-    debug_assert!(cr[n - 1] + nb <= m.len());
-    let t = RowTile {
-        a: v,
-        a_rows: &ar[..mr],
-        taps: &[0],
-        kc: cin,
-        b: &ub[p.off..p.off + cin * nb],
-        ldb: nb,
-        c_rows: &cr[..mr],
-        rows: n,
-        accumulate: false,
-        border: None,
-    };
-    // SAFETY: the caller's contract.
-    unsafe { microkernel::row_tile(&t, p.nv, m.as_mut_ptr()) };
 }
 
 /// Packs `U[ξ] = G w[co, ci] Gᵀ [ξ]` as N² B operands (rows ci, columns co, panels of
