@@ -16,7 +16,7 @@ use candle_core::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use zsel_msgs::Action;
-use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::Env;
 use zsel_sim_bridge::nav::NavConfig;
@@ -39,8 +39,8 @@ struct StepRecord {
     p_stop: f32,
     /// The reach head's probability (0 without a head).
     p_reach: f32,
-    /// The smaller of this step's and the previous step's head probability: a STOP rule that
-    /// needs the head sure on two views in a row.
+    /// The head probability a STOP sees when the decoding asks for two steps in a row
+    /// (`reach_steps_by_modality: 2`).
     p_reach_twice: f32,
 }
 
@@ -150,12 +150,12 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                 .zip(env.world())
                 .map(|(t, w)| t.reached(w, here))
                 .unwrap_or(false);
-            let before = trace[i].last().map_or(0.0, |s| s.p_reach);
+            let before: Vec<f32> = trace[i].last().map(|s| s.p_reach).into_iter().collect();
             trace[i].push(StepRecord {
                 success: ok,
                 p_stop: probs[i][0],
                 p_reach: p_reach[i],
-                p_reach_twice: before.min(p_reach[i]),
+                p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
             });
             let p: [f32; 4] = probs[i][..].try_into()?;
             let a = select_action(
