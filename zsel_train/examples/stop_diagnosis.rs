@@ -5,26 +5,27 @@
 //! place (the navigation ceiling) and, per threshold, the success that "STOP at the first step
 //! whose probability reaches t" would have had on these paths, for the policy and the head.
 //!
-//! `cargo run --release -p zsel_train --example stop_diagnosis -- MODEL_DIR [EPISODES] [TASK]`
-//! (TASK: imagenav (default, medium), objectnav, roomnav)
+//! With SCAN_EVERY, it also renders a look-around (the eleven other 30° headings) at every
+//! SCAN_EVERY-th step and prints "STOP at the first step where the head, or a look-around's
+//! best heading, reaches t", with the turns counted against the step limit.
+//!
+//! `cargo run --release -p zsel_train --example stop_diagnosis -- MODEL_DIR [EPISODES] [CELL|all]
+//! [SCAN_EVERY]` (CELL e.g. imagenav/image/medium, the default; objectnav/label; roomnav/label)
 
 use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
-use zsel_msgs::Action;
-use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
-use zsel_node::nn::categorical::probabilities;
-use zsel_sim_bridge::env::Env;
+use rayon::prelude::*;
+use zsel_node::agent::reach_in_a_row;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
 use zsel_train::embed::encode_images;
-use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, to_node_goal, EvalCell};
+use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, EvalCell, ReachStop};
+use zsel_train::masked_walk::{walk_masked, WalkStep};
 use zsel_train::pipeline::EvalSetup;
 
 /// Which probability of a step a threshold applies to.
@@ -42,18 +43,27 @@ struct StepRecord {
     /// The head probability a STOP sees when the decoding asks for two steps in a row
     /// (`reach_steps_by_modality: 2`).
     p_reach_twice: f32,
+    /// At a look-around step: the head's highest probability over the twelve 30° headings at
+    /// this position.
+    p_scan: Option<f32>,
 }
+
+/// New headings a look-around sees (30° apart, beyond the current one).
+const SCAN_TURNS: usize = 11;
+/// Steps a look-around costs: a full circle of 30° turns, back to where it began.
+const SCAN_STEPS: usize = 12;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let dir = args
         .get(1)
-        .context("usage: stop_diagnosis MODEL_DIR [EPISODES] [CELL|all]")?;
+        .context("usage: stop_diagnosis MODEL_DIR [EPISODES] [CELL|all] [SCAN_EVERY]")?;
     let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(30);
     let wanted = args
         .get(3)
         .map(String::as_str)
         .unwrap_or("imagenav/image/medium");
+    let scan_every: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(0);
     let scenes = SceneArgs {
         split: "val".into(),
         scene_seeds: None,
@@ -69,7 +79,7 @@ fn main() -> Result<()> {
         anyhow::bail!("CELL must be all or one of {names:?}, got {wanted:?}");
     }
     for cell in &cells {
-        diagnose(&setup, cell, count)?;
+        diagnose(&setup, cell, count, scan_every)?;
     }
     Ok(())
 }
@@ -83,100 +93,49 @@ fn cell_name(c: &EvalCell) -> String {
 }
 
 /// One cell's STOP-masked paths and the threshold tables.
-fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
+fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize) -> Result<()> {
     let cell = *cell;
     let agent = setup
         .agent_for(cell.modality, true, &|_| None)
         .context("model has no encoder for the modality")?;
-    let res = setup.resolution();
     let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
     let episodes = cell_episodes(&cell, &setup.scenes, 0, count, &worlds)?;
-    let config = eval_env_config(&cell, res);
-    let dev = Device::Cpu;
-    let len = res * res * 3;
+    let config = eval_env_config(&cell, setup.resolution());
     let n = episodes.len();
-    let mut envs: Vec<Env> = (0..n)
-        .map(|i| Env::new(config, worlds.clone(), 77 + i as u64))
-        .collect::<Result<_>>()?;
-    let mut obs = vec![0u8; n * len];
-    let mut goals = Vec::new();
-    for (i, (env, ep)) in envs.iter_mut().zip(&episodes).enumerate() {
-        let g = env.reset(
-            ep,
-            FrameMut {
-                rgb: &mut obs[i * len..(i + 1) * len],
-                depth: None,
-                semantic: None,
-            },
-        )?;
-        goals.push(agent.goal_encoder.prepare(&to_node_goal(&g)?)?);
-    }
-    let goal_emb = agent.goal_encoder.forward(&Tensor::stack(&goals, 0)?)?;
-    let mut hidden = agent.policy.zero_state(n, &dev)?;
-    let mut rng = StdRng::seed_from_u64(5);
-    let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
     let mut trace: Vec<Vec<StepRecord>> = vec![Vec::new(); n];
     let reach = setup.reach_stop(cell.modality);
-    let mut done = vec![false; n];
-    while done.iter().any(|d| !d) {
-        let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;
-        let e = agent.observation.embedding_size();
-        let out = agent.policy.forward_step(
-            &Tensor::from_vec(o, (n, e), &dev)?,
-            &goal_emb,
-            &Tensor::from_slice(&prev, n, &dev)?,
-            &Tensor::from_slice(&masks, n, &dev)?,
-            &hidden,
-        )?;
-        hidden = out.hidden.detach();
-        let probs: Vec<Vec<f32>> = probabilities(&out.logits)?.to_vec2()?;
-        let p_reach: Vec<f32> = match reach {
-            Some(r) => {
-                let v = encode_images(&|x| r.view_encoder.forward(x), &obs, n, res, 32, &dev)?;
-                r.head
-                    .probabilities(&Tensor::from_vec(v, (n, e), &dev)?, &goal_emb)?
-                    .to_vec1()?
+    walk_masked(
+        &agent,
+        reach.map(|r| r.view_encoder),
+        &episodes,
+        config,
+        worlds,
+        77,
+        5,
+        &mut |w| {
+            let p_reach: Vec<f32> = match (reach, w.views) {
+                (Some(r), Some(v)) => r.head.probabilities(v, w.goals)?.to_vec1()?,
+                _ => vec![0.0; n],
+            };
+            let p_scan: Vec<Option<f32>> = match (reach, w.views) {
+                (Some(r), Some(_)) if scan_every > 0 && w.step % scan_every == 0 => {
+                    look_around(&r, w, &p_reach)?
+                }
+                _ => vec![None; n],
+            };
+            for i in (0..n).filter(|&i| w.live[i]) {
+                let before: Vec<f32> = trace[i].last().map(|s| s.p_reach).into_iter().collect();
+                trace[i].push(StepRecord {
+                    success: w.success[i],
+                    p_stop: w.probs[i][0],
+                    p_reach: p_reach[i],
+                    p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
+                    p_scan: p_scan[i],
+                });
             }
-            None => vec![0.0; n],
-        };
-        for i in 0..n {
-            if done[i] {
-                continue;
-            }
-            let env = &mut envs[i];
-            let here = env.pose().context("pose")?.position;
-            let ok = env
-                .target()
-                .zip(env.world())
-                .map(|(t, w)| t.reached(w, here))
-                .unwrap_or(false);
-            let before: Vec<f32> = trace[i].last().map(|s| s.p_reach).into_iter().collect();
-            trace[i].push(StepRecord {
-                success: ok,
-                p_stop: probs[i][0],
-                p_reach: p_reach[i],
-                p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
-            });
-            let p: [f32; 4] = probs[i][..].try_into()?;
-            let a = select_action(
-                &p,
-                ActionSelection::Sample { seed: 0 },
-                Some(2.0),
-                rng.random(),
-            );
-            prev[i] = a as u32;
-            let info = env.step(
-                Action::ALL[a],
-                FrameMut {
-                    rgb: &mut obs[i * len..(i + 1) * len],
-                    depth: None,
-                    semantic: None,
-                },
-            )?;
-            done[i] = info.done;
-        }
-        masks = vec![1.0; n];
-    }
+            Ok(())
+        },
+    )?;
     let reached: Vec<Option<usize>> = trace
         .iter()
         .map(|t| t.iter().position(|s| s.success))
@@ -254,5 +213,121 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
             100.0 * best.0 as f64 / n as f64
         );
     }
+    if scan_every > 0 && reach.is_some() {
+        for every in [scan_every, 2 * scan_every, 4 * scan_every] {
+            scan_table(&cell, &trace, every, scan_every);
+        }
+    }
     Ok(())
+}
+
+/// The head's highest probability over the twelve headings at each live row's position: the
+/// current view's `p_reach` and eleven more rendered 30° apart.
+fn look_around(
+    reach: &ReachStop<'_>,
+    w: &WalkStep<'_>,
+    p_reach: &[f32],
+) -> Result<Vec<Option<f32>>> {
+    let rows: Vec<usize> = (0..w.live.len()).filter(|&i| w.live[i]).collect();
+    let Some(first) = rows.first() else {
+        return Ok(vec![None; w.live.len()]);
+    };
+    let cam = w.envs[*first].camera();
+    let len = cam.width() * cam.height() * 3;
+    let mut pixels = vec![0u8; rows.len() * SCAN_TURNS * len];
+    pixels
+        .par_chunks_mut(len)
+        .enumerate()
+        .try_for_each(|(k, rgb)| -> Result<()> {
+            let env = &w.envs[rows[k / SCAN_TURNS]];
+            let mut pose = env.pose().context("pose")?;
+            pose.heading += (k % SCAN_TURNS + 1) as f32 * 30f32.to_radians();
+            let world = env.world().context("world")?;
+            world
+                .renderer
+                .render(
+                    cam,
+                    &pose,
+                    FrameMut {
+                        rgb,
+                        depth: None,
+                        semantic: None,
+                    },
+                )
+                .map_err(|e| anyhow::anyhow!("look-around render: {e}"))
+        })?;
+    let dev = Device::Cpu;
+    let count = rows.len() * SCAN_TURNS;
+    let v = encode_images(
+        &|x| reach.view_encoder.forward(x),
+        &pixels,
+        count,
+        cam.width(),
+        64,
+        &dev,
+    )?;
+    let e = v.len() / count;
+    let idx: Vec<u32> = rows
+        .iter()
+        .flat_map(|&i| std::iter::repeat_n(i as u32, SCAN_TURNS))
+        .collect();
+    let goals = w
+        .goals
+        .index_select(&Tensor::from_vec(idx, count, &dev)?, 0)?;
+    let p: Vec<f32> = reach
+        .head
+        .probabilities(&Tensor::from_vec(v, (count, e), &dev)?, &goals)?
+        .to_vec1()?;
+    let mut out = vec![None; w.live.len()];
+    for (k, &i) in rows.iter().enumerate() {
+        let turns = &p[k * SCAN_TURNS..(k + 1) * SCAN_TURNS];
+        out[i] = Some(turns.iter().copied().fold(p_reach[i], f32::max));
+    }
+    Ok(out)
+}
+
+/// "STOP at the first step whose head probability reaches t, looking around every `every`
+/// steps": success per threshold, with the look-arounds' turns counted against the episode's
+/// step limit (the recorded path's length).
+fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded_every: usize) {
+    let n = trace.len();
+    let mut best = (0usize, f32::NAN);
+    for t in [0.8f32, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99] {
+        let (mut success, mut early) = (0, 0);
+        for tr in trace {
+            let mut spent = 0;
+            for (step, s) in tr.iter().enumerate() {
+                if spent >= tr.len() {
+                    break;
+                }
+                let scan = (step % every == 0 && step % recorded_every == 0)
+                    .then_some(s.p_scan)
+                    .flatten();
+                let p = scan.unwrap_or(s.p_reach);
+                if p >= t {
+                    match s.success {
+                        true => success += 1,
+                        false => early += 1,
+                    }
+                    break;
+                }
+                spent += 1 + if scan.is_some() { SCAN_STEPS } else { 0 };
+            }
+        }
+        println!(
+            "look around every {every} threshold {t}: success {:.1} %, wrong STOP {:.1} %, never {:.1} %",
+            100.0 * success as f64 / n as f64,
+            100.0 * early as f64 / n as f64,
+            100.0 * (n - success - early) as f64 / n as f64
+        );
+        if success > best.0 {
+            best = (success, t);
+        }
+    }
+    println!(
+        "BEST {} look around every {every}: threshold {} success {:.1} %",
+        cell_name(cell),
+        best.1,
+        100.0 * best.0 as f64 / n as f64
+    );
 }

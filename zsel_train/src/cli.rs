@@ -160,6 +160,17 @@ pub enum Command {
         /// Seed of poses, initialisation and order.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Image heads only: also walk this many ImageNav episodes in the training houses with
+        /// the frozen agent (STOP masked) and add the views along its paths as pairs, positive
+        /// where a STOP succeeds (the head's hard negatives come from there). 0: none.
+        #[arg(long, default_value_t = 0)]
+        path_episodes: usize,
+        /// Each such path is cut after this many steps.
+        #[arg(long, default_value_t = 500)]
+        path_max_steps: u32,
+        /// Every N-th step of a path becomes a pair.
+        #[arg(long, default_value_t = 4)]
+        path_stride: usize,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

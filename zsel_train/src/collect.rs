@@ -139,7 +139,13 @@ pub struct Collector<E: TrainEnvs> {
     pub window: EpisodeWindow,
     /// Env steps taken by this collector.
     pub env_steps: u64,
+    /// Sampling never picks STOP (`mask_stop`).
+    stop_masked: bool,
 }
+
+/// The logit STOP gets where it is masked: no sample picks it, and log-softmax and entropy stay
+/// finite (−∞ would give NaN in p·log p).
+pub const MASKED_LOGIT: f32 = -1.0e4;
 
 /// Index of the largest value.
 pub fn argmax(v: &[f32]) -> usize {
@@ -206,7 +212,15 @@ impl<E: TrainEnvs> Collector<E> {
             dims: (n, embedding, layers, hidden),
             window: EpisodeWindow::new(window),
             env_steps: 0,
+            stop_masked: false,
         })
+    }
+
+    /// Never samples STOP (its logit is set to [`MASKED_LOGIT`] before sampling, so the stored
+    /// log-probabilities are those of the masked distribution the update must use too).
+    pub fn mask_stop(mut self, on: bool) -> Self {
+        self.stop_masked = on;
+        self
     }
 
     /// Puts the current per-env state into `storage` as its first row.
@@ -250,7 +264,12 @@ impl<E: TrainEnvs> Collector<E> {
         let mut timing = CollectTiming::default();
         for _ in storage.step()..storage.shape().num_steps {
             let t0 = Instant::now();
-            let (logits, values, hidden_after) = self.policy_step(policy)?;
+            let (mut logits, values, hidden_after) = self.policy_step(policy)?;
+            if self.stop_masked {
+                for l in &mut logits {
+                    l[STOP] = MASKED_LOGIT;
+                }
+            }
             timing.policy_s += t0.elapsed().as_secs_f64();
 
             let t1 = Instant::now();

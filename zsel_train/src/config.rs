@@ -159,6 +159,12 @@ pub struct PpoConfig {
     pub reward_window: usize,
     /// Seconds between checkpoints.
     pub checkpoint_every_s: f64,
+    /// Leave STOP to the reach head: the policy's STOP is masked out (in the rollouts and the
+    /// update), and the environment ends an episode for the agent, as a STOP, once it stands
+    /// within the success distance facing the goal view (where the image reach head fires).
+    /// The policy then learns the walking only.
+    #[serde(default)]
+    pub stop_from_reach: bool,
 }
 
 /// Stage 4: goal-encoder distillation.

@@ -80,6 +80,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             epochs,
             lr,
             seed,
+            path_episodes,
+            path_max_steps,
+            path_stride,
         } => train_reach::run_train_reach_head(
             &model,
             &train_reach::ReachTraining {
@@ -90,6 +93,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 lr,
                 batch: 512,
                 seed,
+                paths: (path_episodes > 0).then_some(zsel_train::path_reach_pairs::PathMining {
+                    episodes: path_episodes,
+                    max_steps: path_max_steps,
+                    stride: path_stride,
+                    batch: 128,
+                }),
             },
             kernels,
         ),

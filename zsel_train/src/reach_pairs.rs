@@ -79,6 +79,23 @@ impl ReachPairs {
         Ok(())
     }
 
+    /// Appends `other`'s goals and views (same embedding size).
+    pub fn append(&mut self, other: ReachPairs) -> Result<()> {
+        if other.embedding_size != self.embedding_size {
+            bail!(
+                "reach pairs of embedding size {} cannot join pairs of size {}",
+                other.embedding_size,
+                self.embedding_size
+            );
+        }
+        let base = (self.goals.len() / self.embedding_size) as u32;
+        self.goals.extend(other.goals);
+        self.views.extend(other.views);
+        self.goal_of.extend(other.goal_of.iter().map(|g| base + g));
+        self.labels.extend(other.labels);
+        Ok(())
+    }
+
     /// Number of views.
     pub fn len(&self) -> usize {
         self.labels.len()

@@ -21,6 +21,10 @@ use crate::envs::{EpisodeEnd, StepResult, TrainEnvs};
 /// Within this angle (degrees) of the goal view the oracle label is STOP rather than a turn.
 pub const ORACLE_VIEW_TOLERANCE_DEG: f32 = 15.0;
 
+/// With `stop_on_view`, the environment STOPs for the agent within this angle (degrees) of the
+/// goal view (the image reach head's positives lie within it).
+pub const VIEW_STOP_TOLERANCE_DEG: f32 = crate::reach_pairs::POSITIVE_HEADING_DEG;
+
 struct Slot {
     env: Env,
     rng: SimRng,
@@ -35,6 +39,7 @@ pub struct SimTrainEnvs {
     obs: Vec<u8>,
     goals: Vec<u8>,
     generator: GeneratorConfig,
+    stop_on_view: bool,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -145,6 +150,7 @@ impl SimTrainEnvs {
             obs: vec![0; n * len],
             goals: vec![0; n * len],
             generator: GeneratorConfig::default(),
+            stop_on_view: false,
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -155,6 +161,37 @@ impl SimTrainEnvs {
             .collect::<Result<Vec<()>>>()?;
         Ok(envs)
     }
+}
+
+impl SimTrainEnvs {
+    /// Ends an episode with a STOP on the agent's behalf as soon as it stands where a STOP
+    /// succeeds and faces the goal view within [`VIEW_STOP_TOLERANCE_DEG`] (for a policy whose
+    /// STOP a reach head takes over); the STOP's reward is added to the step's.
+    pub fn stop_on_view(mut self, on: bool) -> Self {
+        self.stop_on_view = on;
+        self
+    }
+}
+
+/// A frame that renders RGB only.
+fn rgb_only(rgb: &mut [u8]) -> FrameMut<'_> {
+    FrameMut {
+        rgb,
+        depth: None,
+        semantic: None,
+    }
+}
+
+/// Whether `env`'s agent stands where a STOP succeeds, facing the goal view within
+/// [`VIEW_STOP_TOLERANCE_DEG`].
+pub fn at_goal_view(env: &Env) -> bool {
+    let (Some(pose), Some(target), Some(world)) = (env.pose(), env.target(), env.world()) else {
+        return false;
+    };
+    let facing = env
+        .goal_heading()
+        .is_none_or(|g| wrap_angle(g - pose.heading).abs() <= VIEW_STOP_TOLERANCE_DEG.to_radians());
+    facing && target.reached(world, pose.position)
 }
 
 impl TrainEnvs for SimTrainEnvs {
@@ -192,20 +229,19 @@ impl TrainEnvs for SimTrainEnvs {
         }
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
+        let stop_on_view = self.stop_on_view;
         self.slots
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(len))
             .zip(self.goals.par_chunks_mut(len))
             .zip(actions.par_iter())
             .map(|(((slot, o), g), a)| {
-                let info = slot.env.step(
-                    *a,
-                    FrameMut {
-                        rgb: o,
-                        depth: None,
-                        semantic: None,
-                    },
-                )?;
+                let mut info = slot.env.step(*a, rgb_only(o))?;
+                if stop_on_view && !info.done && at_goal_view(&slot.env) {
+                    let reward = info.reward;
+                    info = slot.env.step(Action::Stop, rgb_only(o))?;
+                    info.reward += reward;
+                }
                 let mut end = None;
                 if info.done {
                     if let Some(m) = slot.env.result() {
@@ -253,5 +289,41 @@ mod tests {
         let success = ends.iter().filter(|e| e.success).count();
         assert_eq!(success, ends.len(), "{ends:?}");
         assert!(SimTrainEnvs::new(1, vec![scene_seeds(SceneSplit::Test).start], 32, 1).is_err());
+    }
+
+    #[test]
+    fn stop_on_view_ends_episodes_where_the_goal_view_is_faced() {
+        // The oracle walks to the goal and turns to face it; with stop_on_view the environment
+        // ends the episode as a success before the oracle's own STOP, facing the goal view.
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let mut envs = SimTrainEnvs::new(3, houses, 32, 4)
+            .unwrap()
+            .stop_on_view(true);
+        let mut ends = Vec::new();
+        for _ in 0..400 {
+            let a: Vec<Action> = envs
+                .oracle_actions()
+                .unwrap()
+                .into_iter()
+                .map(|a| {
+                    if a == Action::Stop {
+                        Action::TurnLeft
+                    } else {
+                        a
+                    }
+                })
+                .collect();
+            for r in envs.step(&a).unwrap() {
+                if r.done {
+                    assert!(r.reward > 0.0, "the success bonus is paid: {}", r.reward);
+                }
+                ends.extend(r.end);
+            }
+            if ends.len() >= 6 {
+                break;
+            }
+        }
+        assert!(ends.len() >= 6, "{} episodes ended", ends.len());
+        assert!(ends.iter().all(|e| e.success), "{ends:?}");
     }
 }

@@ -129,7 +129,8 @@ pub fn train_ppo<E: TrainEnvs>(
         pc.hidden_size,
         seed ^ state.update,
         cfg.reward_window,
-    )?;
+    )?
+    .mask_stop(cfg.stop_from_reach);
     let shape = RolloutShape {
         num_steps: cfg.num_steps,
         num_envs: n,
@@ -150,6 +151,7 @@ pub fn train_ppo<E: TrainEnvs>(
         ppo_epoch: cfg.ppo_epoch,
         num_mini_batch: cfg.num_mini_batch,
         max_grad_norm: cfg.max_grad_norm,
+        stop_masked: cfg.stop_from_reach,
     };
     let mut rng = StdRng::seed_from_u64(seed.wrapping_mul(31).wrapping_add(state.update));
     let mut timer = CheckpointTimer::new(cfg.checkpoint_every_s);
@@ -241,6 +243,7 @@ mod tests {
             total_env_steps: total,
             reward_window: 10,
             checkpoint_every_s: 3600.0,
+            stop_from_reach: false,
         }
     }
 

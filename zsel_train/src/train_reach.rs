@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::rngs::StdRng;
@@ -21,6 +21,7 @@ use zsel_sim_bridge::goal::SketchBank;
 
 use crate::category_reach_pairs::category_reach_pairs;
 use crate::config::SceneSet as SceneSetConfig;
+use crate::path_reach_pairs::{path_reach_pairs, PathMining};
 use crate::pipeline::{log, train_houses};
 use crate::pretrain::bce_with_logits;
 use crate::reach_pairs::{reach_pairs, ReachPairs};
@@ -56,6 +57,8 @@ pub struct ReachTraining {
     pub batch: usize,
     /// Seed of poses, initialisation and order.
     pub seed: u64,
+    /// Image heads: pairs also from the frozen agent's STOP-masked ImageNav paths.
+    pub paths: Option<PathMining>,
 }
 
 /// Loss and accuracy on pairs.
@@ -79,6 +82,10 @@ struct ReachReport {
     held_out_pairs: usize,
     epoch_loss: Vec<f64>,
     held_out: ReachScore,
+    /// On path pairs walked in the held-out houses (with `paths`; `held_out` is rendered
+    /// pairs only).
+    held_out_paths: Option<ReachScore>,
+    train_path_pairs: usize,
     data_seconds: f64,
     train_seconds: f64,
 }
@@ -225,8 +232,23 @@ pub fn run_train_reach_head(
             ),
         }
     };
-    let train = make(train_seeds, 0)?;
+    let mut train = make(train_seeds, 0)?;
     let held_out = make(held_seeds, 0x5eed)?;
+    let (mut train_path_pairs, mut held_paths) = (0, None);
+    if let Some(mining) = &settings.paths {
+        if modality != GoalModality::Image {
+            bail!("path pairs are walked with image goals (the source task), not {modality} goals");
+        }
+        let on_train = path_reach_pairs(&model, train_seeds, mining, settings.seed)?;
+        let held_mining = PathMining {
+            episodes: (mining.episodes / 20).max(1),
+            ..*mining
+        };
+        let on_held = path_reach_pairs(&model, held_seeds, &held_mining, settings.seed ^ 0x5eed)?;
+        train_path_pairs = on_train.len();
+        train.append(on_train)?;
+        held_paths = Some(on_held);
+    }
     let data_seconds = t0.elapsed().as_secs_f64();
     log(&format!(
         "reach head: {} training pairs from {} houses, {} held out from {}, in {data_seconds:.0} s",
@@ -238,6 +260,14 @@ pub fn run_train_reach_head(
     let t1 = Instant::now();
     let (part, epoch_loss) = fit(&model, &train, settings, &dev)?;
     let train_seconds = t1.elapsed().as_secs_f64();
+    let held_paths_score = match &held_paths {
+        Some(p) => {
+            let s = score(&part.net, p, &dev)?;
+            log(&format!("reach head on held-out houses' paths: {s:?}"));
+            Some(s)
+        }
+        None => None,
+    };
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
     let mut manifest = Manifest::read(model_dir)?;
@@ -258,6 +288,8 @@ pub fn run_train_reach_head(
         held_out_pairs: held_out.len(),
         epoch_loss,
         held_out: held_score,
+        held_out_paths: held_paths_score,
+        train_path_pairs,
         data_seconds,
         train_seconds,
     };
@@ -306,6 +338,7 @@ mod tests {
             lr: 3e-3,
             batch: 32,
             seed: 4,
+            paths: None,
         };
         let fresh = build_reach_head(&model.manifest, 9, &dev).unwrap();
         let before = score(&fresh.net, &pairs, &dev).unwrap();

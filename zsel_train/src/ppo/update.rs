@@ -7,9 +7,12 @@ use candle_core::{Device, Tensor};
 use rand::Rng;
 use zsel_node::nn::Policy;
 
+use crate::collect::MASKED_LOGIT;
 use crate::optim::{clip_grad_norm, Adam};
 use crate::ppo::loss::{ppo_loss, PpoBatch, PpoCoefficients};
 use crate::rollout::{RecurrentMinibatch, RolloutStorage};
+
+const STOP: usize = zsel_msgs::Action::Stop as usize;
 
 /// Settings of an update.
 #[derive(Clone, Copy, Debug)]
@@ -22,6 +25,8 @@ pub struct UpdateSettings {
     pub num_mini_batch: usize,
     /// Gradient-norm clip.
     pub max_grad_norm: f32,
+    /// STOP was masked in the rollouts (`Collector::mask_stop`): mask it here too.
+    pub stop_masked: bool,
 }
 
 /// Means over the minibatches of an update.
@@ -59,6 +64,19 @@ pub fn minibatch_inputs(
     ])
 }
 
+/// `logits` `[B, A]` with STOP's column replaced by [`MASKED_LOGIT`] (no gradient reaches it).
+pub fn mask_stop_logits(logits: &Tensor) -> Result<Tensor> {
+    let (b, a) = logits.dims2()?;
+    let keep: Vec<f32> = (0..a).map(|i| if i == STOP { 0.0 } else { 1.0 }).collect();
+    let fill: Vec<f32> = (0..a)
+        .map(|i| if i == STOP { MASKED_LOGIT } else { 0.0 })
+        .collect();
+    let dev = logits.device();
+    let keep = Tensor::from_vec(keep, (1, a), dev)?.broadcast_as((b, a))?;
+    let fill = Tensor::from_vec(fill, (1, a), dev)?.broadcast_as((b, a))?;
+    Ok((logits.mul(&keep)? + fill)?)
+}
+
 /// Runs the update on a full rollout whose returns are computed.
 pub fn ppo_update(
     policy: &Policy,
@@ -78,7 +96,10 @@ pub fn ppo_update(
                 minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
             let out = policy.forward_sequence(&obs, &goal, &prev, &masks, &h0)?;
             let b = mb.num_steps * mb.num_envs;
-            let logits = out.logits.reshape((b, ()))?;
+            let mut logits = out.logits.reshape((b, ()))?;
+            if s.stop_masked {
+                logits = mask_stop_logits(&logits)?;
+            }
             let values = out.values.reshape(b)?;
             let loss = ppo_loss(
                 &PpoBatch {
@@ -162,6 +183,7 @@ mod tests {
             ppo_epoch: 4,
             num_mini_batch: 2,
             max_grad_norm: 0.5,
+            stop_masked: false,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         let mut first = None;
@@ -184,5 +206,85 @@ mod tests {
             first < 0.45 && last > 0.7,
             "mean step reward {first} -> {last}"
         );
+    }
+
+    #[test]
+    fn masked_stop_gets_no_probability_and_no_gradient() {
+        let v = candle_core::Var::from_vec(
+            vec![3.0f32, 0.0, 1.0, -1.0, 9.0, 2.0, 0.5, 0.0],
+            (2, 4),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let masked = mask_stop_logits(v.as_tensor()).unwrap();
+        let p: Vec<Vec<f32>> = candle_nn::ops::softmax(&masked, 1)
+            .unwrap()
+            .to_vec2()
+            .unwrap();
+        for row in &p {
+            assert_eq!(row[STOP], 0.0);
+            assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        }
+        // The other actions keep their relative odds: 0 and 1 differ by one nat in row 0.
+        assert!((p[0][2] / p[0][1] - 1f32.exp()).abs() < 1e-3);
+        let (lp, ent) = crate::ppo::loss::action_log_probs_and_entropy(
+            &masked,
+            &Tensor::new(&[1u32, 3], &Device::Cpu).unwrap(),
+        )
+        .unwrap();
+        assert!(ent.to_scalar::<f32>().unwrap().is_finite());
+        let g = lp.sum_all().unwrap().backward().unwrap();
+        let g: Vec<Vec<f32>> = g.get(v.as_tensor()).unwrap().to_vec2().unwrap();
+        assert_eq!((g[0][STOP], g[1][STOP]), (0.0, 0.0));
+        assert!(g[0][1] != 0.0);
+    }
+
+    #[test]
+    fn a_stop_masked_collector_never_stops_and_its_update_runs() {
+        let (enc, policy, vars) = tiny_nets();
+        let f = |x: &Tensor| enc.forward(x);
+        let frozen = FrozenEncoders {
+            observation: &f,
+            goal: &f,
+        };
+        let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 9), &frozen, 16, 2, 16, 2, 16)
+            .unwrap()
+            .mask_stop(true);
+        let shape = RolloutShape {
+            num_steps: 16,
+            num_envs: 4,
+            obs_dim: 16,
+            goal_dim: 16,
+            hidden_layers: 2,
+            hidden_size: 16,
+        };
+        let mut st = RolloutStorage::new(shape).unwrap();
+        col.start(&mut st).unwrap();
+        col.collect(&mut st, &policy, &frozen, Acting::Sample)
+            .unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let batches = st.recurrent_minibatches(1, &mut rng).unwrap();
+        let actions: Vec<u32> = batches.iter().flat_map(|b| b.actions.clone()).collect();
+        assert_eq!(actions.len(), 16 * 4);
+        assert!(actions.iter().all(|a| *a != STOP as u32), "{actions:?}");
+        st.compute_returns(&[0.0; 4], 0.99, 0.95).unwrap();
+        let mut opt = Adam::new(named_vars(&vars), AdamConfig::default()).unwrap();
+        let settings = UpdateSettings {
+            coefficients: PpoCoefficients {
+                clip: 0.2,
+                value_loss_coef: 0.5,
+                entropy_coef: 0.01,
+                clipped_value_loss: true,
+            },
+            ppo_epoch: 1,
+            num_mini_batch: 2,
+            max_grad_norm: 0.5,
+            stop_masked: true,
+        };
+        let stats = ppo_update(&policy, &mut opt, &st, &settings, &mut rng).unwrap();
+        // The stored log-probabilities are the masked distribution's: before any change the
+        // ratio is 1, so the first minibatch's KL estimate is ~0 (unmasked it would not be).
+        assert!(stats.approx_kl.abs() < 0.05, "{stats:?}");
+        assert!(stats.entropy.is_finite());
     }
 }

@@ -1,0 +1,171 @@
+//! The policy's STOP-masked paths: the frozen agent walks episodes with STOP never taken
+//! (actions sampled from the other three) until the step limit, and a visitor sees every step —
+//! whether a STOP there would succeed, the policy's action probabilities and, on request, the
+//! view embedded by f_G^I. These are the paths the agent walks while a reach head decides STOP,
+//! so they serve both to diagnose STOP rules and to mine the head's hard negatives.
+
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use zsel_msgs::Action;
+use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::goal::GoalEncoder;
+use zsel_node::nn::categorical::probabilities;
+use zsel_sim_bridge::env::{Env, EnvConfig};
+use zsel_sim_bridge::render::FrameMut;
+use zsel_sim_bridge::task::{Episode, WorldCache};
+
+use crate::embed::encode_images;
+use crate::eval::{to_node_goal, EvalAgent};
+
+/// A threshold no probability reaches: STOP is never selected.
+const STOP_MASKED: f32 = 2.0;
+
+/// What the visitor sees of one step of a batch of walks (row i: episode i of the batch).
+pub struct WalkStep<'a> {
+    /// Step index within the episodes (0 at reset).
+    pub step: usize,
+    /// Row i is still walking (finished episodes keep their row, ignored).
+    pub live: &'a [bool],
+    /// A STOP at row i's position would succeed.
+    pub success: &'a [bool],
+    /// The policy's action probabilities (STOP, forward, left, right).
+    pub probs: &'a [[f32; 4]],
+    /// Row i's view embedded by the view encoder, `[n, E]` (None without one).
+    pub views: Option<&'a Tensor>,
+    /// Row i's goal embedding, `[n, E]`.
+    pub goals: &'a Tensor,
+    /// The environments (pose, world, target, camera of each row).
+    pub envs: &'a [Env],
+}
+
+/// Walks `episodes` (all at once, as one batch) with `agent`, STOP masked, environment i seeded
+/// `env_seed + i` and actions sampled from `action_seed`; calls `visit` at every step.
+#[allow(clippy::too_many_arguments)]
+pub fn walk_masked(
+    agent: &EvalAgent<'_>,
+    view_encoder: Option<&dyn GoalEncoder>,
+    episodes: &[Episode],
+    config: EnvConfig,
+    worlds: Arc<WorldCache>,
+    env_seed: u64,
+    action_seed: u64,
+    visit: &mut dyn FnMut(&WalkStep<'_>) -> Result<()>,
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let res = config.camera.width;
+    let len = res * res * 3;
+    let n = episodes.len();
+    let mut envs: Vec<Env> = (0..n)
+        .map(|i| Env::new(config, worlds.clone(), env_seed + i as u64))
+        .collect::<Result<_>>()?;
+    let mut obs = vec![0u8; n * len];
+    let goal_inputs: Vec<Tensor> = envs
+        .par_iter_mut()
+        .zip(obs.par_chunks_mut(len))
+        .zip(episodes.par_iter())
+        .map(|((env, o), ep)| {
+            let g = env.reset(
+                ep,
+                FrameMut {
+                    rgb: o,
+                    depth: None,
+                    semantic: None,
+                },
+            )?;
+            agent.goal_encoder.prepare(&to_node_goal(&g)?)
+        })
+        .collect::<Result<_>>()?;
+    let goals = agent
+        .goal_encoder
+        .forward(&Tensor::stack(&goal_inputs, 0)?)?
+        .detach();
+    let mut hidden = agent.policy.zero_state(n, &dev)?;
+    let mut rng = StdRng::seed_from_u64(action_seed);
+    let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
+    let mut live = vec![true; n];
+    let e = agent.observation.embedding_size();
+    let mut step = 0;
+    while live.iter().any(|l| *l) {
+        let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;
+        let out = agent.policy.forward_step(
+            &Tensor::from_vec(o, (n, e), &dev)?,
+            &goals,
+            &Tensor::from_slice(&prev, n, &dev)?,
+            &Tensor::from_slice(&masks, n, &dev)?,
+            &hidden,
+        )?;
+        hidden = out.hidden.detach();
+        let probs: Vec<[f32; 4]> = probabilities(&out.logits)?
+            .to_vec2::<f32>()?
+            .iter()
+            .map(|p| p[..].try_into().context("four actions"))
+            .collect::<Result<_>>()?;
+        let views = match view_encoder {
+            Some(v) => {
+                let x = encode_images(&|x| v.forward(x), &obs, n, res, 32, &dev)?;
+                Some(Tensor::from_vec(x, (n, e), &dev)?)
+            }
+            None => None,
+        };
+        let success: Vec<bool> = envs
+            .iter()
+            .map(|env| {
+                let here = env.pose().context("pose")?.position;
+                Ok(env
+                    .target()
+                    .zip(env.world())
+                    .is_some_and(|(t, w)| t.reached(w, here)))
+            })
+            .collect::<Result<_>>()?;
+        visit(&WalkStep {
+            step,
+            live: &live,
+            success: &success,
+            probs: &probs,
+            views: views.as_ref(),
+            goals: &goals,
+            envs: &envs,
+        })?;
+        let actions: Vec<Action> = (0..n)
+            .map(|i| match live[i] {
+                true => {
+                    Action::ALL[select_action(
+                        &probs[i],
+                        ActionSelection::Sample { seed: 0 },
+                        Some(STOP_MASKED),
+                        rng.random(),
+                    )]
+                }
+                false => Action::Stop,
+            })
+            .collect();
+        envs.par_iter_mut()
+            .zip(obs.par_chunks_mut(len))
+            .zip(actions.par_iter())
+            .zip(live.par_iter_mut())
+            .map(|(((env, o), a), l)| {
+                if *l {
+                    let info = env.step(
+                        *a,
+                        FrameMut {
+                            rgb: o,
+                            depth: None,
+                            semantic: None,
+                        },
+                    )?;
+                    *l = !info.done;
+                }
+                Ok(())
+            })
+            .collect::<Result<Vec<()>>>()?;
+        prev = actions.iter().map(|a| a.id() as u32).collect();
+        masks = vec![1.0; n];
+        step += 1;
+    }
+    Ok(())
+}
