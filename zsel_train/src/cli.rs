@@ -186,6 +186,9 @@ pub enum Command {
         /// Write this STOP threshold into the manifest's `decoding` (chosen on validation houses).
         #[arg(long)]
         stop_threshold: Option<f32>,
+        /// The recipe the run was trained with, recorded in the manifest's provenance.
+        #[arg(long, default_value = "params/train/zsel-default.yaml")]
+        recipe: PathBuf,
     },
     /// Redraw a stage's learning curves from its CSV log.
     Curves {

@@ -51,7 +51,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             f16,
             stop_threshold,
-        } => pipeline::run_export(&run_dir, &out, f16, stop_threshold, kernels),
+            recipe,
+        } => pipeline::run_export(&run_dir, &out, f16, stop_threshold, &recipe, kernels),
         Command::CalibrateStop {
             model,
             scenes,

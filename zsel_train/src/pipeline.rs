@@ -627,6 +627,7 @@ pub fn run_export(
     out: &Path,
     f16: bool,
     stop_threshold: Option<f32>,
+    recipe: &Path,
     kernels: Kernels,
 ) -> Result<()> {
     let (mut model, notes) = newest_model(run_dir, kernels)?;
@@ -636,10 +637,10 @@ pub fn run_export(
         }
         model.manifest.decoding.stop_threshold = Some(t);
     }
-    let mut steps = 0u64;
-    let mut metrics = std::collections::BTreeMap::new();
+    // A run started from an exported model (say PPO from a shipped imitation policy) keeps the
+    // earlier stages' figures; this run's stages overwrite their own.
+    let mut metrics = model.manifest.provenance.metrics.clone();
     if let Ok(Some(s)) = crate::train_ppo::ppo_checkpoint_state(&StageDir::new(run_dir, "ppo")) {
-        steps += s.env_steps;
         metrics.insert("ppo_updates".to_string(), s.update as f64);
         metrics.insert("ppo_env_steps".to_string(), s.env_steps as f64);
         metrics.insert("ppo_hours".to_string(), s.wall_s / 3600.0);
@@ -647,7 +648,6 @@ pub fn run_export(
     let imit = StageDir::new(run_dir, "imitation").checkpoint();
     if imit.exists() {
         let (_, s): (std::collections::HashMap<String, Tensor>, ImitationState) = load(&imit)?;
-        steps += s.env_steps;
         metrics.insert("imitation_rounds".to_string(), s.rounds as f64);
         metrics.insert("imitation_env_steps".to_string(), s.env_steps as f64);
         metrics.insert("imitation_hours".to_string(), s.wall_s / 3600.0);
@@ -659,9 +659,11 @@ pub fn run_export(
         metrics.insert("pretrain_images".to_string(), s.images as f64);
         metrics.insert("pretrain_hours".to_string(), s.wall_s / 3600.0);
     }
-    model.manifest.provenance.recipe =
-        "params/train/zsel-default.yaml (see MODEL_CARD.md)".to_string();
-    model.manifest.provenance.steps = steps;
+    model.manifest.provenance.recipe = format!("{} (see MODEL_CARD.md)", recipe.display());
+    model.manifest.provenance.steps = ["imitation_env_steps", "ppo_env_steps"]
+        .iter()
+        .filter_map(|k| metrics.get(*k))
+        .sum::<f64>() as u64;
     model.manifest.provenance.metrics = metrics;
     model.manifest.provenance.notes = format!(
         "exported from {} by zsel_train export; {}",
@@ -1006,5 +1008,32 @@ mod tests {
             .contains("--resume"));
         assert!(guard_fresh(&dir, true).is_ok());
         std::fs::remove_dir_all(&run).unwrap();
+    }
+
+    #[test]
+    fn export_keeps_the_figures_of_the_stages_the_run_started_from() {
+        // A run whose model was copied from an exported imitation model, with no stage
+        // checkpoint of its own: the export keeps the imitation figures and names the recipe.
+        let root = std::env::temp_dir().join(format!("zsel_export_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let run = root.join("run");
+        let mut model =
+            Model::init(Manifest::reference(32), 1, Kernels::Stock, &Device::Cpu).unwrap();
+        let m = &mut model.manifest.provenance.metrics;
+        m.insert("imitation_env_steps".into(), 1000.0);
+        m.insert("imitation_rounds".into(), 3.0);
+        model.save(&model_dir(&run)).unwrap();
+        let out = root.join("out");
+        let recipe = Path::new("params/train/zsel-ppo-reach.yaml");
+        run_export(&run, &out, false, None, recipe, Kernels::Stock).unwrap();
+        let p = Manifest::read(&out).unwrap().provenance;
+        assert_eq!(p.metrics.get("imitation_rounds"), Some(&3.0));
+        assert_eq!(p.steps, 1000);
+        assert!(
+            p.recipe.starts_with("params/train/zsel-ppo-reach.yaml"),
+            "{}",
+            p.recipe
+        );
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }
