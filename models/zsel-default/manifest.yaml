@@ -20,6 +20,7 @@ goal_encoders:
   sketch: goal_sketch.safetensors
 reach_head: reach_head.safetensors
 reach_head_by_modality:
+  audio: reach_head_audio.safetensors
   edgemap: reach_head_edgemap.safetensors
   label: reach_head_label.safetensors
   sketch: reach_head_sketch.safetensors
@@ -46,27 +47,34 @@ storage: f16
 decoding:
   stop_threshold: null
   stop_threshold_by_modality:
-    audio: null
-    edgemap: 0.65
+    audio: 0.85
+    edgemap: 0.5
     image: 0.95
-    label: 0.93
-    sketch: 0.8
+    label: 0.85
+    sketch: 0.75
   stop_source: policy
   stop_source_by_modality:
+    audio: reach_head
     edgemap: reach_head
     image: reach_head
     label: reach_head
     sketch: reach_head
   reach_steps_by_modality:
+    audio: 2
+    edgemap: 2
     label: 2
+    sketch: 2
 provenance:
-  recipe: params/train/zsel-default.yaml (see MODEL_CARD.md)
-  steps: 2260992
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps) (see MODEL_CARD.md)
+  steps: 3252224
   metrics:
     imitation_env_steps: 2260992.0
     imitation_hours: 2.864304423080277
     imitation_rounds: 46.0
+    ppo_env_steps: 991232.0
+    ppo_hours: 0.20018100059027766
+    ppo_updates: 968.0
     pretrain_hours: 0.1395190012283334
     pretrain_images: 72000.0
     pretrain_steps: 1500.0
-  notes: exported from runs/zsel-default by zsel_train export; policy from the imitation checkpoint; f_O trained with the policy, from the imitation checkpoint
+  notes: policy from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; goal encoders and reach heads as before, plus an audio reach head (session 7)
