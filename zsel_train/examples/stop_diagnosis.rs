@@ -183,11 +183,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
         &[("policy p(STOP)", |s| s.p_stop)]
     };
     for (name, prob) in sources {
-        let mut best = (0usize, f32::NAN);
-        for t in [
-            0.1f32, 0.2, 0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.93, 0.95, 0.97,
-            0.98, 0.99,
-        ] {
+        threshold_table(&cell, name, &THRESHOLDS, n, |t| {
             let (mut success, mut early) = (0, 0);
             for tr in &trace {
                 match tr.iter().find(|s| prob(s) >= t) {
@@ -196,22 +192,8 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     None => {}
                 }
             }
-            println!(
-                "{name} threshold {t}: success {:.1} %, wrong STOP {:.1} %, never {:.1} %",
-                100.0 * success as f64 / n as f64,
-                100.0 * early as f64 / n as f64,
-                100.0 * (n - success - early) as f64 / n as f64
-            );
-            if success > best.0 {
-                best = (success, t);
-            }
-        }
-        println!(
-            "BEST {} {name}: threshold {} success {:.1} %",
-            cell_name(&cell),
-            best.1,
-            100.0 * best.0 as f64 / n as f64
-        );
+            (success, early)
+        });
     }
     if scan_every > 0 && reach.is_some() {
         for every in [scan_every, 2 * scan_every, 4 * scan_every] {
@@ -290,9 +272,9 @@ fn look_around(
 /// steps": success per threshold, with the look-arounds' turns counted against the episode's
 /// step limit (the recorded path's length).
 fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded_every: usize) {
-    let n = trace.len();
-    let mut best = (0usize, f32::NAN);
-    for t in [0.8f32, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99] {
+    let thresholds = [0.8f32, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99];
+    let rule = format!("look around every {every}");
+    threshold_table(cell, &rule, &thresholds, trace.len(), |t| {
         let (mut success, mut early) = (0, 0);
         for tr in trace {
             let mut spent = 0;
@@ -303,8 +285,7 @@ fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded
                 let scan = (step % every == 0 && step % recorded_every == 0)
                     .then_some(s.p_scan)
                     .flatten();
-                let p = scan.unwrap_or(s.p_reach);
-                if p >= t {
+                if scan.unwrap_or(s.p_reach) >= t {
                     match s.success {
                         true => success += 1,
                         false => early += 1,
@@ -314,20 +295,42 @@ fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded
                 spent += 1 + if scan.is_some() { SCAN_STEPS } else { 0 };
             }
         }
+        (success, early)
+    });
+}
+
+/// Thresholds of the single-view rules.
+const THRESHOLDS: [f32; 17] = [
+    0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99,
+];
+
+/// Prints, for each threshold, the success / wrong-STOP / never shares of `n` episodes that
+/// `outcome(t)` = (successes, wrong STOPs) gives, and the best threshold.
+fn threshold_table(
+    cell: &EvalCell,
+    rule: &str,
+    thresholds: &[f32],
+    n: usize,
+    outcome: impl Fn(f32) -> (usize, usize),
+) {
+    let pct = |k: usize| 100.0 * k as f64 / n.max(1) as f64;
+    let mut best = (0usize, f32::NAN);
+    for &t in thresholds {
+        let (success, early) = outcome(t);
         println!(
-            "look around every {every} threshold {t}: success {:.1} %, wrong STOP {:.1} %, never {:.1} %",
-            100.0 * success as f64 / n as f64,
-            100.0 * early as f64 / n as f64,
-            100.0 * (n - success - early) as f64 / n as f64
+            "{rule} threshold {t}: success {:.1} %, wrong STOP {:.1} %, never {:.1} %",
+            pct(success),
+            pct(early),
+            pct(n - success - early)
         );
         if success > best.0 {
             best = (success, t);
         }
     }
     println!(
-        "BEST {} look around every {every}: threshold {} success {:.1} %",
+        "BEST {} {rule}: threshold {} success {:.1} %",
         cell_name(cell),
         best.1,
-        100.0 * best.0 as f64 / n as f64
+        pct(best.0)
     );
 }

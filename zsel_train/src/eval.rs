@@ -380,25 +380,7 @@ pub fn run_episodes(
                 }
                 (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
             };
-            envs.par_iter_mut()
-                .zip(obs.par_chunks_mut(len))
-                .zip(actions.par_iter())
-                .zip(done.par_iter_mut())
-                .map(|(((env, o), a), d)| {
-                    if !*d {
-                        let info = env.step(
-                            *a,
-                            FrameMut {
-                                rgb: o,
-                                depth: None,
-                                semantic: None,
-                            },
-                        )?;
-                        *d = info.done;
-                    }
-                    Ok(())
-                })
-                .collect::<Result<Vec<()>>>()?;
+            step_unfinished(&mut envs, &mut obs, &actions, &mut done)?;
             prev = actions.iter().map(|a| a.id() as u32).collect();
             masks = vec![1.0; n];
         }
@@ -410,6 +392,37 @@ pub fn run_episodes(
         }
     }
     Ok(results)
+}
+
+/// Steps every environment whose episode is not `done` with its action, in parallel, rendering
+/// its next RGB frame into its slice of `obs`, and marks the episodes that end.
+pub fn step_unfinished(
+    envs: &mut [Env],
+    obs: &mut [u8],
+    actions: &[Action],
+    done: &mut [bool],
+) -> Result<()> {
+    let len = obs.len() / envs.len().max(1);
+    envs.par_iter_mut()
+        .zip(obs.par_chunks_mut(len))
+        .zip(actions.par_iter())
+        .zip(done.par_iter_mut())
+        .map(|(((env, o), a), d)| {
+            if !*d {
+                let info = env.step(
+                    *a,
+                    FrameMut {
+                        rgb: o,
+                        depth: None,
+                        semantic: None,
+                    },
+                )?;
+                *d = info.done;
+            }
+            Ok(())
+        })
+        .collect::<Result<Vec<()>>>()?;
+    Ok(())
 }
 
 /// Success rate and mean SPL of finished episodes, as a seed's result.

@@ -20,7 +20,7 @@ use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::{Episode, WorldCache};
 
 use crate::embed::encode_images;
-use crate::eval::{to_node_goal, EvalAgent};
+use crate::eval::{step_unfinished, to_node_goal, EvalAgent};
 
 /// A threshold no probability reaches: STOP is never selected.
 const STOP_MASKED: f32 = 2.0;
@@ -144,25 +144,9 @@ pub fn walk_masked(
                 false => Action::Stop,
             })
             .collect();
-        envs.par_iter_mut()
-            .zip(obs.par_chunks_mut(len))
-            .zip(actions.par_iter())
-            .zip(live.par_iter_mut())
-            .map(|(((env, o), a), l)| {
-                if *l {
-                    let info = env.step(
-                        *a,
-                        FrameMut {
-                            rgb: o,
-                            depth: None,
-                            semantic: None,
-                        },
-                    )?;
-                    *l = !info.done;
-                }
-                Ok(())
-            })
-            .collect::<Result<Vec<()>>>()?;
+        let mut done: Vec<bool> = live.iter().map(|l| !l).collect();
+        step_unfinished(&mut envs, &mut obs, &actions, &mut done)?;
+        live = done.iter().map(|d| !d).collect();
         prev = actions.iter().map(|a| a.id() as u32).collect();
         masks = vec![1.0; n];
         step += 1;

@@ -146,6 +146,34 @@ mod tests {
     use crate::rollout::RolloutShape;
     use rand::SeedableRng;
 
+    /// Storage for `num_steps` steps of the 4 toy environments.
+    fn toy_storage(num_steps: usize) -> RolloutStorage {
+        RolloutStorage::new(RolloutShape {
+            num_steps,
+            num_envs: 4,
+            obs_dim: 16,
+            goal_dim: 16,
+            hidden_layers: 2,
+            hidden_size: 16,
+        })
+        .unwrap()
+    }
+
+    fn toy_settings(ppo_epoch: usize, stop_masked: bool) -> UpdateSettings {
+        UpdateSettings {
+            coefficients: PpoCoefficients {
+                clip: 0.2,
+                value_loss_coef: 0.5,
+                entropy_coef: 0.01,
+                clipped_value_loss: true,
+            },
+            ppo_epoch,
+            num_mini_batch: 2,
+            max_grad_norm: 0.5,
+            stop_masked,
+        }
+    }
+
     #[test]
     fn ppo_improves_the_return_on_the_toy_task() {
         let (enc, policy, vars) = tiny_nets();
@@ -155,15 +183,7 @@ mod tests {
             goal: &f,
         };
         let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 9), &frozen, 16, 2, 16, 2, 16).unwrap();
-        let shape = RolloutShape {
-            num_steps: 32,
-            num_envs: 4,
-            obs_dim: 16,
-            goal_dim: 16,
-            hidden_layers: 2,
-            hidden_size: 16,
-        };
-        let mut st = RolloutStorage::new(shape).unwrap();
+        let mut st = toy_storage(32);
         col.start(&mut st).unwrap();
         let mut opt = Adam::new(
             named_vars(&vars),
@@ -173,18 +193,7 @@ mod tests {
             },
         )
         .unwrap();
-        let settings = UpdateSettings {
-            coefficients: PpoCoefficients {
-                clip: 0.2,
-                value_loss_coef: 0.5,
-                entropy_coef: 0.01,
-                clipped_value_loss: true,
-            },
-            ppo_epoch: 4,
-            num_mini_batch: 2,
-            max_grad_norm: 0.5,
-            stop_masked: false,
-        };
+        let settings = toy_settings(4, false);
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         let mut first = None;
         for _ in 0..25 {
@@ -250,15 +259,7 @@ mod tests {
         let mut col = Collector::new(ToyEnvs::new(4, 32, 8, 9), &frozen, 16, 2, 16, 2, 16)
             .unwrap()
             .mask_stop(true);
-        let shape = RolloutShape {
-            num_steps: 16,
-            num_envs: 4,
-            obs_dim: 16,
-            goal_dim: 16,
-            hidden_layers: 2,
-            hidden_size: 16,
-        };
-        let mut st = RolloutStorage::new(shape).unwrap();
+        let mut st = toy_storage(16);
         col.start(&mut st).unwrap();
         col.collect(&mut st, &policy, &frozen, Acting::Sample)
             .unwrap();
@@ -269,18 +270,7 @@ mod tests {
         assert!(actions.iter().all(|a| *a != STOP as u32), "{actions:?}");
         st.compute_returns(&[0.0; 4], 0.99, 0.95).unwrap();
         let mut opt = Adam::new(named_vars(&vars), AdamConfig::default()).unwrap();
-        let settings = UpdateSettings {
-            coefficients: PpoCoefficients {
-                clip: 0.2,
-                value_loss_coef: 0.5,
-                entropy_coef: 0.01,
-                clipped_value_loss: true,
-            },
-            ppo_epoch: 1,
-            num_mini_batch: 2,
-            max_grad_norm: 0.5,
-            stop_masked: true,
-        };
+        let settings = toy_settings(1, true);
         let stats = ppo_update(&policy, &mut opt, &st, &settings, &mut rng).unwrap();
         // The stored log-probabilities are the masked distribution's: before any change the
         // ratio is 1, so the first minibatch's KL estimate is ~0 (unmasked it would not be).
