@@ -190,7 +190,7 @@ fn convolve(
             }
             let (v, m) = s.split_at_mut(nv);
             input_tiles(x, cin, &tl, t0, t1, SharedMut(v.as_mut_ptr()), t0, tb * cin);
-            block_gemms(v, cin, u, ps, e, t1 - t0, tb, m, cout_pad);
+            block_gemms(v, cin, u, cout_pad, ps, e, t1 - t0, tb, m, cout_pad, 0);
             output_tiles(m, cout, cout_pad, &tl, t0, t1, tb, yp);
         });
     });
@@ -613,26 +613,33 @@ pub(super) unsafe fn gemm_row_tile(
 
 /// The `elems` products of a block: `M[ξ][r] = V[ξ][r] · U[ξ]` for the block's `rows` tiles
 /// (`ld_t` rows per ξ in the scratch), panel by panel so each U panel stays in cache across
-/// the row tiles.
+/// the row tiles. U is `u_cols` wide; `m` holds the panels' columns `c_lo ..` in rows `ld`
+/// wide (all of U's columns: `ld = u_cols`, `c_lo = 0`).
 #[allow(clippy::too_many_arguments)]
-fn block_gemms(
+pub(super) fn block_gemms(
     v: &[f32],
     cin: usize,
     u: &[f32],
+    u_cols: usize,
     ps: &[Panel],
     elems: usize,
     rows: usize,
     ld_t: usize,
     m: &mut [f32],
-    cout_pad: usize,
+    ld: usize,
+    c_lo: usize,
 ) {
-    let per = cin * cout_pad;
-    assert!(v.len() >= elems * ld_t * cin && m.len() >= elems * ld_t * cout_pad);
+    let per = cin * u_cols;
+    assert!(v.len() >= elems * ld_t * cin && m.len() >= elems * ld_t * ld);
+    assert!(ps
+        .iter()
+        .all(|p| p.c0 >= c_lo && p.c0 + p.nv * LANES <= c_lo + ld));
     for xi in 0..elems {
         let ub = &u[xi * per..(xi + 1) * per];
         for p in ps {
             for m0 in (0..rows).step_by(microkernel::row_tile_height(p.nv)) {
-                // SAFETY: rows xi·ld_t + m0 .. of the block lie inside v and m (asserted).
+                // SAFETY: rows xi·ld_t + m0 .. of the block lie inside v and m, and the
+                // panel's columns inside m's `ld` from `c_lo` (asserted).
                 unsafe {
                     gemm_row_tile(
                         v,
@@ -642,8 +649,8 @@ fn block_gemms(
                         xi * ld_t,
                         m0,
                         rows,
-                        cout_pad,
-                        0,
+                        ld,
+                        c_lo,
                         m.as_mut_ptr(),
                     )
                 };

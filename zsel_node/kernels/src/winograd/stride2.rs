@@ -13,11 +13,11 @@
 //! Cout values) was no faster.
 
 use super::avx512::{gather_taps, mask};
-use super::{block_tiles, enabled, gemm_row_tile, Tiles, SCRATCH};
+use super::{block_gemms, block_tiles, enabled, Tiles, SCRATCH};
 use crate::conv2d::ConvGeom;
 use crate::gemm::{panels, Panel};
 use crate::layout::{round16, uninit_vec, SharedMut};
-use crate::microkernel::{self, LANES};
+use crate::microkernel::LANES;
 use std::arch::x86_64::*;
 
 /// One output-tile size of the stride-2 transforms: 1-D transforms over N = 2m + 1 values.
@@ -196,7 +196,6 @@ fn forward_with<T: S2Tile>(
     };
     let mut y = uninit_vec(g.x.n * tl.ho * tl.wo * cout);
     let yp = SharedMut(y.as_mut_ptr());
-    let per = cin * cout_pad;
     crate::par::for_each(blocks * groups.len(), |item| {
         let (blk, (p0, p1)) = (item / groups.len(), groups[item % groups.len()]);
         let (t0, t1) = (blk * tb, ((blk + 1) * tb).min(tl.count));
@@ -210,31 +209,19 @@ fn forward_with<T: S2Tile>(
             }
             let (v, m) = s.split_at_mut(nv);
             input_tiles::<T>(x, cin, &tl, t0, t1, SharedMut(v.as_mut_ptr()), t0, tb * cin);
-            let rows = t1 - t0;
-            for xi in 0..e {
-                let ub = &u[xi * per..(xi + 1) * per];
-                for p in &ps[p0..p1] {
-                    let mr = microkernel::row_tile_height(p.nv);
-                    for m0 in (0..rows).step_by(mr) {
-                        // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
-                        // above), panel p's columns inside the ld columns of m.
-                        unsafe {
-                            gemm_row_tile(
-                                v,
-                                cin,
-                                ub,
-                                *p,
-                                xi * tb,
-                                m0,
-                                rows,
-                                ld,
-                                c_lo,
-                                m.as_mut_ptr(),
-                            )
-                        };
-                    }
-                }
-            }
+            block_gemms(
+                v,
+                cin,
+                u,
+                cout_pad,
+                &ps[p0..p1],
+                e,
+                t1 - t0,
+                tb,
+                m,
+                ld,
+                c_lo,
+            );
             let nc = c_hi.min(cout).saturating_sub(c_lo);
             output_tiles::<T>(m, ld, &tl, t0, t1, tb, cout, c_lo, nc, yp);
         });
@@ -276,7 +263,6 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
     };
     let mut dx = uninit_vec(g.x.n * h * wd * cin);
     let dxp = SharedMut(dx.as_mut_ptr());
-    let per = cout * cin_pad;
     let zero = vec![0f32; cout];
     crate::par::for_each(blocks * groups.len(), |item| {
         let (blk, (p0, p1)) = (item / groups.len(), groups[item % groups.len()]);
@@ -308,31 +294,19 @@ pub fn backward_input(dy: &[f32], w: &[f32], g: ConvGeom) -> Vec<f32> {
                     grad_input_tile(&src, cout, v.as_mut_ptr().add((t - t0) * cout), tb * cout)
                 };
             }
-            let rows = t1 - t0;
-            for xi in 0..e {
-                let ub = &u[xi * per..(xi + 1) * per];
-                for p in &ps[p0..p1] {
-                    let mr = microkernel::row_tile_height(p.nv);
-                    for m0 in (0..rows).step_by(mr) {
-                        // SAFETY: rows xi·tb + m0 .. of the block lie inside v and m (sized
-                        // above), panel p's columns inside the ld columns of m.
-                        unsafe {
-                            gemm_row_tile(
-                                v,
-                                cout,
-                                ub,
-                                *p,
-                                xi * tb,
-                                m0,
-                                rows,
-                                ld,
-                                c_lo,
-                                m.as_mut_ptr(),
-                            )
-                        };
-                    }
-                }
-            }
+            block_gemms(
+                v,
+                cout,
+                &u,
+                cin_pad,
+                &ps[p0..p1],
+                e,
+                t1 - t0,
+                tb,
+                m,
+                ld,
+                c_lo,
+            );
             let nc = c_hi.min(cin).saturating_sub(c_lo);
             for t in t0..t1 {
                 let (b, r) = (t / (th * tw), t % (th * tw));
