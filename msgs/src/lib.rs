@@ -5,6 +5,7 @@
 mod definition;
 
 pub mod builtin_interfaces;
+pub mod edgemap;
 pub mod geometry_msgs;
 #[cfg(feature = "ros")]
 pub mod ros;

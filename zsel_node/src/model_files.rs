@@ -3,7 +3,7 @@
 //! provenance). The trainer writes them, the node, bag playback and the demo load them.
 //! Loading checks every tensor's name and shape; errors name the file and the tensor.
 
-use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig};
+use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig, ReachView};
 use crate::nn::init::SplitMix64;
 use crate::nn::{
     frozen_var_builder, seeded_var_builder, Kernels, Policy, PolicyConfig, ReachHead,
@@ -146,6 +146,11 @@ pub struct Manifest {
     /// better than the image-goal head), overriding `reach_head`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_head_by_modality: BTreeMap<String, String>,
+    /// Modality name → how that modality's reach head sees the current view (`image`: f_G^I
+    /// on the frame, the default; `edgemap`: the frame's edgemap through f_G^E). It must be
+    /// how the head was trained.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub reach_view_by_modality: BTreeMap<String, ReachView>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -182,6 +187,7 @@ impl Manifest {
                 .collect(),
             reach_head: None,
             reach_head_by_modality: BTreeMap::new(),
+            reach_view_by_modality: BTreeMap::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -239,8 +245,21 @@ impl Manifest {
                 )
             }
         }
-        let any_head = self.reach_head.is_some() || !self.reach_head_by_modality.is_empty();
-        if any_head && self.goal_encoder_file(GoalModality::Image).is_none() {
+        for (m, view) in &self.reach_view_by_modality {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("reach_view_by_modality key {m:?}"))?;
+            if self.reach_head_file(modality).is_none() {
+                bail!("reach_view_by_modality.{m} is set but no reach head serves {m} goals")
+            }
+            let needs = view.encoder_modality();
+            if self.goal_encoder_file(needs).is_none() {
+                bail!("reach_view_by_modality.{m} needs the {needs} goal encoder, which the manifest lacks")
+            }
+        }
+        let image_view = GoalModality::ALL.into_iter().any(|m| {
+            self.reach_head_file(m).is_some() && self.reach_view_for(m) == ReachView::Image
+        });
+        if image_view && self.goal_encoder_file(GoalModality::Image).is_none() {
             bail!("a reach head needs an image goal encoder (it embeds the view with f_G^I)")
         }
         Ok(())
@@ -286,6 +305,14 @@ impl Manifest {
             .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
             .map(|(_, f)| f.as_str())
             .or(self.reach_head.as_deref())
+    }
+
+    /// How the reach head of `modality`'s goals sees the view.
+    pub fn reach_view_for(&self, modality: GoalModality) -> ReachView {
+        self.reach_view_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(ReachView::Image, |(_, v)| *v)
     }
 
     /// The modalities with a reach head of their own.

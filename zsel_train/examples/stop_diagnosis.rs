@@ -23,7 +23,7 @@ use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
-use zsel_train::embed::encode_images;
+
 use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, EvalCell, ReachStop};
 use zsel_train::masked_walk::{walk_masked, WalkStep};
 use zsel_train::pipeline::EvalSetup;
@@ -106,7 +106,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     let reach = setup.reach_stop(cell.modality);
     walk_masked(
         &agent,
-        reach.map(|r| r.view_encoder),
+        reach.map(|r| r.view),
         &episodes,
         config,
         worlds,
@@ -240,15 +240,7 @@ fn look_around(
         })?;
     let dev = Device::Cpu;
     let count = rows.len() * SCAN_TURNS;
-    let v = encode_images(
-        &|x| reach.view_encoder.forward(x),
-        &pixels,
-        count,
-        cam.width(),
-        64,
-        &dev,
-    )?;
-    let e = v.len() / count;
+    let v = reach.view.embed_frames(&pixels, count, cam.width(), &dev)?;
     let idx: Vec<u32> = rows
         .iter()
         .flat_map(|&i| std::iter::repeat_n(i as u32, SCAN_TURNS))
@@ -256,10 +248,7 @@ fn look_around(
     let goals = w
         .goals
         .index_select(&Tensor::from_vec(idx, count, &dev)?, 0)?;
-    let p: Vec<f32> = reach
-        .head
-        .probabilities(&Tensor::from_vec(v, (count, e), &dev)?, &goals)?
-        .to_vec1()?;
+    let p: Vec<f32> = reach.head.probabilities(&v, &goals)?.to_vec1()?;
     let mut out = vec![None; w.live.len()];
     for (k, &i) in rows.iter().enumerate() {
         let turns = &p[k * SCAN_TURNS..(k + 1) * SCAN_TURNS];

@@ -18,6 +18,7 @@ use zsel_sim_bridge::render::Camera;
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::{EpisodeGoal, GoalTarget, World};
 
+use crate::embed::ViewEncoder;
 use crate::eval::to_node_goal;
 use crate::reach_pairs::{ReachPairs, NEAR_NEGATIVE_RADIUS_M};
 use crate::sim_views::{camera, nearby_pose, random_pose, render_labelled, Houses};
@@ -169,7 +170,7 @@ fn plan_views(
 #[allow(clippy::too_many_arguments)]
 pub fn category_reach_pairs(
     houses: &Houses,
-    view_encoder: &dyn GoalEncoder,
+    view: ViewEncoder<'_>,
     goal_encoder: &dyn GoalEncoder,
     sketches: Option<&SketchBank>,
     embedding_size: usize,
@@ -203,7 +204,7 @@ pub fn category_reach_pairs(
                 }
             }
         }
-        out.push_house(world, &cam, view_encoder, goal_encoder, &goal_inputs, &plan)?;
+        out.push_house(world, &cam, view, goal_encoder, &goal_inputs, &plan)?;
     }
     Ok(out)
 }

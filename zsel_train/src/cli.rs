@@ -143,6 +143,11 @@ pub enum Command {
         /// own, fed with their own encoder's goal embeddings.
         #[arg(long, default_value = "image")]
         modality: String,
+        /// How the head sees the current view: `image` (f_G^I on the frame) or, for edgemap
+        /// goals, `edgemap` (the frame's edgemap through f_G^E). Written into the manifest's
+        /// `reach_view_by_modality`, which the node and `eval` follow.
+        #[arg(long, default_value = "image")]
+        view: String,
         /// Training houses: the first N of the train split (the last 5 % are held out).
         #[arg(long, default_value_t = 1000)]
         houses: usize,

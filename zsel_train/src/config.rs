@@ -5,6 +5,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
+use zsel_msgs::GoalModality;
 
 /// The whole recipe.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -177,6 +178,14 @@ pub struct DistillConfig {
     pub label_steps: u64,
     /// Optimiser steps for each ResNet9 encoder (sketch, audio, edgemap).
     pub image_steps: u64,
+    /// Modality name → its own step count, overriding `label_steps` / `image_steps` (a
+    /// resumed distillation continues to the new count).
+    #[serde(default)]
+    pub steps_by_modality: std::collections::BTreeMap<String, u64>,
+    /// Modality name → what its goals are pulled towards (default `views`: f_G^I of views
+    /// they describe, Eq. 3; `label_prototypes`: f_G^L of their category, for sketch and audio).
+    #[serde(default)]
+    pub targets_by_modality: std::collections::BTreeMap<String, DistillTarget>,
     /// Batch size.
     pub batch: usize,
     /// Adam learning rate.
@@ -192,6 +201,36 @@ pub struct DistillConfig {
     pub min_visible_fraction: f32,
     /// Seconds between checkpoints.
     pub checkpoint_every_s: f64,
+}
+
+/// What a distilled goal is pulled towards.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DistillTarget {
+    /// f_G^I of a view the goal describes (paper Eq. 3).
+    #[default]
+    Views,
+    /// f_G^L of the goal's category (`prototype_pairs`).
+    LabelPrototypes,
+}
+
+impl DistillConfig {
+    /// What `modality`'s goals are pulled towards.
+    pub fn target_for(&self, modality: GoalModality) -> DistillTarget {
+        self.targets_by_modality
+            .get(modality.name())
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// Optimiser steps of `modality`'s student.
+    pub fn steps_for(&self, modality: GoalModality) -> u64 {
+        match self.steps_by_modality.get(modality.name()) {
+            Some(&steps) => steps,
+            None if modality == GoalModality::Label => self.label_steps,
+            None => self.image_steps,
+        }
+    }
 }
 
 impl TrainConfig {
@@ -258,6 +297,22 @@ impl TrainConfig {
                 self.pretrain.batch
             );
         }
+        for m in self.distill.steps_by_modality.keys() {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("distill.steps_by_modality key {m:?}"))?;
+            if modality == GoalModality::Image {
+                bail!("distill.steps_by_modality: image is the distillation target, not a student");
+            }
+        }
+        for (m, t) in &self.distill.targets_by_modality {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("distill.targets_by_modality key {m:?}"))?;
+            if *t == DistillTarget::LabelPrototypes
+                && !matches!(modality, GoalModality::Sketch | GoalModality::Audio)
+            {
+                bail!("distill.targets_by_modality.{m}: label_prototypes is for sketch and audio goals");
+            }
+        }
         if self.distill.batch == 0 {
             bail!("distill.batch must be positive");
         }
@@ -310,6 +365,35 @@ mod tests {
             (cfg.ppo.clip, cfg.ppo.entropy_coef, cfg.ppo.max_grad_norm),
             (0.2, 0.01, 0.2)
         );
+    }
+
+    #[test]
+    fn per_modality_distillation_overrides_apply_and_are_checked() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../params/train/zsel-distill-session8.yaml"
+        );
+        let cfg = TrainConfig::load(Path::new(path)).unwrap();
+        let d = &cfg.distill;
+        assert_eq!(d.steps_for(GoalModality::Edgemap), 3000);
+        assert_eq!(d.steps_for(GoalModality::Sketch), 1500);
+        assert_eq!(d.steps_for(GoalModality::Audio), d.image_steps);
+        assert_eq!(d.steps_for(GoalModality::Label), d.label_steps);
+        assert_eq!(
+            d.target_for(GoalModality::Sketch),
+            DistillTarget::LabelPrototypes
+        );
+        assert_eq!(d.target_for(GoalModality::Edgemap), DistillTarget::Views);
+        let defaults: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
+        assert!(defaults.distill.steps_by_modality.is_empty());
+        let mut bad = cfg.clone();
+        bad.distill.steps_by_modality.insert("smell".into(), 5);
+        assert!(format!("{:#}", bad.validate().unwrap_err()).contains("smell"));
+        let mut bad = cfg.clone();
+        bad.distill
+            .targets_by_modality
+            .insert("edgemap".into(), DistillTarget::LabelPrototypes);
+        assert!(format!("{:#}", bad.validate().unwrap_err()).contains("edgemap"));
     }
 
     #[test]

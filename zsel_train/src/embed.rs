@@ -3,6 +3,50 @@
 
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
+use zsel_node::goal::{GoalEncoder, ReachView};
+
+/// A view as a reach head sees it: the encoder of `view.encoder_modality()` over the view
+/// (f_G^I on the RGB frame, or f_G^E on its edgemap).
+#[derive(Clone, Copy)]
+pub struct ViewEncoder<'a> {
+    /// How the view is seen.
+    pub view: ReachView,
+    /// The encoder of `view.encoder_modality()`.
+    pub encoder: &'a dyn GoalEncoder,
+}
+
+impl ViewEncoder<'_> {
+    /// Embeds `n` HWC RGB frames of side `res`: `[n, E]`.
+    pub fn embed_frames(
+        &self,
+        frames: &[u8],
+        n: usize,
+        res: usize,
+        dev: &Device,
+    ) -> Result<Tensor> {
+        let flat = encode_images(
+            &|x| self.view.embed(self.encoder, x),
+            frames,
+            n,
+            res,
+            32,
+            dev,
+        )?;
+        let e = flat.len() / n.max(1);
+        Ok(Tensor::from_vec(flat, (n, e), dev)?)
+    }
+
+    /// Embeds prepared image-goal inputs (`[3, res, res]` each) in chunks of 64: row-major
+    /// `[inputs, E]`.
+    pub fn embed_inputs(&self, inputs: &[Tensor]) -> Result<Vec<f32>> {
+        let mut out = Vec::new();
+        for chunk in inputs.chunks(64) {
+            let y = self.view.embed(self.encoder, &Tensor::stack(chunk, 0)?)?;
+            out.extend(y.flatten_all()?.to_vec1::<f32>()?);
+        }
+        Ok(out)
+    }
+}
 
 /// `n` HWC RGB images of side `res` → a `[n, 3, res, res]` f32 tensor of pixel values 0..255.
 pub fn hwc_to_nchw(images: &[u8], n: usize, res: usize, device: &Device) -> Result<Tensor> {
@@ -76,5 +120,42 @@ mod tests {
         let b = encode_images(&f, &img, 5, 2, 5, &Device::Cpu).unwrap();
         assert_eq!(a, b);
         assert_eq!(a.len(), 5);
+    }
+
+    #[test]
+    fn an_edgemap_view_is_embedded_from_the_frames_edges() -> Result<()> {
+        use zsel_node::model_files::{Manifest, Model};
+        let dev = Device::Cpu;
+        let model = Model::init(
+            Manifest::reference(32),
+            2,
+            zsel_node::nn::Kernels::Stock,
+            &dev,
+        )?;
+        let enc = model.goal_encoders[&zsel_msgs::GoalModality::Edgemap]
+            .net
+            .as_ref();
+        let img: Vec<u8> = (0..2 * 32 * 32 * 3)
+            .map(|i| ((i / 48) * 90 % 256) as u8)
+            .collect();
+        let pixels = hwc_to_nchw(&img, 2, 32, &dev)?;
+        let edges = zsel_node::goal::edgemap::edgemap_views(&pixels)?;
+        let want = enc.forward(&edges)?.to_vec2::<f32>()?;
+        let seen = ViewEncoder {
+            view: ReachView::Edgemap,
+            encoder: enc,
+        };
+        assert_eq!(
+            seen.embed_frames(&img, 2, 32, &dev)?.to_vec2::<f32>()?,
+            want
+        );
+        let inputs = [pixels.get(0)?, pixels.get(1)?];
+        assert_eq!(seen.embed_inputs(&inputs)?, want.concat());
+        let raw = ViewEncoder {
+            view: ReachView::Image,
+            encoder: enc,
+        };
+        assert_ne!(raw.embed_frames(&img, 2, 32, &dev)?.to_vec2::<f32>()?, want);
+        Ok(())
     }
 }

@@ -27,7 +27,7 @@ use zsel_sim_bridge::task::{
     generate_episode, Difficulty, Episode, GeneratorConfig, TaskKind, WorldCache,
 };
 
-use crate::embed::encode_images;
+use crate::embed::{encode_images, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
@@ -162,13 +162,13 @@ pub struct EvalAgent<'a> {
     pub reach_steps: u32,
 }
 
-/// The reach head and the image-goal encoder that embeds the view for it.
+/// The reach head and the encoder that embeds the view for it.
 #[derive(Clone, Copy)]
 pub struct ReachStop<'a> {
     /// The head.
     pub head: &'a ReachHead,
-    /// f_G^I.
-    pub view_encoder: &'a dyn GoalEncoder,
+    /// How it sees the view (f_G^I, or f_G^E on the view's edgemap).
+    pub view: ViewEncoder<'a>,
 }
 
 /// Episodes of a cell for one evaluation seed: `count` of them spread over the scene set.
@@ -331,15 +331,7 @@ pub fn run_episodes(
                     let goal = goal_emb.as_ref().expect("agent has a goal embedding");
                     let reach: Option<Vec<f32>> = match a.reach {
                         Some(r) => {
-                            let v = encode_images(
-                                &|x| r.view_encoder.forward(x),
-                                &obs,
-                                n,
-                                res,
-                                32,
-                                &dev,
-                            )?;
-                            let v = Tensor::from_vec(v, (n, e), &dev)?;
+                            let v = r.view.embed_frames(&obs, n, res, &dev)?;
                             Some(r.head.probabilities(&v, goal)?.to_vec1()?)
                         }
                         None => None,
@@ -567,7 +559,10 @@ mod tests {
                 stop_threshold: Some(threshold),
                 reach: Some(ReachStop {
                     head: &head.net,
-                    view_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+                    view: ViewEncoder {
+                        view: zsel_node::goal::ReachView::Image,
+                        encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+                    },
                 }),
                 reach_steps,
             };

@@ -26,6 +26,7 @@ pub mod pipeline;
 pub mod ppo;
 pub mod pretrain;
 pub mod progress;
+pub mod prototype_pairs;
 pub mod reach_pairs;
 pub mod report;
 pub mod rollout;

@@ -76,6 +76,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainReachHead {
             model,
             modality,
+            view,
             houses,
             goals_per_house,
             epochs,
@@ -88,6 +89,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             &model,
             &train_reach::ReachTraining {
                 modality: zsel_msgs::GoalModality::parse(&modality)?,
+                view: serde_yaml::from_str(&view)
+                    .map_err(|e| anyhow::anyhow!("--view {view:?}: {e} (image or edgemap)"))?,
                 houses,
                 goals_per_house,
                 epochs,

@@ -13,13 +13,12 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use zsel_msgs::Action;
 use zsel_node::agent::{select_action, ActionSelection};
-use zsel_node::goal::GoalEncoder;
 use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::{Episode, WorldCache};
 
-use crate::embed::encode_images;
+use crate::embed::{encode_images, ViewEncoder};
 use crate::eval::{step_unfinished, to_node_goal, EvalAgent};
 
 /// A threshold no probability reaches: STOP is never selected.
@@ -48,7 +47,7 @@ pub struct WalkStep<'a> {
 #[allow(clippy::too_many_arguments)]
 pub fn walk_masked(
     agent: &EvalAgent<'_>,
-    view_encoder: Option<&dyn GoalEncoder>,
+    view_encoder: Option<ViewEncoder<'_>>,
     episodes: &[Episode],
     config: EnvConfig,
     worlds: Arc<WorldCache>,
@@ -106,10 +105,7 @@ pub fn walk_masked(
             .map(|p| p[..].try_into().context("four actions"))
             .collect::<Result<_>>()?;
         let views = match view_encoder {
-            Some(v) => {
-                let x = encode_images(&|x| v.forward(x), &obs, n, res, 32, &dev)?;
-                Some(Tensor::from_vec(x, (n, e), &dev)?)
-            }
+            Some(v) => Some(v.embed_frames(&obs, n, res, &dev)?),
             None => None,
         };
         let success: Vec<bool> = envs

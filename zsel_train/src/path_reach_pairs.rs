@@ -10,12 +10,13 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use zsel_msgs::GoalModality;
-use zsel_node::goal::GoalEncoder;
+use zsel_node::goal::{GoalEncoder, ReachView};
 use zsel_node::model_files::Model;
 use zsel_sim_bridge::goal::GoalSplit;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::task::{TaskKind, WorldCache};
 
+use crate::embed::ViewEncoder;
 use crate::eval::{cell_episodes, eval_env_config, EvalAgent, EvalCell, SceneSet};
 use crate::masked_walk::walk_masked;
 use crate::reach_pairs::ReachPairs;
@@ -83,7 +84,10 @@ pub fn path_reach_pairs(
         let env_seed = seed.wrapping_mul(1_000_003) + (b * mining.batch) as u64;
         walk_masked(
             &agent,
-            Some(image),
+            Some(ViewEncoder {
+                view: ReachView::Image,
+                encoder: image,
+            }),
             chunk,
             config,
             worlds.clone(),

@@ -15,20 +15,22 @@ use zsel_node::model_files::{
     MANIFEST_FILE,
 };
 use zsel_node::nn::{Kernels, VisualEncoder};
-use zsel_sim_bridge::goal::SketchBank;
+use zsel_sim_bridge::goal::{GoalSplit, SketchBank};
 use zsel_sim_bridge::scene::{scene_seeds, SceneSplit};
 
 use crate::checkpoint::{load, load_varmap};
 use crate::cli::{KernelChoice, RunArgs, SceneArgs};
 use crate::collect::FrozenEncoders;
+use crate::config::DistillTarget;
 use crate::config::{SceneSet as SceneSetConfig, TrainConfig};
 use crate::curves::plot_csv;
-use crate::distill::{distill_panels, train_distill};
+use crate::distill::{distill_panels, train_distill, DistillSource};
 use crate::distill_data::{retrieval, BankPairs};
-use crate::embed::encode_images;
+use crate::embed::{encode_images, ViewEncoder};
 use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
+use crate::prototype_pairs::{label_prototypes, prototype_accuracy, PrototypePairs};
 use crate::report::{AgentKind, EvalReport, ResultRow};
 use crate::sim_envs::SimTrainEnvs;
 use crate::sim_views::{view_bank, Houses, SimViewPairs};
@@ -398,6 +400,10 @@ pub struct RetrievalResult {
     pub queries: usize,
     /// Held-out views searched.
     pub views: usize,
+    /// Sketch and audio: share of held-out goals nearest (cosine) to their own category's
+    /// label embedding f_G^L among the six categories (chance 1/6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub category_top1: Option<f64>,
 }
 
 /// Stage 4 (and the retrieval test on test houses).
@@ -450,10 +456,11 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
         guard_fresh(&dir, args.resume)?;
         if !dir.checkpoint().exists() {
             // A fresh distillation starts from the recipe's init, whatever the model folder
-            // holds: image-like students from the pretrained encoder, the others from the seed.
+            // holds: image-like students from the pretrained encoder (f_G^I, which stays as
+            // pretraining left it, unlike f_O), the others from the seed.
             match m {
                 GoalModality::Sketch | GoalModality::Edgemap => {
-                    copy_vars(&model.observation.vars, &part.vars)?;
+                    copy_vars(&goal_part.vars, &part.vars)?;
                     reset_input_statistics(&part.vars)?;
                 }
                 _ => {
@@ -467,25 +474,41 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
                 }
             }
         }
-        let steps = if m == GoalModality::Label {
-            d.label_steps
-        } else {
-            d.image_steps
-        };
-        let mut source = BankPairs {
-            modality: m,
-            views: &views,
-            targets: &targets,
-            encoder: part.net.as_ref(),
-            sketches: sketches.as_ref(),
-            negatives_per_positive: d.negatives_per_positive,
-            min_fraction: d.min_visible_fraction,
-            res,
-            rng: rand::SeedableRng::seed_from_u64(cfg.seed ^ m as u64),
+        let steps = d.steps_for(m);
+        let rng = rand::SeedableRng::seed_from_u64(cfg.seed ^ m as u64);
+        let prototypes: Vec<Vec<f32>>;
+        let mut source: Box<dyn DistillSource> = match d.target_for(m) {
+            DistillTarget::Views => Box::new(BankPairs {
+                modality: m,
+                views: &views,
+                targets: &targets,
+                encoder: part.net.as_ref(),
+                sketches: sketches.as_ref(),
+                negatives_per_positive: d.negatives_per_positive,
+                min_fraction: d.min_visible_fraction,
+                res,
+                rng,
+            }),
+            DistillTarget::LabelPrototypes => {
+                let label = model
+                    .goal_encoders
+                    .get(&GoalModality::Label)
+                    .context("label prototypes need the label encoder")?;
+                // DISTILLED puts the label first, so its student is finished by now.
+                prototypes = label_prototypes(label.net.as_ref())?;
+                Box::new(PrototypePairs {
+                    modality: m,
+                    prototypes: &prototypes,
+                    encoder: part.net.as_ref(),
+                    sketches: sketches.as_ref(),
+                    negatives_per_positive: d.negatives_per_positive,
+                    rng,
+                })
+            }
         };
         let state = train_distill(
             m.name(),
-            &mut source,
+            source.as_mut(),
             part.net.as_ref(),
             &part.vars,
             steps,
@@ -530,11 +553,27 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
             res,
             7,
         )?;
+        let category_top1 = match (m, model.goal_encoders.get(&GoalModality::Label)) {
+            (GoalModality::Sketch | GoalModality::Audio, Some(label)) => Some(prototype_accuracy(
+                m,
+                part.net.as_ref(),
+                &label_prototypes(label.net.as_ref())?,
+                sketches.as_ref(),
+                GoalSplit::Test,
+                20,
+                &mut rand::SeedableRng::seed_from_u64(cfg.seed ^ 0xca7),
+            )?),
+            _ => None,
+        };
         log(&format!(
-            "retrieval {}: top-1 {:.1}% (chance {:.1}%, {queries} queries)",
+            "retrieval {}: top-1 {:.1}% (chance {:.1}%, {queries} queries){}",
             m.name(),
             100.0 * top1,
-            100.0 * chance
+            100.0 * chance,
+            category_top1.map_or(String::new(), |a| format!(
+                "; category by label embedding {:.1}%",
+                100.0 * a
+            ))
         ));
         results.push(RetrievalResult {
             modality: m.name().into(),
@@ -542,6 +581,7 @@ pub fn run_distill(args: &RunArgs, kernels: Kernels) -> Result<()> {
             chance,
             queries,
             views: test_views.len(),
+            category_top1,
         });
     }
     let out = args.run_dir.join("retrieval.json");
@@ -816,17 +856,21 @@ impl EvalSetup {
             )
     }
 
-    /// The reach head goals of `m` use, with the image-goal encoder it embeds views with, if
-    /// the model has both.
+    /// The reach head goals of `m` use, with the encoder it embeds views with (as the
+    /// manifest's `reach_view_by_modality` says), if the model has both.
     pub fn reach_stop(&self, m: GoalModality) -> Option<ReachStop<'_>> {
+        let view = self.model.manifest.reach_view_for(m);
         Some(ReachStop {
             head: self.model.reach_head_for(m)?,
-            view_encoder: self
-                .model
-                .goal_encoders
-                .get(&GoalModality::Image)?
-                .net
-                .as_ref(),
+            view: ViewEncoder {
+                view,
+                encoder: self
+                    .model
+                    .goal_encoders
+                    .get(&view.encoder_modality())?
+                    .net
+                    .as_ref(),
+            },
         })
     }
 

@@ -9,12 +9,14 @@ use anyhow::{bail, Context, Result};
 use candle_core::Tensor;
 use rayon::prelude::*;
 use zsel_msgs::GoalModality;
+use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::GoalEncoder;
 use zsel_sim_bridge::goal::{edgemap, EdgeParams, GoalData};
 use zsel_sim_bridge::render::{Camera, FrameMut};
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::World;
 
+use crate::embed::ViewEncoder;
 use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
 
@@ -60,18 +62,18 @@ impl ReachPairs {
         &mut self,
         world: &World,
         cam: &Camera,
-        view_encoder: &dyn GoalEncoder,
+        view: ViewEncoder<'_>,
         goal_encoder: &dyn GoalEncoder,
         goal_inputs: &[Tensor],
         plan: &[(usize, Pose, bool)],
     ) -> Result<()> {
         let view_inputs: Vec<Tensor> = plan
             .par_iter()
-            .map(|(_, p, _)| view_input(world, cam, p, view_encoder))
+            .map(|(_, p, _)| view_input(world, cam, p))
             .collect::<Result<_>>()?;
         let base = (self.goals.len() / self.embedding_size) as u32;
         self.goals.extend(embed(goal_encoder, goal_inputs)?);
-        self.views.extend(embed(view_encoder, &view_inputs)?);
+        self.views.extend(view.embed_inputs(&view_inputs)?);
         for (g, _, positive) in plan {
             self.goal_of.push(base + *g as u32);
             self.labels.push(*positive as u8 as f32);
@@ -160,15 +162,12 @@ pub(crate) fn render_view(
     Ok((img, d))
 }
 
-/// The encoder input of `pose`'s view in `world` as an image goal (what f_G^I embeds).
-fn view_input(
-    world: &World,
-    cam: &Camera,
-    pose: &Pose,
-    encoder: &dyn GoalEncoder,
-) -> Result<Tensor> {
+/// `pose`'s view in `world` as the frame-goal encoders take it: `[3, res, res]`, 0..255.
+fn view_input(world: &World, cam: &Camera, pose: &Pose) -> Result<Tensor> {
     let (img, _) = render_view(world, cam, pose, false)?;
-    encoder.prepare(&to_node_goal(&GoalData::Image(img))?)
+    let (w, h) = img.dimensions();
+    Frame::packed(w, h, PixelEncoding::Rgb8, img.into_raw())?
+        .to_tensor(cam.width(), &candle_core::Device::Cpu)
 }
 
 /// Embeds prepared inputs in chunks of 64: row-major [inputs, E].
@@ -182,12 +181,12 @@ fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
 }
 
 /// Renders and embeds `goals_per_house` goal poses with their views in every house of
-/// `houses`. Views are embedded by `view_encoder` (f_G^I); goals by `goal_encoder` from the goal
+/// `houses`. Views are embedded as `view` sees them; goals by `goal_encoder` from the goal
 /// pose's view as its modality sees it: the image itself (ImageNav) or its edgemap (ViewNav).
 #[allow(clippy::too_many_arguments)]
 pub fn reach_pairs(
     houses: &Houses,
-    view_encoder: &dyn GoalEncoder,
+    view: ViewEncoder<'_>,
     goal_encoder: &dyn GoalEncoder,
     embedding_size: usize,
     res: usize,
@@ -224,7 +223,7 @@ pub fn reach_pairs(
                 goal_encoder.prepare(&to_node_goal(&data)?)
             })
             .collect::<Result<_>>()?;
-        out.push_house(world, &cam, view_encoder, goal_encoder, &goal_inputs, &plan)?;
+        out.push_house(world, &cam, view, goal_encoder, &goal_inputs, &plan)?;
     }
     Ok(out)
 }

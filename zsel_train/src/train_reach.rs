@@ -15,12 +15,14 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::Serialize;
 use zsel_msgs::GoalModality;
+use zsel_node::goal::ReachView;
 use zsel_node::model_files::{build_reach_head, save_vars, Manifest, Model};
 use zsel_node::nn::{Kernels, ReachHead};
 use zsel_sim_bridge::goal::SketchBank;
 
 use crate::category_reach_pairs::category_reach_pairs;
 use crate::config::SceneSet as SceneSetConfig;
+use crate::embed::ViewEncoder;
 use crate::path_reach_pairs::{path_reach_pairs, PathMining};
 use crate::pipeline::{log, train_houses};
 use crate::pretrain::bce_with_logits;
@@ -44,6 +46,8 @@ pub struct ReachTraining {
     /// The goal modality the head serves: `image` writes the shared head (`reach_head`), any
     /// other its own (`reach_head_by_modality`).
     pub modality: GoalModality,
+    /// How the head sees the current view (the view's edgemap only for edgemap goals).
+    pub view: ReachView,
     /// Training houses (the first N of the train split; the last 5 % are held out).
     pub houses: usize,
     /// Goal views per house (image, edgemap); for label, sketch and audio: goals per category
@@ -190,7 +194,14 @@ pub fn run_train_reach_head(
             .net
             .as_ref())
     };
-    let view_encoder = encoder_of(GoalModality::Image).context("views are embedded with f_G^I")?;
+    if settings.view != ReachView::Image && modality != GoalModality::Edgemap {
+        bail!("only edgemap goals' heads may see the view as an edgemap, not {modality} goals'")
+    }
+    let view = ViewEncoder {
+        view: settings.view,
+        encoder: encoder_of(settings.view.encoder_modality())
+            .context("the encoder that embeds the views")?,
+    };
     let goal_encoder = encoder_of(modality)?;
     let sketches = match modality {
         GoalModality::Sketch => Some(SketchBank::load_default()?),
@@ -218,11 +229,11 @@ pub fn run_train_reach_head(
         );
         match modality {
             GoalModality::Image | GoalModality::Edgemap => {
-                reach_pairs(&houses, view_encoder, goal_encoder, e, res, n, seed)
+                reach_pairs(&houses, view, goal_encoder, e, res, n, seed)
             }
             _ => category_reach_pairs(
                 &houses,
-                view_encoder,
+                view,
                 goal_encoder,
                 sketches.as_ref(),
                 e,
@@ -281,6 +292,13 @@ pub fn run_train_reach_head(
                 .insert(m.name().to_string(), file.clone());
         }
     }
+    match settings.view {
+        ReachView::Image => manifest.reach_view_by_modality.remove(modality.name()),
+        v => manifest
+            .reach_view_by_modality
+            .insert(modality.name().to_string(), v),
+    };
+    manifest.check()?;
     manifest.write(model_dir)?;
     let report = ReachReport {
         settings: settings.clone(),
@@ -332,6 +350,7 @@ mod tests {
         }
         let settings = ReachTraining {
             modality: GoalModality::Image,
+            view: ReachView::Image,
             houses: 0,
             goals_per_house: 0,
             epochs: 30,

@@ -5,7 +5,7 @@
 use super::selection::{reach_in_a_row, select_action};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
-use crate::goal::{Goal, GoalEncoder};
+use crate::goal::{Goal, GoalEncoder, ReachView};
 use crate::model_files::{Decoding, Model, StopSource};
 use crate::nn::categorical::probabilities;
 use crate::nn::{Policy, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS};
@@ -33,8 +33,9 @@ pub struct BatchAgent {
     observation: VisualEncoder,
     policy: Policy,
     goal_encoders: HashMap<GoalModality, Box<dyn GoalEncoder>>,
-    /// The reach head each modality's STOP may come from (absent: none for it).
-    reach_heads: HashMap<GoalModality, ReachHead>,
+    /// The reach head each modality's STOP may come from (absent: none for it), and how it
+    /// sees the view.
+    reach_heads: HashMap<GoalModality, (ReachHead, ReachView)>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
@@ -83,9 +84,12 @@ impl BatchAgent {
     /// A batch agent from every part of a model.
     pub fn from_model(model: Model, num_envs: usize) -> Result<Self> {
         let decoding = model.manifest.decoding.clone();
-        let reach_heads: HashMap<GoalModality, ReachHead> = GoalModality::ALL
+        let reach_heads: HashMap<GoalModality, (ReachHead, ReachView)> = GoalModality::ALL
             .iter()
-            .filter_map(|&m| Some((m, model.reach_head_for(m)?.clone())))
+            .filter_map(|&m| {
+                let view = model.manifest.reach_view_for(m);
+                Some((m, (model.reach_head_for(m)?.clone(), view)))
+            })
             .collect();
         let encoders = model.goal_encoders.into_values().map(|p| p.net);
         let mut agent =
@@ -96,13 +100,16 @@ impl BatchAgent {
     }
 
     /// Plugs in (or removes) the reach head that `StopSource::ReachHead` decoding uses, for
-    /// goals of every modality.
+    /// goals of every modality, seeing the view through f_G^I.
     pub fn set_reach_head(&mut self, head: Option<ReachHead>) -> Result<()> {
         if self.decoding.uses_reach_head() && head.is_none() {
             bail!("the decoding takes STOP from the reach head; set another decoding first")
         }
         self.reach_heads = match head {
-            Some(h) => GoalModality::ALL.iter().map(|&m| (m, h.clone())).collect(),
+            Some(h) => GoalModality::ALL
+                .iter()
+                .map(|&m| (m, (h.clone(), ReachView::Image)))
+                .collect(),
             None => HashMap::new(),
         };
         Ok(())
@@ -145,24 +152,34 @@ impl BatchAgent {
     }
 
     /// Each episode's reach probability from its modality's head (None where it has none),
-    /// rows of one modality going through their head together.
+    /// rows of one modality going through their head together, their views `pixels` embedded
+    /// as the head sees them.
     fn reach_probabilities(
         &self,
-        view: &Tensor,
+        pixels: &Tensor,
         goals: &Tensor,
         episodes: &[&Episode],
     ) -> Result<Vec<Option<f32>>> {
         let mut out = vec![None; episodes.len()];
-        for (m, head) in &self.reach_heads {
+        for (m, (head, view)) in &self.reach_heads {
             let rows: Vec<u32> = (0..episodes.len() as u32)
                 .filter(|&i| episodes[i as usize].modality == *m)
                 .collect();
             if rows.is_empty() {
                 continue;
             }
+            let encoder = self
+                .goal_encoders
+                .get(&view.encoder_modality())
+                .with_context(|| {
+                    format!(
+                        "the {m} reach head needs the {} goal encoder to embed the view",
+                        view.encoder_modality()
+                    )
+                })?;
             let idx = Tensor::new(rows.as_slice(), &self.device)?;
-            let p =
-                head.probabilities(&view.index_select(&idx, 0)?, &goals.index_select(&idx, 0)?)?;
+            let seen = view.embed(encoder.as_ref(), &pixels.index_select(&idx, 0)?)?;
+            let p = head.probabilities(&seen, &goals.index_select(&idx, 0)?)?;
             for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
                 out[i as usize] = Some(p);
             }
@@ -339,11 +356,7 @@ impl BatchAgent {
                 .is_some_and(|(_, from_head, _)| *from_head)
         });
         let reach: Option<Vec<Option<f32>>> = if any_from_head && !self.reach_heads.is_empty() {
-            let image = self
-                .goal_encoders
-                .get(&GoalModality::Image)
-                .context("the reach head needs the image-goal encoder to embed the view")?;
-            Some(self.reach_probabilities(&image.forward(&pixels)?, &goals, &episodes)?)
+            Some(self.reach_probabilities(&pixels, &goals, &episodes)?)
         } else {
             None
         };
@@ -549,6 +562,50 @@ mod tests {
         let mut all = batch.decoding().clone();
         all.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
         assert!(batch.set_decoding(all).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn an_edgemap_head_sees_the_views_edgemap_through_the_edgemap_encoder() -> Result<()> {
+        let mut m = model();
+        m.manifest
+            .reach_head_by_modality
+            .insert("edgemap".into(), "reach_head_edgemap.safetensors".into());
+        m.manifest
+            .reach_view_by_modality
+            .insert("edgemap".into(), ReachView::Edgemap);
+        let head = crate::model_files::build_reach_head(&m.manifest, 8, &Device::Cpu)?;
+        let net = head.net.clone();
+        m.reach_heads_by_modality
+            .insert(GoalModality::Edgemap, head);
+        let d = &mut m.manifest.decoding;
+        d.set_stop_source_for(GoalModality::Edgemap, StopSource::ReachHead);
+        m.manifest.check()?;
+        let goal = Goal::Edgemap(frame(7));
+        let enc = &m.goal_encoders[&GoalModality::Edgemap].net;
+        let goal_emb = enc.forward(&enc.prepare(&goal)?.unsqueeze(0)?)?;
+        let view = frame(2);
+        let pixels = frames_to_batch(std::slice::from_ref(&view), 64, &Device::Cpu)?;
+        let edges = crate::goal::edgemap::edgemap_views(&pixels)?;
+        let expect = |seen: &Tensor| -> Result<f32> {
+            Ok(net.probabilities(seen, &goal_emb)?.to_vec1::<f32>()?[0])
+        };
+        let as_edges = expect(&enc.forward(&edges)?)?;
+        let as_rgb = expect(&enc.forward(&pixels)?)?;
+        let mut manifest = m.manifest.clone();
+        let mut batch = BatchAgent::from_model(m, 1)?;
+        batch.reset(0, &goal)?;
+        let p = batch.step(&[view])?[0]
+            .reach
+            .expect("edgemap goals have a head");
+        assert!((p - as_edges).abs() < 1e-6, "{p} vs {as_edges}");
+        assert!(
+            (p - as_rgb).abs() > 1e-6,
+            "the head must not see the raw frame"
+        );
+        // Without the edgemap encoder the manifest is refused.
+        manifest.goal_encoders.remove("edgemap");
+        assert!(manifest.check().is_err());
         Ok(())
     }
 

@@ -8,6 +8,7 @@ mod frame_goal;
 pub mod image;
 pub mod label;
 pub mod mel;
+mod reach_view;
 pub mod sketch;
 
 use crate::frame::Frame;
@@ -19,6 +20,7 @@ use zsel_msgs::{GoalLabel, GoalModality};
 
 pub use frame_goal::FrameGoalEncoder;
 pub use mel::MelConfig;
+pub use reach_view::ReachView;
 
 /// An audio clip: mono f32 samples (nominally −1..1) at `sample_rate` Hz.
 #[derive(Clone, Debug, PartialEq)]
