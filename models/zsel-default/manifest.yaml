@@ -24,6 +24,8 @@ reach_head_by_modality:
   edgemap: reach_head_edgemap.safetensors
   label: reach_head_label.safetensors
   sketch: reach_head_sketch.safetensors
+reach_view_by_modality:
+  edgemap: edgemap
 label_vocabulary:
 - bed
 - chair
@@ -48,10 +50,10 @@ decoding:
   stop_threshold: null
   stop_threshold_by_modality:
     audio: 0.85
-    edgemap: 0.5
+    edgemap: 0.65
     image: 0.95
     label: 0.85
-    sketch: 0.75
+    sketch: 0.8
   stop_source: policy
   stop_source_by_modality:
     audio: reach_head
@@ -65,9 +67,11 @@ decoding:
     label: 2
     sketch: 2
 provenance:
-  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps) (see MODEL_CARD.md)
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students) (see MODEL_CARD.md)
   steps: 3252224
   metrics:
+    distill_edgemap_steps: 6000.0
+    distill_sketch_steps: 3000.0
     imitation_env_steps: 2260992.0
     imitation_hours: 2.864304423080277
     imitation_rounds: 46.0
@@ -77,4 +81,7 @@ provenance:
     pretrain_hours: 0.1395190012283334
     pretrain_images: 72000.0
     pretrain_steps: 1500.0
-  notes: policy from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; goal encoders and reach heads as before, plus an audio reach head (session 7)
+    retrieval_edgemap_top1: 0.08333333333333333
+    retrieval_sketch_top1: 0.575
+    sketch_category_top1: 0.775
+  notes: policy from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; label and audio encoders and the image, label and audio reach heads as in session 7; sketch encoder (label prototypes, 3000 steps) and edgemap encoder (6000 steps) from runs/zsel-distill-session8, with their reach heads (the edgemap head sees the view's edgemap) retrained on them (session 8)

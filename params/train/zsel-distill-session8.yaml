@@ -1,10 +1,13 @@
 # Session 8's goal encoders: the default recipe with two changes in `distill`:
-# - the edgemap student goes on to 3000 steps (600 before, where its loss was still falling);
-# - the sketch student is trained afresh against label prototypes (f_G^L of its category,
-#   `zsel_train::prototype_pairs`) for 1500 steps, instead of f_G^I of single views.
-# `zsel_train distill --recipe params/train/zsel-distill-session8.yaml --run-dir R --resume`
-# on a copy of runs/zsel-default continues the edgemap checkpoint from step 600 and, with
-# R/distill_sketch removed, trains the sketch student from f_G^I; the others are done.
+# - the edgemap student goes on to 6000 steps (600 before, where its loss was still falling);
+# - the sketch student is trained afresh, from f_G^I, against label prototypes (f_G^L of its
+#   category, `zsel_train::prototype_pairs`) for 3000 steps, instead of f_G^I of single views.
+# What ran (runs/README.md, Session 8): `zsel_train distill --recipe <this> --run-dir R --resume`
+# on a copy R of runs/zsel-default with R/distill_sketch removed, so the edgemap student went
+# on from its 2026-12-13 checkpoint (steps 0-600: margin 0, 12,800 views of 200 houses) with
+# this file's margin 0.3 and 64,000 views of the first 1000 training houses (the view bank
+# follows train_scenes). A fresh `distill` with this recipe trains all four students from
+# their inits instead.
 # Recipe of models/zsel-default: `zsel_train run --recipe params/train/zsel-default.yaml`.
 # Budget: a 2-core CPU, a few hours, stops at any moment (every stage resumes from its
 # checkpoint). Encoders are pretrained offline on rendered views, then frozen; the policy is
@@ -80,8 +83,8 @@ distill:
   label_steps: 1500
   image_steps: 600
   steps_by_modality:
-    edgemap: 3000
-    sketch: 1500
+    edgemap: 6000
+    sketch: 3000
   targets_by_modality:
     sketch: label_prototypes
   batch: 32

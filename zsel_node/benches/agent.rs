@@ -9,7 +9,7 @@ use std::time::Instant;
 use zsel_msgs::GoalModality;
 use zsel_node::agent::Agent;
 use zsel_node::frame::{Frame, PixelEncoding};
-use zsel_node::goal::{AudioClip, Goal};
+use zsel_node::goal::{AudioClip, Goal, ReachView};
 use zsel_node::model_files::{build_reach_head, Manifest, Model, StopSource};
 use zsel_node::nn::{Kernels, SplitMix64};
 
@@ -126,6 +126,32 @@ fn run_child(threads: usize) -> Result<()> {
             let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
             println!(
                 "BENCH agent.step{tag}.frozen.reach_head.{t}.p50 {:.3} ms",
+                percentile(&mut steps, 0.50)
+            );
+            // An edgemap goal whose head sees the frame's edgemap: Canny, then f_G^E.
+            let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+            model
+                .manifest
+                .reach_head_by_modality
+                .insert("edgemap".into(), "reach_head_edgemap.safetensors".into());
+            model
+                .manifest
+                .reach_view_by_modality
+                .insert("edgemap".into(), ReachView::Edgemap);
+            model.reach_heads_by_modality.insert(
+                GoalModality::Edgemap,
+                build_reach_head(&model.manifest, 9, &Device::Cpu)?,
+            );
+            model
+                .manifest
+                .decoding
+                .set_stop_source_for(GoalModality::Edgemap, StopSource::ReachHead);
+            model.freeze(kernels, &Device::Cpu)?;
+            let mut agent = Agent::from_model(model)?;
+            agent.reset(&Goal::Edgemap(frame.clone()))?;
+            let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
+            println!(
+                "BENCH agent.step{tag}.frozen.reach_head_edgemap_view.{t}.p50 {:.3} ms",
                 percentile(&mut steps, 0.50)
             );
         }

@@ -375,8 +375,8 @@ mod tests {
         );
         let cfg = TrainConfig::load(Path::new(path)).unwrap();
         let d = &cfg.distill;
-        assert_eq!(d.steps_for(GoalModality::Edgemap), 3000);
-        assert_eq!(d.steps_for(GoalModality::Sketch), 1500);
+        assert_eq!(d.steps_for(GoalModality::Edgemap), 6000);
+        assert_eq!(d.steps_for(GoalModality::Sketch), 3000);
         assert_eq!(d.steps_for(GoalModality::Audio), d.image_steps);
         assert_eq!(d.steps_for(GoalModality::Label), d.label_steps);
         assert_eq!(
