@@ -43,6 +43,8 @@ struct StepRecord {
     /// The head probability a STOP sees when the decoding asks for two steps in a row
     /// (`reach_steps_by_modality: 2`).
     p_reach_twice: f32,
+    /// … three steps in a row.
+    p_reach_thrice: f32,
     /// At a look-around step: the head's highest probability over the twelve 30° headings at
     /// this position.
     p_scan: Option<f32>,
@@ -124,12 +126,17 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 _ => vec![None; n],
             };
             for i in (0..n).filter(|&i| w.live[i]) {
-                let before: Vec<f32> = trace[i].last().map(|s| s.p_reach).into_iter().collect();
+                let t = &trace[i];
+                let before: Vec<f32> = t[t.len().saturating_sub(2)..]
+                    .iter()
+                    .map(|s| s.p_reach)
+                    .collect();
                 trace[i].push(StepRecord {
                     success: w.success[i],
                     p_stop: w.probs[i][0],
                     p_reach: p_reach[i],
                     p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
+                    p_reach_thrice: reach_in_a_row(p_reach[i], &before, 3),
                     p_scan: p_scan[i],
                 });
             }
@@ -178,6 +185,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
             ("policy p(STOP)", |s| s.p_stop),
             ("reach head", |s| s.p_reach),
             ("reach head twice", |s| s.p_reach_twice),
+            ("reach head thrice", |s| s.p_reach_thrice),
         ]
     } else {
         &[("policy p(STOP)", |s| s.p_stop)]
