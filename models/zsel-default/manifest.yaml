@@ -65,7 +65,7 @@ decoding:
     audio: 2
     edgemap: 2
     label: 2
-    sketch: 2
+    sketch: 3
 provenance:
   recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students) (see MODEL_CARD.md)
   steps: 3252224
