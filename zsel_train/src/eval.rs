@@ -281,21 +281,7 @@ pub fn run_episodes(
             })
             .collect::<Result<_>>()?;
         let mut obs = vec![0u8; n * len];
-        let goals: Vec<GoalData> = envs
-            .par_iter_mut()
-            .zip(obs.par_chunks_mut(len))
-            .zip(chunk.par_iter())
-            .map(|((env, o), ep)| {
-                env.reset(
-                    ep,
-                    FrameMut {
-                        rgb: o,
-                        depth: None,
-                        semantic: None,
-                    },
-                )
-            })
-            .collect::<Result<_>>()?;
+        let goals = reset_all(&mut envs, &mut obs, chunk)?;
         let mut rng = StdRng::seed_from_u64(mix64(seed ^ 0xa11 ^ chunk_i as u64));
         let (goal_emb, mut hidden) = match agent {
             Some(a) => {
@@ -384,6 +370,26 @@ pub fn run_episodes(
         }
     }
     Ok(results)
+}
+
+/// Resets environment i to `episodes[i]`, all in parallel, rendering its first RGB frame into
+/// its slice of `obs`; returns each episode's goal.
+pub fn reset_all(envs: &mut [Env], obs: &mut [u8], episodes: &[Episode]) -> Result<Vec<GoalData>> {
+    let len = obs.len() / envs.len().max(1);
+    envs.par_iter_mut()
+        .zip(obs.par_chunks_mut(len.max(1)))
+        .zip(episodes.par_iter())
+        .map(|((env, o), ep)| {
+            env.reset(
+                ep,
+                FrameMut {
+                    rgb: o,
+                    depth: None,
+                    semantic: None,
+                },
+            )
+        })
+        .collect()
 }
 
 /// Steps every environment whose episode is not `done` with its action, in parallel, rendering

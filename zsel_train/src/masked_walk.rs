@@ -10,16 +10,14 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
 use zsel_msgs::Action;
 use zsel_node::agent::{select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::{Env, EnvConfig};
-use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::task::{Episode, WorldCache};
 
 use crate::embed::{encode_images, ViewEncoder};
-use crate::eval::{step_unfinished, to_node_goal, EvalAgent};
+use crate::eval::{reset_all, step_unfinished, to_node_goal, EvalAgent};
 
 /// A threshold no probability reaches: STOP is never selected.
 const STOP_MASKED: f32 = 2.0;
@@ -63,21 +61,9 @@ pub fn walk_masked(
         .map(|i| Env::new(config, worlds.clone(), env_seed + i as u64))
         .collect::<Result<_>>()?;
     let mut obs = vec![0u8; n * len];
-    let goal_inputs: Vec<Tensor> = envs
-        .par_iter_mut()
-        .zip(obs.par_chunks_mut(len))
-        .zip(episodes.par_iter())
-        .map(|((env, o), ep)| {
-            let g = env.reset(
-                ep,
-                FrameMut {
-                    rgb: o,
-                    depth: None,
-                    semantic: None,
-                },
-            )?;
-            agent.goal_encoder.prepare(&to_node_goal(&g)?)
-        })
+    let goal_inputs: Vec<Tensor> = reset_all(&mut envs, &mut obs, episodes)?
+        .iter()
+        .map(|g| agent.goal_encoder.prepare(&to_node_goal(g)?))
         .collect::<Result<_>>()?;
     let goals = agent
         .goal_encoder

@@ -3,7 +3,7 @@
 //! edgemap reach head.
 
 use super::{FrameGoalEncoder, GoalEncoder, GoalEncoderConfig, ModalityEntry};
-use anyhow::{bail, Result};
+use anyhow::Result;
 use candle_core::{DType, Tensor};
 use candle_nn::VarBuilder;
 use rayon::prelude::*;
@@ -29,10 +29,10 @@ fn build(config: &GoalEncoderConfig, vb: VarBuilder) -> Result<Box<dyn GoalEncod
 /// each pixel's edge (0 or 255) in all three channels, as a mono8 goal converts to RGB. The
 /// detector is the goal convention's (`zsel_msgs::edgemap`) without depth, which a camera
 /// frame lacks, so an edgemap reach head compares like with like.
-pub fn edgemap_views(pixels: &Tensor) -> Result<Tensor> {
+pub fn edgemap_views(pixels: &Tensor) -> candle_core::Result<Tensor> {
     let (n, c, h, w) = pixels.dims4()?;
     if c != 3 {
-        bail!(
+        candle_core::bail!(
             "edgemap views need RGB batches [N, 3, H, W], got {:?}",
             pixels.dims()
         )
@@ -50,10 +50,10 @@ pub fn edgemap_views(pixels: &Tensor) -> Result<Tensor> {
                 .collect();
             let edges = canny(&grey, w, h, &EdgeParams::default());
             let mono: Vec<f32> = edges.iter().map(|&e| if e { 255.0 } else { 0.0 }).collect();
-            [mono.clone(), mono.clone(), mono].into_iter().flatten()
+            mono.repeat(3)
         })
         .collect();
-    Ok(Tensor::from_vec(out, (n, 3, h, w), pixels.device())?)
+    Tensor::from_vec(out, (n, 3, h, w), pixels.device())
 }
 
 #[cfg(test)]

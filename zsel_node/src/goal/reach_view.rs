@@ -35,9 +35,7 @@ impl ReachView {
     pub fn embed(self, encoder: &dyn GoalEncoder, pixels: &Tensor) -> Result<Tensor> {
         match self {
             ReachView::Image => encoder.forward(pixels),
-            ReachView::Edgemap => encoder.forward(
-                &edgemap_views(pixels).map_err(|e| candle_core::Error::Msg(format!("{e:#}")))?,
-            ),
+            ReachView::Edgemap => encoder.forward(&edgemap_views(pixels)?),
         }
     }
 }
