@@ -33,32 +33,37 @@ pub fn luma(r: f32, g: f32, b: f32) -> f32 {
 
 /// Canny edge detection on a single-channel image: blur, Sobel, non-maximum suppression, hysteresis.
 pub fn canny(img: &[f32], w: usize, h: usize, p: &EdgeParams) -> Vec<bool> {
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
     let blurred = gaussian_blur(img, w, h, p.sigma);
-    let at = |x: isize, y: isize| {
-        blurred[(y.clamp(0, h as isize - 1) as usize) * w + x.clamp(0, w as isize - 1) as usize]
-    };
+    // The blurred image with a one-pixel border repeating its edge, so Sobel needs no clamping.
+    let pw = w + 2;
+    let padded: Vec<f32> = (0..h + 2)
+        .flat_map(|y| {
+            let row = &blurred[y.saturating_sub(1).min(h - 1) * w..][..w];
+            std::iter::once(row[0])
+                .chain(row.iter().copied())
+                .chain(std::iter::once(row[w - 1]))
+        })
+        .collect();
     let mut mag = vec![0f32; w * h];
-    let mut dir = vec![0u8; w * h];
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let gx = at(x + 1, y - 1) + 2.0 * at(x + 1, y) + at(x + 1, y + 1)
-                - at(x - 1, y - 1)
-                - 2.0 * at(x - 1, y)
-                - at(x - 1, y + 1);
-            let gy = at(x - 1, y + 1) + 2.0 * at(x, y + 1) + at(x + 1, y + 1)
-                - at(x - 1, y - 1)
-                - 2.0 * at(x, y - 1)
-                - at(x + 1, y - 1);
-            let i = y as usize * w + x as usize;
+    let mut grad = vec![(0f32, 0f32); w * h];
+    for y in 0..h {
+        let (up, mid, down) = (
+            &padded[y * pw..],
+            &padded[(y + 1) * pw..],
+            &padded[(y + 2) * pw..],
+        );
+        for x in 0..w {
+            // Column x of the padded rows is x − 1 of the image.
+            let gx = up[x + 2] + 2.0 * mid[x + 2] + down[x + 2] - up[x] - 2.0 * mid[x] - down[x];
+            let gy =
+                down[x] + 2.0 * down[x + 1] + down[x + 2] - up[x] - 2.0 * up[x + 1] - up[x + 2];
+            let i = y * w + x;
             // The Sobel kernel sums 4 per side; divide so thresholds are in luminance units.
             mag[i] = (gx * gx + gy * gy).sqrt() / 4.0;
-            let angle = gy.atan2(gx).to_degrees().rem_euclid(180.0);
-            dir[i] = match angle {
-                a if !(22.5..157.5).contains(&a) => 0, // horizontal gradient: compare left/right
-                a if a < 67.5 => 1,
-                a if a < 112.5 => 2, // vertical gradient: compare up/down
-                _ => 3,
-            };
+            grad[i] = (gx, gy);
         }
     }
     let m = |x: isize, y: isize| {
@@ -73,17 +78,16 @@ pub fn canny(img: &[f32], w: usize, h: usize, p: &EdgeParams) -> Vec<bool> {
         for x in 0..w as isize {
             let i = y as usize * w + x as usize;
             let v = mag[i];
-            let (dx, dy) = [(1, 0), (1, 1), (0, 1), (-1, 1)][dir[i] as usize];
+            // Below the low threshold a pixel is never an edge: skip its direction (the atan2
+            // was most of this loop's time).
+            if v < p.low {
+                continue;
+            }
+            let (dx, dy) = [(1, 0), (1, 1), (0, 1), (-1, 1)][direction(grad[i])];
             if v < m(x + dx, y + dy) || v < m(x - dx, y - dy) {
                 continue;
             }
-            strong[i] = if v >= p.high {
-                2
-            } else if v >= p.low {
-                1
-            } else {
-                0
-            };
+            strong[i] = if v >= p.high { 2 } else { 1 };
         }
     }
     // Hysteresis: weak pixels survive when 8-connected to a strong one.
@@ -111,6 +115,17 @@ pub fn canny(img: &[f32], w: usize, h: usize, p: &EdgeParams) -> Vec<bool> {
     out
 }
 
+/// The gradient's direction, quantised to the four neighbour axes non-maximum suppression
+/// compares along: 0 horizontal, 1 and 3 the diagonals, 2 vertical.
+fn direction((gx, gy): (f32, f32)) -> usize {
+    match gy.atan2(gx).to_degrees().rem_euclid(180.0) {
+        a if !(22.5..157.5).contains(&a) => 0,
+        a if a < 67.5 => 1,
+        a if a < 112.5 => 2,
+        _ => 3,
+    }
+}
+
 fn gaussian_blur(img: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
     if sigma <= 0.0 {
         return img.to_vec();
@@ -121,19 +136,33 @@ fn gaussian_blur(img: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
         .collect();
     let sum: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / sum).collect();
+    // Each pass reads a line padded with its edge values, so the inner loop has no clamping;
+    // the sums are the same, in the same order.
     let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
         let mut dst = vec![0f32; w * h];
-        for y in 0..h as isize {
-            for x in 0..w as isize {
-                let mut acc = 0.0;
-                for (k, kv) in kernel.iter().enumerate() {
-                    let o = k as isize - r;
-                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
-                    let sx = sx.clamp(0, w as isize - 1) as usize;
-                    let sy = sy.clamp(0, h as isize - 1) as usize;
-                    acc += kv * src[sy * w + sx];
+        let mut line = Vec::with_capacity(w.max(h) + 2 * r as usize);
+        let mut acc: Vec<f32> = Vec::with_capacity(w.max(h));
+        let (lines, len) = if horizontal { (h, w) } else { (w, h) };
+        let stride = if horizontal { 1 } else { w };
+        for l in 0..lines {
+            let start = if horizontal { l * w } else { l };
+            line.clear();
+            line.extend(std::iter::repeat_n(src[start], r as usize));
+            line.extend((0..len).map(|i| src[start + i * stride]));
+            line.extend(std::iter::repeat_n(
+                src[start + (len - 1) * stride],
+                r as usize,
+            ));
+            // Tap by tap over the whole line (the same sums in the same order, but vectorised).
+            acc.clear();
+            acc.resize(len, 0.0);
+            for (k, kv) in kernel.iter().enumerate() {
+                for (a, v) in acc.iter_mut().zip(&line[k..k + len]) {
+                    *a += kv * v;
                 }
-                dst[y as usize * w + x as usize] = acc;
+            }
+            for (i, a) in acc.iter().enumerate() {
+                dst[start + i * stride] = *a;
             }
         }
         dst

@@ -113,21 +113,37 @@ fn run_child(threads: usize) -> Result<()> {
                 percentile(&mut steps, 0.99)
             );
             // An image goal whose STOP comes from the reach head: one more ResNet9 pass (f_G^I).
-            let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
-            model.manifest.reach_head = Some("reach_head.safetensors".into());
-            model.reach_head = Some(build_reach_head(&model.manifest, 8, &Device::Cpu)?);
-            model
-                .manifest
-                .decoding
-                .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
-            model.freeze(kernels, &Device::Cpu)?;
-            let mut agent = Agent::from_model(model)?;
-            agent.reset(&Goal::Image(frame.clone()))?;
-            let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
-            println!(
-                "BENCH agent.step{tag}.frozen.reach_head.{t}.p50 {:.3} ms",
-                percentile(&mut steps, 0.50)
-            );
+            for maps in [false, true] {
+                let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
+                model.manifest.reach_head = Some("reach_head.safetensors".into());
+                if maps {
+                    // The image head that also compares third-block maps (8×8 cells at 128²).
+                    model.manifest.reach_head_sees_maps.insert("image".into());
+                    for m in ["label", "sketch", "audio", "edgemap"] {
+                        model.manifest.goal_encoders.remove(m);
+                    }
+                    model.goal_encoders.retain(|m, _| *m == GoalModality::Image);
+                }
+                model.reach_head = Some(build_reach_head(
+                    &model.manifest,
+                    GoalModality::Image,
+                    8,
+                    &Device::Cpu,
+                )?);
+                model
+                    .manifest
+                    .decoding
+                    .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+                model.freeze(kernels, &Device::Cpu)?;
+                let mut agent = Agent::from_model(model)?;
+                agent.reset(&Goal::Image(frame.clone()))?;
+                let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
+                println!(
+                    "BENCH agent.step{tag}.frozen.reach_head{}.{t}.p50 {:.3} ms",
+                    if maps { "_maps" } else { "" },
+                    percentile(&mut steps, 0.50)
+                );
+            }
             // An edgemap goal whose head sees the frame's edgemap: Canny, then f_G^E.
             let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
             model
@@ -140,7 +156,7 @@ fn run_child(threads: usize) -> Result<()> {
                 .insert("edgemap".into(), ReachView::Edgemap);
             model.reach_heads_by_modality.insert(
                 GoalModality::Edgemap,
-                build_reach_head(&model.manifest, 9, &Device::Cpu)?,
+                build_reach_head(&model.manifest, GoalModality::Edgemap, 9, &Device::Cpu)?,
             );
             model
                 .manifest

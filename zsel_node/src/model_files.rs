@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use zsel_msgs::{GoalLabel, GoalModality};
 
@@ -151,6 +151,11 @@ pub struct Manifest {
     /// how the head was trained.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_view_by_modality: BTreeMap<String, ReachView>,
+    /// Modalities whose reach head also compares the view's and the goal's third-block maps
+    /// (`nn::reach_head::map_correlation`); the view and the goal must go through one encoder
+    /// (image goals, or edgemap goals with an edgemap view).
+    #[serde(default, skip_serializing_if = "BTreeSet::is_empty")]
+    pub reach_head_sees_maps: BTreeSet<String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -188,6 +193,7 @@ impl Manifest {
             reach_head: None,
             reach_head_by_modality: BTreeMap::new(),
             reach_view_by_modality: BTreeMap::new(),
+            reach_head_sees_maps: BTreeSet::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -256,6 +262,33 @@ impl Manifest {
                 bail!("reach_view_by_modality.{m} needs the {needs} goal encoder, which the manifest lacks")
             }
         }
+        for m in &self.reach_head_sees_maps {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("reach_head_sees_maps entry {m:?}"))?;
+            if self.reach_head_file(modality).is_none() {
+                bail!("reach_head_sees_maps lists {m} but no reach head serves {m} goals")
+            }
+            if self.reach_view_for(modality).encoder_modality() != modality {
+                bail!(
+                    "reach_head_sees_maps lists {m}, but its head sees the view through the {} \
+                     encoder: maps compare only where one encoder sees both goal and view",
+                    self.reach_view_for(modality).encoder_modality()
+                )
+            }
+            let own_heads = self.reach_head_modalities();
+            if !own_heads.contains(&modality) {
+                let sharing = self
+                    .modalities()
+                    .into_iter()
+                    .find(|o| *o != modality && !own_heads.contains(o));
+                if let Some(other) = sharing {
+                    bail!(
+                        "reach_head_sees_maps lists {m}, whose head is the shared reach_head, \
+                         which {other} goals also use: give {other} a head of its own"
+                    )
+                }
+            }
+        }
         let image_view = GoalModality::ALL.into_iter().any(|m| {
             self.reach_head_file(m).is_some() && self.reach_view_for(m) == ReachView::Image
         });
@@ -313,6 +346,19 @@ impl Manifest {
             .iter()
             .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
             .map_or(ReachView::Image, |(_, v)| *v)
+    }
+
+    /// How many map cells the reach head of `modality` correlates (0: it sees no maps): the
+    /// third block's map is resolution/16 on a side.
+    pub fn reach_map_cells(&self, modality: GoalModality) -> usize {
+        let sees = self
+            .reach_head_sees_maps
+            .iter()
+            .any(|k| GoalModality::parse(k).ok() == Some(modality));
+        match sees {
+            true => (self.architecture.resolution / 16).pow(2),
+            false => 0,
+        }
     }
 
     /// The modalities with a reach head of their own.
@@ -392,11 +438,21 @@ fn build_policy(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<Policy>> {
     Ok(Part { net, vars })
 }
 
-/// A freshly initialised reach head for `m`'s embedding size.
-pub fn build_reach_head(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<ReachHead>> {
+/// A freshly initialised reach head for `modality`'s goals (the shared head: `Image`), shaped
+/// by `m` (embedding size, and map cells where it sees maps).
+pub fn build_reach_head(
+    m: &Manifest,
+    modality: GoalModality,
+    seed: u64,
+    dev: &Device,
+) -> Result<Part<ReachHead>> {
     let vars = VarMap::new();
     let vb = seeded_var_builder(&vars, part_seed(seed, "reach_head"), dev);
-    let net = ReachHead::new(m.architecture.embedding_size, vb)?;
+    let net = ReachHead::new(
+        m.architecture.embedding_size,
+        m.reach_map_cells(modality),
+        vb,
+    )?;
     Ok(Part { net, vars })
 }
 
@@ -428,13 +484,18 @@ impl Model {
             goal_encoders.insert(m, build_goal(&manifest, m, kernels, seed, device)?);
         }
         let reach_head = match manifest.reach_head {
-            Some(_) => Some(build_reach_head(&manifest, seed, device)?),
+            Some(_) => Some(build_reach_head(
+                &manifest,
+                GoalModality::Image,
+                seed,
+                device,
+            )?),
             None => None,
         };
         let mut reach_heads_by_modality = HashMap::new();
         for m in manifest.reach_head_modalities() {
             let salt = part_seed(seed, m.name());
-            reach_heads_by_modality.insert(m, build_reach_head(&manifest, salt, device)?);
+            reach_heads_by_modality.insert(m, build_reach_head(&manifest, m, salt, device)?);
         }
         Ok(Model {
             manifest,
@@ -464,18 +525,22 @@ impl Model {
                 load_goal_encoder_from(&manifest, dir, m, kernels, device)?,
             );
         }
-        let load_head = |file: &str| -> Result<Part<ReachHead>> {
-            let part = build_reach_head(&manifest, 0, device)?;
+        let load_head = |m: GoalModality, file: &str| -> Result<Part<ReachHead>> {
+            let part = build_reach_head(&manifest, m, 0, device)?;
             load_vars(&part.vars, &dir.join(file), device)?;
             Ok(part)
         };
-        let reach_head = manifest.reach_head.as_deref().map(load_head).transpose()?;
+        let reach_head = manifest
+            .reach_head
+            .as_deref()
+            .map(|f| load_head(GoalModality::Image, f))
+            .transpose()?;
         let mut reach_heads_by_modality = HashMap::new();
         for m in manifest.reach_head_modalities() {
             let file = manifest
                 .reach_head_file(m)
                 .expect("listed in reach_head_by_modality");
-            reach_heads_by_modality.insert(m, load_head(file)?);
+            reach_heads_by_modality.insert(m, load_head(m, file)?);
         }
         Ok(Model {
             manifest,
@@ -524,10 +589,16 @@ impl Model {
         let heads = self
             .reach_head
             .iter_mut()
-            .chain(self.reach_heads_by_modality.values_mut());
-        for part in heads {
+            .map(|p| (GoalModality::Image, p))
+            .chain(
+                self.reach_heads_by_modality
+                    .iter_mut()
+                    .map(|(m, p)| (*m, p)),
+            );
+        for (modality, part) in heads {
             part.net = ReachHead::new(
                 m.architecture.embedding_size,
+                m.reach_map_cells(modality),
                 frozen_var_builder(&part.vars, device)?,
             )?;
         }
@@ -759,6 +830,38 @@ mod tests {
     }
 
     #[test]
+    fn a_head_that_compares_maps_round_trips_with_its_shape() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("reach_maps");
+        let mut manifest = small_manifest();
+        manifest.reach_head = Some("reach_head.safetensors".into());
+        manifest.reach_head_sees_maps.insert("image".into());
+        manifest.goal_encoders.retain(|m, _| m == "image");
+        let model = Model::init(manifest, 4, Kernels::Stock, &dev)?;
+        assert!(model
+            .reach_head_for(GoalModality::Image)
+            .unwrap()
+            .sees_maps());
+        model.save(&dir)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        assert!(loaded
+            .reach_head_for(GoalModality::Image)
+            .unwrap()
+            .sees_maps());
+        // The same file read as a head without maps does not fit.
+        let mut plain = loaded.manifest.clone();
+        plain.reach_head_sees_maps.clear();
+        plain.write(&dir)?;
+        let err = format!(
+            "{:#}",
+            Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
+        );
+        assert!(err.contains("l1.weight"), "{err}");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
     fn a_modalitys_own_reach_head_round_trips_and_overrides_the_shared_one() -> Result<()> {
         let dev = Device::Cpu;
         let dir = tmpdir("reach_heads");
@@ -776,8 +879,8 @@ mod tests {
         assert_eq!(loaded.manifest, model.manifest);
         assert!(dir.join("reach_head_label.safetensors").is_file());
         let (v, g) = (
-            Tensor::rand(0f32, 1., (2, 128), &dev)?,
-            Tensor::rand(0f32, 1., (2, 128), &dev)?,
+            crate::nn::ReachFeatures::embeddings(Tensor::rand(0f32, 1., (2, 128), &dev)?),
+            crate::nn::ReachFeatures::embeddings(Tensor::rand(0f32, 1., (2, 128), &dev)?),
         );
         let p = |m: &Model, modality| -> Result<Vec<f32>> {
             let head = m

@@ -25,7 +25,7 @@ use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
 
 use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, EvalCell, ReachStop};
-use zsel_train::masked_walk::{walk_masked, WalkStep};
+use zsel_train::masked_walk::{walk_masked, WalkStep, WalkViews};
 use zsel_train::pipeline::EvalSetup;
 
 /// Which probability of a step a threshold applies to.
@@ -36,6 +36,10 @@ type Probability = fn(&StepRecord) -> f32;
 struct StepRecord {
     /// A STOP here would have succeeded.
     success: bool,
+    /// Geodesic distance (m) to the goal (infinite where unreachable).
+    distance: f32,
+    /// A STOP after one / two more MOVE_FORWARDs (exact motion, collisions stop) would succeed.
+    forward_success: [bool; 2],
     /// The policy's STOP probability.
     p_stop: f32,
     /// The reach head's probability (0 without a head).
@@ -108,7 +112,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     let reach = setup.reach_stop(cell.modality);
     walk_masked(
         &agent,
-        reach.map(|r| r.view),
+        reach.map_or(WalkViews::None, WalkViews::Reach),
         &episodes,
         config,
         worlds,
@@ -126,6 +130,14 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 _ => vec![None; n],
             };
             for i in (0..n).filter(|&i| w.live[i]) {
+                let env = &w.envs[i];
+                let distance = env
+                    .target()
+                    .zip(env.world())
+                    .zip(env.pose())
+                    .and_then(|((t, world), p)| t.distance(world, p.position))
+                    .unwrap_or(f32::INFINITY);
+                let forward_success = forward_success(env)?;
                 let t = &trace[i];
                 let before: Vec<f32> = t[t.len().saturating_sub(2)..]
                     .iter()
@@ -133,6 +145,8 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     .collect();
                 trace[i].push(StepRecord {
                     success: w.success[i],
+                    distance,
+                    forward_success,
                     p_stop: w.probs[i][0],
                     p_reach: p_reach[i],
                     p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
@@ -203,6 +217,23 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
             (success, early)
         });
     }
+    if reach.is_some() {
+        wrong_stop_distances(&trace, |s| s.p_reach);
+        for k in 0..2 {
+            let rule = format!("reach head then {} forward", k + 1);
+            threshold_table(&cell, &rule, &THRESHOLDS, n, |t| {
+                let (mut success, mut early) = (0, 0);
+                for tr in &trace {
+                    match tr.iter().find(|s| s.p_reach >= t) {
+                        Some(s) if s.forward_success[k] => success += 1,
+                        Some(_) => early += 1,
+                        None => {}
+                    }
+                }
+                (success, early)
+            });
+        }
+    }
     if scan_every > 0 && reach.is_some() {
         for every in [scan_every, 2 * scan_every, 4 * scan_every] {
             scan_table(&cell, &trace, every, scan_every);
@@ -248,15 +279,12 @@ fn look_around(
         })?;
     let dev = Device::Cpu;
     let count = rows.len() * SCAN_TURNS;
-    let v = reach.view.embed_frames(&pixels, count, cam.width(), &dev)?;
     let idx: Vec<u32> = rows
         .iter()
         .flat_map(|&i| std::iter::repeat_n(i as u32, SCAN_TURNS))
         .collect();
-    let goals = w
-        .goals
-        .index_select(&Tensor::from_vec(idx, count, &dev)?, 0)?;
-    let p: Vec<f32> = reach.head.probabilities(&v, &goals)?.to_vec1()?;
+    let goals = w.goals.rows(&Tensor::from_vec(idx, count, &dev)?)?;
+    let p = reach.probabilities(&pixels, count, cam.width(), &goals, &dev)?;
     let mut out = vec![None; w.live.len()];
     for (k, &i) in rows.iter().enumerate() {
         let turns = &p[k * SCAN_TURNS..(k + 1) * SCAN_TURNS];
@@ -294,6 +322,54 @@ fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded
         }
         (success, early)
     });
+}
+
+/// Whether a STOP after one and after two MOVE_FORWARDs from the row's pose would succeed.
+fn forward_success(env: &zsel_sim_bridge::env::Env) -> Result<[bool; 2]> {
+    let (Some(target), Some(world), Some(mut pose)) = (env.target(), env.world(), env.pose())
+    else {
+        return Ok([false; 2]);
+    };
+    let motion = zsel_sim_bridge::motion::MotionConfig::default();
+    let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
+    let mut out = [false; 2];
+    for o in &mut out {
+        pose = zsel_sim_bridge::motion::step(
+            &world.grid,
+            pose,
+            zsel_msgs::Action::MoveForward,
+            &motion,
+            &mut rng,
+        )
+        .pose;
+        *o = target.reached(world, pose.position);
+    }
+    Ok(out)
+}
+
+/// Where the head's wrong STOPs happen: for a few thresholds, the geodesic distance to the goal
+/// at the first step the head reaches it, in bins — near misses call for a finer head, far ones
+/// for a more discriminating one.
+fn wrong_stop_distances(trace: &[Vec<StepRecord>], prob: Probability) {
+    const BINS: [f32; 5] = [1.5, 2.5, 4.0, 8.0, f32::INFINITY];
+    for t in [0.9f32, 0.95, 0.97] {
+        let mut counts = [0usize; BINS.len()];
+        let mut later = 0;
+        for tr in trace {
+            if let Some(k) = tr.iter().position(|s| prob(s) >= t) {
+                let s = tr[k];
+                if !s.success {
+                    counts[BINS.iter().position(|b| s.distance < *b).unwrap_or(4)] += 1;
+                    later += tr[k..].iter().any(|s| s.success) as usize;
+                }
+            }
+        }
+        println!(
+            "reach head wrong STOPs at {t} by distance to the goal (m): <1.5 {}, 1.5-2.5 {}, \
+             2.5-4 {}, 4-8 {}, >=8 {}; {later} of them reach a successful place later",
+            counts[0], counts[1], counts[2], counts[3], counts[4]
+        );
+    }
 }
 
 /// Thresholds of the single-view rules.

@@ -156,6 +156,15 @@ pub enum Command {
         /// two positive and three negative views).
         #[arg(long, default_value_t = 60)]
         goals_per_house: usize,
+        /// Image and edgemap heads: this many more negatives per goal view, 1.2–2.5 m away in
+        /// sight of it and facing within 45° of its heading (the near misses a head STOPs at).
+        #[arg(long, default_value_t = 0)]
+        look_alikes: usize,
+        /// The head also compares the goal's and the view's third-block maps, cell by cell
+        /// (image goals, or edgemap goals with `--view edgemap`); written into the manifest's
+        /// `reach_head_sees_maps`.
+        #[arg(long)]
+        maps: bool,
         /// Passes over the pairs.
         #[arg(long, default_value_t = 6)]
         epochs: usize,

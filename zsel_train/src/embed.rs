@@ -4,6 +4,7 @@
 use anyhow::{bail, Result};
 use candle_core::{Device, Tensor};
 use zsel_node::goal::{GoalEncoder, ReachView};
+use zsel_node::nn::ReachFeatures;
 
 /// A view as a reach head sees it: the encoder of `view.encoder_modality()` over the view
 /// (f_G^I on the RGB frame, or f_G^E on its edgemap).
@@ -36,6 +37,31 @@ impl ViewEncoder<'_> {
         Ok(Tensor::from_vec(flat, (n, e), dev)?)
     }
 
+    /// What a head sees of `n` HWC RGB frames of side `res`: embeddings `[n, E]` and, with
+    /// `maps`, the encoder's third-block maps, in chunks of 32.
+    pub fn features_frames(
+        &self,
+        frames: &[u8],
+        n: usize,
+        res: usize,
+        maps: bool,
+        dev: &Device,
+    ) -> Result<ReachFeatures> {
+        if !maps {
+            return Ok(ReachFeatures::embeddings(
+                self.embed_frames(frames, n, res, dev)?,
+            ));
+        }
+        let len = res * res * 3;
+        let mut parts = Vec::new();
+        for start in (0..n).step_by(32) {
+            let m = 32.min(n - start);
+            let x = hwc_to_nchw(&frames[start * len..(start + m) * len], m, res, dev)?;
+            parts.push(self.view.features(self.encoder, &x, true)?);
+        }
+        concat_features(&parts)
+    }
+
     /// Embeds prepared image-goal inputs (`[3, res, res]` each) in chunks of 64: row-major
     /// `[inputs, E]`.
     pub fn embed_inputs(&self, inputs: &[Tensor]) -> Result<Vec<f32>> {
@@ -46,6 +72,47 @@ impl ViewEncoder<'_> {
         }
         Ok(out)
     }
+}
+
+/// Rows of several feature batches, in order, as one.
+pub fn concat_features(parts: &[ReachFeatures]) -> Result<ReachFeatures> {
+    let embedding = Tensor::cat(&parts.iter().map(|p| &p.embedding).collect::<Vec<_>>(), 0)?;
+    let maps: Option<Vec<&Tensor>> = parts.iter().map(|p| p.map.as_ref()).collect();
+    Ok(ReachFeatures {
+        embedding: embedding.detach(),
+        map: maps
+            .map(|m| Tensor::cat(&m, 0))
+            .transpose()?
+            .map(|m| m.detach()),
+    })
+}
+
+/// The goal side of a head's comparison for goals whose prepared `inputs` `encoder` embeds:
+/// embeddings and, with `maps`, the encoder's third-block maps, in chunks of 64.
+pub fn goal_features(
+    encoder: &dyn GoalEncoder,
+    inputs: &[Tensor],
+    maps: bool,
+) -> Result<ReachFeatures> {
+    let mut parts = Vec::new();
+    for chunk in inputs.chunks(64) {
+        let x = Tensor::stack(chunk, 0)?;
+        let (embedding, map) = match maps {
+            false => (encoder.forward(&x)?, None),
+            true => match encoder.forward_with_map(&x)? {
+                (e, Some(m)) => (e, Some(m)),
+                (_, None) => bail!(
+                    "the {} goal encoder has no map to compare",
+                    encoder.modality()
+                ),
+            },
+        };
+        parts.push(ReachFeatures { embedding, map });
+    }
+    if parts.is_empty() {
+        bail!("no goals to embed")
+    }
+    concat_features(&parts)
 }
 
 /// `n` HWC RGB images of side `res` → a `[n, 3, res, res]` f32 tensor of pixel values 0..255.

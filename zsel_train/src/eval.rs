@@ -16,7 +16,7 @@ use zsel_msgs::{Action, GoalModality};
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal, GoalEncoder};
 use zsel_node::model_files::DEFAULT_REACH_THRESHOLD;
-use zsel_node::nn::{Policy, ReachHead, VisualEncoder};
+use zsel_node::nn::{Policy, ReachFeatures, ReachHead, VisualEncoder};
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalData, GoalSampling, GoalSplit};
 use zsel_sim_bridge::metrics::EpisodeMetrics;
@@ -27,7 +27,7 @@ use zsel_sim_bridge::task::{
     generate_episode, Difficulty, Episode, GeneratorConfig, TaskKind, WorldCache,
 };
 
-use crate::embed::{encode_images, ViewEncoder};
+use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
@@ -171,6 +171,43 @@ pub struct ReachStop<'a> {
     pub view: ViewEncoder<'a>,
 }
 
+impl ReachStop<'_> {
+    /// The goal side of the comparison for goals `inputs` prepared by `goal_encoder` (their
+    /// maps too where the head compares maps).
+    pub fn goal_features(
+        &self,
+        goal_encoder: &dyn GoalEncoder,
+        inputs: &[Tensor],
+    ) -> Result<ReachFeatures> {
+        goal_features(goal_encoder, inputs, self.head.sees_maps())
+    }
+
+    /// What the head sees of `n` HWC frames of side `res`.
+    pub fn view_features(
+        &self,
+        frames: &[u8],
+        n: usize,
+        res: usize,
+        dev: &Device,
+    ) -> Result<ReachFeatures> {
+        self.view
+            .features_frames(frames, n, res, self.head.sees_maps(), dev)
+    }
+
+    /// The head's probabilities for `n` HWC frames against `goals`.
+    pub fn probabilities(
+        &self,
+        frames: &[u8],
+        n: usize,
+        res: usize,
+        goals: &ReachFeatures,
+        dev: &Device,
+    ) -> Result<Vec<f32>> {
+        let views = self.view_features(frames, n, res, dev)?;
+        Ok(self.head.probabilities(&views, goals)?.to_vec1()?)
+    }
+}
+
 /// Episodes of a cell for one evaluation seed: `count` of them spread over the scene set.
 pub fn cell_episodes(
     cell: &EvalCell,
@@ -293,7 +330,14 @@ pub fn run_episodes(
                     .goal_encoder
                     .forward(&Tensor::stack(&inputs, 0)?)?
                     .detach();
-                (Some(emb), Some(a.policy.zero_state(n, &dev)?))
+                let reach_goals = match a.reach {
+                    Some(r) => Some(r.goal_features(a.goal_encoder, &inputs)?),
+                    None => None,
+                };
+                (
+                    Some((emb, reach_goals)),
+                    Some(a.policy.zero_state(n, &dev)?),
+                )
             }
             None => (None, None),
         };
@@ -314,13 +358,11 @@ pub fn run_episodes(
                     let o = encode_images(&|x| a.observation.forward(x), &obs, n, res, 32, &dev)?;
                     let e = a.observation.embedding_size();
                     let o = Tensor::from_vec(o, (n, e), &dev)?;
-                    let goal = goal_emb.as_ref().expect("agent has a goal embedding");
-                    let reach: Option<Vec<f32>> = match a.reach {
-                        Some(r) => {
-                            let v = r.view.embed_frames(&obs, n, res, &dev)?;
-                            Some(r.head.probabilities(&v, goal)?.to_vec1()?)
-                        }
-                        None => None,
+                    let (goal, reach_goals) =
+                        goal_emb.as_ref().expect("agent has a goal embedding");
+                    let reach: Option<Vec<f32>> = match (a.reach, reach_goals) {
+                        (Some(r), Some(g)) => Some(r.probabilities(&obs, n, res, g, &dev)?),
+                        _ => None,
                     };
                     let threshold = match reach {
                         Some(_) => Some(a.stop_threshold.unwrap_or(DEFAULT_REACH_THRESHOLD)),
@@ -547,7 +589,7 @@ mod tests {
         use zsel_node::nn::Kernels;
         let dev = Device::Cpu;
         let model = Model::init(Manifest::reference(32), 5, Kernels::Stock, &dev).unwrap();
-        let head = build_reach_head(&model.manifest, 6, &dev).unwrap();
+        let head = build_reach_head(&model.manifest, GoalModality::Image, 6, &dev).unwrap();
         let scenes = SceneSet::parse("test", None, Some(2)).unwrap();
         let worlds = Arc::new(WorldCache::new(NavConfig::default(), 4));
         let cell = EvalCell {

@@ -16,8 +16,9 @@ use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::task::{Episode, WorldCache};
 
-use crate::embed::{encode_images, ViewEncoder};
-use crate::eval::{reset_all, step_unfinished, to_node_goal, EvalAgent};
+use crate::embed::{encode_images, goal_features, ViewEncoder};
+use crate::eval::{reset_all, step_unfinished, to_node_goal, EvalAgent, ReachStop};
+use zsel_node::nn::ReachFeatures;
 
 /// A threshold no probability reaches: STOP is never selected.
 const STOP_MASKED: f32 = 2.0;
@@ -32,12 +33,23 @@ pub struct WalkStep<'a> {
     pub success: &'a [bool],
     /// The policy's action probabilities (STOP, forward, left, right).
     pub probs: &'a [[f32; 4]],
-    /// Row i's view embedded by the view encoder, `[n, E]` (None without one).
-    pub views: Option<&'a Tensor>,
-    /// Row i's goal embedding, `[n, E]`.
-    pub goals: &'a Tensor,
+    /// Row i's view as the reach head sees it (None without one).
+    pub views: Option<&'a ReachFeatures>,
+    /// Row i's goal as the reach head sees it (just the embedding `[n, E]` without a head).
+    pub goals: &'a ReachFeatures,
     /// The environments (pose, world, target, camera of each row).
     pub envs: &'a [Env],
+}
+
+/// How a walk's visitor sees views: embedded by `view` alone, or as `reach`'s head sees them.
+#[derive(Clone, Copy)]
+pub enum WalkViews<'a> {
+    /// Not at all.
+    None,
+    /// Embedded by this encoder.
+    Embedded(ViewEncoder<'a>),
+    /// As this head sees them (with maps where it compares maps).
+    Reach(ReachStop<'a>),
 }
 
 /// Walks `episodes` (all at once, as one batch) with `agent`, STOP masked, environment i seeded
@@ -45,7 +57,7 @@ pub struct WalkStep<'a> {
 #[allow(clippy::too_many_arguments)]
 pub fn walk_masked(
     agent: &EvalAgent<'_>,
-    view_encoder: Option<ViewEncoder<'_>>,
+    views: WalkViews<'_>,
     episodes: &[Episode],
     config: EnvConfig,
     worlds: Arc<WorldCache>,
@@ -65,10 +77,10 @@ pub fn walk_masked(
         .iter()
         .map(|g| agent.goal_encoder.prepare(&to_node_goal(g)?))
         .collect::<Result<_>>()?;
-    let goals = agent
-        .goal_encoder
-        .forward(&Tensor::stack(&goal_inputs, 0)?)?
-        .detach();
+    let goals = match views {
+        WalkViews::Reach(r) => r.goal_features(agent.goal_encoder, &goal_inputs)?,
+        _ => goal_features(agent.goal_encoder, &goal_inputs, false)?,
+    };
     let mut hidden = agent.policy.zero_state(n, &dev)?;
     let mut rng = StdRng::seed_from_u64(action_seed);
     let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
@@ -79,7 +91,7 @@ pub fn walk_masked(
         let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;
         let out = agent.policy.forward_step(
             &Tensor::from_vec(o, (n, e), &dev)?,
-            &goals,
+            &goals.embedding,
             &Tensor::from_slice(&prev, n, &dev)?,
             &Tensor::from_slice(&masks, n, &dev)?,
             &hidden,
@@ -90,9 +102,12 @@ pub fn walk_masked(
             .iter()
             .map(|p| p[..].try_into().context("four actions"))
             .collect::<Result<_>>()?;
-        let views = match view_encoder {
-            Some(v) => Some(v.embed_frames(&obs, n, res, &dev)?),
-            None => None,
+        let views = match views {
+            WalkViews::None => None,
+            WalkViews::Embedded(v) => Some(ReachFeatures::embeddings(
+                v.embed_frames(&obs, n, res, &dev)?,
+            )),
+            WalkViews::Reach(r) => Some(r.view_features(&obs, n, res, &dev)?),
         };
         let success: Vec<bool> = envs
             .iter()

@@ -18,7 +18,7 @@ use zsel_sim_bridge::task::{TaskKind, WorldCache};
 
 use crate::embed::ViewEncoder;
 use crate::eval::{cell_episodes, eval_env_config, EvalAgent, EvalCell, SceneSet};
-use crate::masked_walk::walk_masked;
+use crate::masked_walk::{walk_masked, WalkViews};
 use crate::reach_pairs::ReachPairs;
 
 /// How many paths to walk and which of their steps to keep.
@@ -84,7 +84,7 @@ pub fn path_reach_pairs(
         let env_seed = seed.wrapping_mul(1_000_003) + (b * mining.batch) as u64;
         walk_masked(
             &agent,
-            Some(ViewEncoder {
+            WalkViews::Embedded(ViewEncoder {
                 view: ReachView::Image,
                 encoder: image,
             }),
@@ -95,13 +95,15 @@ pub fn path_reach_pairs(
             env_seed ^ 0x9a7,
             &mut |w| {
                 if !goals_pushed {
-                    out.goals.extend(w.goals.flatten_all()?.to_vec1::<f32>()?);
+                    out.goals
+                        .extend(w.goals.embedding.flatten_all()?.to_vec1::<f32>()?);
                     goals_pushed = true;
                 }
                 if w.step % stride != 0 {
                     return Ok(());
                 }
-                let views: Vec<Vec<f32>> = w.views.context("views are embedded")?.to_vec2()?;
+                let views: Vec<Vec<f32>> =
+                    w.views.context("views are embedded")?.embedding.to_vec2()?;
                 for (i, v) in views.iter().enumerate().filter(|(i, _)| w.live[*i]) {
                     out.views.extend_from_slice(v);
                     out.goal_of.push(base + i as u32);

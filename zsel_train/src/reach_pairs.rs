@@ -1,7 +1,10 @@
 //! Offline data for the reach head of a pose goal (image, edgemap): in training houses, goal
-//! views at random poses and views around each — one within 0.9 m in the open and within 30° of the goal's heading (a STOP
-//! there succeeds and the agent looks where the goal photo was taken: positive), one 1.2–3 m
-//! away at any heading and two anywhere else in the house (negatives). Views are embedded with
+//! views at random poses and views around each — one within 0.9 m in the open and within 30° of
+//! the goal's heading (a STOP there succeeds and the agent looks where the goal photo was taken:
+//! positive), one 1.2–3 m away at any heading, two anywhere else in the house and, on request,
+//! look-alikes: 1.2–2.5 m away in sight of the goal, facing within 45° of its heading (negatives).
+//! The look-alikes are where a head trained without them STOPs wrongly: its wrong STOPs on
+//! validation paths are nearly all 1–2.5 m from the goal. Views are embedded with
 //! the frozen image-goal encoder f_G^I, goals with their modality's encoder, house by house, so
 //! only embeddings are kept (no interaction with any task, no pixels in memory).
 
@@ -16,9 +19,10 @@ use zsel_sim_bridge::render::{Camera, FrameMut};
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::World;
 
-use crate::embed::ViewEncoder;
+use crate::embed::{concat_features, goal_features, ViewEncoder};
 use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
+use zsel_node::nn::map_correlation;
 
 /// Positives lie within this distance (m) of the goal pose (success needs < 1 m).
 pub const POSITIVE_RADIUS_M: f32 = 0.9;
@@ -28,6 +32,10 @@ pub const POSITIVE_HEADING_DEG: f32 = 30.0;
 pub const NEGATIVE_MIN_DISTANCE_M: f32 = 1.2;
 /// Near negatives lie within this distance (m).
 pub const NEAR_NEGATIVE_RADIUS_M: f32 = 3.0;
+/// Look-alike negatives lie within this distance (m) …
+pub const LOOK_ALIKE_RADIUS_M: f32 = 2.5;
+/// … and within this many degrees of the goal's heading.
+pub const LOOK_ALIKE_HEADING_DEG: f32 = 45.0;
 
 /// Embedded pairs: `views[i]` is seen against `goals[goal_of[i]]`, `labels[i]` is 1 for a
 /// positive.
@@ -42,17 +50,28 @@ pub struct ReachPairs {
     pub goal_of: Vec<u32>,
     /// 1 (a STOP at the view succeeds, facing the goal view) or 0.
     pub labels: Vec<f32>,
+    /// Map cells of a head that compares maps (0: none).
+    pub map_cells: usize,
+    /// With maps: each view's `map_correlation` with its goal, row-major [views, cells²].
+    pub correlations: Vec<f32>,
 }
 
 impl ReachPairs {
     /// No pairs yet, for `embedding_size`-wide embeddings.
     pub fn new(embedding_size: usize) -> Self {
+        Self::with_maps(embedding_size, 0)
+    }
+
+    /// No pairs yet, for a head that also compares maps of `map_cells` cells (0: none).
+    pub fn with_maps(embedding_size: usize, map_cells: usize) -> Self {
         ReachPairs {
             embedding_size,
             goals: Vec::new(),
             views: Vec::new(),
             goal_of: Vec::new(),
             labels: Vec::new(),
+            map_cells,
+            correlations: Vec::new(),
         }
     }
 
@@ -72,8 +91,38 @@ impl ReachPairs {
             .map(|(_, p, _)| view_input(world, cam, p))
             .collect::<Result<_>>()?;
         let base = (self.goals.len() / self.embedding_size) as u32;
-        self.goals.extend(embed(goal_encoder, goal_inputs)?);
-        self.views.extend(view.embed_inputs(&view_inputs)?);
+        if self.map_cells == 0 {
+            self.goals.extend(embed(goal_encoder, goal_inputs)?);
+            self.views.extend(view.embed_inputs(&view_inputs)?);
+        } else {
+            let goals = goal_features(goal_encoder, goal_inputs, true)?;
+            let mut views = Vec::new();
+            for chunk in view_inputs.chunks(64) {
+                views.push(
+                    view.view
+                        .features(view.encoder, &Tensor::stack(chunk, 0)?, true)?,
+                );
+            }
+            let views = concat_features(&views)?;
+            let of: Vec<u32> = plan.iter().map(|(g, _, _)| *g as u32).collect();
+            let of = Tensor::from_vec(of, plan.len(), &candle_core::Device::Cpu)?;
+            let (Some(v), Some(g)) = (&views.map, &goals.map) else {
+                bail!("map features without maps")
+            };
+            let c = map_correlation(v, &g.index_select(&of, 0)?)?;
+            if c.dim(1)? != self.map_cells * self.map_cells {
+                bail!(
+                    "maps of {} cells, pairs for {}",
+                    c.dim(1)?,
+                    self.map_cells * self.map_cells
+                )
+            }
+            self.correlations.extend(c.flatten_all()?.to_vec1::<f32>()?);
+            self.goals
+                .extend(goals.embedding.flatten_all()?.to_vec1::<f32>()?);
+            self.views
+                .extend(views.embedding.flatten_all()?.to_vec1::<f32>()?);
+        }
         for (g, _, positive) in plan {
             self.goal_of.push(base + *g as u32);
             self.labels.push(*positive as u8 as f32);
@@ -83,13 +132,17 @@ impl ReachPairs {
 
     /// Appends `other`'s goals and views (same embedding size).
     pub fn append(&mut self, other: ReachPairs) -> Result<()> {
-        if other.embedding_size != self.embedding_size {
+        if other.embedding_size != self.embedding_size || other.map_cells != self.map_cells {
             bail!(
-                "reach pairs of embedding size {} cannot join pairs of size {}",
+                "reach pairs of embedding size {} and {} map cells cannot join pairs of size {} \
+                 and {} map cells",
                 other.embedding_size,
-                self.embedding_size
+                other.map_cells,
+                self.embedding_size,
+                self.map_cells
             );
         }
+        self.correlations.extend(other.correlations);
         let base = (self.goals.len() / self.embedding_size) as u32;
         self.goals.extend(other.goals);
         self.views.extend(other.views);
@@ -109,13 +162,35 @@ impl ReachPairs {
     }
 }
 
-/// The goal pose's views: (pose, positive?).
-fn plan_views(world: &World, goal: Pose, rng: &mut SimRng) -> Result<Vec<(Pose, bool)>> {
+/// The goal pose's views: (pose, positive?), with up to `look_alikes` look-alike negatives.
+fn plan_views(
+    world: &World,
+    goal: Pose,
+    look_alikes: usize,
+    rng: &mut SimRng,
+) -> Result<Vec<(Pose, bool)>> {
     let mut views = vec![(
         nearby_pose(world, goal, POSITIVE_RADIUS_M, POSITIVE_HEADING_DEG, rng),
         true,
     )];
     let far = |q: &Pose| (q.position - goal.position).length() >= NEGATIVE_MIN_DISTANCE_M;
+    let mut found = 0;
+    for _ in 0..4 * look_alikes {
+        if found == look_alikes {
+            break;
+        }
+        let q = nearby_pose(
+            world,
+            goal,
+            LOOK_ALIKE_RADIUS_M,
+            LOOK_ALIKE_HEADING_DEG,
+            rng,
+        );
+        if far(&q) {
+            views.push((q, false));
+            found += 1;
+        }
+    }
     for _ in 0..6 {
         let q = nearby_pose(world, goal, NEAR_NEGATIVE_RADIUS_M, 180.0, rng);
         if far(&q) {
@@ -124,7 +199,7 @@ fn plan_views(world: &World, goal: Pose, rng: &mut SimRng) -> Result<Vec<(Pose, 
         }
     }
     for _ in 0..8 {
-        if views.len() >= 4 {
+        if views.len() >= 4 + found {
             break;
         }
         let q = random_pose(world, rng)?;
@@ -180,9 +255,11 @@ fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
     Ok(out)
 }
 
-/// Renders and embeds `goals_per_house` goal poses with their views in every house of
-/// `houses`. Views are embedded as `view` sees them; goals by `goal_encoder` from the goal
-/// pose's view as its modality sees it: the image itself (ImageNav) or its edgemap (ViewNav).
+/// Renders and embeds `goals_per_house` goal poses with their views (and `look_alikes`
+/// look-alike negatives each) in every house of `houses`, with the map correlations of a head
+/// of `map_cells` cells (0: none). Views are embedded as `view` sees
+/// them; goals by `goal_encoder` from the goal pose's view as its modality sees it: the image
+/// itself (ImageNav) or its edgemap (ViewNav).
 #[allow(clippy::too_many_arguments)]
 pub fn reach_pairs(
     houses: &Houses,
@@ -191,6 +268,8 @@ pub fn reach_pairs(
     embedding_size: usize,
     res: usize,
     goals_per_house: usize,
+    look_alikes: usize,
+    map_cells: usize,
     seed: u64,
 ) -> Result<ReachPairs> {
     let modality = goal_encoder.modality();
@@ -198,7 +277,7 @@ pub fn reach_pairs(
         bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
     }
     let cam = camera(res)?;
-    let mut out = ReachPairs::new(embedding_size);
+    let mut out = ReachPairs::with_maps(embedding_size, map_cells);
     for world in &houses.worlds {
         let mut rng = SimRng::new(seed ^ world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut goal_poses = Vec::new();
@@ -206,7 +285,7 @@ pub fn reach_pairs(
         for g in 0..goals_per_house {
             let goal = random_pose(world, &mut rng)?;
             goal_poses.push(goal);
-            for (p, positive) in plan_views(world, goal, &mut rng)? {
+            for (p, positive) in plan_views(world, goal, look_alikes, &mut rng)? {
                 plan.push((g, p, positive));
             }
         }
@@ -237,11 +316,21 @@ mod tests {
         let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11, 12])).unwrap();
         let world = &houses.worlds[0];
         let mut rng = SimRng::new(3);
+        let mut look_alikes = 0;
         for _ in 0..20 {
             let goal = random_pose(world, &mut rng).unwrap();
-            let views = plan_views(world, goal, &mut rng).unwrap();
+            let views = plan_views(world, goal, 2, &mut rng).unwrap();
             assert!(views[0].1 && views.iter().skip(1).all(|v| !v.1));
             assert!(views.len() >= 2, "{views:?}");
+            let dh =
+                |p: &Pose| zsel_sim_bridge::metrics::heading_difference(p.heading, goal.heading);
+            look_alikes += views[1..]
+                .iter()
+                .filter(|(p, _)| {
+                    (p.position - goal.position).length() <= LOOK_ALIKE_RADIUS_M + 1e-4
+                        && dh(p) <= LOOK_ALIKE_HEADING_DEG.to_radians() + 1e-4
+                })
+                .count();
             let d = |p: &Pose| (p.position - goal.position).length();
             assert!(d(&views[0].0) <= POSITIVE_RADIUS_M + 1e-4);
             let dh = zsel_sim_bridge::metrics::heading_difference(views[0].0.heading, goal.heading);
@@ -249,6 +338,83 @@ mod tests {
             assert!(views[1..]
                 .iter()
                 .all(|(p, _)| d(p) >= NEGATIVE_MIN_DISTANCE_M));
+        }
+        // Two asked for per goal; open floor lets most goals have both.
+        assert!(
+            look_alikes >= 25,
+            "{look_alikes} look-alike negatives in 20 goals"
+        );
+    }
+
+    #[test]
+    fn map_pairs_correlate_each_view_with_its_own_goal() -> Result<()> {
+        use zsel_node::model_files::{Manifest, Model};
+        use zsel_node::nn::ReachFeatures;
+        let dev = candle_core::Device::Cpu;
+        let model = Model::init(
+            Manifest::reference(32),
+            3,
+            zsel_node::nn::Kernels::Stock,
+            &dev,
+        )?;
+        let enc = model.goal_encoders[&GoalModality::Image].net.as_ref();
+        let view = ViewEncoder {
+            view: zsel_node::goal::ReachView::Image,
+            encoder: enc,
+        };
+        let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11]))?;
+        let world = &houses.worlds[0];
+        let cam = camera(32)?;
+        let mut rng = SimRng::new(9);
+        let goals: Vec<Pose> = (0..2)
+            .map(|_| random_pose(world, &mut rng))
+            .collect::<Result<_>>()?;
+        let plan: Vec<(usize, Pose, bool)> = vec![
+            (1, random_pose(world, &mut rng)?, true),
+            (0, random_pose(world, &mut rng)?, false),
+            (1, random_pose(world, &mut rng)?, false),
+        ];
+        let goal_inputs: Vec<Tensor> = goals
+            .iter()
+            .map(|p| view_input(world, &cam, p))
+            .collect::<Result<_>>()?;
+        // 32² input: the third block's map is 2×2, so 16 correlations per view.
+        let mut pairs = ReachPairs::with_maps(128, 4);
+        pairs.push_house(world, &cam, view, enc, &goal_inputs, &plan)?;
+        assert_eq!(pairs.correlations.len(), 3 * 16);
+        let features = |x: &Tensor| -> Result<ReachFeatures> {
+            Ok(view.view.features(enc, &x.unsqueeze(0)?, true)?)
+        };
+        for (i, (g, pose, _)) in plan.iter().enumerate() {
+            let v = features(&view_input(world, &cam, pose)?)?;
+            let goal = features(&goal_inputs[*g])?;
+            let want = map_correlation(v.map.as_ref().unwrap(), goal.map.as_ref().unwrap())?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
+            let got = &pairs.correlations[i * 16..(i + 1) * 16];
+            for (a, b) in want.iter().zip(got) {
+                assert!((a - b).abs() < 1e-5, "view {i}: {want:?} vs {got:?}");
+            }
+        }
+        // Pairs with and without maps do not mix.
+        assert!(pairs.append(ReachPairs::new(128)).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn no_look_alikes_unless_asked() {
+        let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11])).unwrap();
+        let world = &houses.worlds[0];
+        let (mut a, mut b) = (SimRng::new(5), SimRng::new(5));
+        for _ in 0..10 {
+            let goal = random_pose(world, &mut a).unwrap();
+            let _ = random_pose(world, &mut b).unwrap();
+            let plain = plan_views(world, goal, 0, &mut a).unwrap();
+            let more = plan_views(world, goal, 3, &mut b).unwrap();
+            assert!(
+                plain.len() <= 4 && more.len() > plain.len(),
+                "{plain:?} {more:?}"
+            );
         }
     }
 }

@@ -53,6 +53,12 @@ pub struct ReachTraining {
     /// Goal views per house (image, edgemap); for label, sketch and audio: goals per category
     /// and room type the house has.
     pub goals_per_house: usize,
+    /// Image and edgemap heads: look-alike negatives per goal (views 1.2–2.5 m away facing
+    /// about the goal's way; see `reach_pairs`).
+    pub look_alikes: usize,
+    /// The head also compares the goal's and the view's third-block maps (image goals, or
+    /// edgemap goals seen against the view's edgemap).
+    pub maps: bool,
     /// Passes over the pairs.
     pub epochs: usize,
     /// AdamW learning rate.
@@ -106,7 +112,11 @@ fn logits(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Re
     let views = Tensor::from_vec(rows(&pairs.views, idx, e), (idx.len(), e), dev)?;
     let goal_rows: Vec<u32> = idx.iter().map(|&i| pairs.goal_of[i as usize]).collect();
     let goals = Tensor::from_vec(rows(&pairs.goals, &goal_rows, e), (idx.len(), e), dev)?;
-    Ok(head.logits(&views, &goals)?)
+    let k = pairs.map_cells * pairs.map_cells;
+    let correlation = (k > 0)
+        .then(|| Tensor::from_vec(rows(&pairs.correlations, idx, k), (idx.len(), k), dev))
+        .transpose()?;
+    Ok(head.logits_parts(&views, &goals, correlation.as_ref())?)
 }
 
 fn targets(pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Tensor> {
@@ -147,7 +157,7 @@ pub fn fit(
     settings: &ReachTraining,
     dev: &Device,
 ) -> Result<(zsel_node::model_files::Part<ReachHead>, Vec<f64>)> {
-    let part = build_reach_head(&model.manifest, settings.seed, dev)?;
+    let part = build_reach_head(&model.manifest, settings.modality, settings.seed, dev)?;
     let mut opt = AdamW::new(
         part.vars.all_vars(),
         ParamsAdamW {
@@ -184,8 +194,40 @@ pub fn run_train_reach_head(
 ) -> Result<()> {
     let dev = Device::Cpu;
     let mut model = Model::load(model_dir, kernels, &dev)?;
-    model.freeze(kernels, &dev)?;
     let modality = settings.modality;
+    // The head's shape follows the manifest: say first whether it compares maps.
+    let mut manifest = Manifest::read(model_dir)?;
+    match settings.view {
+        ReachView::Image => manifest.reach_view_by_modality.remove(modality.name()),
+        v => manifest
+            .reach_view_by_modality
+            .insert(modality.name().to_string(), v),
+    };
+    match settings.maps {
+        true => manifest
+            .reach_head_sees_maps
+            .insert(modality.name().to_string()),
+        false => manifest.reach_head_sees_maps.remove(modality.name()),
+    };
+    if settings.maps {
+        if !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
+            bail!("maps are compared for pose goals (image, edgemap), not {modality} goals")
+        }
+        let mut check = manifest.clone();
+        if modality != GoalModality::Image {
+            check
+                .reach_head_by_modality
+                .insert(modality.name().to_string(), reach_head_file(modality));
+        }
+        check.check().context("a head that compares maps")?;
+    }
+    model.manifest.reach_head_sees_maps = manifest.reach_head_sees_maps.clone();
+    // The head this one replaces may have another shape; it is not needed.
+    match modality {
+        GoalModality::Image => model.reach_head = None,
+        m => drop(model.reach_heads_by_modality.remove(&m)),
+    }
+    model.freeze(kernels, &dev)?;
     let encoder_of = |m: GoalModality| -> Result<&dyn zsel_node::goal::GoalEncoder> {
         Ok(model
             .goal_encoders
@@ -219,6 +261,10 @@ pub fn run_train_reach_head(
     let (train_seeds, held_seeds) = seeds.split_at(seeds.len() - held);
     let t0 = Instant::now();
     let arch = &model.manifest.architecture;
+    if settings.look_alikes > 0 && !matches!(modality, GoalModality::Image | GoalModality::Edgemap)
+    {
+        bail!("look-alike negatives are for pose goals (image, edgemap), not {modality} goals")
+    }
     let make = |s: &[u64], salt: u64| -> Result<ReachPairs> {
         let houses = Houses::generate(s)?;
         let (e, res, n, seed) = (
@@ -227,10 +273,19 @@ pub fn run_train_reach_head(
             settings.goals_per_house,
             settings.seed ^ salt,
         );
+        let cells = model.manifest.reach_map_cells(modality);
         match modality {
-            GoalModality::Image | GoalModality::Edgemap => {
-                reach_pairs(&houses, view, goal_encoder, e, res, n, seed)
-            }
+            GoalModality::Image | GoalModality::Edgemap => reach_pairs(
+                &houses,
+                view,
+                goal_encoder,
+                e,
+                res,
+                n,
+                settings.look_alikes,
+                cells,
+                seed,
+            ),
             _ => category_reach_pairs(
                 &houses,
                 view,
@@ -281,7 +336,6 @@ pub fn run_train_reach_head(
     };
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
-    let mut manifest = Manifest::read(model_dir)?;
     let file = reach_head_file(modality);
     save_vars(&part.vars, &model_dir.join(&file), manifest.storage)?;
     match modality {
@@ -292,12 +346,6 @@ pub fn run_train_reach_head(
                 .insert(m.name().to_string(), file.clone());
         }
     }
-    match settings.view {
-        ReachView::Image => manifest.reach_view_by_modality.remove(modality.name()),
-        v => manifest
-            .reach_view_by_modality
-            .insert(modality.name().to_string(), v),
-    };
     manifest.check()?;
     manifest.write(model_dir)?;
     let report = ReachReport {
@@ -353,13 +401,15 @@ mod tests {
             view: ReachView::Image,
             houses: 0,
             goals_per_house: 0,
+            look_alikes: 0,
+            maps: false,
             epochs: 30,
             lr: 3e-3,
             batch: 32,
             seed: 4,
             paths: None,
         };
-        let fresh = build_reach_head(&model.manifest, 9, &dev).unwrap();
+        let fresh = build_reach_head(&model.manifest, GoalModality::Image, 9, &dev).unwrap();
         let before = score(&fresh.net, &pairs, &dev).unwrap();
         let (part, losses) = fit(&model, &pairs, &settings, &dev).unwrap();
         let after = score(&part.net, &pairs, &dev).unwrap();

@@ -8,7 +8,7 @@ use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
 use crate::model_files::{Decoding, Model, StopSource};
 use crate::nn::categorical::probabilities;
-use crate::nn::{Policy, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS};
+use crate::nn::{Policy, ReachFeatures, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS};
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
@@ -18,6 +18,8 @@ use zsel_msgs::{Action, GoalModality};
 struct Episode {
     modality: GoalModality,
     goal: Tensor,
+    /// The goal's third-block map [1, C, H, W], kept where its reach head compares maps.
+    goal_map: Option<Tensor>,
     hidden: Tensor,
     prev_action: Option<Action>,
     steps: u64,
@@ -105,9 +107,11 @@ impl BatchAgent {
         if self.decoding.uses_reach_head() && head.is_none() {
             bail!("the decoding takes STOP from the reach head; set another decoding first")
         }
+        // A head that compares maps compares like with like: image goals only.
         self.reach_heads = match head {
             Some(h) => GoalModality::ALL
                 .iter()
+                .filter(|&&m| !h.sees_maps() || m == GoalModality::Image)
                 .map(|&m| (m, (h.clone(), ReachView::Image)))
                 .collect(),
             None => HashMap::new(),
@@ -178,8 +182,27 @@ impl BatchAgent {
                     )
                 })?;
             let idx = Tensor::new(rows.as_slice(), &self.device)?;
-            let seen = view.embed(encoder.as_ref(), &pixels.index_select(&idx, 0)?)?;
-            let p = head.probabilities(&seen, &goals.index_select(&idx, 0)?)?;
+            let maps = head.sees_maps();
+            let seen = view.features(encoder.as_ref(), &pixels.index_select(&idx, 0)?, maps)?;
+            let goal_map = match maps {
+                true => Some(Tensor::cat(
+                    &rows
+                        .iter()
+                        .map(|&i| {
+                            episodes[i as usize].goal_map.as_ref().with_context(|| {
+                                format!("the {m} reach head compares maps but the goal has none")
+                            })
+                        })
+                        .collect::<Result<Vec<_>>>()?,
+                    0,
+                )?),
+                false => None,
+            };
+            let goal = ReachFeatures {
+                embedding: goals.index_select(&idx, 0)?,
+                map: goal_map,
+            };
+            let p = head.probabilities(&seen, &goal)?;
             for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
                 out[i as usize] = Some(p);
             }
@@ -251,10 +274,22 @@ impl BatchAgent {
                 self.modalities()
             )
         };
-        let embedding = encoder
-            .encode(goal)
-            .with_context(|| format!("encoding the {modality} goal"))?;
-        self.reset_with_embedding(env, modality, embedding)
+        let maps = self
+            .reach_heads
+            .get(&modality)
+            .is_some_and(|(h, _)| h.sees_maps());
+        let (embedding, goal_map) = match maps {
+            false => (encoder.encode(goal), None),
+            true => {
+                let (embedding, map) = encoder
+                    .prepare(goal)
+                    .and_then(|x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?)?))
+                    .with_context(|| format!("encoding the {modality} goal"))?;
+                (Ok(embedding), map)
+            }
+        };
+        let embedding = embedding.with_context(|| format!("encoding the {modality} goal"))?;
+        self.start(env, modality, embedding, goal_map)
     }
 
     /// Starts `env`'s episode from a precomputed goal embedding [1, E] or [E].
@@ -263,6 +298,23 @@ impl BatchAgent {
         env: usize,
         modality: GoalModality,
         embedding: Tensor,
+    ) -> Result<()> {
+        if self
+            .reach_heads
+            .get(&modality)
+            .is_some_and(|(h, _)| h.sees_maps())
+        {
+            bail!("the {modality} reach head compares the goal's map: reset with the goal itself")
+        }
+        self.start(env, modality, embedding, None)
+    }
+
+    fn start(
+        &mut self,
+        env: usize,
+        modality: GoalModality,
+        embedding: Tensor,
+        goal_map: Option<Tensor>,
     ) -> Result<()> {
         self.check_env(env)?;
         let e = self.policy.config().embedding_size;
@@ -283,6 +335,7 @@ impl BatchAgent {
         self.episodes[env] = Some(Episode {
             modality,
             goal: goal.detach(),
+            goal_map: goal_map.map(|m| m.detach()),
             hidden,
             prev_action: None,
             steps: 0,
@@ -474,6 +527,7 @@ mod tests {
         m.manifest.reach_head = Some("reach_head.safetensors".into());
         m.reach_head = Some(crate::model_files::build_reach_head(
             &m.manifest,
+            GoalModality::Image,
             3,
             &Device::Cpu,
         )?);
@@ -531,7 +585,12 @@ mod tests {
             .insert("label".into(), "reach_head_label.safetensors".into());
         m.reach_heads_by_modality.insert(
             GoalModality::Label,
-            crate::model_files::build_reach_head(&m.manifest, 5, &Device::Cpu)?,
+            crate::model_files::build_reach_head(
+                &m.manifest,
+                GoalModality::Label,
+                5,
+                &Device::Cpu,
+            )?,
         );
         let d = &mut m.manifest.decoding;
         d.set_stop_source_for(GoalModality::Label, StopSource::ReachHead);
@@ -574,7 +633,12 @@ mod tests {
         m.manifest
             .reach_view_by_modality
             .insert("edgemap".into(), ReachView::Edgemap);
-        let head = crate::model_files::build_reach_head(&m.manifest, 8, &Device::Cpu)?;
+        let head = crate::model_files::build_reach_head(
+            &m.manifest,
+            GoalModality::Edgemap,
+            8,
+            &Device::Cpu,
+        )?;
         let net = head.net.clone();
         m.reach_heads_by_modality
             .insert(GoalModality::Edgemap, head);
@@ -588,7 +652,10 @@ mod tests {
         let pixels = frames_to_batch(std::slice::from_ref(&view), 64, &Device::Cpu)?;
         let edges = crate::goal::edgemap::edgemap_views(&pixels)?;
         let expect = |seen: &Tensor| -> Result<f32> {
-            Ok(net.probabilities(seen, &goal_emb)?.to_vec1::<f32>()?[0])
+            let f = |x: &Tensor| ReachFeatures::embeddings(x.clone());
+            Ok(net
+                .probabilities(&f(seen), &f(&goal_emb))?
+                .to_vec1::<f32>()?[0])
         };
         let as_edges = expect(&enc.forward(&edges)?)?;
         let as_rgb = expect(&enc.forward(&pixels)?)?;
@@ -607,6 +674,84 @@ mod tests {
         manifest.goal_encoders.remove("edgemap");
         assert!(manifest.check().is_err());
         Ok(())
+    }
+
+    #[test]
+    fn a_head_that_compares_maps_gets_the_goals_and_the_views_maps() -> Result<()> {
+        let mut m = model();
+        m.manifest.reach_head = Some("reach_head.safetensors".into());
+        m.manifest.reach_head_sees_maps.insert("image".into());
+        // The shared head compares maps, so every other goal needs a head of its own.
+        assert!(m.manifest.check().is_err());
+        for other in ["label", "sketch", "audio", "edgemap"] {
+            m.manifest.goal_encoders.remove(other);
+        }
+        m.goal_encoders.retain(|k, _| *k == GoalModality::Image);
+        m.manifest.check()?;
+        assert_eq!(m.manifest.reach_map_cells(GoalModality::Image), 16);
+        let head = crate::model_files::build_reach_head(
+            &m.manifest,
+            GoalModality::Image,
+            4,
+            &Device::Cpu,
+        )?;
+        assert!(head.net.sees_maps());
+        let net = head.net.clone();
+        m.reach_head = Some(head);
+        m.manifest
+            .decoding
+            .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        let goal = Goal::Image(frame(7));
+        let enc = &m.goal_encoders[&GoalModality::Image].net;
+        let (goal_emb, goal_map) = enc.forward_with_map(&enc.prepare(&goal)?.unsqueeze(0)?)?;
+        let view = frame(2);
+        let pixels = frames_to_batch(std::slice::from_ref(&view), 64, &Device::Cpu)?;
+        let (view_emb, view_map) = enc.forward_with_map(&pixels)?;
+        assert_eq!(
+            view_map.as_ref().map(|m| m.dims().to_vec()),
+            Some(vec![1, 128, 4, 4])
+        );
+        let want = net.probabilities(
+            &ReachFeatures {
+                embedding: view_emb,
+                map: view_map,
+            },
+            &ReachFeatures {
+                embedding: goal_emb.clone(),
+                map: goal_map,
+            },
+        )?;
+        let want = want.to_vec1::<f32>()?[0];
+        let mut batch = BatchAgent::from_model(m, 1)?;
+        batch.reset(0, &goal)?;
+        let p = batch.step(&[view])?[0]
+            .reach
+            .expect("image goals have a head");
+        assert!((p - want).abs() < 1e-6, "{p} vs {want}");
+        // Its goal map comes from the goal itself, not from a cached embedding.
+        assert!(batch
+            .reset_with_embedding(0, GoalModality::Image, goal_emb)
+            .is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn maps_are_compared_only_where_one_encoder_sees_goal_and_view() {
+        let mut m = Manifest::reference(64);
+        m.reach_head_by_modality
+            .insert("label".into(), "reach_head_label.safetensors".into());
+        m.reach_head_sees_maps.insert("label".into());
+        let err = format!("{:#}", m.check().unwrap_err());
+        assert!(err.contains("one encoder"), "{err}");
+        m.reach_head_sees_maps.clear();
+        m.reach_head_sees_maps.insert("edgemap".into());
+        let err = format!("{:#}", m.check().unwrap_err());
+        assert!(err.contains("no reach head serves edgemap"), "{err}");
+        m.reach_head_by_modality
+            .insert("edgemap".into(), "reach_head_edgemap.safetensors".into());
+        m.reach_view_by_modality
+            .insert("edgemap".into(), ReachView::Edgemap);
+        m.check().unwrap();
     }
 
     #[test]

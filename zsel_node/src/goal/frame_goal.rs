@@ -54,6 +54,11 @@ impl GoalEncoder for FrameGoalEncoder {
         self.encoder.forward(batch)
     }
 
+    fn forward_with_map(&self, batch: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
+        let (y, map) = self.encoder.forward_with_map(batch)?;
+        Ok((y, Some(map)))
+    }
+
     fn update_input_statistics(&self, batch: &Tensor) -> candle_core::Result<()> {
         self.encoder.backbone().update_input_statistics(batch)
     }

@@ -96,6 +96,12 @@ pub trait GoalEncoder: Send + Sync {
     /// Batched, differentiable forward: [N, ...] prepared inputs → [N, embedding].
     fn forward(&self, batch: &Tensor) -> candle_core::Result<Tensor>;
 
+    /// Like `forward`, with the backbone's third-block map [N, C, H, W] where the encoder has
+    /// one (the image-like encoders; see `ResNet9::forward_with_map`), else None.
+    fn forward_with_map(&self, batch: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
+        Ok((self.forward(batch)?, None))
+    }
+
     /// Folds a batch of prepared inputs into the encoder's input statistics (trainer only;
     /// encoders without running statistics, like the label MLP, do nothing).
     fn update_input_statistics(&self, _batch: &Tensor) -> candle_core::Result<()> {

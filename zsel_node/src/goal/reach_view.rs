@@ -6,7 +6,8 @@
 
 use super::edgemap::edgemap_views;
 use super::GoalEncoder;
-use candle_core::{Result, Tensor};
+use crate::nn::ReachFeatures;
+use candle_core::{bail, Result, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
 
@@ -33,9 +34,34 @@ impl ReachView {
     /// Embeds views `pixels` ([N, 3, H, W] RGB, 0..255) with `encoder`, the encoder of
     /// `encoder_modality`.
     pub fn embed(self, encoder: &dyn GoalEncoder, pixels: &Tensor) -> Result<Tensor> {
+        encoder.forward(&self.input(pixels)?)
+    }
+
+    /// What a head sees of views `pixels`: their embeddings and, with `maps`, the encoder's
+    /// third-block maps.
+    pub fn features(
+        self,
+        encoder: &dyn GoalEncoder,
+        pixels: &Tensor,
+        maps: bool,
+    ) -> Result<ReachFeatures> {
+        if !maps {
+            return Ok(ReachFeatures::embeddings(self.embed(encoder, pixels)?));
+        }
+        match encoder.forward_with_map(&self.input(pixels)?)? {
+            (embedding, Some(map)) => Ok(ReachFeatures {
+                embedding,
+                map: Some(map),
+            }),
+            (_, None) => bail!("the {} encoder has no map to compare", encoder.modality()),
+        }
+    }
+
+    /// The encoder input of views `pixels`.
+    fn input(self, pixels: &Tensor) -> Result<Tensor> {
         match self {
-            ReachView::Image => encoder.forward(pixels),
-            ReachView::Edgemap => encoder.forward(&edgemap_views(pixels)?),
+            ReachView::Image => Ok(pixels.clone()),
+            ReachView::Edgemap => edgemap_views(pixels),
         }
     }
 }

@@ -6,6 +6,12 @@
 //! distinct goals with f_G^I frozen, so it works zero-shot with every goal encoder distilled into
 //! f_G^I's space. When the decoding says so, STOP comes from it instead of from the policy.
 
+//!
+//! A head may also see *where* things are: the cosine similarity of every cell of the goal's
+//! third-block map with every cell of the view's (`map_correlation`). Near misses — views 1–2.5 m
+//! from the goal facing its way, where an embedding-only head STOPs wrongly — show the same
+//! things at other places and scales, which the two embeddings alone hardly tell apart.
+
 use super::layers::linear;
 use candle_core::{bail, Result, Tensor, D};
 use candle_nn::{Module, VarBuilder};
@@ -13,28 +19,112 @@ use candle_nn::{Module, VarBuilder};
 /// Widths of the two hidden layers.
 pub const REACH_HIDDEN: [usize; 2] = [256, 128];
 
-/// MLP over [obs, goal, E · unit obs ⊙ unit goal, |obs − goal|] → one logit.
+/// Map correlations are cosines in [-1, 1]; scaled so their spread matches the other inputs'.
+const CORRELATION_SCALE: f64 = 4.0;
+
+/// What a reach head compares, for views or goals: embeddings [N, E] and, for a head that sees
+/// maps, the encoder's third-block maps [N, C, H, W].
+#[derive(Clone, Debug)]
+pub struct ReachFeatures {
+    /// Embeddings [N, E].
+    pub embedding: Tensor,
+    /// Third-block maps [N, C, H, W] (None for a head without maps).
+    pub map: Option<Tensor>,
+}
+
+impl ReachFeatures {
+    /// Embeddings only.
+    pub fn embeddings(embedding: Tensor) -> Self {
+        ReachFeatures {
+            embedding,
+            map: None,
+        }
+    }
+
+    /// Rows `idx` of both.
+    pub fn rows(&self, idx: &Tensor) -> Result<Self> {
+        Ok(ReachFeatures {
+            embedding: self.embedding.index_select(idx, 0)?,
+            map: self
+                .map
+                .as_ref()
+                .map(|m| m.index_select(idx, 0))
+                .transpose()?,
+        })
+    }
+}
+
+/// The cosine similarity of every goal cell with every view cell, maps [N, C, H, W] →
+/// [N, (H·W)²] (goal cell major).
+pub fn map_correlation(view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
+    if view_map.dims() != goal_map.dims() || view_map.dims().len() != 4 {
+        bail!(
+            "map correlation: view {:?} and goal {:?} maps must both be [N, C, H, W]",
+            view_map.dims(),
+            goal_map.dims()
+        )
+    }
+    let unit = |m: &Tensor| -> Result<Tensor> {
+        let m = m.flatten_from(2)?; // [N, C, cells]
+        m.broadcast_div(&(m.sqr()?.sum_keepdim(1)?.sqrt()? + 1e-6)?)
+    };
+    let (v, g) = (unit(view_map)?, unit(goal_map)?);
+    g.transpose(1, 2)?
+        .contiguous()?
+        .matmul(&v.contiguous()?)?
+        .flatten_from(1)
+}
+
+/// MLP over [obs, goal, E · unit obs ⊙ unit goal, |obs − goal|] (and, with maps, the map
+/// correlation) → one logit.
 #[derive(Clone, Debug)]
 pub struct ReachHead {
     embedding_size: usize,
+    map_cells: usize,
     l1: candle_nn::Linear,
     l2: candle_nn::Linear,
     out: candle_nn::Linear,
 }
 
 impl ReachHead {
-    /// Builds the head for `embedding_size`-wide embeddings; tensors `l1.*`, `l2.*`, `out.*`.
-    pub fn new(embedding_size: usize, vb: VarBuilder) -> Result<Self> {
+    /// Builds the head for `embedding_size`-wide embeddings and, when `map_cells` > 0, maps of
+    /// that many cells; tensors `l1.*`, `l2.*`, `out.*`.
+    pub fn new(embedding_size: usize, map_cells: usize, vb: VarBuilder) -> Result<Self> {
+        let inputs = 4 * embedding_size + map_cells * map_cells;
         Ok(ReachHead {
             embedding_size,
-            l1: linear(4 * embedding_size, REACH_HIDDEN[0], vb.pp("l1"))?,
+            map_cells,
+            l1: linear(inputs, REACH_HIDDEN[0], vb.pp("l1"))?,
             l2: linear(REACH_HIDDEN[0], REACH_HIDDEN[1], vb.pp("l2"))?,
             out: linear(REACH_HIDDEN[1], 1, vb.pp("out"))?,
         })
     }
 
-    /// Logits [N] for the view's f_G^I embedding `obs` and the `goal` embedding, both [N, E].
-    pub fn logits(&self, obs: &Tensor, goal: &Tensor) -> Result<Tensor> {
+    /// Whether it compares maps as well as embeddings.
+    pub fn sees_maps(&self) -> bool {
+        self.map_cells > 0
+    }
+
+    /// Logits [N] for views and goals.
+    pub fn logits(&self, view: &ReachFeatures, goal: &ReachFeatures) -> Result<Tensor> {
+        let correlation = match (self.sees_maps(), &view.map, &goal.map) {
+            (false, _, _) => None,
+            (true, Some(v), Some(g)) => Some(map_correlation(v, g)?),
+            (true, _, _) => {
+                bail!("this reach head compares maps: give it the view's and the goal's")
+            }
+        };
+        self.logits_parts(&view.embedding, &goal.embedding, correlation.as_ref())
+    }
+
+    /// Logits [N] from the view's embedding `obs` and the `goal` embedding, both [N, E], and
+    /// for a head with maps their `map_correlation` (training precomputes it).
+    pub fn logits_parts(
+        &self,
+        obs: &Tensor,
+        goal: &Tensor,
+        correlation: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let e = self.embedding_size;
         if obs.dims() != goal.dims() || obs.dims().len() != 2 || obs.dim(1)? != e {
             bail!(
@@ -47,15 +137,29 @@ impl ReachHead {
             x.broadcast_div(&(x.sqr()?.sum_keepdim(D::Minus1)?.sqrt()? + 1e-6)?)
         };
         let matched = ((unit(obs)? * unit(goal)?)? * e as f64)?;
-        let x = Tensor::cat(&[obs, goal, &matched, &(obs - goal)?.abs()?], 1)?;
+        let diff = (obs - goal)?.abs()?;
+        let mut parts = vec![obs.clone(), goal.clone(), matched, diff];
+        let k = self.map_cells * self.map_cells;
+        match correlation {
+            None if k == 0 => {}
+            Some(c) if k > 0 && c.dims() == [obs.dim(0)?, k] => {
+                parts.push((c * CORRELATION_SCALE)?)
+            }
+            c => bail!(
+                "reach head with {} map cells got a correlation of {:?}",
+                self.map_cells,
+                c.map(|c| c.dims().to_vec())
+            ),
+        }
+        let x = Tensor::cat(&parts, 1)?;
         let x = self.l1.forward(&x)?.relu()?;
         let x = self.l2.forward(&x)?.relu()?;
         self.out.forward(&x)?.squeeze(1)
     }
 
     /// Probabilities [N] that a STOP here succeeds.
-    pub fn probabilities(&self, obs: &Tensor, goal: &Tensor) -> Result<Tensor> {
-        candle_nn::ops::sigmoid(&self.logits(obs, goal)?)
+    pub fn probabilities(&self, view: &ReachFeatures, goal: &ReachFeatures) -> Result<Tensor> {
+        candle_nn::ops::sigmoid(&self.logits(view, goal)?)
     }
 }
 
@@ -69,16 +173,59 @@ mod tests {
     #[test]
     fn gives_one_probability_per_row_and_rejects_mismatched_shapes() -> Result<()> {
         let vm = VarMap::new();
-        let head = ReachHead::new(8, seeded_var_builder(&vm, 1, &Device::Cpu))?;
+        let head = ReachHead::new(8, 0, seeded_var_builder(&vm, 1, &Device::Cpu))?;
         let obs = Tensor::rand(0f32, 1., (3, 8), &Device::Cpu)?;
         let goal = Tensor::rand(0f32, 1., (3, 8), &Device::Cpu)?;
-        let p: Vec<f32> = head.probabilities(&obs, &goal)?.to_vec1()?;
+        let f = |x: &Tensor| ReachFeatures::embeddings(x.clone());
+        let p: Vec<f32> = head.probabilities(&f(&obs), &f(&goal))?.to_vec1()?;
         assert_eq!(p.len(), 3);
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
-        assert!(head.logits(&obs, &goal.narrow(0, 0, 2)?).is_err());
+        assert!(head.logits(&f(&obs), &f(&goal.narrow(0, 0, 2)?)).is_err());
         assert!(head
-            .logits(&obs.narrow(1, 0, 4)?, &goal.narrow(1, 0, 4)?)
+            .logits(&f(&obs.narrow(1, 0, 4)?), &f(&goal.narrow(1, 0, 4)?))
             .is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn map_correlation_is_one_where_a_cell_matches_itself() -> Result<()> {
+        let dev = Device::Cpu;
+        let map = Tensor::rand(0f32, 1., (2, 5, 2, 2), &dev)?;
+        let c: Vec<Vec<f32>> = map_correlation(&map, &map)?.to_vec2()?;
+        assert_eq!(c[0].len(), 16);
+        for row in &c {
+            for cell in 0..4 {
+                assert!((row[cell * 4 + cell] - 1.0).abs() < 1e-4, "{row:?}");
+            }
+            assert!(row.iter().all(|v| *v <= 1.0 + 1e-4));
+        }
+        // Goal cell major: goal cell 1 against view cell 2 is entry 1·4 + 2.
+        let shifted = Tensor::cat(&[map.narrow(3, 1, 1)?, map.narrow(3, 0, 1)?], 3)?;
+        let c: Vec<Vec<f32>> = map_correlation(&shifted, &map)?.to_vec2()?;
+        assert!((c[0][4] - 1.0).abs() < 1e-4, "{:?}", c[0]);
+        assert!(map_correlation(&map, &map.narrow(0, 0, 1)?).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn a_map_head_needs_both_maps_and_a_plain_head_ignores_them() -> Result<()> {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let head = ReachHead::new(8, 4, seeded_var_builder(&vm, 2, &dev))?;
+        assert!(head.sees_maps());
+        let emb = Tensor::rand(0f32, 1., (3, 8), &dev)?;
+        let map = Tensor::rand(0f32, 1., (3, 6, 2, 2), &dev)?;
+        let with = ReachFeatures {
+            embedding: emb.clone(),
+            map: Some(map),
+        };
+        let without = ReachFeatures::embeddings(emb);
+        assert_eq!(head.probabilities(&with, &with)?.dims(), &[3]);
+        assert!(head.probabilities(&with, &without).is_err());
+        let plain = ReachHead::new(8, 0, seeded_var_builder(&VarMap::new(), 2, &dev))?;
+        let a: Vec<f32> = plain.probabilities(&with, &with)?.to_vec1()?;
+        let b: Vec<f32> = plain.probabilities(&without, &without)?.to_vec1()?;
+        assert_eq!(a, b);
         Ok(())
     }
 }

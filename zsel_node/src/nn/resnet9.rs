@@ -256,17 +256,32 @@ impl ResNet9 {
 
     /// Raw input [N,C,H,W] → flattened features [N, output_size].
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        Ok(self.forward_inner(x, false)?.0)
+    }
+
+    /// Raw input → (flattened features, the third block's map [N, 4·base_planes, R/16, R/16]):
+    /// the last map that still says where in the view things are (the fourth is 2×2 at 64²).
+    pub fn forward_with_map(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
+        let (flat, map) = self.forward_inner(x, true)?;
+        Ok((flat, map.expect("asked for the map")))
+    }
+
+    fn forward_inner(&self, x: &Tensor, want_map: bool) -> Result<(Tensor, Option<Tensor>)> {
         let k = self.config.kernels;
         let x = self.normalise_input(x)?;
         let x = ops::space_to_depth(k, &x, 4)?;
         let mut x = self.stem_gn.forward(&self.stem_conv.forward(&x)?, true)?;
-        for layer in &self.layers {
+        let mut map = None;
+        for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(&x)?;
+            if want_map && i == 2 {
+                map = Some(ops::to_nchw(k, &x)?);
+            }
         }
         let x = self
             .compression_gn
             .forward(&self.compression_conv.forward(&x)?, true)?;
-        ops::to_nchw(k, &x)?.flatten_from(1)
+        Ok((ops::to_nchw(k, &x)?.flatten_from(1)?, map))
     }
 }
 

@@ -40,6 +40,12 @@ impl VisualEncoder {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         self.fc.forward(&self.backbone.forward(x)?)?.relu()
     }
+
+    /// Embeddings and the backbone's third-block map (see `ResNet9::forward_with_map`).
+    pub fn forward_with_map(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
+        let (flat, map) = self.backbone.forward_with_map(x)?;
+        Ok((self.fc.forward(&flat)?.relu()?, map))
+    }
 }
 
 #[cfg(test)]
