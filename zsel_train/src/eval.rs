@@ -29,7 +29,7 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{reach_in_a_row, select_action, ActionSelection};
+use zsel_node::agent::{approach_stop, reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -160,6 +160,9 @@ pub struct EvalAgent<'a> {
     pub reach: Option<ReachStop<'a>>,
     /// On how many steps in a row the reach probability must reach the threshold.
     pub reach_steps: u32,
+    /// How many MOVE_FORWARDs a STOP the head decides becomes first (see
+    /// `Decoding::reach_forward_by_modality`).
+    pub reach_forward: u32,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -345,6 +348,7 @@ pub fn run_episodes(
         let mut masks = vec![0f32; n];
         let mut done = vec![false; n];
         let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
+        let mut approach: Vec<Option<u32>> = vec![None; n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -394,7 +398,11 @@ pub fn run_episodes(
                                 recent.push(r[i]);
                             }
                             let u = rng.random::<f32>();
-                            Action::ALL[select_action(&p, selection, threshold, u)]
+                            let chosen = Action::ALL[select_action(&p, selection, threshold, u)];
+                            match reach {
+                                Some(_) => approach_stop(chosen, &mut approach[i], a.reach_forward),
+                                None => chosen,
+                            }
                         })
                         .collect()
                 }
@@ -613,6 +621,7 @@ mod tests {
                     },
                 }),
                 reach_steps,
+                reach_forward: 0,
             };
             run_episodes(
                 AgentKind::Zsel,

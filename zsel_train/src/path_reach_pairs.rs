@@ -56,6 +56,7 @@ pub fn path_reach_pairs(
         stop_threshold: None,
         reach: None,
         reach_steps: 1,
+        reach_forward: 0,
     };
     let cell = EvalCell {
         task: TaskKind::ImageNav,

@@ -851,6 +851,7 @@ impl EvalSetup {
                         StopSource::Policy => None,
                     },
                     reach_steps: self.model.manifest.decoding.reach_steps_for(m),
+                    reach_forward: self.model.manifest.decoding.reach_forward_for(m),
                 },
             )
     }
@@ -923,18 +924,24 @@ pub fn describe_decoding(
     stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
     stop_source: &dyn Fn(GoalModality) -> StopSource,
     reach_steps: &dyn Fn(GoalModality) -> u32,
+    reach_forward: &dyn Fn(GoalModality) -> u32,
 ) -> String {
     let mode = if sample { "sampled" } else { "greedy" };
     let thresholds: Vec<String> = modalities
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head{}",
+                "{} {} on the reach head{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
                 match reach_steps(m) {
                     1 => String::new(),
                     n => format!(", {n} steps in a row"),
+                },
+                match reach_forward(m) {
+                    0 => String::new(),
+                    1 => ", then one step forward".to_string(),
+                    n => format!(", then {n} steps forward"),
                 }
             )),
             StopSource::Policy => stop_threshold(m).map(|t| format!("{} {t}", m.name())),
@@ -986,6 +993,7 @@ pub fn run_eval(
             &threshold,
             &|m| setup.stop_source_for(m),
             &|m| decoding.reach_steps_for(m),
+            &|m| decoding.reach_forward_for(m),
         ),
         rows,
     };

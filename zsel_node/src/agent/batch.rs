@@ -2,7 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{reach_in_a_row, select_action};
+use super::selection::{approach_stop, reach_in_a_row, select_action};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -25,6 +25,30 @@ struct Episode {
     steps: u64,
     /// The reach head's last probabilities, oldest first (a few, for `reach_steps`).
     reach_recent: Vec<f32>,
+    /// After the head decided STOP with `forward` > 0: MOVE_FORWARDs still to take.
+    approach: Option<u32>,
+}
+
+/// How one modality's goals STOP, resolved from the decoding.
+#[derive(Clone, Copy, Debug)]
+struct StopRule {
+    /// The threshold on the STOP probability (the head's where it decides).
+    threshold: Option<f32>,
+    /// Whether the reach head decides STOP.
+    from_head: bool,
+    /// On how many steps in a row the head must reach the threshold.
+    reach_steps: u32,
+    /// MOVE_FORWARDs a head's STOP becomes first.
+    forward: u32,
+}
+
+impl StopRule {
+    const POLICY: StopRule = StopRule {
+        threshold: None,
+        from_head: false,
+        reach_steps: 1,
+        forward: 0,
+    };
 }
 
 /// How many reach probabilities an episode keeps.
@@ -41,9 +65,8 @@ pub struct BatchAgent {
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
-    /// `decoding` resolved per modality once, so a step does not parse the manifest's names:
-    /// the threshold, whether the reach head decides STOP, and on how many steps in a row.
-    stop_thresholds: HashMap<GoalModality, (Option<f32>, bool, u32)>,
+    /// `decoding` resolved per modality once, so a step does not parse the manifest's names.
+    stop_thresholds: HashMap<GoalModality, StopRule>,
     rng: SplitMix64,
     device: Device,
 }
@@ -141,12 +164,18 @@ impl BatchAgent {
             .iter()
             .map(|&m| {
                 let entry = match decoding.stop_source_for(m) {
-                    StopSource::ReachHead => (
-                        Some(decoding.reach_threshold_for(m)),
-                        true,
-                        decoding.reach_steps_for(m),
-                    ),
-                    StopSource::Policy => (decoding.stop_threshold_for(m), false, 1),
+                    StopSource::ReachHead => StopRule {
+                        threshold: Some(decoding.reach_threshold_for(m)),
+                        from_head: true,
+                        reach_steps: decoding.reach_steps_for(m),
+                        forward: decoding.reach_forward_for(m),
+                    },
+                    StopSource::Policy => StopRule {
+                        threshold: decoding.stop_threshold_for(m),
+                        from_head: false,
+                        reach_steps: 1,
+                        forward: 0,
+                    },
                 };
                 (m, entry)
             })
@@ -340,6 +369,7 @@ impl BatchAgent {
             prev_action: None,
             steps: 0,
             reach_recent: Vec::new(),
+            approach: None,
         });
         Ok(())
     }
@@ -406,7 +436,7 @@ impl BatchAgent {
         let any_from_head = episodes.iter().any(|e| {
             self.stop_thresholds
                 .get(&e.modality)
-                .is_some_and(|(_, from_head, _)| *from_head)
+                .is_some_and(|r| r.from_head)
         });
         let reach: Option<Vec<Option<f32>>> = if any_from_head && !self.reach_heads.is_empty() {
             Some(self.reach_probabilities(&pixels, &goals, &episodes)?)
@@ -422,6 +452,7 @@ impl BatchAgent {
             bail!("the policy produced non-finite outputs (probabilities {probs:?}, values {values:?})")
         }
         let mut steps = Vec::with_capacity(n);
+        let mut approaches = Vec::with_capacity(n);
         for (i, (p, e)) in probs.iter().zip(&episodes).enumerate() {
             let mut probabilities = [0f32; NUM_ACTIONS];
             probabilities.copy_from_slice(p);
@@ -429,19 +460,26 @@ impl BatchAgent {
                 ActionSelection::Greedy => 0.0,
                 ActionSelection::Sample { .. } => self.rng.next_f64() as f32,
             };
-            let (threshold, from_head, reach_steps) = self
+            let rule = self
                 .stop_thresholds
                 .get(&e.modality)
                 .copied()
-                .unwrap_or((None, false, 1));
+                .unwrap_or(StopRule::POLICY);
             let p_reach = reach.as_ref().and_then(|r| r[i]);
             // With the reach head deciding, its probability stands in for the policy's STOP.
             let mut decide = probabilities;
-            if let (true, Some(p)) = (from_head, p_reach) {
-                decide[Action::Stop as usize] = reach_in_a_row(p, &e.reach_recent, reach_steps);
+            if let (true, Some(p)) = (rule.from_head, p_reach) {
+                decide[Action::Stop as usize] =
+                    reach_in_a_row(p, &e.reach_recent, rule.reach_steps);
             }
-            let id = select_action(&decide, self.selection, threshold, u);
-            let action = Action::from_id(id as u8).expect("the policy has one output per action");
+            let id = select_action(&decide, self.selection, rule.threshold, u);
+            let mut action =
+                Action::from_id(id as u8).expect("the policy has one output per action");
+            let mut approach = e.approach;
+            if rule.from_head {
+                action = approach_stop(action, &mut approach, rule.forward);
+            }
+            approaches.push(approach);
             steps.push(AgentStep {
                 action,
                 probabilities,
@@ -451,6 +489,7 @@ impl BatchAgent {
         }
         for (i, (slot, s)) in self.episodes.iter_mut().zip(&steps).enumerate() {
             let e = slot.as_mut().expect("checked above");
+            e.approach = approaches[i];
             e.hidden = out.hidden.narrow(1, i, 1)?;
             e.prev_action = Some(s.action);
             e.steps += 1;
@@ -617,6 +656,22 @@ mod tests {
         assert_ne!(first[1].action, Action::Stop);
         let second = batch.step(&[frame(5), frame(6)])?;
         assert_eq!(second[1].action, Action::Stop);
+        // One MOVE_FORWARD first: the head's STOP becomes a forward move, then the STOP.
+        let mut forward = batch.decoding().clone();
+        forward.reach_steps_by_modality.clear();
+        forward.reach_forward_by_modality.insert("label".into(), 1);
+        batch.set_decoding(forward)?;
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        let walked: Vec<Action> = (0..3)
+            .map(|t| Ok(batch.step(&[frame(t), frame(t + 1)])?[1].action))
+            .collect::<Result<_>>()?;
+        assert_eq!(walked, [Action::MoveForward, Action::Stop, Action::Stop]);
+        batch.reset(1, &Goal::Label("tv".into()))?;
+        assert_eq!(
+            batch.step(&[frame(8), frame(9)])?[1].action,
+            Action::MoveForward,
+            "a reset starts without an approach"
+        );
         // Image goals have no head here, so taking their STOP from one is refused.
         let mut all = batch.decoding().clone();
         all.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);

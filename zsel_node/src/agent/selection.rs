@@ -45,6 +45,25 @@ pub fn reach_in_a_row(p: f32, recent: &[f32], steps: u32) -> f32 {
         .fold(p, |m, &q| m.min(q))
 }
 
+/// The action taken when a reach head's STOP becomes `forward` MOVE_FORWARDs first (the head
+/// fires a little short of the goal, facing its way). `left` is the episode's approach: None
+/// until the head decides STOP, then the MOVE_FORWARDs still to take; `selected` is what the
+/// decoding chose this step.
+pub fn approach_stop(selected: Action, left: &mut Option<u32>, forward: u32) -> Action {
+    match *left {
+        Some(0) => Action::Stop,
+        Some(k) => {
+            *left = Some(k - 1);
+            Action::MoveForward
+        }
+        None if selected == Action::Stop && forward > 0 => {
+            *left = Some(forward - 1);
+            Action::MoveForward
+        }
+        None => selected,
+    }
+}
+
 /// Index of the largest entry (ties → lowest index).
 pub fn argmax(p: &[f32]) -> usize {
     (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
@@ -70,6 +89,36 @@ pub fn sample(p: &[f32], u: f32) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_approach_walks_its_forwards_and_then_stops() {
+        let mut left = None;
+        assert_eq!(
+            approach_stop(Action::TurnLeft, &mut left, 2),
+            Action::TurnLeft
+        );
+        assert_eq!(left, None);
+        let walked: Vec<Action> = [
+            Action::Stop,
+            Action::TurnLeft,
+            Action::TurnRight,
+            Action::Stop,
+        ]
+        .into_iter()
+        .map(|a| approach_stop(a, &mut left, 2))
+        .collect();
+        assert_eq!(
+            walked,
+            [
+                Action::MoveForward,
+                Action::MoveForward,
+                Action::Stop,
+                Action::Stop
+            ]
+        );
+        let mut none = None;
+        assert_eq!(approach_stop(Action::Stop, &mut none, 0), Action::Stop);
+    }
 
     #[test]
     fn reach_in_a_row_is_the_smallest_of_the_last_steps() {

@@ -47,6 +47,11 @@ pub struct Decoding {
     /// for label goals, two in a row much rarer.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_steps_by_modality: BTreeMap<String, u32>,
+    /// Modality name → how many MOVE_FORWARDs a STOP its reach head decides becomes before
+    /// the STOP itself (0 where none is set): the image head's wrong STOPs lie mostly 1–1.5 m
+    /// short of the goal, facing its way.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub reach_forward_by_modality: BTreeMap<String, u32>,
 }
 
 impl Decoding {
@@ -58,7 +63,16 @@ impl Decoding {
             stop_source: StopSource::Policy,
             stop_source_by_modality: BTreeMap::new(),
             reach_steps_by_modality: BTreeMap::new(),
+            reach_forward_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// How many MOVE_FORWARDs precede a STOP the reach head decides for `modality`.
+    pub fn reach_forward_for(&self, modality: GoalModality) -> u32 {
+        self.reach_forward_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(0, |(_, n)| *n)
     }
 
     /// On how many steps in a row the reach head must reach the threshold for `modality`.
@@ -132,6 +146,16 @@ impl Decoding {
                 bail!("decoding.reach_steps_by_modality.{m} is 0; it counts steps, 1 or more")
             }
         }
+        for m in self.reach_forward_by_modality.keys() {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("decoding.reach_forward_by_modality key {m:?}"))?;
+            if self.stop_source_for(modality) != StopSource::ReachHead {
+                bail!(
+                    "decoding.reach_forward_by_modality.{m} is set but {m} goals take STOP from \
+                     the policy, not a reach head"
+                )
+            }
+        }
         Ok(())
     }
 }
@@ -147,6 +171,19 @@ pub fn check_threshold(threshold: Option<f32>) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reach_forward_defaults_to_none_and_needs_a_reach_head() {
+        let yaml = "stop_source_by_modality:\n  image: reach_head\nreach_forward_by_modality:\n  image: 1\n";
+        let d: Decoding = serde_yaml::from_str(yaml).unwrap();
+        d.check().unwrap();
+        assert_eq!(d.reach_forward_for(GoalModality::Image), 1);
+        assert_eq!(d.reach_forward_for(GoalModality::Label), 0);
+        let policy: Decoding =
+            serde_yaml::from_str("reach_forward_by_modality:\n  label: 1\n").unwrap();
+        let err = format!("{:#}", policy.check().unwrap_err());
+        assert!(err.contains("reach_forward_by_modality.label"), "{err}");
+    }
 
     #[test]
     fn reach_steps_default_to_one_and_zero_is_refused() {
