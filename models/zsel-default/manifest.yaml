@@ -26,6 +26,9 @@ reach_head_by_modality:
   sketch: reach_head_sketch.safetensors
 reach_view_by_modality:
   edgemap: edgemap
+reach_head_sees_maps:
+- edgemap
+- image
 label_vocabulary:
 - bed
 - chair
@@ -50,8 +53,8 @@ decoding:
   stop_threshold: null
   stop_threshold_by_modality:
     audio: 0.85
-    edgemap: 0.65
-    image: 0.95
+    edgemap: 0.5
+    image: 0.8
     label: 0.85
     sketch: 0.8
   stop_source: policy
@@ -66,8 +69,10 @@ decoding:
     edgemap: 2
     label: 2
     sketch: 3
+  reach_forward_by_modality:
+    image: 1
 provenance:
-  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students) (see MODEL_CARD.md)
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9) (see MODEL_CARD.md)
   steps: 3252224
   metrics:
     distill_edgemap_steps: 6000.0
@@ -84,4 +89,4 @@ provenance:
     retrieval_edgemap_top1: 0.08333333333333333
     retrieval_sketch_top1: 0.575
     sketch_category_top1: 0.775
-  notes: policy from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; label and audio encoders and the image, label and audio reach heads as in session 7; sketch encoder (label prototypes, 3000 steps) and edgemap encoder (6000 steps) from runs/zsel-distill-session8, with their reach heads (the edgemap head sees the view's edgemap) retrained on them (session 8)
+  notes: policy from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; label and audio encoders and the image, label and audio reach heads as in session 7; sketch encoder (label prototypes, 3000 steps) and edgemap encoder (6000 steps) from runs/zsel-distill-session8, with their reach heads (the edgemap head sees the view's edgemap) retrained on them (session 8); image and edgemap reach heads retrained in session 9 to also compare the goal's and the view's third-block maps, with look-alike negatives (train-reach-head --maps --look-alikes 2 --epochs 10), decoding image 0.8 then one step forward, edgemap 0.5 on two steps
