@@ -172,9 +172,7 @@ impl BatchAgent {
                     },
                     StopSource::Policy => StopRule {
                         threshold: decoding.stop_threshold_for(m),
-                        from_head: false,
-                        reach_steps: 1,
-                        forward: 0,
+                        ..StopRule::POLICY
                     },
                 };
                 (m, entry)
@@ -307,17 +305,14 @@ impl BatchAgent {
             .reach_heads
             .get(&modality)
             .is_some_and(|(h, _)| h.sees_maps());
-        let (embedding, goal_map) = match maps {
-            false => (encoder.encode(goal), None),
-            true => {
-                let (embedding, map) = encoder
-                    .prepare(goal)
-                    .and_then(|x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?)?))
-                    .with_context(|| format!("encoding the {modality} goal"))?;
-                (Ok(embedding), map)
-            }
+        let encoded = match maps {
+            false => encoder.encode(goal).map(|e| (e, None)),
+            true => encoder
+                .prepare(goal)
+                .and_then(|x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?)?)),
         };
-        let embedding = embedding.with_context(|| format!("encoding the {modality} goal"))?;
+        let (embedding, goal_map) =
+            encoded.with_context(|| format!("encoding the {modality} goal"))?;
         self.start(env, modality, embedding, goal_map)
     }
 
