@@ -70,7 +70,10 @@ decoding:
     label: 2
     sketch: 3
   reach_forward_by_modality:
+    audio: 2
     image: 1
+    label: 1
+    sketch: 2
 provenance:
   recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9) (see MODEL_CARD.md)
   steps: 3252224

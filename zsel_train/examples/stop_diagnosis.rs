@@ -219,19 +219,26 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     }
     if reach.is_some() {
         wrong_stop_distances(&trace, |s| s.p_reach);
-        for k in 0..2 {
-            let rule = format!("reach head then {} forward", k + 1);
-            threshold_table(&cell, &rule, &THRESHOLDS, n, |t| {
-                let (mut success, mut early) = (0, 0);
-                for tr in &trace {
-                    match tr.iter().find(|s| s.p_reach >= t) {
-                        Some(s) if s.forward_success[k] => success += 1,
-                        Some(_) => early += 1,
-                        None => {}
+        let rules: [(&str, Probability); 3] = [
+            ("reach head", |s| s.p_reach),
+            ("reach head twice", |s| s.p_reach_twice),
+            ("reach head thrice", |s| s.p_reach_thrice),
+        ];
+        for (name, prob) in rules {
+            for k in 0..2 {
+                let rule = format!("{name} then {} forward", k + 1);
+                threshold_table(&cell, &rule, &THRESHOLDS, n, |t| {
+                    let (mut success, mut early) = (0, 0);
+                    for tr in &trace {
+                        match tr.iter().find(|s| prob(s) >= t) {
+                            Some(s) if s.forward_success[k] => success += 1,
+                            Some(_) => early += 1,
+                            None => {}
+                        }
                     }
-                }
-                (success, early)
-            });
+                    (success, early)
+                });
+            }
         }
     }
     if scan_every > 0 && reach.is_some() {
