@@ -194,50 +194,17 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
         p_in / n_in.max(1) as f64,
         p_out / n_out.max(1) as f64
     );
-    let sources: &[(&str, Probability)] = if reach.is_some() {
-        &[
-            ("policy p(STOP)", |s| s.p_stop),
-            ("reach head", |s| s.p_reach),
-            ("reach head twice", |s| s.p_reach_twice),
-            ("reach head thrice", |s| s.p_reach_thrice),
-        ]
-    } else {
-        &[("policy p(STOP)", |s| s.p_stop)]
-    };
-    for (name, prob) in sources {
-        threshold_table(&cell, name, &THRESHOLDS, n, |t| {
-            let (mut success, mut early) = (0, 0);
-            for tr in &trace {
-                match tr.iter().find(|s| prob(s) >= t) {
-                    Some(s) if s.success => success += 1,
-                    Some(_) => early += 1,
-                    None => {}
-                }
-            }
-            (success, early)
-        });
+    let policy: (&str, Probability) = ("policy p(STOP)", |s| s.p_stop);
+    let heads: &[(&str, Probability)] = if reach.is_some() { &HEAD_RULES } else { &[] };
+    for (name, prob) in std::iter::once(&policy).chain(heads) {
+        first_reach_table(&cell, name, &trace, *prob, |s| s.success);
     }
     if reach.is_some() {
         wrong_stop_distances(&trace, |s| s.p_reach);
-        let rules: [(&str, Probability); 3] = [
-            ("reach head", |s| s.p_reach),
-            ("reach head twice", |s| s.p_reach_twice),
-            ("reach head thrice", |s| s.p_reach_thrice),
-        ];
-        for (name, prob) in rules {
+        for (name, prob) in heads {
             for k in 0..2 {
                 let rule = format!("{name} then {} forward", k + 1);
-                threshold_table(&cell, &rule, &THRESHOLDS, n, |t| {
-                    let (mut success, mut early) = (0, 0);
-                    for tr in &trace {
-                        match tr.iter().find(|s| prob(s) >= t) {
-                            Some(s) if s.forward_success[k] => success += 1,
-                            Some(_) => early += 1,
-                            None => {}
-                        }
-                    }
-                    (success, early)
-                });
+                first_reach_table(&cell, &rule, &trace, *prob, |s| s.forward_success[k]);
             }
         }
     }
@@ -377,6 +344,35 @@ fn wrong_stop_distances(trace: &[Vec<StepRecord>], prob: Probability) {
             counts[0], counts[1], counts[2], counts[3], counts[4]
         );
     }
+}
+
+/// The reach head's rules: one sure step, two and three in a row.
+const HEAD_RULES: [(&str, Probability); 3] = [
+    ("reach head", |s| s.p_reach),
+    ("reach head twice", |s| s.p_reach_twice),
+    ("reach head thrice", |s| s.p_reach_thrice),
+];
+
+/// The table of "STOP at the first step whose `prob` reaches t", a STOP at step s succeeding
+/// where `succeeds(s)`.
+fn first_reach_table(
+    cell: &EvalCell,
+    rule: &str,
+    trace: &[Vec<StepRecord>],
+    prob: Probability,
+    succeeds: impl Fn(&StepRecord) -> bool,
+) {
+    threshold_table(cell, rule, &THRESHOLDS, trace.len(), |t| {
+        let (mut success, mut early) = (0, 0);
+        for tr in trace {
+            match tr.iter().find(|s| prob(s) >= t) {
+                Some(s) if succeeds(s) => success += 1,
+                Some(_) => early += 1,
+                None => {}
+            }
+        }
+        (success, early)
+    });
 }
 
 /// Thresholds of the single-view rules.

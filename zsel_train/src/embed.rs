@@ -62,20 +62,27 @@ impl ViewEncoder<'_> {
         concat_features(&parts)
     }
 
-    /// Embeds prepared image-goal inputs (`[3, res, res]` each) in chunks of 64: row-major
-    /// `[inputs, E]`.
-    pub fn embed_inputs(&self, inputs: &[Tensor]) -> Result<Vec<f32>> {
-        let mut out = Vec::new();
-        for chunk in inputs.chunks(64) {
-            let y = self.view.embed(self.encoder, &Tensor::stack(chunk, 0)?)?;
-            out.extend(y.flatten_all()?.to_vec1::<f32>()?);
-        }
-        Ok(out)
+    /// What a head sees of prepared image inputs (`[3, res, res]` each, at least one):
+    /// embeddings `[inputs, E]` and, with `maps`, the encoder's third-block maps, in chunks
+    /// of 64.
+    pub fn features_inputs(&self, inputs: &[Tensor], maps: bool) -> Result<ReachFeatures> {
+        let parts = inputs
+            .chunks(64)
+            .map(|chunk| {
+                Ok(self
+                    .view
+                    .features(self.encoder, &Tensor::stack(chunk, 0)?, maps)?)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        concat_features(&parts)
     }
 }
 
-/// Rows of several feature batches, in order, as one.
+/// Rows of several feature batches (at least one), in order, as one.
 pub fn concat_features(parts: &[ReachFeatures]) -> Result<ReachFeatures> {
+    if parts.is_empty() {
+        bail!("no features to join")
+    }
     let embedding = Tensor::cat(&parts.iter().map(|p| &p.embedding).collect::<Vec<_>>(), 0)?;
     let maps: Option<Vec<&Tensor>> = parts.iter().map(|p| p.map.as_ref()).collect();
     Ok(ReachFeatures {
@@ -108,9 +115,6 @@ pub fn goal_features(
             },
         };
         parts.push(ReachFeatures { embedding, map });
-    }
-    if parts.is_empty() {
-        bail!("no goals to embed")
     }
     concat_features(&parts)
 }
@@ -217,7 +221,12 @@ mod tests {
             want
         );
         let inputs = [pixels.get(0)?, pixels.get(1)?];
-        assert_eq!(seen.embed_inputs(&inputs)?, want.concat());
+        assert_eq!(
+            seen.features_inputs(&inputs, false)?
+                .embedding
+                .to_vec2::<f32>()?,
+            want
+        );
         let raw = ViewEncoder {
             view: ReachView::Image,
             encoder: enc,

@@ -19,7 +19,7 @@ use zsel_sim_bridge::render::{Camera, FrameMut};
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_sim_bridge::task::World;
 
-use crate::embed::{concat_features, goal_features, ViewEncoder};
+use crate::embed::{goal_features, ViewEncoder};
 use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
 use zsel_node::nn::map_correlation;
@@ -90,25 +90,16 @@ impl ReachPairs {
             .par_iter()
             .map(|(_, p, _)| view_input(world, cam, p))
             .collect::<Result<_>>()?;
+        if plan.is_empty() {
+            return Ok(()); // a house without views adds no pairs
+        }
         let base = (self.goals.len() / self.embedding_size) as u32;
-        if self.map_cells == 0 {
-            self.goals.extend(embed(goal_encoder, goal_inputs)?);
-            self.views.extend(view.embed_inputs(&view_inputs)?);
-        } else {
-            let goals = goal_features(goal_encoder, goal_inputs, true)?;
-            let mut views = Vec::new();
-            for chunk in view_inputs.chunks(64) {
-                views.push(
-                    view.view
-                        .features(view.encoder, &Tensor::stack(chunk, 0)?, true)?,
-                );
-            }
-            let views = concat_features(&views)?;
+        let maps = self.map_cells > 0;
+        let goals = goal_features(goal_encoder, goal_inputs, maps)?;
+        let views = view.features_inputs(&view_inputs, maps)?;
+        if let (Some(v), Some(g)) = (&views.map, &goals.map) {
             let of: Vec<u32> = plan.iter().map(|(g, _, _)| *g as u32).collect();
             let of = Tensor::from_vec(of, plan.len(), &candle_core::Device::Cpu)?;
-            let (Some(v), Some(g)) = (&views.map, &goals.map) else {
-                bail!("map features without maps")
-            };
             let c = map_correlation(v, &g.index_select(&of, 0)?)?;
             if c.dim(1)? != self.map_cells * self.map_cells {
                 bail!(
@@ -118,11 +109,11 @@ impl ReachPairs {
                 )
             }
             self.correlations.extend(c.flatten_all()?.to_vec1::<f32>()?);
-            self.goals
-                .extend(goals.embedding.flatten_all()?.to_vec1::<f32>()?);
-            self.views
-                .extend(views.embedding.flatten_all()?.to_vec1::<f32>()?);
         }
+        self.goals
+            .extend(goals.embedding.flatten_all()?.to_vec1::<f32>()?);
+        self.views
+            .extend(views.embedding.flatten_all()?.to_vec1::<f32>()?);
         for (g, _, positive) in plan {
             self.goal_of.push(base + *g as u32);
             self.labels.push(*positive as u8 as f32);
@@ -243,16 +234,6 @@ fn view_input(world: &World, cam: &Camera, pose: &Pose) -> Result<Tensor> {
     let (w, h) = img.dimensions();
     Frame::packed(w, h, PixelEncoding::Rgb8, img.into_raw())?
         .to_tensor(cam.width(), &candle_core::Device::Cpu)
-}
-
-/// Embeds prepared inputs in chunks of 64: row-major [inputs, E].
-fn embed(encoder: &dyn GoalEncoder, inputs: &[Tensor]) -> Result<Vec<f32>> {
-    let mut out = Vec::new();
-    for chunk in inputs.chunks(64) {
-        let y = encoder.forward(&Tensor::stack(chunk, 0)?)?;
-        out.extend(y.flatten_all()?.to_vec1::<f32>()?);
-    }
-    Ok(out)
 }
 
 /// Renders and embeds `goals_per_house` goal poses with their views (and `look_alikes`

@@ -195,8 +195,21 @@ pub fn run_train_reach_head(
     let dev = Device::Cpu;
     let mut model = Model::load(model_dir, kernels, &dev)?;
     let modality = settings.modality;
-    // The head's shape follows the manifest: say first whether it compares maps.
+    // The manifest as it will be written, settled first: the head's shape follows it, and a
+    // setting it refuses is better refused before minutes of rendering.
+    if settings.maps && !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
+        bail!("maps are compared for pose goals (image, edgemap), not {modality} goals")
+    }
+    let file = reach_head_file(modality);
     let mut manifest = Manifest::read(model_dir)?;
+    match modality {
+        GoalModality::Image => manifest.reach_head = Some(file.clone()),
+        m => drop(
+            manifest
+                .reach_head_by_modality
+                .insert(m.name().to_string(), file.clone()),
+        ),
+    }
     match settings.view {
         ReachView::Image => manifest.reach_view_by_modality.remove(modality.name()),
         v => manifest
@@ -209,18 +222,7 @@ pub fn run_train_reach_head(
             .insert(modality.name().to_string()),
         false => manifest.reach_head_sees_maps.remove(modality.name()),
     };
-    if settings.maps {
-        if !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
-            bail!("maps are compared for pose goals (image, edgemap), not {modality} goals")
-        }
-        let mut check = manifest.clone();
-        if modality != GoalModality::Image {
-            check
-                .reach_head_by_modality
-                .insert(modality.name().to_string(), reach_head_file(modality));
-        }
-        check.check().context("a head that compares maps")?;
-    }
+    manifest.check().context("the manifest with this head")?;
     model.manifest.reach_head_sees_maps = manifest.reach_head_sees_maps.clone();
     // The head this one replaces may have another shape; it is not needed.
     match modality {
@@ -336,17 +338,7 @@ pub fn run_train_reach_head(
     };
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
-    let file = reach_head_file(modality);
     save_vars(&part.vars, &model_dir.join(&file), manifest.storage)?;
-    match modality {
-        GoalModality::Image => manifest.reach_head = Some(file.clone()),
-        m => {
-            manifest
-                .reach_head_by_modality
-                .insert(m.name().to_string(), file.clone());
-        }
-    }
-    manifest.check()?;
     manifest.write(model_dir)?;
     let report = ReachReport {
         settings: settings.clone(),
