@@ -2,8 +2,9 @@
 //!
 //! Two tile shapes cover forward, input-gradient and weight-gradient convolutions without an
 //! im2col buffer: rows are addressed through per-row offsets into a (padded, channels-last)
-//! source, so a convolution tap is just an extra offset. AVX-512 when the CPU has it, a portable
-//! scalar loop otherwise (same results up to summation order).
+//! source, so a convolution tap is just an extra offset. AVX-512 when the CPU has it, else
+//! AVX2 with FMA (most cloud x86 CPUs without AVX-512: the tile is swept in bands of rows that
+//! fit its 16 registers), else a portable scalar loop (same results up to summation order).
 
 /// Lanes of one SIMD vector; column blocks are multiples of this.
 pub const LANES: usize = 16;
@@ -95,6 +96,25 @@ pub fn has_avx512() -> bool {
     }
 }
 
+/// Whether the AVX2 code paths run where AVX-512 does not: the CPU has AVX2 and FMA and
+/// `ZSEL_KERNELS_NO_AVX2` is unset. Checked once.
+pub fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static HAS: OnceLock<bool> = OnceLock::new();
+        *HAS.get_or_init(|| {
+            is_x86_feature_detected!("avx2")
+                && is_x86_feature_detected!("fma")
+                && std::env::var_os("ZSEL_KERNELS_NO_AVX2").is_none()
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Row-tile height for a column block of `nv` vectors (keeps ≤ 24 accumulators in registers).
 pub fn row_tile_height(nv: usize) -> usize {
     match nv {
@@ -127,6 +147,18 @@ pub unsafe fn row_tile(t: &RowTile<'_>, nv: usize, c: *mut f32) {
             }
         }
     }
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked above); bounds are the caller's contract.
+        unsafe {
+            match nv {
+                4 => return avx2::row_tile::<1, 4>(t, c),
+                2 => return avx2::row_tile::<3, 2>(t, c),
+                1 => return avx2::row_tile::<6, 1>(t, c),
+                _ => {}
+            }
+        }
+    }
     // SAFETY: forwarded contract.
     unsafe { row_tile_scalar(t, nv, c) }
 }
@@ -144,6 +176,18 @@ pub unsafe fn pixel_tile(t: &PixelTile<'_>, nv: usize, mr: usize, c: *mut f32) {
                 (4, 6) => return avx512::pixel_tile::<6, 4>(t, c),
                 (2, 12) => return avx512::pixel_tile::<12, 2>(t, c),
                 (1, 12) => return avx512::pixel_tile::<12, 1>(t, c),
+                _ => {}
+            }
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA; bounds are the caller's contract.
+        unsafe {
+            match nv {
+                4 => return avx2::pixel_tile::<1, 4>(t, mr, c),
+                2 => return avx2::pixel_tile::<3, 2>(t, mr, c),
+                1 => return avx2::pixel_tile::<6, 1>(t, mr, c),
                 _ => {}
             }
         }
@@ -295,6 +339,130 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+// Indexed loops over the register-block arrays are the point here (they unroll into registers).
+#[allow(clippy::needless_range_loop)]
+mod avx2 {
+    use super::{PixelTile, RowTile, LANES};
+    use std::arch::x86_64::*;
+
+    /// Lanes of one AVX2 vector: a 16-lane column vector of the tile is two of them.
+    const HALF: usize = LANES / 2;
+
+    /// A [`RowTile`] of `NV` 16-lane column vectors, swept in bands of `R` rows (R · 2NV ≤ 12
+    /// accumulators, leaving registers for B), each band re-reading the tile's B rows.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn row_tile<const R: usize, const NV: usize>(t: &RowTile<'_>, c: *mut f32) {
+        let b = t.b.as_ptr();
+        let kc = t.kc;
+        let mut r0 = 0;
+        while r0 < t.rows {
+            let mut acc = [[[_mm256_setzero_ps(); 2]; NV]; R];
+            for (ti, &off) in t.taps.iter().enumerate() {
+                let mut ap = [t.a.as_ptr(); R];
+                for r in 0..R {
+                    // Rows past the tile's repeat a valid offset (RowTile's contract); rows past
+                    // `a_rows` read row r0's, and are never stored.
+                    let row = if r0 + r < t.a_rows.len() { r0 + r } else { r0 };
+                    ap[r] = t.a_ptr(row, ti, off);
+                }
+                let mut bp = b.wrapping_add(ti * kc * t.ldb);
+                for i in 0..kc {
+                    let mut bv = [[_mm256_setzero_ps(); 2]; NV];
+                    for v in 0..NV {
+                        for h in 0..2 {
+                            // SAFETY: 16 floats at bp + 16v are inside `b`.
+                            bv[v][h] = unsafe { _mm256_loadu_ps(bp.add(v * LANES + h * HALF)) };
+                        }
+                    }
+                    for r in 0..R {
+                        // SAFETY: ap[r] + i is inside `a` (or the zero row).
+                        let av = _mm256_set1_ps(unsafe { *ap[r].add(i) });
+                        for v in 0..NV {
+                            for h in 0..2 {
+                                acc[r][v][h] = _mm256_fmadd_ps(av, bv[v][h], acc[r][v][h]);
+                            }
+                        }
+                    }
+                    bp = bp.wrapping_add(t.ldb);
+                }
+            }
+            for r in 0..R {
+                if r0 + r < t.rows {
+                    // SAFETY: the tile's outputs lie inside `c`.
+                    unsafe { store(c.add(t.c_rows[r0 + r]), &acc[r], t.accumulate) };
+                }
+            }
+            r0 += R;
+        }
+    }
+
+    /// A [`PixelTile`] of `mr` rows and `NV` column vectors, in bands of `R` rows.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn pixel_tile<const R: usize, const NV: usize>(
+        t: &PixelTile<'_>,
+        mr: usize,
+        c: *mut f32,
+    ) {
+        // SAFETY: a_off is inside `a` by the caller's contract.
+        let a = unsafe { t.a.as_ptr().add(t.a_off) };
+        let mut r0 = 0;
+        while r0 < t.rows {
+            let mut acc = [[[_mm256_setzero_ps(); 2]; NV]; R];
+            let mut bp = t.b.as_ptr();
+            for &kb in t.k_base {
+                let mut bv = [[_mm256_setzero_ps(); 2]; NV];
+                for v in 0..NV {
+                    for h in 0..2 {
+                        // SAFETY: B row k lies inside `b`.
+                        bv[v][h] = unsafe { _mm256_loadu_ps(bp.add(v * LANES + h * HALF)) };
+                    }
+                }
+                // SAFETY: `mr` floats past kb + a_off are readable (caller keeps slack); rows
+                // of the band past `mr` read row r0 again and are never stored.
+                let ap = unsafe { a.add(kb) };
+                for r in 0..R {
+                    let row = if r0 + r < mr { r0 + r } else { r0 };
+                    // SAFETY: see above.
+                    let av = _mm256_set1_ps(unsafe { *ap.add(row) });
+                    for v in 0..NV {
+                        for h in 0..2 {
+                            acc[r][v][h] = _mm256_fmadd_ps(av, bv[v][h], acc[r][v][h]);
+                        }
+                    }
+                }
+                bp = bp.wrapping_add(t.ldb);
+            }
+            for r in 0..R {
+                if r0 + r < t.rows {
+                    // SAFETY: the tile's outputs lie inside `c`.
+                    unsafe { store(c.add((r0 + r) * t.ldc), &acc[r], t.accumulate) };
+                }
+            }
+            r0 += R;
+        }
+    }
+
+    /// Writes (or adds) one row's accumulators at `p`.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn store<const NV: usize>(p: *mut f32, acc: &[[__m256; 2]; NV], accumulate: bool) {
+        for v in 0..NV {
+            for h in 0..2 {
+                // SAFETY: the caller's row lies inside `c`.
+                unsafe {
+                    let q = p.add(v * LANES + h * HALF);
+                    let s = if accumulate {
+                        _mm256_add_ps(_mm256_loadu_ps(q), acc[v][h])
+                    } else {
+                        acc[v][h]
+                    };
+                    _mm256_storeu_ps(q, s);
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -383,10 +551,48 @@ pub(crate) mod tests {
         }
     }
 
-    /// The dispatching tiles (AVX-512 on this CPU when present) agree with the portable loops,
-    /// for every tile shape, partial row counts and accumulation.
+    type RowFn = unsafe fn(&RowTile<'_>, usize, *mut f32);
+    type PixelFn = unsafe fn(&PixelTile<'_>, usize, usize, *mut f32);
+
+    /// The dispatching tiles (AVX-512 or AVX2 on this CPU when present) agree with the
+    /// portable loops, for every tile shape, partial row counts and accumulation.
     #[test]
     fn dispatched_tiles_match_portable_loops() {
+        tiles_match_portable_loops(row_tile, pixel_tile);
+    }
+
+    /// The AVX2 tiles agree with the portable loops too, also on a CPU that dispatches to
+    /// AVX-512 (where the test above never reaches them).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_tiles_match_portable_loops() {
+        if !has_avx2_fma() {
+            return;
+        }
+        unsafe fn row(t: &RowTile<'_>, nv: usize, c: *mut f32) {
+            // SAFETY: the CPU has AVX2 and FMA (checked by the caller); bounds are the test's.
+            unsafe {
+                match nv {
+                    4 => avx2::row_tile::<1, 4>(t, c),
+                    2 => avx2::row_tile::<3, 2>(t, c),
+                    _ => avx2::row_tile::<6, 1>(t, c),
+                }
+            }
+        }
+        unsafe fn pixel(t: &PixelTile<'_>, nv: usize, mr: usize, c: *mut f32) {
+            // SAFETY: as above.
+            unsafe {
+                match nv {
+                    4 => avx2::pixel_tile::<1, 4>(t, mr, c),
+                    2 => avx2::pixel_tile::<3, 2>(t, mr, c),
+                    _ => avx2::pixel_tile::<6, 1>(t, mr, c),
+                }
+            }
+        }
+        tiles_match_portable_loops(row, pixel);
+    }
+
+    fn tiles_match_portable_loops(row_tile: RowFn, pixel_tile: PixelFn) {
         for (nv, mr) in [(4, 6), (2, 12), (1, 12)] {
             let nb = nv * LANES;
             let (kc, taps) = (37, [0usize, 5, 91]);
