@@ -6,8 +6,8 @@
 use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig, ReachView};
 use crate::nn::init::SplitMix64;
 use crate::nn::{
-    frozen_var_builder, seeded_var_builder, Kernels, Policy, PolicyConfig, ReachHead,
-    ResNet9Config, VisualEncoder,
+    frozen_var_builder, seeded_var_builder, Kernels, MapGrid, Policy, PolicyConfig, ReachHead,
+    ResNet9Config, VisualEncoder, DEFAULT_MAP_BLOCK,
 };
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
@@ -28,6 +28,9 @@ pub const DEFAULT_MODEL_DIR: &str = "models/zsel-default";
 pub const ARCHITECTURE_NAME: &str = "zsel-resnet9-gru";
 /// The manifest format this code reads and writes.
 pub const FORMAT_VERSION: u32 = 1;
+/// The earliest backbone block a map-comparing head may read: the first's 16×16 map at 64²
+/// would give 65,536 correlations per pair.
+const MIN_MAP_BLOCK: usize = 2;
 
 /// Network sizes; everything needed to rebuild the tensors' shapes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -156,6 +159,11 @@ pub struct Manifest {
     /// (image goals, or edgemap goals with an edgemap view).
     #[serde(default, skip_serializing_if = "BTreeSet::is_empty")]
     pub reach_head_sees_maps: BTreeSet<String>,
+    /// Modality name → after which backbone block (counted from 1) its map-comparing head
+    /// reads the maps (`nn::reach_head::DEFAULT_MAP_BLOCK`, the third, where none is set):
+    /// the second's 8×8 cells at 64² tell distances apart that the third's 4×4 blur.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub reach_map_block_by_modality: BTreeMap<String, usize>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -194,6 +202,7 @@ impl Manifest {
             reach_head_by_modality: BTreeMap::new(),
             reach_view_by_modality: BTreeMap::new(),
             reach_head_sees_maps: BTreeSet::new(),
+            reach_map_block_by_modality: BTreeMap::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -289,6 +298,20 @@ impl Manifest {
                 }
             }
         }
+        for (m, block) in &self.reach_map_block_by_modality {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("reach_map_block_by_modality key {m:?}"))?;
+            if !self.reach_head_sees_maps.contains(modality.name()) {
+                bail!("reach_map_block_by_modality.{m} is set but reach_head_sees_maps does not list {m}")
+            }
+            if !(MIN_MAP_BLOCK..=4).contains(block) {
+                bail!(
+                    "reach_map_block_by_modality.{m} is {block}; a map-comparing head reads \
+                     block {MIN_MAP_BLOCK}, 3 or 4 (ResNet9 has four, and the first's map is too \
+                     fine to correlate cell by cell)"
+                )
+            }
+        }
         let image_view = GoalModality::ALL.into_iter().any(|m| {
             self.reach_head_file(m).is_some() && self.reach_view_for(m) == ReachView::Image
         });
@@ -348,17 +371,22 @@ impl Manifest {
             .map_or(ReachView::Image, |(_, v)| *v)
     }
 
-    /// How many map cells the reach head of `modality` correlates (0: it sees no maps): the
-    /// third block's map is resolution/16 on a side.
-    pub fn reach_map_cells(&self, modality: GoalModality) -> usize {
-        let sees = self
-            .reach_head_sees_maps
-            .iter()
-            .any(|k| GoalModality::parse(k).ok() == Some(modality));
-        match sees {
-            true => (self.architecture.resolution / 16).pow(2),
-            false => 0,
+    /// The map the reach head of `modality` correlates (None: it sees no maps): block b's
+    /// map is resolution/2^(b+1) on a side.
+    pub fn reach_map_grid(&self, modality: GoalModality) -> Option<MapGrid> {
+        let parsed = |k: &String| GoalModality::parse(k).ok() == Some(modality);
+        if !self.reach_head_sees_maps.iter().any(parsed) {
+            return None;
         }
+        let block = self
+            .reach_map_block_by_modality
+            .iter()
+            .find(|(k, _)| parsed(k))
+            .map_or(DEFAULT_MAP_BLOCK, |(_, b)| *b);
+        Some(MapGrid {
+            block,
+            cells: (self.architecture.resolution >> (block + 1)).pow(2),
+        })
     }
 
     /// The modalities with a reach head of their own.
@@ -450,7 +478,7 @@ pub fn build_reach_head(
     let vb = seeded_var_builder(&vars, part_seed(seed, "reach_head"), dev);
     let net = ReachHead::new(
         m.architecture.embedding_size,
-        m.reach_map_cells(modality),
+        m.reach_map_grid(modality),
         vb,
     )?;
     Ok(Part { net, vars })
@@ -598,7 +626,7 @@ impl Model {
         for (modality, part) in heads {
             part.net = ReachHead::new(
                 m.architecture.embedding_size,
-                m.reach_map_cells(modality),
+                m.reach_map_grid(modality),
                 frozen_var_builder(&part.vars, device)?,
             )?;
         }

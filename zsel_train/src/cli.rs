@@ -165,6 +165,10 @@ pub enum Command {
         /// `reach_head_sees_maps`.
         #[arg(long)]
         maps: bool,
+        /// With `--maps`: compare the maps after this backbone block (2: 8×8 cells at 64²)
+        /// instead of the third's; written into the manifest's `reach_map_block_by_modality`.
+        #[arg(long, requires = "maps")]
+        map_block: Option<usize>,
         /// Passes over the pairs.
         #[arg(long, default_value_t = 6)]
         epochs: usize,

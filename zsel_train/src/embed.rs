@@ -38,16 +38,16 @@ impl ViewEncoder<'_> {
     }
 
     /// What a head sees of `n` HWC RGB frames of side `res`: embeddings `[n, E]` and, with
-    /// `maps`, the encoder's third-block maps, in chunks of 32.
+    /// `map_block`, the encoder's maps after that block, in chunks of 32.
     pub fn features_frames(
         &self,
         frames: &[u8],
         n: usize,
         res: usize,
-        maps: bool,
+        map_block: Option<usize>,
         dev: &Device,
     ) -> Result<ReachFeatures> {
-        if !maps {
+        if map_block.is_none() {
             return Ok(ReachFeatures::embeddings(
                 self.embed_frames(frames, n, res, dev)?,
             ));
@@ -57,21 +57,25 @@ impl ViewEncoder<'_> {
         for start in (0..n).step_by(32) {
             let m = 32.min(n - start);
             let x = hwc_to_nchw(&frames[start * len..(start + m) * len], m, res, dev)?;
-            parts.push(self.view.features(self.encoder, &x, true)?);
+            parts.push(self.view.features(self.encoder, &x, map_block)?);
         }
         concat_features(&parts)
     }
 
     /// What a head sees of prepared image inputs (`[3, res, res]` each, at least one):
-    /// embeddings `[inputs, E]` and, with `maps`, the encoder's third-block maps, in chunks
-    /// of 64.
-    pub fn features_inputs(&self, inputs: &[Tensor], maps: bool) -> Result<ReachFeatures> {
+    /// embeddings `[inputs, E]` and, with `map_block`, the encoder's maps after that block, in
+    /// chunks of 64.
+    pub fn features_inputs(
+        &self,
+        inputs: &[Tensor],
+        map_block: Option<usize>,
+    ) -> Result<ReachFeatures> {
         let parts = inputs
             .chunks(64)
             .map(|chunk| {
                 Ok(self
                     .view
-                    .features(self.encoder, &Tensor::stack(chunk, 0)?, maps)?)
+                    .features(self.encoder, &Tensor::stack(chunk, 0)?, map_block)?)
             })
             .collect::<Result<Vec<_>>>()?;
         concat_features(&parts)
@@ -95,18 +99,18 @@ pub fn concat_features(parts: &[ReachFeatures]) -> Result<ReachFeatures> {
 }
 
 /// The goal side of a head's comparison for goals whose prepared `inputs` `encoder` embeds:
-/// embeddings and, with `maps`, the encoder's third-block maps, in chunks of 64.
+/// embeddings and, with `map_block`, the encoder's maps after that block, in chunks of 64.
 pub fn goal_features(
     encoder: &dyn GoalEncoder,
     inputs: &[Tensor],
-    maps: bool,
+    map_block: Option<usize>,
 ) -> Result<ReachFeatures> {
     let mut parts = Vec::new();
     for chunk in inputs.chunks(64) {
         let x = Tensor::stack(chunk, 0)?;
-        let (embedding, map) = match maps {
-            false => (encoder.forward(&x)?, None),
-            true => match encoder.forward_with_map(&x)? {
+        let (embedding, map) = match map_block {
+            None => (encoder.forward(&x)?, None),
+            Some(block) => match encoder.forward_with_map(&x, block)? {
                 (e, Some(m)) => (e, Some(m)),
                 (_, None) => bail!(
                     "the {} goal encoder has no map to compare",
@@ -222,7 +226,7 @@ mod tests {
         );
         let inputs = [pixels.get(0)?, pixels.get(1)?];
         assert_eq!(
-            seen.features_inputs(&inputs, false)?
+            seen.features_inputs(&inputs, None)?
                 .embedding
                 .to_vec2::<f32>()?,
             want

@@ -163,6 +163,8 @@ pub struct EvalAgent<'a> {
     /// How many MOVE_FORWARDs a STOP the head decides becomes first (see
     /// `Decoding::reach_forward_by_modality`).
     pub reach_forward: u32,
+    /// The temperature sampled actions are drawn at (`Decoding::move_temperature_by_modality`).
+    pub move_temperature: f32,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -182,7 +184,7 @@ impl ReachStop<'_> {
         goal_encoder: &dyn GoalEncoder,
         inputs: &[Tensor],
     ) -> Result<ReachFeatures> {
-        goal_features(goal_encoder, inputs, self.head.sees_maps())
+        goal_features(goal_encoder, inputs, self.head.map_block())
     }
 
     /// What the head sees of `n` HWC frames of side `res`.
@@ -194,7 +196,7 @@ impl ReachStop<'_> {
         dev: &Device,
     ) -> Result<ReachFeatures> {
         self.view
-            .features_frames(frames, n, res, self.head.sees_maps(), dev)
+            .features_frames(frames, n, res, self.head.map_block(), dev)
     }
 
     /// The head's probabilities for `n` HWC frames against `goals`.
@@ -398,7 +400,8 @@ pub fn run_episodes(
                                 recent.push(r[i]);
                             }
                             let u = rng.random::<f32>();
-                            let chosen = Action::ALL[select_action(&p, selection, threshold, u)];
+                            let chosen = Action::ALL
+                                [select_action(&p, selection, threshold, a.move_temperature, u)];
                             match reach {
                                 Some(_) => approach_stop(chosen, &mut approach[i], a.reach_forward),
                                 None => chosen,
@@ -622,6 +625,7 @@ mod tests {
                 }),
                 reach_steps,
                 reach_forward: 0,
+                move_temperature: 1.0,
             };
             run_episodes(
                 AgentKind::Zsel,

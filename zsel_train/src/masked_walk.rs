@@ -1,5 +1,5 @@
 //! The policy's STOP-masked paths: the frozen agent walks episodes with STOP never taken
-//! (actions sampled from the other three) until the step limit, and a visitor sees every step —
+//! (actions sampled from the other three, at the agent's move temperature) until the step limit, and a visitor sees every step —
 //! whether a STOP there would succeed, the policy's action probabilities and, on request, the
 //! view embedded by f_G^I. These are the paths the agent walks while a reach head decides STOP,
 //! so they serve both to diagnose STOP rules and to mine the head's hard negatives.
@@ -79,7 +79,7 @@ pub fn walk_masked(
         .collect::<Result<_>>()?;
     let goals = match views {
         WalkViews::Reach(r) => r.goal_features(agent.goal_encoder, &goal_inputs)?,
-        _ => goal_features(agent.goal_encoder, &goal_inputs, false)?,
+        _ => goal_features(agent.goal_encoder, &goal_inputs, None)?,
     };
     let mut hidden = agent.policy.zero_state(n, &dev)?;
     let mut rng = StdRng::seed_from_u64(action_seed);
@@ -135,6 +135,7 @@ pub fn walk_masked(
                         &probs[i],
                         ActionSelection::Sample { seed: 0 },
                         Some(STOP_MASKED),
+                        agent.move_temperature,
                         rng.random(),
                     )]
                 }

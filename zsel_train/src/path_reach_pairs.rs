@@ -57,6 +57,7 @@ pub fn path_reach_pairs(
         reach: None,
         reach_steps: 1,
         reach_forward: 0,
+        move_temperature: 1.0,
     };
     let cell = EvalCell {
         task: TaskKind::ImageNav,

@@ -11,7 +11,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
 use zsel_node::model_files::{
-    check_threshold, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
+    check_threshold, Decoding, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
     MANIFEST_FILE,
 };
 use zsel_node::nn::{Kernels, VisualEncoder};
@@ -852,6 +852,7 @@ impl EvalSetup {
                     },
                     reach_steps: self.model.manifest.decoding.reach_steps_for(m),
                     reach_forward: self.model.manifest.decoding.reach_forward_for(m),
+                    move_temperature: self.model.manifest.decoding.move_temperature_for(m),
                 },
             )
     }
@@ -916,17 +917,28 @@ pub fn cell_modalities(cells: &[EvalCell]) -> Vec<GoalModality> {
     modalities
 }
 
-/// How actions are chosen, in words, for a report: `sampled` / `greedy` and the STOP threshold
-/// of each modality in `modalities`, marked where it applies to the reach head.
+/// How actions are chosen, in words, for a report: `sampled` / `greedy` (with each modality's
+/// move temperature other than 1) and the STOP threshold of each modality in `modalities`,
+/// marked where it applies to the reach head; `stop_threshold` and `stop_source` are
+/// `decoding`'s or the command line's.
 pub fn describe_decoding(
     sample: bool,
     modalities: &[GoalModality],
+    decoding: &Decoding,
     stop_threshold: &dyn Fn(GoalModality) -> Option<f32>,
     stop_source: &dyn Fn(GoalModality) -> StopSource,
-    reach_steps: &dyn Fn(GoalModality) -> u32,
-    reach_forward: &dyn Fn(GoalModality) -> u32,
 ) -> String {
-    let mode = if sample { "sampled" } else { "greedy" };
+    let temperatures: Vec<String> = modalities
+        .iter()
+        .map(|&m| (m, decoding.move_temperature_for(m)))
+        .filter(|(_, t)| *t != 1.0)
+        .map(|(m, t)| format!("{} at temperature {t}", m.name()))
+        .collect();
+    let mode = match (sample, temperatures.is_empty()) {
+        (false, _) => "greedy".to_string(),
+        (true, true) => "sampled".to_string(),
+        (true, false) => format!("sampled (moves of {})", temperatures.join(", ")),
+    };
     let thresholds: Vec<String> = modalities
         .iter()
         .filter_map(|&m| match stop_source(m) {
@@ -934,11 +946,11 @@ pub fn describe_decoding(
                 "{} {} on the reach head{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
-                match reach_steps(m) {
+                match decoding.reach_steps_for(m) {
                     1 => String::new(),
                     n => format!(", {n} steps in a row"),
                 },
-                match reach_forward(m) {
+                match decoding.reach_forward_for(m) {
                     0 => String::new(),
                     1 => ", then one step forward".to_string(),
                     n => format!(", then {n} steps forward"),
@@ -948,7 +960,7 @@ pub fn describe_decoding(
         })
         .collect();
     if thresholds.is_empty() {
-        mode.to_string()
+        mode
     } else {
         format!(
             "{mode}, STOP when its probability reaches the modality's threshold ({}; none for the others)",
@@ -987,14 +999,9 @@ pub fn run_eval(
     let report = EvalReport {
         scenes: setup.scenes.description.clone(),
         weights: model_path.display().to_string(),
-        decoding: describe_decoding(
-            sample,
-            &modalities,
-            &threshold,
-            &|m| setup.stop_source_for(m),
-            &|m| decoding.reach_steps_for(m),
-            &|m| decoding.reach_forward_for(m),
-        ),
+        decoding: describe_decoding(sample, &modalities, decoding, &threshold, &|m| {
+            setup.stop_source_for(m)
+        }),
         rows,
     };
     let (md, json) = report.write(out)?;

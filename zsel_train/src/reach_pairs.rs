@@ -22,7 +22,7 @@ use zsel_sim_bridge::task::World;
 use crate::embed::{goal_features, ViewEncoder};
 use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
-use zsel_node::nn::map_correlation;
+use zsel_node::nn::{map_correlation, MapGrid};
 
 /// Positives lie within this distance (m) of the goal pose (success needs < 1 m).
 pub const POSITIVE_RADIUS_M: f32 = 0.9;
@@ -50,8 +50,8 @@ pub struct ReachPairs {
     pub goal_of: Vec<u32>,
     /// 1 (a STOP at the view succeeds, facing the goal view) or 0.
     pub labels: Vec<f32>,
-    /// Map cells of a head that compares maps (0: none).
-    pub map_cells: usize,
+    /// The map of a head that compares maps (None: it compares embeddings only).
+    pub map: Option<MapGrid>,
     /// With maps: each view's `map_correlation` with its goal, row-major [views, cells²].
     pub correlations: Vec<f32>,
 }
@@ -59,20 +59,25 @@ pub struct ReachPairs {
 impl ReachPairs {
     /// No pairs yet, for `embedding_size`-wide embeddings.
     pub fn new(embedding_size: usize) -> Self {
-        Self::with_maps(embedding_size, 0)
+        Self::with_maps(embedding_size, None)
     }
 
-    /// No pairs yet, for a head that also compares maps of `map_cells` cells (0: none).
-    pub fn with_maps(embedding_size: usize, map_cells: usize) -> Self {
+    /// No pairs yet, for a head that also compares maps of grid `map` (None: none).
+    pub fn with_maps(embedding_size: usize, map: Option<MapGrid>) -> Self {
         ReachPairs {
             embedding_size,
             goals: Vec::new(),
             views: Vec::new(),
             goal_of: Vec::new(),
             labels: Vec::new(),
-            map_cells,
+            map,
             correlations: Vec::new(),
         }
+    }
+
+    /// How many map correlations each pair holds (0 without maps).
+    pub fn correlations_per_pair(&self) -> usize {
+        self.map.map_or(0, |g| g.cells * g.cells)
     }
 
     /// Appends one house's goals (prepared encoder inputs) and their planned views
@@ -94,18 +99,18 @@ impl ReachPairs {
             return Ok(()); // a house without views adds no pairs
         }
         let base = (self.goals.len() / self.embedding_size) as u32;
-        let maps = self.map_cells > 0;
-        let goals = goal_features(goal_encoder, goal_inputs, maps)?;
-        let views = view.features_inputs(&view_inputs, maps)?;
+        let block = self.map.map(|g| g.block);
+        let goals = goal_features(goal_encoder, goal_inputs, block)?;
+        let views = view.features_inputs(&view_inputs, block)?;
         if let (Some(v), Some(g)) = (&views.map, &goals.map) {
             let of: Vec<u32> = plan.iter().map(|(g, _, _)| *g as u32).collect();
             let of = Tensor::from_vec(of, plan.len(), &candle_core::Device::Cpu)?;
             let c = map_correlation(v, &g.index_select(&of, 0)?)?;
-            if c.dim(1)? != self.map_cells * self.map_cells {
+            if c.dim(1)? != self.correlations_per_pair() {
                 bail!(
-                    "maps of {} cells, pairs for {}",
+                    "maps of {} correlations, pairs for {}",
                     c.dim(1)?,
-                    self.map_cells * self.map_cells
+                    self.correlations_per_pair()
                 )
             }
             self.correlations.extend(c.flatten_all()?.to_vec1::<f32>()?);
@@ -123,14 +128,14 @@ impl ReachPairs {
 
     /// Appends `other`'s goals and views (same embedding size).
     pub fn append(&mut self, other: ReachPairs) -> Result<()> {
-        if other.embedding_size != self.embedding_size || other.map_cells != self.map_cells {
+        if other.embedding_size != self.embedding_size || other.map != self.map {
             bail!(
-                "reach pairs of embedding size {} and {} map cells cannot join pairs of size {} \
-                 and {} map cells",
+                "reach pairs of embedding size {} and map {:?} cannot join pairs of size {} \
+                 and map {:?}",
                 other.embedding_size,
-                other.map_cells,
+                other.map,
                 self.embedding_size,
-                self.map_cells
+                self.map
             );
         }
         self.correlations.extend(other.correlations);
@@ -238,7 +243,7 @@ fn view_input(world: &World, cam: &Camera, pose: &Pose) -> Result<Tensor> {
 
 /// Renders and embeds `goals_per_house` goal poses with their views (and `look_alikes`
 /// look-alike negatives each) in every house of `houses`, with the map correlations of a head
-/// of `map_cells` cells (0: none). Views are embedded as `view` sees
+/// comparing maps of grid `map` (None: none). Views are embedded as `view` sees
 /// them; goals by `goal_encoder` from the goal pose's view as its modality sees it: the image
 /// itself (ImageNav) or its edgemap (ViewNav).
 #[allow(clippy::too_many_arguments)]
@@ -250,7 +255,7 @@ pub fn reach_pairs(
     res: usize,
     goals_per_house: usize,
     look_alikes: usize,
-    map_cells: usize,
+    map: Option<MapGrid>,
     seed: u64,
 ) -> Result<ReachPairs> {
     let modality = goal_encoder.modality();
@@ -258,7 +263,7 @@ pub fn reach_pairs(
         bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
     }
     let cam = camera(res)?;
-    let mut out = ReachPairs::with_maps(embedding_size, map_cells);
+    let mut out = ReachPairs::with_maps(embedding_size, map);
     for world in &houses.worlds {
         let mut rng = SimRng::new(seed ^ world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut goal_poses = Vec::new();
@@ -360,11 +365,11 @@ mod tests {
             .map(|p| view_input(world, &cam, p))
             .collect::<Result<_>>()?;
         // 32² input: the third block's map is 2×2, so 16 correlations per view.
-        let mut pairs = ReachPairs::with_maps(128, 4);
+        let mut pairs = ReachPairs::with_maps(128, Some(MapGrid { block: 3, cells: 4 }));
         pairs.push_house(world, &cam, view, enc, &goal_inputs, &plan)?;
         assert_eq!(pairs.correlations.len(), 3 * 16);
         let features = |x: &Tensor| -> Result<ReachFeatures> {
-            Ok(view.view.features(enc, &x.unsqueeze(0)?, true)?)
+            Ok(view.view.features(enc, &x.unsqueeze(0)?, Some(3))?)
         };
         for (i, (g, pose, _)) in plan.iter().enumerate() {
             let v = features(&view_input(world, &cam, pose)?)?;

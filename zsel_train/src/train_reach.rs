@@ -56,9 +56,11 @@ pub struct ReachTraining {
     /// Image and edgemap heads: look-alike negatives per goal (views 1.2–2.5 m away facing
     /// about the goal's way; see `reach_pairs`).
     pub look_alikes: usize,
-    /// The head also compares the goal's and the view's third-block maps (image goals, or
-    /// edgemap goals seen against the view's edgemap).
+    /// The head also compares the goal's and the view's maps (image goals, or edgemap goals
+    /// seen against the view's edgemap).
     pub maps: bool,
+    /// With `maps`: the backbone block whose maps it compares (None: the third).
+    pub map_block: Option<usize>,
     /// Passes over the pairs.
     pub epochs: usize,
     /// AdamW learning rate.
@@ -112,7 +114,7 @@ fn logits(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Re
     let views = Tensor::from_vec(rows(&pairs.views, idx, e), (idx.len(), e), dev)?;
     let goal_rows: Vec<u32> = idx.iter().map(|&i| pairs.goal_of[i as usize]).collect();
     let goals = Tensor::from_vec(rows(&pairs.goals, &goal_rows, e), (idx.len(), e), dev)?;
-    let k = pairs.map_cells * pairs.map_cells;
+    let k = pairs.correlations_per_pair();
     let correlation = (k > 0)
         .then(|| Tensor::from_vec(rows(&pairs.correlations, idx, k), (idx.len(), k), dev))
         .transpose()?;
@@ -222,8 +224,15 @@ pub fn run_train_reach_head(
             .insert(modality.name().to_string()),
         false => manifest.reach_head_sees_maps.remove(modality.name()),
     };
+    match settings.map_block {
+        Some(b) => manifest
+            .reach_map_block_by_modality
+            .insert(modality.name().to_string(), b),
+        None => manifest.reach_map_block_by_modality.remove(modality.name()),
+    };
     manifest.check().context("the manifest with this head")?;
     model.manifest.reach_head_sees_maps = manifest.reach_head_sees_maps.clone();
+    model.manifest.reach_map_block_by_modality = manifest.reach_map_block_by_modality.clone();
     // The head this one replaces may have another shape; it is not needed.
     match modality {
         GoalModality::Image => model.reach_head = None,
@@ -275,7 +284,7 @@ pub fn run_train_reach_head(
             settings.goals_per_house,
             settings.seed ^ salt,
         );
-        let cells = model.manifest.reach_map_cells(modality);
+        let grid = model.manifest.reach_map_grid(modality);
         match modality {
             GoalModality::Image | GoalModality::Edgemap => reach_pairs(
                 &houses,
@@ -285,7 +294,7 @@ pub fn run_train_reach_head(
                 res,
                 n,
                 settings.look_alikes,
-                cells,
+                grid,
                 seed,
             ),
             _ => category_reach_pairs(
@@ -395,6 +404,7 @@ mod tests {
             goals_per_house: 0,
             look_alikes: 0,
             maps: false,
+            map_block: None,
             epochs: 30,
             lr: 3e-3,
             batch: 32,

@@ -40,6 +40,8 @@ struct StopRule {
     reach_steps: u32,
     /// MOVE_FORWARDs a head's STOP becomes first.
     forward: u32,
+    /// The temperature sampled actions are drawn at.
+    temperature: f32,
 }
 
 impl StopRule {
@@ -48,6 +50,7 @@ impl StopRule {
         from_head: false,
         reach_steps: 1,
         forward: 0,
+        temperature: 1.0,
     };
 }
 
@@ -169,9 +172,11 @@ impl BatchAgent {
                         from_head: true,
                         reach_steps: decoding.reach_steps_for(m),
                         forward: decoding.reach_forward_for(m),
+                        temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {
                         threshold: decoding.stop_threshold_for(m),
+                        temperature: decoding.move_temperature_for(m),
                         ..StopRule::POLICY
                     },
                 };
@@ -209,10 +214,10 @@ impl BatchAgent {
                     )
                 })?;
             let idx = Tensor::new(rows.as_slice(), &self.device)?;
-            let maps = head.sees_maps();
-            let seen = view.features(encoder.as_ref(), &pixels.index_select(&idx, 0)?, maps)?;
-            let goal_map = match maps {
-                true => Some(Tensor::cat(
+            let block = head.map_block();
+            let seen = view.features(encoder.as_ref(), &pixels.index_select(&idx, 0)?, block)?;
+            let goal_map = match block {
+                Some(_) => Some(Tensor::cat(
                     &rows
                         .iter()
                         .map(|&i| {
@@ -223,7 +228,7 @@ impl BatchAgent {
                         .collect::<Result<Vec<_>>>()?,
                     0,
                 )?),
-                false => None,
+                None => None,
             };
             let goal = ReachFeatures {
                 embedding: goals.index_select(&idx, 0)?,
@@ -301,15 +306,15 @@ impl BatchAgent {
                 self.modalities()
             )
         };
-        let maps = self
+        let map_block = self
             .reach_heads
             .get(&modality)
-            .is_some_and(|(h, _)| h.sees_maps());
-        let encoded = match maps {
-            false => encoder.encode(goal).map(|e| (e, None)),
-            true => encoder
+            .and_then(|(h, _)| h.map_block());
+        let encoded = match map_block {
+            None => encoder.encode(goal).map(|e| (e, None)),
+            Some(block) => encoder
                 .prepare(goal)
-                .and_then(|x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?)?)),
+                .and_then(|x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?, block)?)),
         };
         let (embedding, goal_map) =
             encoded.with_context(|| format!("encoding the {modality} goal"))?;
@@ -467,7 +472,7 @@ impl BatchAgent {
                 decide[Action::Stop as usize] =
                     reach_in_a_row(p, &e.reach_recent, rule.reach_steps);
             }
-            let id = select_action(&decide, self.selection, rule.threshold, u);
+            let id = select_action(&decide, self.selection, rule.threshold, rule.temperature, u);
             let mut action =
                 Action::from_id(id as u8).expect("the policy has one output per action");
             let mut approach = e.approach;
@@ -585,7 +590,7 @@ mod tests {
             // The label goal's action is the greedy choice among the moves.
             let mut moves = got[1].probabilities;
             moves[Action::Stop as usize] = 0.0;
-            let greedy = select_action(&moves, ActionSelection::Greedy, None, 0.0);
+            let greedy = select_action(&moves, ActionSelection::Greedy, None, 1.0, 0.0);
             assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
         }
         // Per modality: image from the head, label from the policy (no threshold: greedy).
@@ -597,7 +602,13 @@ mod tests {
         batch.reset(1, &Goal::Label("tv".into()))?;
         let got = batch.step(&[frame(5), frame(6)])?;
         assert_eq!(got[0].action, Action::Stop);
-        let greedy = select_action(&got[1].probabilities, ActionSelection::Greedy, None, 0.0);
+        let greedy = select_action(
+            &got[1].probabilities,
+            ActionSelection::Greedy,
+            None,
+            1.0,
+            0.0,
+        );
         assert_eq!(got[1].action.id() as usize, greedy);
         // Without the head the reach decoding is refused and the agent keeps its decoding.
         assert!(batch.set_reach_head(None).is_err());
@@ -608,6 +619,42 @@ mod tests {
         };
         assert!(plain.set_decoding(d).is_err());
         assert_eq!(plain.decoding().stop_source, StopSource::Policy);
+        Ok(())
+    }
+
+    #[test]
+    fn a_cold_move_temperature_samples_the_greedy_move_for_its_modality_only() -> Result<()> {
+        let mut d = Decoding::uniform(Some(1.0));
+        // A fresh policy is nearly uniform over the moves, so only a very low T is greedy.
+        d.move_temperature_by_modality.insert("image".into(), 1e-6);
+        let mut batch = BatchAgent::from_model(model(), 2)?;
+        batch.set_decoding(d)?;
+        batch.set_selection(ActionSelection::Sample { seed: 7 });
+        let (mut image_greedy, mut label_greedy) = (0, 0);
+        for t in 0..60 {
+            if t % 10 == 0 {
+                batch.reset(0, &Goal::Image(frame(3)))?;
+                batch.reset(1, &Goal::Image(frame(3)))?;
+                // Row 1 is re-reset as a label goal: it keeps temperature 1.
+                batch.reset(1, &Goal::Label("tv".into()))?;
+            }
+            let got = batch.step(&[frame(t), frame(t + 1)])?;
+            let greedy = |s: &AgentStep| {
+                let mut moves = s.probabilities;
+                moves[Action::Stop as usize] = 0.0;
+                select_action(&moves, ActionSelection::Greedy, None, 1.0, 0.0)
+            };
+            image_greedy += (got[0].action.id() as usize == greedy(&got[0])) as usize;
+            label_greedy += (got[1].action.id() as usize == greedy(&got[1])) as usize;
+        }
+        assert_eq!(
+            image_greedy, 60,
+            "at T = 1e-6 every image move is the greedy one"
+        );
+        assert!(
+            label_greedy < 60,
+            "label goals still sample at T = 1 ({label_greedy} greedy)"
+        );
         Ok(())
     }
 
@@ -636,7 +683,13 @@ mod tests {
         assert_eq!(got[1].action, Action::Stop);
         assert!(got[1].reach.is_some_and(|p| p > 0.0 && p < 1.0));
         assert_eq!(got[0].reach, None, "image goals have no head here");
-        let greedy = select_action(&got[0].probabilities, ActionSelection::Greedy, None, 0.0);
+        let greedy = select_action(
+            &got[0].probabilities,
+            ActionSelection::Greedy,
+            None,
+            1.0,
+            0.0,
+        );
         assert_eq!(
             got[0].action.id() as usize,
             greedy,
@@ -728,9 +781,22 @@ mod tests {
 
     #[test]
     fn a_head_that_compares_maps_gets_the_goals_and_the_views_maps() -> Result<()> {
+        // The third block's maps (the default) and the second's.
+        for (block, dims) in [(None, [1, 128, 4, 4]), (Some(2), [1, 64, 8, 8])] {
+            compares_maps_of_block(block, dims)?;
+        }
+        Ok(())
+    }
+
+    fn compares_maps_of_block(block: Option<usize>, dims: [usize; 4]) -> Result<()> {
         let mut m = model();
         m.manifest.reach_head = Some("reach_head.safetensors".into());
         m.manifest.reach_head_sees_maps.insert("image".into());
+        if let Some(b) = block {
+            m.manifest
+                .reach_map_block_by_modality
+                .insert("image".into(), b);
+        }
         // The shared head compares maps, so every other goal needs a head of its own.
         assert!(m.manifest.check().is_err());
         for other in ["label", "sketch", "audio", "edgemap"] {
@@ -738,7 +804,8 @@ mod tests {
         }
         m.goal_encoders.retain(|k, _| *k == GoalModality::Image);
         m.manifest.check()?;
-        assert_eq!(m.manifest.reach_map_cells(GoalModality::Image), 16);
+        let grid = m.manifest.reach_map_grid(GoalModality::Image).unwrap();
+        assert_eq!(grid.cells, dims[2] * dims[3]);
         let head = crate::model_files::build_reach_head(
             &m.manifest,
             GoalModality::Image,
@@ -753,13 +820,14 @@ mod tests {
             .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
         let goal = Goal::Image(frame(7));
         let enc = &m.goal_encoders[&GoalModality::Image].net;
-        let (goal_emb, goal_map) = enc.forward_with_map(&enc.prepare(&goal)?.unsqueeze(0)?)?;
+        let prepared = enc.prepare(&goal)?.unsqueeze(0)?;
+        let (goal_emb, goal_map) = enc.forward_with_map(&prepared, grid.block)?;
         let view = frame(2);
         let pixels = frames_to_batch(std::slice::from_ref(&view), 64, &Device::Cpu)?;
-        let (view_emb, view_map) = enc.forward_with_map(&pixels)?;
+        let (view_emb, view_map) = enc.forward_with_map(&pixels, grid.block)?;
         assert_eq!(
             view_map.as_ref().map(|m| m.dims().to_vec()),
-            Some(vec![1, 128, 4, 4])
+            Some(dims.to_vec())
         );
         let want = net.probabilities(
             &ReachFeatures {
@@ -802,6 +870,29 @@ mod tests {
         m.reach_view_by_modality
             .insert("edgemap".into(), ReachView::Edgemap);
         m.check().unwrap();
+        // A map block only for a head that compares maps, and only blocks 2–4.
+        for (key, block, says) in [
+            ("edgemap", 1, "block 2, 3 or 4"),
+            ("edgemap", 5, "block 2, 3 or 4"),
+            ("image", 2, "does not list image"),
+        ] {
+            let mut bad = m.clone();
+            bad.reach_map_block_by_modality.insert(key.into(), block);
+            let err = format!("{:#}", bad.check().unwrap_err());
+            assert!(
+                err.contains(says) && err.contains("reach_map_block_by_modality"),
+                "{err}"
+            );
+        }
+        m.reach_map_block_by_modality.insert("edgemap".into(), 2);
+        m.check().unwrap();
+        assert_eq!(
+            m.reach_map_grid(GoalModality::Edgemap),
+            Some(crate::nn::MapGrid {
+                block: 2,
+                cells: 64
+            })
+        );
     }
 
     #[test]
@@ -821,12 +912,24 @@ mod tests {
         for t in 0..3 {
             let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
             assert_eq!(got[0].action, Action::Stop, "t {t}");
-            let greedy = select_action(&got[1].probabilities, ActionSelection::Greedy, None, 0.0);
+            let greedy = select_action(
+                &got[1].probabilities,
+                ActionSelection::Greedy,
+                None,
+                1.0,
+                0.0,
+            );
             assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
         }
         batch.set_stop_threshold(None);
         let got = batch.step(&[frame(7), frame(8)])?;
-        let greedy = select_action(&got[0].probabilities, ActionSelection::Greedy, None, 0.0);
+        let greedy = select_action(
+            &got[0].probabilities,
+            ActionSelection::Greedy,
+            None,
+            1.0,
+            0.0,
+        );
         assert_eq!(got[0].action.id() as usize, greedy);
         Ok(())
     }

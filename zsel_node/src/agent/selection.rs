@@ -12,11 +12,12 @@ use zsel_msgs::Action;
 const STOP: usize = Action::Stop as usize;
 
 /// The chosen action id for probabilities `p` (in `Action::ALL` order); `u` in [0, 1) is the
-/// sampler's draw (unused when greedy).
+/// sampler's draw and `temperature` the one it draws at (both unused when greedy).
 pub fn select_action(
     p: &[f32; NUM_ACTIONS],
     selection: ActionSelection,
     stop_threshold: Option<f32>,
+    temperature: f32,
     u: f32,
 ) -> usize {
     let mut p = *p;
@@ -28,8 +29,21 @@ pub fn select_action(
     }
     match selection {
         ActionSelection::Greedy => argmax(&p),
-        ActionSelection::Sample { .. } => sample(&p, u),
+        ActionSelection::Sample { .. } => sample(&sharpen(&p, temperature), u),
     }
+}
+
+/// `p` raised to 1/`temperature` (unnormalised; [`sample`] normalises), computed relative to
+/// the largest entry so that low temperatures do not underflow to all zeros.
+pub fn sharpen(p: &[f32; NUM_ACTIONS], temperature: f32) -> [f32; NUM_ACTIONS] {
+    if temperature == 1.0 {
+        return *p;
+    }
+    let top = p.iter().fold(0f32, |m, &x| m.max(x));
+    if top <= 0.0 {
+        return *p;
+    }
+    p.map(|x| (x / top).powf(1.0 / temperature))
 }
 
 /// The reach probability a STOP decision sees when the head must be sure on `steps` views in a
@@ -121,6 +135,26 @@ mod tests {
     }
 
     #[test]
+    fn temperature_sharpens_the_draw_and_one_leaves_it() {
+        let p = [0.0, 0.5, 0.3, 0.2];
+        assert_eq!(sharpen(&p, 1.0), p);
+        let cold = sharpen(&p, 0.5);
+        let total: f32 = cold.iter().sum();
+        assert!((cold[1] / total - 0.25 / 0.38).abs() < 1e-5, "{cold:?}");
+        assert_eq!(cold[0], 0.0);
+        // Very cold is greedy for every draw; very warm is near uniform over the moves.
+        let draw = ActionSelection::Sample { seed: 0 };
+        for u in [0.0, 0.5, 0.999] {
+            assert_eq!(select_action(&p, draw, None, 0.01, u), 1);
+        }
+        let hot = sharpen(&p, 100.0);
+        assert!(hot[1..].iter().all(|&x| x > 0.98), "{hot:?}");
+        // The moves are sharpened after the threshold has taken STOP out.
+        let unsure = [0.4, 0.35, 0.25, 0.0];
+        assert_eq!(select_action(&unsure, draw, Some(0.5), 0.05, 0.9), 1);
+    }
+
+    #[test]
     fn reach_in_a_row_is_the_smallest_of_the_last_steps() {
         assert_eq!(reach_in_a_row(0.9, &[], 1), 0.9);
         assert_eq!(reach_in_a_row(0.9, &[], 2), f32::NEG_INFINITY);
@@ -146,13 +180,13 @@ mod tests {
         let greedy = ActionSelection::Greedy;
         let draw = ActionSelection::Sample { seed: 0 };
         let unsure = [0.4, 0.3, 0.2, 0.1];
-        assert_eq!(select_action(&unsure, greedy, None, 0.0), STOP);
-        assert_eq!(select_action(&unsure, greedy, Some(0.5), 0.0), 1);
-        assert_eq!(select_action(&unsure, draw, None, 0.1), STOP);
+        assert_eq!(select_action(&unsure, greedy, None, 1.0, 0.0), STOP);
+        assert_eq!(select_action(&unsure, greedy, Some(0.5), 1.0, 0.0), 1);
+        assert_eq!(select_action(&unsure, draw, None, 1.0, 0.1), STOP);
         // Without STOP the moves weigh 0.3 : 0.2 : 0.1 → a draw of 0.55 lands on TURN_LEFT.
-        assert_eq!(select_action(&unsure, draw, Some(0.5), 0.55), 2);
-        assert_eq!(select_action(&unsure, draw, Some(0.5), 0.0), 1);
+        assert_eq!(select_action(&unsure, draw, Some(0.5), 1.0, 0.55), 2);
+        assert_eq!(select_action(&unsure, draw, Some(0.5), 1.0, 0.0), 1);
         let sure = [0.8, 0.1, 0.05, 0.05];
-        assert_eq!(select_action(&sure, draw, Some(0.5), 0.99), STOP);
+        assert_eq!(select_action(&sure, draw, Some(0.5), 1.0, 0.99), STOP);
     }
 }

@@ -54,8 +54,12 @@ impl GoalEncoder for FrameGoalEncoder {
         self.encoder.forward(batch)
     }
 
-    fn forward_with_map(&self, batch: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
-        let (y, map) = self.encoder.forward_with_map(batch)?;
+    fn forward_with_map(
+        &self,
+        batch: &Tensor,
+        block: usize,
+    ) -> candle_core::Result<(Tensor, Option<Tensor>)> {
+        let (y, map) = self.encoder.forward_with_map(batch, block)?;
         Ok((y, Some(map)))
     }
 

@@ -96,9 +96,13 @@ pub trait GoalEncoder: Send + Sync {
     /// Batched, differentiable forward: [N, ...] prepared inputs → [N, embedding].
     fn forward(&self, batch: &Tensor) -> candle_core::Result<Tensor>;
 
-    /// Like `forward`, with the backbone's third-block map [N, C, H, W] where the encoder has
-    /// one (the image-like encoders; see `ResNet9::forward_with_map`), else None.
-    fn forward_with_map(&self, batch: &Tensor) -> candle_core::Result<(Tensor, Option<Tensor>)> {
+    /// Like `forward`, with the backbone's map [N, C, H, W] after `block` where the encoder
+    /// has one (the image-like encoders; see `ResNet9::forward_with_map`), else None.
+    fn forward_with_map(
+        &self,
+        batch: &Tensor,
+        _block: usize,
+    ) -> candle_core::Result<(Tensor, Option<Tensor>)> {
         Ok((self.forward(batch)?, None))
     }
 

@@ -37,18 +37,18 @@ impl ReachView {
         encoder.forward(&self.input(pixels)?)
     }
 
-    /// What a head sees of views `pixels`: their embeddings and, with `maps`, the encoder's
-    /// third-block maps.
+    /// What a head sees of views `pixels`: their embeddings and, with `map_block`, the
+    /// encoder's maps after that block.
     pub fn features(
         self,
         encoder: &dyn GoalEncoder,
         pixels: &Tensor,
-        maps: bool,
+        map_block: Option<usize>,
     ) -> Result<ReachFeatures> {
-        if !maps {
+        let Some(block) = map_block else {
             return Ok(ReachFeatures::embeddings(self.embed(encoder, pixels)?));
-        }
-        match encoder.forward_with_map(&self.input(pixels)?)? {
+        };
+        match encoder.forward_with_map(&self.input(pixels)?, block)? {
             (embedding, Some(map)) => Ok(ReachFeatures {
                 embedding,
                 map: Some(map),

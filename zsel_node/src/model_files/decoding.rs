@@ -52,6 +52,12 @@ pub struct Decoding {
     /// short of the goal, facing its way.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_forward_by_modality: BTreeMap<String, u32>,
+    /// Modality name → the temperature T its sampled moves are drawn at, p^(1/T) renormalised
+    /// (1 where none is set; greedy selection ignores it). PPO's entropy bonus leaves the
+    /// policy spread over the moves, and sampling that spread wanders: a lower T walks
+    /// straighter while still breaking the loops greedy selection gets stuck in.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub move_temperature_by_modality: BTreeMap<String, f32>,
 }
 
 impl Decoding {
@@ -64,7 +70,16 @@ impl Decoding {
             stop_source_by_modality: BTreeMap::new(),
             reach_steps_by_modality: BTreeMap::new(),
             reach_forward_by_modality: BTreeMap::new(),
+            move_temperature_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// The temperature `modality`'s sampled moves are drawn at.
+    pub fn move_temperature_for(&self, modality: GoalModality) -> f32 {
+        self.move_temperature_by_modality
+            .iter()
+            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+            .map_or(1.0, |(_, t)| *t)
     }
 
     /// How many MOVE_FORWARDs precede a STOP the reach head decides for `modality`.
@@ -146,6 +161,13 @@ impl Decoding {
                 bail!("decoding.reach_steps_by_modality.{m} is 0; it counts steps, 1 or more")
             }
         }
+        for (m, t) in &self.move_temperature_by_modality {
+            GoalModality::parse(m)
+                .with_context(|| format!("decoding.move_temperature_by_modality key {m:?}"))?;
+            if !(t.is_finite() && *t > 0.0) {
+                bail!("decoding.move_temperature_by_modality.{m} is {t}; a temperature is above 0")
+            }
+        }
         for m in self.reach_forward_by_modality.keys() {
             let modality = GoalModality::parse(m)
                 .with_context(|| format!("decoding.reach_forward_by_modality key {m:?}"))?;
@@ -183,6 +205,21 @@ mod tests {
             serde_yaml::from_str("reach_forward_by_modality:\n  label: 1\n").unwrap();
         let err = format!("{:#}", policy.check().unwrap_err());
         assert!(err.contains("reach_forward_by_modality.label"), "{err}");
+    }
+
+    #[test]
+    fn move_temperatures_default_to_one_and_must_be_positive() {
+        let d: Decoding =
+            serde_yaml::from_str("move_temperature_by_modality:\n  image: 0.5\n").unwrap();
+        d.check().unwrap();
+        assert_eq!(d.move_temperature_for(GoalModality::Image), 0.5);
+        assert_eq!(d.move_temperature_for(GoalModality::Label), 1.0);
+        for bad in ["image: 0", "image: -1", "image: .nan", "smell: 0.5"] {
+            let d: Decoding =
+                serde_yaml::from_str(&format!("move_temperature_by_modality:\n  {bad}\n")).unwrap();
+            let e = format!("{:#}", d.check().unwrap_err());
+            assert!(e.contains("move_temperature_by_modality"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -17,6 +17,6 @@ pub use gru::Gru;
 pub use init::{frozen_var_builder, seeded_var_builder, SplitMix64};
 pub use ops::Kernels;
 pub use policy::{Policy, PolicyConfig, PolicyOutput, NUM_ACTIONS};
-pub use reach_head::{map_correlation, ReachFeatures, ReachHead};
+pub use reach_head::{map_correlation, MapGrid, ReachFeatures, ReachHead, DEFAULT_MAP_BLOCK};
 pub use resnet9::{ResNet9, ResNet9Config};
 pub use visual_encoder::VisualEncoder;

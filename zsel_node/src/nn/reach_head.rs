@@ -8,7 +8,8 @@
 
 //!
 //! A head may also see *where* things are: the cosine similarity of every cell of the goal's
-//! third-block map with every cell of the view's (`map_correlation`). Near misses — views 1–2.5 m
+//! map after one backbone block (the third by default) with every cell of the view's
+//! (`map_correlation`). Near misses — views 1–2.5 m
 //! from the goal facing its way, where an embedding-only head STOPs wrongly — show the same
 //! things at other places and scales, which the two embeddings alone hardly tell apart.
 
@@ -22,13 +23,25 @@ pub const REACH_HIDDEN: [usize; 2] = [256, 128];
 /// Map correlations are cosines in [-1, 1]; scaled so their spread matches the other inputs'.
 const CORRELATION_SCALE: f64 = 4.0;
 
+/// The backbone block whose map a map-comparing head reads where its manifest names none.
+pub const DEFAULT_MAP_BLOCK: usize = 3;
+
+/// The map a head compares: after which backbone block, and how many cells it has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MapGrid {
+    /// The block (counted from 1) whose output map is compared.
+    pub block: usize,
+    /// Cells of that map (H·W).
+    pub cells: usize,
+}
+
 /// What a reach head compares, for views or goals: embeddings [N, E] and, for a head that sees
-/// maps, the encoder's third-block maps [N, C, H, W].
+/// maps, the encoder's maps [N, C, H, W] after the head's block.
 #[derive(Clone, Debug)]
 pub struct ReachFeatures {
     /// Embeddings [N, E].
     pub embedding: Tensor,
-    /// Third-block maps [N, C, H, W] (None for a head without maps).
+    /// Maps [N, C, H, W] (None for a head without maps).
     pub map: Option<Tensor>,
 }
 
@@ -80,20 +93,20 @@ pub fn map_correlation(view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
 #[derive(Clone, Debug)]
 pub struct ReachHead {
     embedding_size: usize,
-    map_cells: usize,
+    map: Option<MapGrid>,
     l1: candle_nn::Linear,
     l2: candle_nn::Linear,
     out: candle_nn::Linear,
 }
 
 impl ReachHead {
-    /// Builds the head for `embedding_size`-wide embeddings and, when `map_cells` > 0, maps of
-    /// that many cells; tensors `l1.*`, `l2.*`, `out.*`.
-    pub fn new(embedding_size: usize, map_cells: usize, vb: VarBuilder) -> Result<Self> {
-        let inputs = 4 * embedding_size + map_cells * map_cells;
+    /// Builds the head for `embedding_size`-wide embeddings and, with `map`, maps of that
+    /// grid; tensors `l1.*`, `l2.*`, `out.*`.
+    pub fn new(embedding_size: usize, map: Option<MapGrid>, vb: VarBuilder) -> Result<Self> {
+        let inputs = 4 * embedding_size + map.map_or(0, |g| g.cells * g.cells);
         Ok(ReachHead {
             embedding_size,
-            map_cells,
+            map,
             l1: linear(inputs, REACH_HIDDEN[0], vb.pp("l1"))?,
             l2: linear(REACH_HIDDEN[0], REACH_HIDDEN[1], vb.pp("l2"))?,
             out: linear(REACH_HIDDEN[1], 1, vb.pp("out"))?,
@@ -102,7 +115,12 @@ impl ReachHead {
 
     /// Whether it compares maps as well as embeddings.
     pub fn sees_maps(&self) -> bool {
-        self.map_cells > 0
+        self.map.is_some()
+    }
+
+    /// The block whose maps it compares (None: it compares embeddings only).
+    pub fn map_block(&self) -> Option<usize> {
+        self.map.map(|g| g.block)
     }
 
     /// Logits [N] for views and goals.
@@ -139,15 +157,15 @@ impl ReachHead {
         let matched = ((unit(obs)? * unit(goal)?)? * e as f64)?;
         let diff = (obs - goal)?.abs()?;
         let mut parts = vec![obs.clone(), goal.clone(), matched, diff];
-        let k = self.map_cells * self.map_cells;
+        let cells = self.map.map_or(0, |g| g.cells);
+        let k = cells * cells;
         match correlation {
             None if k == 0 => {}
             Some(c) if k > 0 && c.dims() == [obs.dim(0)?, k] => {
                 parts.push((c * CORRELATION_SCALE)?)
             }
             c => bail!(
-                "reach head with {} map cells got a correlation of {:?}",
-                self.map_cells,
+                "reach head with {cells} map cells got a correlation of {:?}",
                 c.map(|c| c.dims().to_vec())
             ),
         }
@@ -173,7 +191,7 @@ mod tests {
     #[test]
     fn gives_one_probability_per_row_and_rejects_mismatched_shapes() -> Result<()> {
         let vm = VarMap::new();
-        let head = ReachHead::new(8, 0, seeded_var_builder(&vm, 1, &Device::Cpu))?;
+        let head = ReachHead::new(8, None, seeded_var_builder(&vm, 1, &Device::Cpu))?;
         let obs = Tensor::rand(0f32, 1., (3, 8), &Device::Cpu)?;
         let goal = Tensor::rand(0f32, 1., (3, 8), &Device::Cpu)?;
         let f = |x: &Tensor| ReachFeatures::embeddings(x.clone());
@@ -211,7 +229,9 @@ mod tests {
     fn a_map_head_needs_both_maps_and_a_plain_head_ignores_them() -> Result<()> {
         let dev = Device::Cpu;
         let vm = VarMap::new();
-        let head = ReachHead::new(8, 4, seeded_var_builder(&vm, 2, &dev))?;
+        let grid = MapGrid { block: 3, cells: 4 };
+        let head = ReachHead::new(8, Some(grid), seeded_var_builder(&vm, 2, &dev))?;
+        assert_eq!(head.map_block(), Some(3));
         assert!(head.sees_maps());
         let emb = Tensor::rand(0f32, 1., (3, 8), &dev)?;
         let map = Tensor::rand(0f32, 1., (3, 6, 2, 2), &dev)?;
@@ -222,7 +242,7 @@ mod tests {
         let without = ReachFeatures::embeddings(emb);
         assert_eq!(head.probabilities(&with, &with)?.dims(), &[3]);
         assert!(head.probabilities(&with, &without).is_err());
-        let plain = ReachHead::new(8, 0, seeded_var_builder(&VarMap::new(), 2, &dev))?;
+        let plain = ReachHead::new(8, None, seeded_var_builder(&VarMap::new(), 2, &dev))?;
         let a: Vec<f32> = plain.probabilities(&with, &with)?.to_vec1()?;
         let b: Vec<f32> = plain.probabilities(&without, &without)?.to_vec1()?;
         assert_eq!(a, b);

@@ -256,17 +256,25 @@ impl ResNet9 {
 
     /// Raw input [N,C,H,W] → flattened features [N, output_size].
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(self.forward_inner(x, false)?.0)
+        Ok(self.forward_inner(x, None)?.0)
     }
 
-    /// Raw input → (flattened features, the third block's map [N, 4·base_planes, R/16, R/16]):
-    /// the last map that still says where in the view things are (the fourth is 2×2 at 64²).
-    pub fn forward_with_map(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
-        let (flat, map) = self.forward_inner(x, true)?;
+    /// Raw input → (flattened features, block `block`'s map [N, 2^(block−1)·base_planes,
+    /// R/2^(block+1), R/2^(block+1)]), blocks counted from 1: the third (4×4 at 64²) is the
+    /// last that still says where in the view things are, the second (8×8) says it finer.
+    pub fn forward_with_map(&self, x: &Tensor, block: usize) -> Result<(Tensor, Tensor)> {
+        if !(1..=self.layers.len()).contains(&block) {
+            bail!("ResNet9 has blocks 1 to {}, not {block}", self.layers.len())
+        }
+        let (flat, map) = self.forward_inner(x, Some(block))?;
         Ok((flat, map.expect("asked for the map")))
     }
 
-    fn forward_inner(&self, x: &Tensor, want_map: bool) -> Result<(Tensor, Option<Tensor>)> {
+    fn forward_inner(
+        &self,
+        x: &Tensor,
+        map_block: Option<usize>,
+    ) -> Result<(Tensor, Option<Tensor>)> {
         let k = self.config.kernels;
         let x = self.normalise_input(x)?;
         let x = ops::space_to_depth(k, &x, 4)?;
@@ -274,7 +282,7 @@ impl ResNet9 {
         let mut map = None;
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(&x)?;
-            if want_map && i == 2 {
+            if map_block == Some(i + 1) {
                 map = Some(ops::to_nchw(k, &x)?);
             }
         }

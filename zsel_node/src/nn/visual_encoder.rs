@@ -41,9 +41,9 @@ impl VisualEncoder {
         self.fc.forward(&self.backbone.forward(x)?)?.relu()
     }
 
-    /// Embeddings and the backbone's third-block map (see `ResNet9::forward_with_map`).
-    pub fn forward_with_map(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
-        let (flat, map) = self.backbone.forward_with_map(x)?;
+    /// Embeddings and the backbone's map after `block` (see `ResNet9::forward_with_map`).
+    pub fn forward_with_map(&self, x: &Tensor, block: usize) -> Result<(Tensor, Tensor)> {
+        let (flat, map) = self.backbone.forward_with_map(x, block)?;
         Ok((self.fc.forward(&flat)?.relu()?, map))
     }
 }
