@@ -368,21 +368,11 @@ mod avx2 {
                 }
                 let mut bp = b.wrapping_add(ti * kc * t.ldb);
                 for i in 0..kc {
-                    let mut bv = [[_mm256_setzero_ps(); 2]; NV];
-                    for v in 0..NV {
-                        for h in 0..2 {
-                            // SAFETY: 16 floats at bp + 16v are inside `b`.
-                            bv[v][h] = unsafe { _mm256_loadu_ps(bp.add(v * LANES + h * HALF)) };
-                        }
-                    }
+                    // SAFETY: 16·NV floats at bp are inside `b`.
+                    let bv = unsafe { load_b::<NV>(bp) };
                     for r in 0..R {
                         // SAFETY: ap[r] + i is inside `a` (or the zero row).
-                        let av = _mm256_set1_ps(unsafe { *ap[r].add(i) });
-                        for v in 0..NV {
-                            for h in 0..2 {
-                                acc[r][v][h] = _mm256_fmadd_ps(av, bv[v][h], acc[r][v][h]);
-                            }
-                        }
+                        fma_row(&mut acc[r], unsafe { *ap[r].add(i) }, &bv);
                     }
                     bp = bp.wrapping_add(t.ldb);
                 }
@@ -411,25 +401,15 @@ mod avx2 {
             let mut acc = [[[_mm256_setzero_ps(); 2]; NV]; R];
             let mut bp = t.b.as_ptr();
             for &kb in t.k_base {
-                let mut bv = [[_mm256_setzero_ps(); 2]; NV];
-                for v in 0..NV {
-                    for h in 0..2 {
-                        // SAFETY: B row k lies inside `b`.
-                        bv[v][h] = unsafe { _mm256_loadu_ps(bp.add(v * LANES + h * HALF)) };
-                    }
-                }
+                // SAFETY: B row k lies inside `b`.
+                let bv = unsafe { load_b::<NV>(bp) };
                 // SAFETY: `mr` floats past kb + a_off are readable (caller keeps slack); rows
                 // of the band past `mr` read row r0 again and are never stored.
                 let ap = unsafe { a.add(kb) };
                 for r in 0..R {
                     let row = if r0 + r < mr { r0 + r } else { r0 };
                     // SAFETY: see above.
-                    let av = _mm256_set1_ps(unsafe { *ap.add(row) });
-                    for v in 0..NV {
-                        for h in 0..2 {
-                            acc[r][v][h] = _mm256_fmadd_ps(av, bv[v][h], acc[r][v][h]);
-                        }
-                    }
+                    fma_row(&mut acc[r], unsafe { *ap.add(row) }, &bv);
                 }
                 bp = bp.wrapping_add(t.ldb);
             }
@@ -440,6 +420,32 @@ mod avx2 {
                 }
             }
             r0 += R;
+        }
+    }
+
+    /// One B row of the tile: `NV` 16-lane vectors from `bp`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn load_b<const NV: usize>(bp: *const f32) -> [[__m256; 2]; NV] {
+        let mut bv = [[_mm256_setzero_ps(); 2]; NV];
+        for v in 0..NV {
+            for h in 0..2 {
+                // SAFETY: the caller's B row holds 16·NV floats.
+                bv[v][h] = unsafe { _mm256_loadu_ps(bp.add(v * LANES + h * HALF)) };
+            }
+        }
+        bv
+    }
+
+    /// `acc += a · bv` for one row of the band.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn fma_row<const NV: usize>(acc: &mut [[__m256; 2]; NV], a: f32, bv: &[[__m256; 2]; NV]) {
+        let av = _mm256_set1_ps(a);
+        for v in 0..NV {
+            for h in 0..2 {
+                acc[v][h] = _mm256_fmadd_ps(av, bv[v][h], acc[v][h]);
+            }
         }
     }
 

@@ -524,6 +524,11 @@ mod tests {
         Frame::packed(64, 48, PixelEncoding::Rgb8, rgb).unwrap()
     }
 
+    /// The greedy choice for probabilities `p` (no threshold).
+    fn greedy_of(p: &[f32; NUM_ACTIONS]) -> usize {
+        select_action(p, ActionSelection::Greedy, None, 1.0, 0.0)
+    }
+
     #[test]
     fn a_batch_equals_independent_single_agents() -> Result<()> {
         let goals = [
@@ -590,7 +595,7 @@ mod tests {
             // The label goal's action is the greedy choice among the moves.
             let mut moves = got[1].probabilities;
             moves[Action::Stop as usize] = 0.0;
-            let greedy = select_action(&moves, ActionSelection::Greedy, None, 1.0, 0.0);
+            let greedy = greedy_of(&moves);
             assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
         }
         // Per modality: image from the head, label from the policy (no threshold: greedy).
@@ -602,13 +607,7 @@ mod tests {
         batch.reset(1, &Goal::Label("tv".into()))?;
         let got = batch.step(&[frame(5), frame(6)])?;
         assert_eq!(got[0].action, Action::Stop);
-        let greedy = select_action(
-            &got[1].probabilities,
-            ActionSelection::Greedy,
-            None,
-            1.0,
-            0.0,
-        );
+        let greedy = greedy_of(&got[1].probabilities);
         assert_eq!(got[1].action.id() as usize, greedy);
         // Without the head the reach decoding is refused and the agent keeps its decoding.
         assert!(batch.set_reach_head(None).is_err());
@@ -642,7 +641,7 @@ mod tests {
             let greedy = |s: &AgentStep| {
                 let mut moves = s.probabilities;
                 moves[Action::Stop as usize] = 0.0;
-                select_action(&moves, ActionSelection::Greedy, None, 1.0, 0.0)
+                greedy_of(&moves)
             };
             image_greedy += (got[0].action.id() as usize == greedy(&got[0])) as usize;
             label_greedy += (got[1].action.id() as usize == greedy(&got[1])) as usize;
@@ -683,13 +682,7 @@ mod tests {
         assert_eq!(got[1].action, Action::Stop);
         assert!(got[1].reach.is_some_and(|p| p > 0.0 && p < 1.0));
         assert_eq!(got[0].reach, None, "image goals have no head here");
-        let greedy = select_action(
-            &got[0].probabilities,
-            ActionSelection::Greedy,
-            None,
-            1.0,
-            0.0,
-        );
+        let greedy = greedy_of(&got[0].probabilities);
         assert_eq!(
             got[0].action.id() as usize,
             greedy,
@@ -912,24 +905,12 @@ mod tests {
         for t in 0..3 {
             let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
             assert_eq!(got[0].action, Action::Stop, "t {t}");
-            let greedy = select_action(
-                &got[1].probabilities,
-                ActionSelection::Greedy,
-                None,
-                1.0,
-                0.0,
-            );
+            let greedy = greedy_of(&got[1].probabilities);
             assert_eq!(got[1].action.id() as usize, greedy, "t {t}");
         }
         batch.set_stop_threshold(None);
         let got = batch.step(&[frame(7), frame(8)])?;
-        let greedy = select_action(
-            &got[0].probabilities,
-            ActionSelection::Greedy,
-            None,
-            1.0,
-            0.0,
-        );
+        let greedy = greedy_of(&got[0].probabilities);
         assert_eq!(got[0].action.id() as usize, greedy);
         Ok(())
     }
