@@ -154,7 +154,8 @@ pub struct Manifest {
     /// how the head was trained.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_view_by_modality: BTreeMap<String, ReachView>,
-    /// Modalities whose reach head also compares the view's and the goal's third-block maps
+    /// Modalities whose reach head also compares the view's and the goal's maps (after the block
+    /// `reach_map_block_by_modality` names, the third by default)
     /// (`nn::reach_head::map_correlation`); the view and the goal must go through one encoder
     /// (image goals, or edgemap goals with an edgemap view).
     #[serde(default, skip_serializing_if = "BTreeSet::is_empty")]

@@ -160,7 +160,8 @@ pub enum Command {
         /// sight of it and facing within 45° of its heading (the near misses a head STOPs at).
         #[arg(long, default_value_t = 0)]
         look_alikes: usize,
-        /// The head also compares the goal's and the view's third-block maps, cell by cell
+        /// The head also compares the goal's and the view's maps (the third block's unless
+        /// `--map-block` says otherwise), cell by cell
         /// (image goals, or edgemap goals with `--view edgemap`); written into the manifest's
         /// `reach_head_sees_maps`.
         #[arg(long)]

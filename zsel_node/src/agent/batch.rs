@@ -18,7 +18,7 @@ use zsel_msgs::{Action, GoalModality};
 struct Episode {
     modality: GoalModality,
     goal: Tensor,
-    /// The goal's third-block map [1, C, H, W], kept where its reach head compares maps.
+    /// The goal's map [1, C, H, W] after its reach head's block, kept where the head compares maps.
     goal_map: Option<Tensor>,
     hidden: Tensor,
     prev_action: Option<Action>,
