@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use zsel_msgs::{GoalLabel, GoalModality};
 
 mod decoding;
+use decoding::for_modality;
 pub use decoding::{check_threshold, Decoding, StopSource, DEFAULT_REACH_THRESHOLD};
 
 /// The manifest's file name inside a model directory.
@@ -349,41 +350,30 @@ impl Manifest {
 
     /// The file of a modality's encoder, if the model has one.
     pub fn goal_encoder_file(&self, modality: GoalModality) -> Option<&str> {
-        self.goal_encoders
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map(|(_, f)| f.as_str())
+        for_modality(&self.goal_encoders, modality).map(String::as_str)
     }
 
     /// The reach head file goals of `modality` use: their own, else the shared one.
     pub fn reach_head_file(&self, modality: GoalModality) -> Option<&str> {
-        self.reach_head_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map(|(_, f)| f.as_str())
+        for_modality(&self.reach_head_by_modality, modality)
+            .map(String::as_str)
             .or(self.reach_head.as_deref())
     }
 
     /// How the reach head of `modality`'s goals sees the view.
     pub fn reach_view_for(&self, modality: GoalModality) -> ReachView {
-        self.reach_view_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(ReachView::Image, |(_, v)| *v)
+        for_modality(&self.reach_view_by_modality, modality).map_or(ReachView::Image, |v| *v)
     }
 
     /// The map the reach head of `modality` correlates (None: it sees no maps): block b's
     /// map is resolution/2^(b+1) on a side.
     pub fn reach_map_grid(&self, modality: GoalModality) -> Option<MapGrid> {
-        let parsed = |k: &String| GoalModality::parse(k).ok() == Some(modality);
-        if !self.reach_head_sees_maps.iter().any(parsed) {
+        let sees = |k: &String| GoalModality::parse(k).ok() == Some(modality);
+        if !self.reach_head_sees_maps.iter().any(sees) {
             return None;
         }
-        let block = self
-            .reach_map_block_by_modality
-            .iter()
-            .find(|(k, _)| parsed(k))
-            .map_or(DEFAULT_MAP_BLOCK, |(_, b)| *b);
+        let block = for_modality(&self.reach_map_block_by_modality, modality)
+            .map_or(DEFAULT_MAP_BLOCK, |b| *b);
         Some(MapGrid {
             block,
             cells: (self.architecture.resolution >> (block + 1)).pow(2),

@@ -76,42 +76,27 @@ impl Decoding {
 
     /// The temperature `modality`'s sampled moves are drawn at.
     pub fn move_temperature_for(&self, modality: GoalModality) -> f32 {
-        self.move_temperature_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(1.0, |(_, t)| *t)
+        for_modality(&self.move_temperature_by_modality, modality).map_or(1.0, |t| *t)
     }
 
     /// How many MOVE_FORWARDs precede a STOP the reach head decides for `modality`.
     pub fn reach_forward_for(&self, modality: GoalModality) -> u32 {
-        self.reach_forward_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(0, |(_, n)| *n)
+        for_modality(&self.reach_forward_by_modality, modality).map_or(0, |n| *n)
     }
 
     /// On how many steps in a row the reach head must reach the threshold for `modality`.
     pub fn reach_steps_for(&self, modality: GoalModality) -> u32 {
-        self.reach_steps_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(1, |(_, n)| (*n).max(1))
+        for_modality(&self.reach_steps_by_modality, modality).map_or(1, |n| (*n).max(1))
     }
 
     /// The STOP threshold goals of `modality` are decoded with.
     pub fn stop_threshold_for(&self, modality: GoalModality) -> Option<f32> {
-        self.stop_threshold_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(self.stop_threshold, |(_, t)| *t)
+        for_modality(&self.stop_threshold_by_modality, modality).map_or(self.stop_threshold, |t| *t)
     }
 
     /// Where goals of `modality` take STOP from.
     pub fn stop_source_for(&self, modality: GoalModality) -> StopSource {
-        self.stop_source_by_modality
-            .iter()
-            .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
-            .map_or(self.stop_source, |(_, s)| *s)
+        for_modality(&self.stop_source_by_modality, modality).map_or(self.stop_source, |s| *s)
     }
 
     /// Sets `modality`'s own STOP source.
@@ -180,6 +165,14 @@ impl Decoding {
         }
         Ok(())
     }
+}
+
+/// The entry of `map` (keyed by modality name, any spelling `GoalModality::parse` accepts) for
+/// `modality`.
+pub(crate) fn for_modality<V>(map: &BTreeMap<String, V>, modality: GoalModality) -> Option<&V> {
+    map.iter()
+        .find(|(k, _)| GoalModality::parse(k).ok() == Some(modality))
+        .map(|(_, v)| v)
 }
 
 /// A threshold must lie in [0, 1] (1 means STOP only at certainty).
