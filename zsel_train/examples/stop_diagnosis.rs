@@ -52,7 +52,16 @@ struct StepRecord {
     /// At a look-around step: the head's highest probability over the twelve 30° headings at
     /// this position.
     p_scan: Option<f32>,
+    /// Where the head reaches `CLIMB_FROM`: the head's probability and whether a STOP would
+    /// succeed after each of `CLIMB_MOVES` more MOVE_FORWARDs (exact motion, collisions stop).
+    climb: Option<[(f32, bool); CLIMB_MOVES]>,
 }
+
+/// The lowest head probability whose forward chain is recorded (the climb rules' thresholds
+/// start here).
+const CLIMB_FROM: f32 = 0.8;
+/// MOVE_FORWARDs recorded past a step the head reaches `CLIMB_FROM`.
+const CLIMB_MOVES: usize = 4;
 
 /// New headings a look-around sees (30° apart, beyond the current one).
 const SCAN_TURNS: usize = 11;
@@ -129,6 +138,10 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 }
                 _ => vec![None; n],
             };
+            let climb: Vec<Option<[(f32, bool); CLIMB_MOVES]>> = match (reach, w.views) {
+                (Some(r), Some(_)) => forward_chains(&r, w, &p_reach)?,
+                _ => vec![None; n],
+            };
             for i in (0..n).filter(|&i| w.live[i]) {
                 let env = &w.envs[i];
                 let distance = env
@@ -152,6 +165,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     p_reach_twice: reach_in_a_row(p_reach[i], &before, 2),
                     p_reach_thrice: reach_in_a_row(p_reach[i], &before, 3),
                     p_scan: p_scan[i],
+                    climb: climb[i],
                 });
             }
             Ok(())
@@ -205,6 +219,13 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
             for k in 0..2 {
                 let rule = format!("{name} then {} forward", k + 1);
                 first_reach_table(&cell, &rule, &trace, *prob, |s| s.forward_success[k]);
+            }
+        }
+    }
+    if reach.is_some() {
+        for (name, prob) in heads {
+            for moves in 2..=CLIMB_MOVES {
+                climb_table(&cell, name, moves, &trace, *prob);
             }
         }
     }
@@ -292,6 +313,122 @@ fn scan_table(cell: &EvalCell, trace: &[Vec<StepRecord>], every: usize, recorded
                     break;
                 }
                 spent += 1 + if scan.is_some() { SCAN_STEPS } else { 0 };
+            }
+        }
+        (success, early)
+    });
+}
+
+/// For each live row whose head probability reaches `CLIMB_FROM`: the head's probability and a
+/// STOP's success after each of `CLIMB_MOVES` MOVE_FORWARDs from its pose.
+fn forward_chains(
+    reach: &ReachStop<'_>,
+    w: &WalkStep<'_>,
+    p_reach: &[f32],
+) -> Result<Vec<Option<[(f32, bool); CLIMB_MOVES]>>> {
+    let rows: Vec<usize> = (0..w.live.len())
+        .filter(|&i| w.live[i] && p_reach[i] >= CLIMB_FROM)
+        .collect();
+    let mut out = vec![None; w.live.len()];
+    let Some(first) = rows.first() else {
+        return Ok(out);
+    };
+    let cam = w.envs[*first].camera();
+    let len = cam.width() * cam.height() * 3;
+    let motion = zsel_sim_bridge::motion::MotionConfig::default();
+    let mut poses = Vec::with_capacity(rows.len() * CLIMB_MOVES);
+    let mut success = Vec::with_capacity(rows.len() * CLIMB_MOVES);
+    for &i in &rows {
+        let env = &w.envs[i];
+        let (target, world) = (env.target().context("target")?, env.world().context("world")?);
+        let mut pose = env.pose().context("pose")?;
+        let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
+        for _ in 0..CLIMB_MOVES {
+            pose = zsel_sim_bridge::motion::step(
+                &world.grid,
+                pose,
+                zsel_msgs::Action::MoveForward,
+                &motion,
+                &mut rng,
+            )
+            .pose;
+            poses.push(pose);
+            success.push(target.reached(world, pose.position));
+        }
+    }
+    let mut pixels = vec![0u8; poses.len() * len];
+    pixels
+        .par_chunks_mut(len)
+        .enumerate()
+        .try_for_each(|(k, rgb)| -> Result<()> {
+            let world = w.envs[rows[k / CLIMB_MOVES]].world().context("world")?;
+            world
+                .renderer
+                .render(
+                    cam,
+                    &poses[k],
+                    FrameMut {
+                        rgb,
+                        depth: None,
+                        semantic: None,
+                    },
+                )
+                .map_err(|e| anyhow::anyhow!("forward-chain render: {e}"))
+        })?;
+    let dev = Device::Cpu;
+    let count = poses.len();
+    let idx: Vec<u32> = rows
+        .iter()
+        .flat_map(|&i| std::iter::repeat_n(i as u32, CLIMB_MOVES))
+        .collect();
+    let goals = w.goals.rows(&Tensor::from_vec(idx, count, &dev)?)?;
+    let p = reach.probabilities(&pixels, count, cam.width(), &goals, &dev)?;
+    for (k, &i) in rows.iter().enumerate() {
+        let mut chain = [(0f32, false); CLIMB_MOVES];
+        for (j, c) in chain.iter_mut().enumerate() {
+            *c = (p[k * CLIMB_MOVES + j], success[k * CLIMB_MOVES + j]);
+        }
+        out[i] = Some(chain);
+    }
+    Ok(out)
+}
+
+/// "Once the head reaches t, MOVE_FORWARD while its probability does not drop, at most `moves`
+/// times, then STOP": the STOP lands on the first pose whose probability is below the one
+/// before it, or after `moves` moves. With `moves` 1 it is "then 1 forward".
+fn climb_table(
+    cell: &EvalCell,
+    name: &str,
+    moves: usize,
+    trace: &[Vec<StepRecord>],
+    prob: Probability,
+) {
+    let thresholds: Vec<f32> = THRESHOLDS
+        .iter()
+        .copied()
+        .filter(|&t| t >= CLIMB_FROM)
+        .collect();
+    let rule = format!("{name} then climb {moves}");
+    threshold_table(cell, &rule, &thresholds, trace.len(), |t| {
+        let (mut success, mut early) = (0, 0);
+        for tr in trace {
+            let Some(s) = tr.iter().find(|s| prob(s) >= t) else {
+                continue;
+            };
+            // The single-view probability starts the climb, whatever rule fired.
+            let chain = s.climb.expect("a chain is recorded wherever the head reaches CLIMB_FROM");
+            let mut last = s.p_reach;
+            let mut ok = chain[moves - 1].1;
+            for &(p, reached) in &chain[..moves] {
+                if p < last {
+                    ok = reached;
+                    break;
+                }
+                last = p;
+            }
+            match ok {
+                true => success += 1,
+                false => early += 1,
             }
         }
         (success, early)
