@@ -9,6 +9,9 @@
 //! SCAN_EVERY-th step and prints "STOP at the first step where the head, or a look-around's
 //! best heading, reaches t", with the turns counted against the step limit.
 //!
+//! Where the head reaches 0.8 it also walks up to four MOVE_FORWARDs ahead and prints the
+//! climb rules: forward until the head's probability drops (at most 2–4 moves), then STOP.
+//!
 //! `cargo run --release -p zsel_train --example stop_diagnosis -- MODEL_DIR [EPISODES] [CELL|all]
 //! [SCAN_EVERY]` (CELL e.g. imagenav/image/medium, the default; objectnav/label; roomnav/label)
 

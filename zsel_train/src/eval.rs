@@ -29,9 +29,7 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{
-    approach_stop, reach_in_a_row, select_action, ActionSelection, Approach, ApproachRule,
-};
+use zsel_node::agent::{approach_stop, reach_in_a_row, select_action, ActionSelection};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -162,9 +160,9 @@ pub struct EvalAgent<'a> {
     pub reach: Option<ReachStop<'a>>,
     /// On how many steps in a row the reach probability must reach the threshold.
     pub reach_steps: u32,
-    /// How a STOP the head decides is carried out (MOVE_FORWARDs first, perhaps climbing; see
-    /// `Decoding::reach_forward_by_modality` and `reach_climb_by_modality`).
-    pub reach_approach: ApproachRule,
+    /// How many MOVE_FORWARDs a STOP the head decides becomes first (see
+    /// `Decoding::reach_forward_by_modality`).
+    pub reach_forward: u32,
     /// The temperature sampled actions are drawn at (`Decoding::move_temperature_by_modality`).
     pub move_temperature: f32,
 }
@@ -352,7 +350,7 @@ pub fn run_episodes(
         let mut masks = vec![0f32; n];
         let mut done = vec![false; n];
         let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
-        let mut approach: Vec<Option<Approach>> = vec![None; n];
+        let mut approach: Vec<Option<u32>> = vec![None; n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -404,13 +402,8 @@ pub fn run_episodes(
                             let u = rng.random::<f32>();
                             let chosen = Action::ALL
                                 [select_action(&p, selection, threshold, a.move_temperature, u)];
-                            match &reach {
-                                Some(r) => approach_stop(
-                                    chosen,
-                                    &mut approach[i],
-                                    a.reach_approach,
-                                    Some(r[i]),
-                                ),
+                            match reach {
+                                Some(_) => approach_stop(chosen, &mut approach[i], a.reach_forward),
                                 None => chosen,
                             }
                         })
@@ -631,7 +624,7 @@ mod tests {
                     },
                 }),
                 reach_steps,
-                reach_approach: ApproachRule::default(),
+                reach_forward: 0,
                 move_temperature: 1.0,
             };
             run_episodes(

@@ -56,7 +56,7 @@ pub fn path_reach_pairs(
         stop_threshold: None,
         reach: None,
         reach_steps: 1,
-        reach_approach: zsel_node::agent::ApproachRule::default(),
+        reach_forward: 0,
         move_temperature: 1.0,
     };
     let cell = EvalCell {

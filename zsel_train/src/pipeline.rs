@@ -10,7 +10,6 @@ use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
-use zsel_node::agent::ApproachRule;
 use zsel_node::model_files::{
     check_threshold, Decoding, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
     MANIFEST_FILE,
@@ -852,10 +851,7 @@ impl EvalSetup {
                         StopSource::Policy => None,
                     },
                     reach_steps: self.model.manifest.decoding.reach_steps_for(m),
-                    reach_approach: ApproachRule {
-                        forward: self.model.manifest.decoding.reach_forward_for(m),
-                        climb: self.model.manifest.decoding.reach_climb_for(m),
-                    },
+                    reach_forward: self.model.manifest.decoding.reach_forward_for(m),
                     move_temperature: self.model.manifest.decoding.move_temperature_for(m),
                 },
             )
@@ -954,13 +950,10 @@ pub fn describe_decoding(
                     1 => String::new(),
                     n => format!(", {n} steps in a row"),
                 },
-                match (decoding.reach_forward_for(m), decoding.reach_climb_for(m)) {
-                    (0, _) => String::new(),
-                    (1, false) => ", then one step forward".to_string(),
-                    (n, false) => format!(", then {n} steps forward"),
-                    (n, true) => format!(
-                        ", then forward until the head's probability drops (at most {n} steps)"
-                    ),
+                match decoding.reach_forward_for(m) {
+                    0 => String::new(),
+                    1 => ", then one step forward".to_string(),
+                    n => format!(", then {n} steps forward"),
                 }
             )),
             StopSource::Policy => stop_threshold(m).map(|t| format!("{} {t}", m.name())),

@@ -2,7 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{approach_stop, reach_in_a_row, select_action, Approach, ApproachRule};
+use super::selection::{approach_stop, reach_in_a_row, select_action};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -25,8 +25,8 @@ struct Episode {
     steps: u64,
     /// The reach head's last probabilities, oldest first (a few, for `reach_steps`).
     reach_recent: Vec<f32>,
-    /// After the head decided STOP with MOVE_FORWARDs first: the approach under way.
-    approach: Option<Approach>,
+    /// After the head decided STOP with `forward` > 0: MOVE_FORWARDs still to take.
+    approach: Option<u32>,
 }
 
 /// How one modality's goals STOP, resolved from the decoding.
@@ -38,8 +38,8 @@ struct StopRule {
     from_head: bool,
     /// On how many steps in a row the head must reach the threshold.
     reach_steps: u32,
-    /// How a head's STOP is carried out.
-    approach: ApproachRule,
+    /// MOVE_FORWARDs a head's STOP becomes first.
+    forward: u32,
     /// The temperature sampled actions are drawn at.
     temperature: f32,
 }
@@ -49,10 +49,7 @@ impl StopRule {
         threshold: None,
         from_head: false,
         reach_steps: 1,
-        approach: ApproachRule {
-            forward: 0,
-            climb: false,
-        },
+        forward: 0,
         temperature: 1.0,
     };
 }
@@ -174,10 +171,7 @@ impl BatchAgent {
                         threshold: Some(decoding.reach_threshold_for(m)),
                         from_head: true,
                         reach_steps: decoding.reach_steps_for(m),
-                        approach: ApproachRule {
-                            forward: decoding.reach_forward_for(m),
-                            climb: decoding.reach_climb_for(m),
-                        },
+                        forward: decoding.reach_forward_for(m),
                         temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {
@@ -483,7 +477,7 @@ impl BatchAgent {
                 Action::from_id(id as u8).expect("the policy has one output per action");
             let mut approach = e.approach;
             if rule.from_head {
-                action = approach_stop(action, &mut approach, rule.approach, p_reach);
+                action = approach_stop(action, &mut approach, rule.forward);
             }
             approaches.push(approach);
             steps.push(AgentStep {

@@ -59,51 +59,19 @@ pub fn reach_in_a_row(p: f32, recent: &[f32], steps: u32) -> f32 {
         .fold(p, |m, &q| m.min(q))
 }
 
-/// How a STOP the reach head decides is carried out.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct ApproachRule {
-    /// MOVE_FORWARDs the STOP becomes first (at most, when climbing): the head fires a little
-    /// short of the goal, facing its way.
-    pub forward: u32,
-    /// Stop the MOVE_FORWARDs early, on the first view whose head probability is below the one
-    /// before it: the head peaks where the goal view was taken, so a drop means the last move
-    /// went past it.
-    pub climb: bool,
-}
-
-/// A STOP the head decided, on its way: the MOVE_FORWARDs still allowed and the head's
-/// probability on the view before the last move.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Approach {
-    left: u32,
-    last: f32,
-}
-
-/// The action taken when a reach head's STOP becomes MOVE_FORWARDs first. `approach` is the
-/// episode's: None until the head decides STOP; `selected` is what the decoding chose this step
-/// and `p_reach` the head's probability on this step's view (None: no drop is ever seen).
-pub fn approach_stop(
-    selected: Action,
-    approach: &mut Option<Approach>,
-    rule: ApproachRule,
-    p_reach: Option<f32>,
-) -> Action {
-    let p = p_reach.unwrap_or(f32::INFINITY);
-    match approach {
-        Some(a) if a.left == 0 || (rule.climb && p < a.last) => {
-            a.left = 0;
-            Action::Stop
-        }
-        Some(a) => {
-            a.left -= 1;
-            a.last = p;
+/// The action taken when a reach head's STOP becomes `forward` MOVE_FORWARDs first (the head
+/// fires a little short of the goal, facing its way). `left` is the episode's approach: None
+/// until the head decides STOP, then the MOVE_FORWARDs still to take; `selected` is what the
+/// decoding chose this step.
+pub fn approach_stop(selected: Action, left: &mut Option<u32>, forward: u32) -> Action {
+    match *left {
+        Some(0) => Action::Stop,
+        Some(k) => {
+            *left = Some(k - 1);
             Action::MoveForward
         }
-        None if selected == Action::Stop && rule.forward > 0 => {
-            *approach = Some(Approach {
-                left: rule.forward - 1,
-                last: p,
-            });
+        None if selected == Action::Stop && forward > 0 => {
+            *left = Some(forward - 1);
             Action::MoveForward
         }
         None => selected,
@@ -138,25 +106,20 @@ mod tests {
 
     #[test]
     fn an_approach_walks_its_forwards_and_then_stops() {
-        let rule = ApproachRule {
-            forward: 2,
-            climb: false,
-        };
-        let mut approach = None;
+        let mut left = None;
         assert_eq!(
-            approach_stop(Action::TurnLeft, &mut approach, rule, Some(0.9)),
+            approach_stop(Action::TurnLeft, &mut left, 2),
             Action::TurnLeft
         );
-        assert_eq!(approach, None);
-        // Without climbing, a falling probability does not cut the approach short.
+        assert_eq!(left, None);
         let walked: Vec<Action> = [
-            (Action::Stop, 0.9),
-            (Action::TurnLeft, 0.5),
-            (Action::TurnRight, 0.1),
-            (Action::Stop, 0.1),
+            Action::Stop,
+            Action::TurnLeft,
+            Action::TurnRight,
+            Action::Stop,
         ]
         .into_iter()
-        .map(|(a, p)| approach_stop(a, &mut approach, rule, Some(p)))
+        .map(|a| approach_stop(a, &mut left, 2))
         .collect();
         assert_eq!(
             walked,
@@ -168,34 +131,7 @@ mod tests {
             ]
         );
         let mut none = None;
-        assert_eq!(
-            approach_stop(Action::Stop, &mut none, ApproachRule::default(), Some(0.9)),
-            Action::Stop
-        );
-    }
-
-    #[test]
-    fn a_climb_stops_on_the_first_drop_or_when_its_moves_run_out() {
-        let rule = ApproachRule {
-            forward: 3,
-            climb: true,
-        };
-        let walk = |ps: &[f32]| -> Vec<Action> {
-            let mut approach = None;
-            ps.iter()
-                .map(|&p| approach_stop(Action::Stop, &mut approach, rule, Some(p)))
-                .collect()
-        };
-        use Action::{MoveForward as F, Stop as S};
-        assert_eq!(walk(&[0.9, 0.95, 0.94, 0.99]), [F, F, S, S], "stops at the drop");
-        assert_eq!(walk(&[0.9, 0.92, 0.95, 0.97, 0.99]), [F, F, F, S, S], "three moves at most");
-        // A blocked move leaves the view, and so the probability, unchanged: not a drop.
-        assert_eq!(walk(&[0.9, 0.9, 0.89]), [F, F, S]);
-        let mut approach = None;
-        let unseen: Vec<Action> = (0..4)
-            .map(|_| approach_stop(Action::Stop, &mut approach, rule, None))
-            .collect();
-        assert_eq!(unseen, [F, F, F, S], "no probability, no drop");
+        assert_eq!(approach_stop(Action::Stop, &mut none, 0), Action::Stop);
     }
 
     #[test]

@@ -52,12 +52,6 @@ pub struct Decoding {
     /// short of the goal, facing its way.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_forward_by_modality: BTreeMap<String, u32>,
-    /// Modality name → whether those MOVE_FORWARDs stop early, on the first view whose head
-    /// probability is below the one before it (false where none is set): the head's
-    /// probability peaks where the goal view was taken, so a drop means the last move went
-    /// past it, while a rise means the goal is still ahead. The count then caps the moves.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub reach_climb_by_modality: BTreeMap<String, bool>,
     /// Modality name → the temperature T its sampled moves are drawn at, p^(1/T) renormalised
     /// (1 where none is set; greedy selection ignores it). PPO's entropy bonus leaves the
     /// policy spread over the moves, and sampling that spread wanders: a lower T walks
@@ -76,7 +70,6 @@ impl Decoding {
             stop_source_by_modality: BTreeMap::new(),
             reach_steps_by_modality: BTreeMap::new(),
             reach_forward_by_modality: BTreeMap::new(),
-            reach_climb_by_modality: BTreeMap::new(),
             move_temperature_by_modality: BTreeMap::new(),
         }
     }
@@ -89,12 +82,6 @@ impl Decoding {
     /// How many MOVE_FORWARDs precede a STOP the reach head decides for `modality`.
     pub fn reach_forward_for(&self, modality: GoalModality) -> u32 {
         for_modality(&self.reach_forward_by_modality, modality).map_or(0, |n| *n)
-    }
-
-    /// Whether the MOVE_FORWARDs before a head's STOP for `modality` stop at the head's first
-    /// drop.
-    pub fn reach_climb_for(&self, modality: GoalModality) -> bool {
-        for_modality(&self.reach_climb_by_modality, modality).is_some_and(|c| *c)
     }
 
     /// On how many steps in a row the reach head must reach the threshold for `modality`.
@@ -176,17 +163,6 @@ impl Decoding {
                 )
             }
         }
-        for (m, climb) in &self.reach_climb_by_modality {
-            let modality = GoalModality::parse(m)
-                .with_context(|| format!("decoding.reach_climb_by_modality key {m:?}"))?;
-            if *climb && self.reach_forward_for(modality) == 0 {
-                bail!(
-                    "decoding.reach_climb_by_modality.{m} is true but {m} takes no MOVE_FORWARDs \
-                     before a STOP (set decoding.reach_forward_by_modality.{m}, the most moves \
-                     a climb takes)"
-                )
-            }
-        }
         Ok(())
     }
 }
@@ -222,23 +198,6 @@ mod tests {
             serde_yaml::from_str("reach_forward_by_modality:\n  label: 1\n").unwrap();
         let err = format!("{:#}", policy.check().unwrap_err());
         assert!(err.contains("reach_forward_by_modality.label"), "{err}");
-    }
-
-    #[test]
-    fn a_climb_needs_forward_moves_to_cap() {
-        let base = "stop_source_by_modality:\n  image: reach_head\n";
-        let climbs: Decoding = serde_yaml::from_str(&format!(
-            "{base}reach_forward_by_modality:\n  image: 3\nreach_climb_by_modality:\n  image: true\n"
-        ))
-        .unwrap();
-        climbs.check().unwrap();
-        assert!(climbs.reach_climb_for(GoalModality::Image));
-        assert!(!climbs.reach_climb_for(GoalModality::Label));
-        let uncapped: Decoding =
-            serde_yaml::from_str(&format!("{base}reach_climb_by_modality:\n  image: true\n"))
-                .unwrap();
-        let err = format!("{:#}", uncapped.check().unwrap_err());
-        assert!(err.contains("reach_climb_by_modality.image"), "{err}");
     }
 
     #[test]
