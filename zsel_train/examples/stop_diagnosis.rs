@@ -58,6 +58,9 @@ struct StepRecord {
     /// Where the head reaches `CLIMB_FROM`: the head's probability and whether a STOP would
     /// succeed after each of `CLIMB_MOVES` more MOVE_FORWARDs (exact motion, collisions stop).
     climb: Option<[(f32, bool); CLIMB_MOVES]>,
+    /// Where the goal pose lies from here: metres ahead, metres to the left, and the goal
+    /// view's heading minus this one's (degrees, −180..180); None without a pose goal.
+    goal_from_here: Option<[f32; 3]>,
 }
 
 /// The lowest head probability whose forward chain is recorded (the climb rules' thresholds
@@ -154,6 +157,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     .and_then(|((t, world), p)| t.distance(world, p.position))
                     .unwrap_or(f32::INFINITY);
                 let forward_success = forward_success(env)?;
+                let goal_from_here = goal_from_here(env);
                 let t = &trace[i];
                 let before: Vec<f32> = t[t.len().saturating_sub(2)..]
                     .iter()
@@ -169,6 +173,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     p_reach_thrice: reach_in_a_row(p_reach[i], &before, 3),
                     p_scan: p_scan[i],
                     climb: climb[i],
+                    goal_from_here,
                 });
             }
             Ok(())
@@ -218,6 +223,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     }
     if reach.is_some() {
         wrong_stop_distances(&trace, |s| s.p_reach);
+        wrong_stop_places(&trace, |s| s.p_reach);
         for (name, prob) in heads {
             for k in 0..2 {
                 let rule = format!("{name} then {} forward", k + 1);
@@ -482,6 +488,55 @@ fn wrong_stop_distances(trace: &[Vec<StepRecord>], prob: Probability) {
             "reach head wrong STOPs at {t} by distance to the goal (m): <1.5 {}, 1.5-2.5 {}, \
              2.5-4 {}, 4-8 {}, >=8 {}; {later} of them reach a successful place later",
             counts[0], counts[1], counts[2], counts[3], counts[4]
+        );
+    }
+}
+
+/// The goal pose seen from the row's pose: [ahead m, left m, heading difference °].
+fn goal_from_here(env: &zsel_sim_bridge::env::Env) -> Option<[f32; 3]> {
+    let zsel_sim_bridge::task::EpisodeGoal::Pose { position } = env.target()?.goal else {
+        return None;
+    };
+    let (pose, goal_heading) = (env.pose()?, env.goal_heading()?);
+    let d = position - pose.position;
+    let (sin, cos) = pose.heading.sin_cos();
+    let turn = (goal_heading - pose.heading).to_degrees();
+    let turn = (turn + 540.0).rem_euclid(360.0) - 180.0;
+    Some([d.x * cos + d.y * sin, -d.x * sin + d.y * cos, turn])
+}
+
+/// Where, from the goal's point of view, the head's near wrong STOPs (< 2.5 m) happen after
+/// one step forward: the goal pose ahead, behind or to the side, and how far the heading is
+/// off — a STOP short of the goal facing its way can be walked in; one beside it or past it
+/// needs turns.
+fn wrong_stop_places(trace: &[Vec<StepRecord>], prob: Probability) {
+    for t in [0.8f32, 0.9] {
+        let (mut ahead, mut behind, mut side, mut facing) = (0, 0, 0, 0);
+        let mut rows = Vec::new();
+        for tr in trace {
+            let Some(k) = tr.iter().position(|s| prob(s) >= t) else {
+                continue;
+            };
+            let s = tr[k];
+            let Some([f, l, turn]) = s.goal_from_here else {
+                continue;
+            };
+            if s.forward_success[0] || s.distance >= 2.5 {
+                continue;
+            }
+            match () {
+                _ if l.abs() >= 0.75 => side += 1,
+                _ if f >= 0.0 => ahead += 1,
+                _ => behind += 1,
+            }
+            facing += (turn.abs() <= 30.0) as usize;
+            rows.push(format!("({f:.2} {l:.2} {turn:.0})"));
+        }
+        println!(
+            "reach head near wrong STOPs (< 2.5 m, then 1 forward) at {t}: goal ahead {ahead}, \
+             behind {behind}, to the side (>= 0.75 m) {side}; facing its way (<= 30°) {facing}; \
+             (ahead m, left m, heading °): {}",
+            rows.join(" ")
         );
     }
 }

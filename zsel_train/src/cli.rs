@@ -160,6 +160,10 @@ pub enum Command {
         /// sight of it and facing within 45° of its heading (the near misses a head STOPs at).
         #[arg(long, default_value_t = 0)]
         look_alikes: usize,
+        /// Image and edgemap heads: positives lie within this distance (m) of the goal pose (a
+        /// STOP succeeds within 1 m; a smaller radius makes the head fire nearer the goal).
+        #[arg(long, default_value_t = crate::reach_pairs::POSITIVE_RADIUS_M)]
+        positive_radius: f32,
         /// The head also compares the goal's and the view's maps (the third block's unless
         /// `--map-block` says otherwise), cell by cell
         /// (image goals, or edgemap goals with `--view edgemap`); written into the manifest's

@@ -24,7 +24,7 @@ use crate::eval::to_node_goal;
 use crate::sim_views::{camera, nearby_pose, random_pose, Houses};
 use zsel_node::nn::{map_correlation, MapGrid};
 
-/// Positives lie within this distance (m) of the goal pose (success needs < 1 m).
+/// Positives lie within this distance (m) of the goal pose by default (success needs < 1 m).
 pub const POSITIVE_RADIUS_M: f32 = 0.9;
 /// … and within this many degrees of its heading.
 pub const POSITIVE_HEADING_DEG: f32 = 30.0;
@@ -158,15 +158,36 @@ impl ReachPairs {
     }
 }
 
-/// The goal pose's views: (pose, positive?), with up to `look_alikes` look-alike negatives.
+/// Which views each goal pose gets beyond its positive and its near and far negatives.
+#[derive(Clone, Copy, Debug)]
+pub struct ViewPlan {
+    /// Look-alike negatives per goal.
+    pub look_alikes: usize,
+    /// Positives lie within this distance (m) of the goal pose. A view 0.9 m beside the goal
+    /// looks like one 1.1 m beside it, where a STOP fails: a smaller radius moves the head's
+    /// firing inwards (views between it and `NEGATIVE_MIN_DISTANCE_M` are not sampled).
+    pub positive_radius_m: f32,
+}
+
+impl Default for ViewPlan {
+    fn default() -> Self {
+        ViewPlan {
+            look_alikes: 0,
+            positive_radius_m: POSITIVE_RADIUS_M,
+        }
+    }
+}
+
+/// The goal pose's views: (pose, positive?), as `plan` says.
 fn plan_views(
     world: &World,
     goal: Pose,
-    look_alikes: usize,
+    plan: ViewPlan,
     rng: &mut SimRng,
 ) -> Result<Vec<(Pose, bool)>> {
+    let look_alikes = plan.look_alikes;
     let mut views = vec![(
-        nearby_pose(world, goal, POSITIVE_RADIUS_M, POSITIVE_HEADING_DEG, rng),
+        nearby_pose(world, goal, plan.positive_radius_m, POSITIVE_HEADING_DEG, rng),
         true,
     )];
     let far = |q: &Pose| (q.position - goal.position).length() >= NEGATIVE_MIN_DISTANCE_M;
@@ -241,8 +262,8 @@ fn view_input(world: &World, cam: &Camera, pose: &Pose) -> Result<Tensor> {
         .to_tensor(cam.width(), &candle_core::Device::Cpu)
 }
 
-/// Renders and embeds `goals_per_house` goal poses with their views (and `look_alikes`
-/// look-alike negatives each) in every house of `houses`, with the map correlations of a head
+/// Renders and embeds `goals_per_house` goal poses with their views (as `plan` says) in every
+/// house of `houses`, with the map correlations of a head
 /// comparing maps of grid `map` (None: none). Views are embedded as `view` sees
 /// them; goals by `goal_encoder` from the goal pose's view as its modality sees it: the image
 /// itself (ImageNav) or its edgemap (ViewNav).
@@ -254,10 +275,17 @@ pub fn reach_pairs(
     embedding_size: usize,
     res: usize,
     goals_per_house: usize,
-    look_alikes: usize,
+    plan: ViewPlan,
     map: Option<MapGrid>,
     seed: u64,
 ) -> Result<ReachPairs> {
+    if !(plan.positive_radius_m > 0.0 && plan.positive_radius_m < NEGATIVE_MIN_DISTANCE_M) {
+        bail!(
+            "the positive radius must lie between 0 and the negatives' {NEGATIVE_MIN_DISTANCE_M} \
+             m, got {} m",
+            plan.positive_radius_m
+        )
+    }
     let modality = goal_encoder.modality();
     if !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
         bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
@@ -267,12 +295,12 @@ pub fn reach_pairs(
     for world in &houses.worlds {
         let mut rng = SimRng::new(seed ^ world.scene.seed().wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut goal_poses = Vec::new();
-        let mut plan = Vec::new();
+        let mut views = Vec::new();
         for g in 0..goals_per_house {
             let goal = random_pose(world, &mut rng)?;
             goal_poses.push(goal);
-            for (p, positive) in plan_views(world, goal, look_alikes, &mut rng)? {
-                plan.push((g, p, positive));
+            for (p, positive) in plan_views(world, goal, plan, &mut rng)? {
+                views.push((g, p, positive));
             }
         }
         let goal_inputs: Vec<Tensor> = goal_poses
@@ -288,7 +316,7 @@ pub fn reach_pairs(
                 goal_encoder.prepare(&to_node_goal(&data)?)
             })
             .collect::<Result<_>>()?;
-        out.push_house(world, &cam, view, goal_encoder, &goal_inputs, &plan)?;
+        out.push_house(world, &cam, view, goal_encoder, &goal_inputs, &views)?;
     }
     Ok(out)
 }
@@ -305,7 +333,11 @@ mod tests {
         let mut look_alikes = 0;
         for _ in 0..20 {
             let goal = random_pose(world, &mut rng).unwrap();
-            let views = plan_views(world, goal, 2, &mut rng).unwrap();
+            let plan = ViewPlan {
+                look_alikes: 2,
+                ..ViewPlan::default()
+            };
+            let views = plan_views(world, goal, plan, &mut rng).unwrap();
             assert!(views[0].1 && views.iter().skip(1).all(|v| !v.1));
             assert!(views.len() >= 2, "{views:?}");
             let dh =
@@ -388,6 +420,27 @@ mod tests {
     }
 
     #[test]
+    fn a_smaller_positive_radius_keeps_positives_closer() {
+        let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11])).unwrap();
+        let world = &houses.worlds[0];
+        let mut rng = SimRng::new(4);
+        let plan = ViewPlan {
+            look_alikes: 0,
+            positive_radius_m: 0.5,
+        };
+        let mut beyond_half = 0;
+        for _ in 0..30 {
+            let goal = random_pose(world, &mut rng).unwrap();
+            let views = plan_views(world, goal, plan, &mut rng).unwrap();
+            let d = (views[0].0.position - goal.position).length();
+            assert!(views[0].1 && d <= 0.5 + 1e-4, "positive {d} m from its goal");
+            let wide = plan_views(world, goal, ViewPlan::default(), &mut rng).unwrap();
+            beyond_half += ((wide[0].0.position - goal.position).length() > 0.5) as usize;
+        }
+        assert!(beyond_half > 0, "the default 0.9 m radius never went past 0.5 m");
+    }
+
+    #[test]
     fn no_look_alikes_unless_asked() {
         let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11])).unwrap();
         let world = &houses.worlds[0];
@@ -395,8 +448,12 @@ mod tests {
         for _ in 0..10 {
             let goal = random_pose(world, &mut a).unwrap();
             let _ = random_pose(world, &mut b).unwrap();
-            let plain = plan_views(world, goal, 0, &mut a).unwrap();
-            let more = plan_views(world, goal, 3, &mut b).unwrap();
+            let plain = plan_views(world, goal, ViewPlan::default(), &mut a).unwrap();
+            let three = ViewPlan {
+                look_alikes: 3,
+                ..ViewPlan::default()
+            };
+            let more = plan_views(world, goal, three, &mut b).unwrap();
             assert!(
                 plain.len() <= 4 && more.len() > plain.len(),
                 "{plain:?} {more:?}"

@@ -26,7 +26,7 @@ use crate::embed::ViewEncoder;
 use crate::path_reach_pairs::{path_reach_pairs, PathMining};
 use crate::pipeline::{log, train_houses};
 use crate::pretrain::bce_with_logits;
-use crate::reach_pairs::{reach_pairs, ReachPairs};
+use crate::reach_pairs::{reach_pairs, ReachPairs, ViewPlan};
 use crate::sim_views::Houses;
 
 /// File the shared (image-goal) head is written to inside the model folder.
@@ -56,6 +56,9 @@ pub struct ReachTraining {
     /// Image and edgemap heads: look-alike negatives per goal (views 1.2–2.5 m away facing
     /// about the goal's way; see `reach_pairs`).
     pub look_alikes: usize,
+    /// Image and edgemap heads: positives lie within this distance (m) of the goal pose
+    /// (`reach_pairs::ViewPlan`).
+    pub positive_radius_m: f32,
     /// The head also compares the goal's and the view's maps (image goals, or edgemap goals
     /// seen against the view's edgemap).
     pub maps: bool,
@@ -293,7 +296,10 @@ pub fn run_train_reach_head(
                 e,
                 res,
                 n,
-                settings.look_alikes,
+                ViewPlan {
+                    look_alikes: settings.look_alikes,
+                    positive_radius_m: settings.positive_radius_m,
+                },
                 grid,
                 seed,
             ),
@@ -403,6 +409,7 @@ mod tests {
             houses: 0,
             goals_per_house: 0,
             look_alikes: 0,
+            positive_radius_m: crate::reach_pairs::POSITIVE_RADIUS_M,
             maps: false,
             map_block: None,
             epochs: 30,
