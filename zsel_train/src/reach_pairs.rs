@@ -28,7 +28,7 @@ use zsel_node::nn::{map_correlation, MapGrid};
 pub const POSITIVE_RADIUS_M: f32 = 0.9;
 /// … and within this many degrees of its heading.
 pub const POSITIVE_HEADING_DEG: f32 = 30.0;
-/// Negatives lie at least this far (m) from the goal pose.
+/// Negatives lie at least this far (m) from the goal pose by default.
 pub const NEGATIVE_MIN_DISTANCE_M: f32 = 1.2;
 /// Near negatives lie within this distance (m).
 pub const NEAR_NEGATIVE_RADIUS_M: f32 = 3.0;
@@ -165,8 +165,12 @@ pub struct ViewPlan {
     pub look_alikes: usize,
     /// Positives lie within this distance (m) of the goal pose. A view 0.9 m beside the goal
     /// looks like one 1.1 m beside it, where a STOP fails: a smaller radius moves the head's
-    /// firing inwards (views between it and `NEGATIVE_MIN_DISTANCE_M` are not sampled).
+    /// firing inwards (views between it and `negative_min_distance_m` are not sampled).
     pub positive_radius_m: f32,
+    /// Negatives (and look-alikes) lie at least this far (m) from the goal pose. The head's
+    /// wrong STOPs on validation paths lie mostly 1–1.5 m from the goal, beside it: with the
+    /// default 1.2 m, the band just outside the 1 m success radius is never shown as negative.
+    pub negative_min_distance_m: f32,
 }
 
 impl Default for ViewPlan {
@@ -174,6 +178,7 @@ impl Default for ViewPlan {
         ViewPlan {
             look_alikes: 0,
             positive_radius_m: POSITIVE_RADIUS_M,
+            negative_min_distance_m: NEGATIVE_MIN_DISTANCE_M,
         }
     }
 }
@@ -190,7 +195,7 @@ fn plan_views(
         nearby_pose(world, goal, plan.positive_radius_m, POSITIVE_HEADING_DEG, rng),
         true,
     )];
-    let far = |q: &Pose| (q.position - goal.position).length() >= NEGATIVE_MIN_DISTANCE_M;
+    let far = |q: &Pose| (q.position - goal.position).length() >= plan.negative_min_distance_m;
     let mut found = 0;
     for _ in 0..4 * look_alikes {
         if found == look_alikes {
@@ -279,11 +284,15 @@ pub fn reach_pairs(
     map: Option<MapGrid>,
     seed: u64,
 ) -> Result<ReachPairs> {
-    if !(plan.positive_radius_m > 0.0 && plan.positive_radius_m < NEGATIVE_MIN_DISTANCE_M) {
+    if !(plan.positive_radius_m > 0.0
+        && plan.positive_radius_m < plan.negative_min_distance_m
+        && plan.negative_min_distance_m >= 1.0)
+    {
         bail!(
-            "the positive radius must lie between 0 and the negatives' {NEGATIVE_MIN_DISTANCE_M} \
-             m, got {} m",
-            plan.positive_radius_m
+            "positives must lie within a radius above 0 and below the negatives' least \
+             distance, itself 1 m (the success radius) or more; got {} m and {} m",
+            plan.positive_radius_m,
+            plan.negative_min_distance_m
         )
     }
     let modality = goal_encoder.modality();
@@ -420,13 +429,14 @@ mod tests {
     }
 
     #[test]
-    fn a_smaller_positive_radius_keeps_positives_closer() {
+    fn the_plan_sets_how_near_positives_and_negatives_lie() {
         let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11])).unwrap();
         let world = &houses.worlds[0];
         let mut rng = SimRng::new(4);
         let plan = ViewPlan {
-            look_alikes: 0,
+            look_alikes: 2,
             positive_radius_m: 0.5,
+            negative_min_distance_m: 1.0,
         };
         let mut beyond_half = 0;
         for _ in 0..30 {
@@ -434,6 +444,9 @@ mod tests {
             let views = plan_views(world, goal, plan, &mut rng).unwrap();
             let d = (views[0].0.position - goal.position).length();
             assert!(views[0].1 && d <= 0.5 + 1e-4, "positive {d} m from its goal");
+            for (p, _) in &views[1..] {
+                assert!((p.position - goal.position).length() >= 1.0, "{p:?}");
+            }
             let wide = plan_views(world, goal, ViewPlan::default(), &mut rng).unwrap();
             beyond_half += ((wide[0].0.position - goal.position).length() > 0.5) as usize;
         }

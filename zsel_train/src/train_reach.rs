@@ -59,6 +59,8 @@ pub struct ReachTraining {
     /// Image and edgemap heads: positives lie within this distance (m) of the goal pose
     /// (`reach_pairs::ViewPlan`).
     pub positive_radius_m: f32,
+    /// … and negatives at least this far (m).
+    pub negative_min_distance_m: f32,
     /// The head also compares the goal's and the view's maps (image goals, or edgemap goals
     /// seen against the view's edgemap).
     pub maps: bool,
@@ -299,6 +301,7 @@ pub fn run_train_reach_head(
                 ViewPlan {
                     look_alikes: settings.look_alikes,
                     positive_radius_m: settings.positive_radius_m,
+                    negative_min_distance_m: settings.negative_min_distance_m,
                 },
                 grid,
                 seed,
@@ -410,6 +413,7 @@ mod tests {
             goals_per_house: 0,
             look_alikes: 0,
             positive_radius_m: crate::reach_pairs::POSITIVE_RADIUS_M,
+            negative_min_distance_m: crate::reach_pairs::NEGATIVE_MIN_DISTANCE_M,
             maps: false,
             map_block: None,
             epochs: 30,
