@@ -24,6 +24,7 @@ use rayon::prelude::*;
 use zsel_node::agent::reach_in_a_row;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::FrameMut;
+use zsel_sim_bridge::scene::Pose;
 use zsel_sim_bridge::task::WorldCache;
 use zsel_train::cli::SceneArgs;
 
@@ -253,48 +254,59 @@ fn look_around(
     w: &WalkStep<'_>,
     p_reach: &[f32],
 ) -> Result<Vec<Option<f32>>> {
-    let rows: Vec<usize> = (0..w.live.len()).filter(|&i| w.live[i]).collect();
-    let Some(first) = rows.first() else {
-        return Ok(vec![None; w.live.len()]);
+    let mut at = Vec::new();
+    for i in (0..w.live.len()).filter(|&i| w.live[i]) {
+        let pose = w.envs[i].pose().context("pose")?;
+        for k in 0..SCAN_TURNS {
+            let mut turned = pose;
+            turned.heading += (k + 1) as f32 * 30f32.to_radians();
+            at.push((i, turned));
+        }
+    }
+    let p = head_at_poses(reach, w, &at)?;
+    let mut out = vec![None; w.live.len()];
+    for (turns, rows) in p.chunks(SCAN_TURNS).zip(at.chunks(SCAN_TURNS)) {
+        let i = rows[0].0;
+        out[i] = Some(turns.iter().copied().fold(p_reach[i], f32::max));
+    }
+    Ok(out)
+}
+
+/// The head's probability for row i's goal at each (i, pose) of `at`, rendered in row i's
+/// world with its camera.
+fn head_at_poses(
+    reach: &ReachStop<'_>,
+    w: &WalkStep<'_>,
+    at: &[(usize, Pose)],
+) -> Result<Vec<f32>> {
+    let Some(&(first, _)) = at.first() else {
+        return Ok(Vec::new());
     };
-    let cam = w.envs[*first].camera();
+    let cam = w.envs[first].camera();
     let len = cam.width() * cam.height() * 3;
-    let mut pixels = vec![0u8; rows.len() * SCAN_TURNS * len];
+    let mut pixels = vec![0u8; at.len() * len];
     pixels
         .par_chunks_mut(len)
-        .enumerate()
-        .try_for_each(|(k, rgb)| -> Result<()> {
-            let env = &w.envs[rows[k / SCAN_TURNS]];
-            let mut pose = env.pose().context("pose")?;
-            pose.heading += (k % SCAN_TURNS + 1) as f32 * 30f32.to_radians();
-            let world = env.world().context("world")?;
+        .zip(at)
+        .try_for_each(|(rgb, (i, pose))| -> Result<()> {
+            let world = w.envs[*i].world().context("world")?;
             world
                 .renderer
                 .render(
                     cam,
-                    &pose,
+                    pose,
                     FrameMut {
                         rgb,
                         depth: None,
                         semantic: None,
                     },
                 )
-                .map_err(|e| anyhow::anyhow!("look-around render: {e}"))
+                .map_err(|e| anyhow::anyhow!("render at a diagnosis pose: {e}"))
         })?;
     let dev = Device::Cpu;
-    let count = rows.len() * SCAN_TURNS;
-    let idx: Vec<u32> = rows
-        .iter()
-        .flat_map(|&i| std::iter::repeat_n(i as u32, SCAN_TURNS))
-        .collect();
-    let goals = w.goals.rows(&Tensor::from_vec(idx, count, &dev)?)?;
-    let p = reach.probabilities(&pixels, count, cam.width(), &goals, &dev)?;
-    let mut out = vec![None; w.live.len()];
-    for (k, &i) in rows.iter().enumerate() {
-        let turns = &p[k * SCAN_TURNS..(k + 1) * SCAN_TURNS];
-        out[i] = Some(turns.iter().copied().fold(p_reach[i], f32::max));
-    }
-    Ok(out)
+    let idx: Vec<u32> = at.iter().map(|(i, _)| *i as u32).collect();
+    let goals = w.goals.rows(&Tensor::from_vec(idx, at.len(), &dev)?)?;
+    reach.probabilities(&pixels, at.len(), cam.width(), &goals, &dev)
 }
 
 /// "STOP at the first step whose head probability reaches t, looking around every `every`
@@ -335,69 +347,23 @@ fn forward_chains(
     w: &WalkStep<'_>,
     p_reach: &[f32],
 ) -> Result<Vec<Option<[(f32, bool); CLIMB_MOVES]>>> {
-    let rows: Vec<usize> = (0..w.live.len())
-        .filter(|&i| w.live[i] && p_reach[i] >= CLIMB_FROM)
-        .collect();
-    let mut out = vec![None; w.live.len()];
-    let Some(first) = rows.first() else {
-        return Ok(out);
-    };
-    let cam = w.envs[*first].camera();
-    let len = cam.width() * cam.height() * 3;
-    let motion = zsel_sim_bridge::motion::MotionConfig::default();
-    let mut poses = Vec::with_capacity(rows.len() * CLIMB_MOVES);
-    let mut success = Vec::with_capacity(rows.len() * CLIMB_MOVES);
-    for &i in &rows {
-        let env = &w.envs[i];
-        let (target, world) = (env.target().context("target")?, env.world().context("world")?);
-        let mut pose = env.pose().context("pose")?;
-        let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
-        for _ in 0..CLIMB_MOVES {
-            pose = zsel_sim_bridge::motion::step(
-                &world.grid,
-                pose,
-                zsel_msgs::Action::MoveForward,
-                &motion,
-                &mut rng,
-            )
-            .pose;
-            poses.push(pose);
-            success.push(target.reached(world, pose.position));
+    let mut at = Vec::new();
+    let mut success = Vec::new();
+    for i in (0..w.live.len()).filter(|&i| w.live[i] && p_reach[i] >= CLIMB_FROM) {
+        let walk = forward_walk(&w.envs[i], CLIMB_MOVES).context("a pose goal's walk")?;
+        for (pose, reached) in walk {
+            at.push((i, pose));
+            success.push(reached);
         }
     }
-    let mut pixels = vec![0u8; poses.len() * len];
-    pixels
-        .par_chunks_mut(len)
-        .enumerate()
-        .try_for_each(|(k, rgb)| -> Result<()> {
-            let world = w.envs[rows[k / CLIMB_MOVES]].world().context("world")?;
-            world
-                .renderer
-                .render(
-                    cam,
-                    &poses[k],
-                    FrameMut {
-                        rgb,
-                        depth: None,
-                        semantic: None,
-                    },
-                )
-                .map_err(|e| anyhow::anyhow!("forward-chain render: {e}"))
-        })?;
-    let dev = Device::Cpu;
-    let count = poses.len();
-    let idx: Vec<u32> = rows
-        .iter()
-        .flat_map(|&i| std::iter::repeat_n(i as u32, CLIMB_MOVES))
-        .collect();
-    let goals = w.goals.rows(&Tensor::from_vec(idx, count, &dev)?)?;
-    let p = reach.probabilities(&pixels, count, cam.width(), &goals, &dev)?;
-    for (k, &i) in rows.iter().enumerate() {
+    let p = head_at_poses(reach, w, &at)?;
+    let mut out = vec![None; w.live.len()];
+    for (k, rows) in at.chunks(CLIMB_MOVES).enumerate() {
         let mut chain = [(0f32, false); CLIMB_MOVES];
         for (j, c) in chain.iter_mut().enumerate() {
             *c = (p[k * CLIMB_MOVES + j], success[k * CLIMB_MOVES + j]);
         }
-        out[i] = Some(chain);
+        out[rows[0].0] = Some(chain);
     }
     Ok(out)
 }
@@ -425,7 +391,9 @@ fn climb_table(
                 continue;
             };
             // The single-view probability starts the climb, whatever rule fired.
-            let chain = s.climb.expect("a chain is recorded wherever the head reaches CLIMB_FROM");
+            let chain = s
+                .climb
+                .expect("a chain is recorded wherever the head reaches CLIMB_FROM");
             let mut last = s.p_reach;
             let mut ok = chain[moves - 1].1;
             for &(p, reached) in &chain[..moves] {
@@ -446,14 +414,17 @@ fn climb_table(
 
 /// Whether a STOP after one and after two MOVE_FORWARDs from the row's pose would succeed.
 fn forward_success(env: &zsel_sim_bridge::env::Env) -> Result<[bool; 2]> {
-    let (Some(target), Some(world), Some(mut pose)) = (env.target(), env.world(), env.pose())
-    else {
-        return Ok([false; 2]);
-    };
+    Ok(forward_walk(env, 2).map_or([false; 2], |w| [w[0].1, w[1].1]))
+}
+
+/// The poses `moves` MOVE_FORWARDs from the row's pose pass (exact motion, collisions stop),
+/// each with whether a STOP there would succeed; None without a running episode.
+fn forward_walk(env: &zsel_sim_bridge::env::Env, moves: usize) -> Option<Vec<(Pose, bool)>> {
+    let (target, world, mut pose) = (env.target()?, env.world()?, env.pose()?);
     let motion = zsel_sim_bridge::motion::MotionConfig::default();
     let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
-    let mut out = [false; 2];
-    for o in &mut out {
+    let mut out = Vec::with_capacity(moves);
+    for _ in 0..moves {
         pose = zsel_sim_bridge::motion::step(
             &world.grid,
             pose,
@@ -462,9 +433,9 @@ fn forward_success(env: &zsel_sim_bridge::env::Env) -> Result<[bool; 2]> {
             &mut rng,
         )
         .pose;
-        *o = target.reached(world, pose.position);
+        out.push((pose, target.reached(world, pose.position)));
     }
-    Ok(out)
+    Some(out)
 }
 
 /// Where the head's wrong STOPs happen: for a few thresholds, the geodesic distance to the goal

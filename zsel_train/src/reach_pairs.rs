@@ -192,7 +192,13 @@ fn plan_views(
 ) -> Result<Vec<(Pose, bool)>> {
     let look_alikes = plan.look_alikes;
     let mut views = vec![(
-        nearby_pose(world, goal, plan.positive_radius_m, POSITIVE_HEADING_DEG, rng),
+        nearby_pose(
+            world,
+            goal,
+            plan.positive_radius_m,
+            POSITIVE_HEADING_DEG,
+            rng,
+        ),
         true,
     )];
     let far = |q: &Pose| (q.position - goal.position).length() >= plan.negative_min_distance_m;
@@ -443,14 +449,20 @@ mod tests {
             let goal = random_pose(world, &mut rng).unwrap();
             let views = plan_views(world, goal, plan, &mut rng).unwrap();
             let d = (views[0].0.position - goal.position).length();
-            assert!(views[0].1 && d <= 0.5 + 1e-4, "positive {d} m from its goal");
+            assert!(
+                views[0].1 && d <= 0.5 + 1e-4,
+                "positive {d} m from its goal"
+            );
             for (p, _) in &views[1..] {
                 assert!((p.position - goal.position).length() >= 1.0, "{p:?}");
             }
             let wide = plan_views(world, goal, ViewPlan::default(), &mut rng).unwrap();
             beyond_half += ((wide[0].0.position - goal.position).length() > 0.5) as usize;
         }
-        assert!(beyond_half > 0, "the default 0.9 m radius never went past 0.5 m");
+        assert!(
+            beyond_half > 0,
+            "the default 0.9 m radius never went past 0.5 m"
+        );
     }
 
     #[test]
