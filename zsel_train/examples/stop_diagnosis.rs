@@ -58,7 +58,7 @@ struct StepRecord {
     p_scan: Option<f32>,
     /// Where the head reaches `CLIMB_FROM`: the head's probability and whether a STOP would
     /// succeed after each of `CLIMB_MOVES` more MOVE_FORWARDs (exact motion, collisions stop).
-    climb: Option<[(f32, bool); CLIMB_MOVES]>,
+    climb: Option<ForwardChain>,
     /// Where the goal pose lies from here: metres ahead, metres to the left, and the goal
     /// view's heading minus this one's (degrees, −180..180); None without a pose goal.
     goal_from_here: Option<[f32; 3]>,
@@ -69,6 +69,8 @@ struct StepRecord {
 const CLIMB_FROM: f32 = 0.8;
 /// MOVE_FORWARDs recorded past a step the head reaches `CLIMB_FROM`.
 const CLIMB_MOVES: usize = 4;
+/// After each of those moves: the head's probability, and whether a STOP there succeeds.
+type ForwardChain = [(f32, bool); CLIMB_MOVES];
 
 /// New headings a look-around sees (30° apart, beyond the current one).
 const SCAN_TURNS: usize = 11;
@@ -145,7 +147,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 }
                 _ => vec![None; n],
             };
-            let climb: Vec<Option<[(f32, bool); CLIMB_MOVES]>> = match (reach, w.views) {
+            let climb: Vec<Option<ForwardChain>> = match (reach, w.views) {
                 (Some(r), Some(_)) => forward_chains(&r, w, &p_reach)?,
                 _ => vec![None; n],
             };
@@ -346,7 +348,7 @@ fn forward_chains(
     reach: &ReachStop<'_>,
     w: &WalkStep<'_>,
     p_reach: &[f32],
-) -> Result<Vec<Option<[(f32, bool); CLIMB_MOVES]>>> {
+) -> Result<Vec<Option<ForwardChain>>> {
     let mut at = Vec::new();
     let mut success = Vec::new();
     for i in (0..w.live.len()).filter(|&i| w.live[i] && p_reach[i] >= CLIMB_FROM) {
@@ -359,7 +361,7 @@ fn forward_chains(
     let p = head_at_poses(reach, w, &at)?;
     let mut out = vec![None; w.live.len()];
     for (k, rows) in at.chunks(CLIMB_MOVES).enumerate() {
-        let mut chain = [(0f32, false); CLIMB_MOVES];
+        let mut chain: ForwardChain = [(0.0, false); CLIMB_MOVES];
         for (j, c) in chain.iter_mut().enumerate() {
             *c = (p[k * CLIMB_MOVES + j], success[k * CLIMB_MOVES + j]);
         }
