@@ -82,7 +82,7 @@ impl ReachPairs {
 
     /// Appends one house's goals (prepared encoder inputs) and their planned views
     /// (goal index, pose, positive?), rendering the views and embedding everything.
-    pub(crate) fn push_house(
+    pub fn push_house(
         &mut self,
         world: &World,
         cam: &Camera,
@@ -184,7 +184,7 @@ impl Default for ViewPlan {
 }
 
 /// The goal pose's views: (pose, positive?), as `plan` says.
-fn plan_views(
+pub fn plan_views(
     world: &World,
     goal: Pose,
     plan: ViewPlan,
@@ -239,7 +239,7 @@ fn plan_views(
 }
 
 /// Renders `pose` in `world` as RGB (and depth when `depth` is asked for).
-pub(crate) fn render_view(
+pub fn render_view(
     world: &World,
     cam: &Camera,
     pose: &Pose,

@@ -113,8 +113,9 @@ fn rows(x: &[f32], idx: &[u32], e: usize) -> Vec<f32> {
         .collect()
 }
 
-/// Logits of `head` for views `idx` of `pairs`.
-fn logits(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Tensor> {
+/// Logits of `head` for views `idx` of `pairs` (a head of its shape fitted to another target
+/// gives that target).
+pub fn logits(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Tensor> {
     let e = pairs.embedding_size;
     let views = Tensor::from_vec(rows(&pairs.views, idx, e), (idx.len(), e), dev)?;
     let goal_rows: Vec<u32> = idx.iter().map(|&i| pairs.goal_of[i as usize]).collect();
