@@ -8,7 +8,10 @@
 //! the frozen features; it prints their held-out error against predicting the mean, and how
 //! often the side is right where the goal is ≥ 0.5 m to one side.
 //!
-//! `cargo run --release -p zsel_train --example offset_probe -- MODEL_DIR [HOUSES] [GOALS]`
+//! With OUT, the two regressors are saved there (tensors `ahead.*` and `left.*`) for
+//! `stop_diagnosis`'s last-mile rows (`ZSEL_OFFSET_HEADS=OUT`).
+//!
+//! `cargo run --release -p zsel_train --example offset_probe -- MODEL_DIR [HOUSES] [GOALS] [OUT]`
 
 use std::path::Path;
 
@@ -42,9 +45,10 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let dir = args
         .get(1)
-        .context("usage: offset_probe MODEL_DIR [HOUSES] [GOALS]")?;
+        .context("usage: offset_probe MODEL_DIR [HOUSES] [GOALS] [OUT]")?;
     let houses: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let goals: usize = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(40);
+    let out = args.get(4);
     let dev = Device::Cpu;
     let mut model = Model::load(Path::new(dir), Kernels::Zsel, &dev)?;
     model.freeze(Kernels::Zsel, &dev)?;
@@ -114,9 +118,20 @@ fn main() -> Result<()> {
         houses - held_from
     );
     let mut predicted = Vec::new();
+    let vm = VarMap::new();
     for (axis, name) in ["ahead", "left"].iter().enumerate() {
         let target: Vec<f32> = offsets.iter().map(|o| o[axis]).collect();
-        let head = fit(&pairs, &target, &train, e, grid, axis as u64, &dev)?;
+        let vb = zsel_node::nn::init::seeded_var_builder(&vm, axis as u64 + 11, &dev).pp(*name);
+        let head = ReachHead::new(e, grid, vb)?;
+        let own: Vec<candle_core::Var> = vm
+            .data()
+            .lock()
+            .expect("var map lock")
+            .iter()
+            .filter(|(k, _)| k.starts_with(&format!("{name}.")))
+            .map(|(_, v)| v.clone())
+            .collect();
+        fit(&head, own, &pairs, &target, &train, axis as u64, &dev)?;
         let p = predict(&head, &pairs, &held, &dev)?;
         let y: Vec<f32> = held.iter().map(|&i| target[i as usize]).collect();
         let mean = train.iter().map(|&i| target[i as usize]).sum::<f32>() / train.len() as f32;
@@ -142,6 +157,11 @@ fn main() -> Result<()> {
         .iter()
         .filter(|&&k| (predicted[1][k] > 0.0) == (offsets[held[k] as usize][1] > 0.0))
         .count();
+    if let Some(out) = out {
+        // Both regressors' variables were made in `vm`; each fit trained only its own.
+        vm.save(out)?;
+        println!("saved the regressors to {out}");
+    }
     println!(
         "side: right for {right_side} of {} held-out views with the goal ≥ 0.5 m to one side ({:.1} %)",
         sided.len(),
@@ -157,24 +177,19 @@ fn goal_offset(goal: Pose, view: Pose) -> [f32; 2] {
     [d.x * cos + d.y * sin, -d.x * sin + d.y * cos]
 }
 
-/// A fresh head of the reach head's shape, fitted by mean squared error to `target`.
+/// Fits `head` (a fresh head of the reach head's shape, whose variables are `vars`) by mean
+/// squared error to `target`.
 fn fit(
+    head: &ReachHead,
+    vars: Vec<candle_core::Var>,
     pairs: &ReachPairs,
     target: &[f32],
     train: &[u32],
-    e: usize,
-    grid: Option<zsel_node::nn::MapGrid>,
     seed: u64,
     dev: &Device,
-) -> Result<ReachHead> {
-    let vm = VarMap::new();
-    let head = ReachHead::new(
-        e,
-        grid,
-        zsel_node::nn::init::seeded_var_builder(&vm, seed + 11, dev),
-    )?;
+) -> Result<()> {
     let mut opt = AdamW::new(
-        vm.all_vars(),
+        vars,
         ParamsAdamW {
             lr: 1e-3,
             weight_decay: 1e-4,
@@ -189,7 +204,7 @@ fn fit(
         for b in order.chunks(256) {
             let y: Vec<f32> = b.iter().map(|&i| target[i as usize]).collect();
             let y = Tensor::from_vec(y, b.len(), dev)?;
-            let loss = candle_nn::loss::mse(&logits(&head, pairs, b, dev)?, &y)?;
+            let loss = candle_nn::loss::mse(&logits(head, pairs, b, dev)?, &y)?;
             opt.backward_step(&loss)?;
             total += loss.to_scalar::<f32>()? as f64 * b.len() as f64;
         }
@@ -198,7 +213,7 @@ fn fit(
             total / order.len() as f64
         );
     }
-    Ok(head)
+    Ok(())
 }
 
 /// The head's outputs for pairs `idx`, in chunks.

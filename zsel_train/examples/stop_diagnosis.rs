@@ -22,6 +22,7 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use rayon::prelude::*;
 use zsel_node::agent::reach_in_a_row;
+use zsel_node::nn::ReachFeatures;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::scene::Pose;
@@ -62,6 +63,51 @@ struct StepRecord {
     /// Where the goal pose lies from here: metres ahead, metres to the left, and the goal
     /// view's heading minus this one's (degrees, −180..180); None without a pose goal.
     goal_from_here: Option<[f32; 3]>,
+    /// With `ZSEL_OFFSET_HEADS`: where the offset regressors put the goal from here
+    /// [metres ahead, metres to the left].
+    offset: Option<[f32; 2]>,
+    /// Where the head reaches `CLIMB_FROM`: whether a STOP succeeds after turning 90° to the
+    /// left (row 0) or right (row 1) and then 1, 2 or 3 MOVE_FORWARDs.
+    sideways: Option<[[bool; 3]; 2]>,
+}
+
+/// The offset regressors of `offset_probe` (`ZSEL_OFFSET_HEADS`), ahead and left.
+struct OffsetHeads {
+    ahead: zsel_node::nn::ReachHead,
+    left: zsel_node::nn::ReachHead,
+}
+
+impl OffsetHeads {
+    /// Loads the file `ZSEL_OFFSET_HEADS` names, if it is set.
+    fn from_env(setup: &EvalSetup) -> Result<Option<Self>> {
+        let Some(path) = std::env::var_os("ZSEL_OFFSET_HEADS") else {
+            return Ok(None);
+        };
+        let e = setup.model.manifest.architecture.embedding_size;
+        let grid = setup
+            .model
+            .manifest
+            .reach_map_grid(zsel_msgs::GoalModality::Image);
+        // SAFETY: the file is only read, and not changed while it is mapped.
+        let vb = unsafe {
+            candle_nn::VarBuilder::from_mmaped_safetensors(
+                &[std::path::PathBuf::from(&path)],
+                candle_core::DType::F32,
+                &Device::Cpu,
+            )?
+        };
+        Ok(Some(OffsetHeads {
+            ahead: zsel_node::nn::ReachHead::new(e, grid, vb.pp("ahead"))?,
+            left: zsel_node::nn::ReachHead::new(e, grid, vb.pp("left"))?,
+        }))
+    }
+
+    /// [ahead, left] per row.
+    fn offsets(&self, views: &ReachFeatures, goals: &ReachFeatures) -> Result<Vec<[f32; 2]>> {
+        let a: Vec<f32> = self.ahead.logits(views, goals)?.to_vec1()?;
+        let l: Vec<f32> = self.left.logits(views, goals)?.to_vec1()?;
+        Ok(a.into_iter().zip(l).map(|(a, l)| [a, l]).collect())
+    }
 }
 
 /// The lowest head probability whose forward chain is recorded (the climb rules' thresholds
@@ -128,6 +174,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     let n = episodes.len();
     let mut trace: Vec<Vec<StepRecord>> = vec![Vec::new(); n];
     let reach = setup.reach_stop(cell.modality);
+    let offset_heads = OffsetHeads::from_env(setup)?;
     walk_masked(
         &agent,
         reach.map_or(WalkViews::None, WalkViews::Reach),
@@ -147,6 +194,10 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 }
                 _ => vec![None; n],
             };
+            let offsets: Vec<Option<[f32; 2]>> = match (&offset_heads, w.views) {
+                (Some(h), Some(v)) => h.offsets(v, w.goals)?.into_iter().map(Some).collect(),
+                _ => vec![None; n],
+            };
             let climb: Vec<Option<ForwardChain>> = match (reach, w.views) {
                 (Some(r), Some(_)) => forward_chains(&r, w, &p_reach)?,
                 _ => vec![None; n],
@@ -161,6 +212,9 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     .unwrap_or(f32::INFINITY);
                 let forward_success = forward_success(env)?;
                 let goal_from_here = goal_from_here(env);
+                let sideways = (p_reach[i] >= CLIMB_FROM)
+                    .then(|| sideways_success(env))
+                    .flatten();
                 let t = &trace[i];
                 let before: Vec<f32> = t[t.len().saturating_sub(2)..]
                     .iter()
@@ -177,6 +231,8 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     p_scan: p_scan[i],
                     climb: climb[i],
                     goal_from_here,
+                    offset: offsets[i],
+                    sideways,
                 });
             }
             Ok(())
@@ -232,6 +288,11 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 let rule = format!("{name} then {} forward", k + 1);
                 first_reach_table(&cell, &rule, &trace, *prob, |s| s.forward_success[k]);
             }
+        }
+    }
+    if offset_heads.is_some() {
+        for side in [0.5f32, 0.7, 0.9] {
+            last_mile_table(&cell, side, &trace);
         }
     }
     if reach.is_some() {
@@ -405,6 +466,67 @@ fn climb_table(
                 }
                 last = p;
             }
+            match ok {
+                true => success += 1,
+                false => early += 1,
+            }
+        }
+        (success, early)
+    });
+}
+
+/// Whether a STOP succeeds after three 30° turns to the left / right and then 1, 2 or 3
+/// MOVE_FORWARDs (exact motion); None without a running episode.
+fn sideways_success(env: &zsel_sim_bridge::env::Env) -> Option<[[bool; 3]; 2]> {
+    let (target, world, start) = (env.target()?, env.world()?, env.pose()?);
+    let motion = zsel_sim_bridge::motion::MotionConfig::default();
+    let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
+    let mut out = [[false; 3]; 2];
+    for (row, turn) in out
+        .iter_mut()
+        .zip([zsel_msgs::Action::TurnLeft, zsel_msgs::Action::TurnRight])
+    {
+        let mut pose = start;
+        for action in std::iter::repeat_n(turn, 3)
+            .chain(std::iter::repeat_n(zsel_msgs::Action::MoveForward, 3))
+            .enumerate()
+        {
+            pose =
+                zsel_sim_bridge::motion::step(&world.grid, pose, action.1, &motion, &mut rng).pose;
+            if action.0 >= 3 {
+                row[action.0 - 3] = target.reached(world, pose.position);
+            }
+        }
+    }
+    Some(out)
+}
+
+/// "Once the head reaches t: where the offset regressors put the goal ≥ `side` m to one side,
+/// turn 90° that way and walk round((|left| − 0.4) / 0.25) MOVE_FORWARDs (1 to 3), then STOP;
+/// elsewhere one step forward, then STOP" — a last-mile step from the head's firing pose.
+fn last_mile_table(cell: &EvalCell, side: f32, trace: &[Vec<StepRecord>]) {
+    let thresholds: Vec<f32> = THRESHOLDS
+        .iter()
+        .copied()
+        .filter(|&t| t >= CLIMB_FROM)
+        .collect();
+    let rule = format!("reach head then last mile (side {side} m)");
+    threshold_table(cell, &rule, &thresholds, trace.len(), |t| {
+        let (mut success, mut early) = (0, 0);
+        for tr in trace {
+            let Some(s) = tr.iter().find(|s| s.p_reach >= t) else {
+                continue;
+            };
+            let [_, left] = s
+                .offset
+                .expect("offsets are recorded with ZSEL_OFFSET_HEADS");
+            let ok = match s.sideways {
+                Some(rows) if left.abs() >= side => {
+                    let k = (((left.abs() - 0.4) / 0.25).round() as usize).clamp(1, 3);
+                    rows[(left < 0.0) as usize][k - 1]
+                }
+                _ => s.forward_success[0],
+            };
             match ok {
                 true => success += 1,
                 false => early += 1,
