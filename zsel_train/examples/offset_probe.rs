@@ -106,7 +106,9 @@ fn main() -> Result<()> {
             eprintln!("{} houses, {} pairs", h + 1, pairs.len());
         }
     }
-    let held_from = houses - houses / 5;
+    // Generation drops unhealthy houses: split what is there.
+    let built = worlds.worlds.len();
+    let held_from = built - built / 5;
     let (train, held): (Vec<u32>, Vec<u32>) =
         (0..pairs.len() as u32).partition(|&i| house_of[i as usize] < held_from);
     println!(
@@ -115,7 +117,7 @@ fn main() -> Result<()> {
         pairs.len(),
         train.len(),
         held.len(),
-        houses - held_from
+        built - held_from
     );
     let mut predicted = Vec::new();
     let vm = VarMap::new();
