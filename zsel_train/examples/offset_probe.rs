@@ -98,7 +98,7 @@ fn main() -> Result<()> {
             .par_iter()
             .map(|p| {
                 let img = render_view(world, &cam, p, false)?.0;
-                Ok(encoder.prepare(&to_node_goal(&GoalData::Image(img))?)?)
+                encoder.prepare(&to_node_goal(&GoalData::Image(img))?)
             })
             .collect::<Result<_>>()?;
         pairs.push_house(world, &cam, view, encoder, &goal_inputs, &views)?;
