@@ -21,16 +21,13 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
-use rayon::prelude::*;
 use zsel_msgs::GoalModality;
 use zsel_node::model_files::Model;
 use zsel_node::nn::{Kernels, ReachHead};
-use zsel_sim_bridge::goal::GoalData;
 use zsel_sim_bridge::scene::{Pose, SimRng};
 use zsel_train::embed::ViewEncoder;
-use zsel_train::eval::to_node_goal;
 use zsel_train::pipeline::train_houses;
-use zsel_train::reach_pairs::{plan_views, render_view, ReachPairs, ViewPlan};
+use zsel_train::reach_pairs::{plan_views, pose_goal_inputs, ReachPairs, ViewPlan};
 use zsel_train::sim_views::{camera, random_pose, Houses};
 use zsel_train::train_reach::logits;
 
@@ -94,13 +91,7 @@ fn main() -> Result<()> {
                 }
             }
         }
-        let goal_inputs: Vec<Tensor> = goal_poses
-            .par_iter()
-            .map(|p| {
-                let img = render_view(world, &cam, p, false)?.0;
-                encoder.prepare(&to_node_goal(&GoalData::Image(img))?)
-            })
-            .collect::<Result<_>>()?;
+        let goal_inputs = pose_goal_inputs(world, &cam, &goal_poses, encoder)?;
         pairs.push_house(world, &cam, view, encoder, &goal_inputs, &views)?;
         if h % 50 == 49 {
             eprintln!("{} houses, {} pairs", h + 1, pairs.len());

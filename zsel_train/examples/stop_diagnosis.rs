@@ -441,61 +441,44 @@ fn climb_table(
     trace: &[Vec<StepRecord>],
     prob: Probability,
 ) {
-    let thresholds: Vec<f32> = THRESHOLDS
+    let rule = format!("{name} then climb {moves}");
+    fired_table(cell, &rule, &climb_thresholds(), trace, prob, |s| {
+        // The single-view probability starts the climb, whatever rule fired.
+        let chain = s
+            .climb
+            .expect("a chain is recorded wherever the head reaches CLIMB_FROM");
+        let mut last = s.p_reach;
+        for &(p, reached) in &chain[..moves] {
+            if p < last {
+                return reached;
+            }
+            last = p;
+        }
+        chain[moves - 1].1
+    });
+}
+
+/// The thresholds of the rules that need a step's forward moves recorded (`CLIMB_FROM` up).
+fn climb_thresholds() -> Vec<f32> {
+    THRESHOLDS
         .iter()
         .copied()
         .filter(|&t| t >= CLIMB_FROM)
-        .collect();
-    let rule = format!("{name} then climb {moves}");
-    threshold_table(cell, &rule, &thresholds, trace.len(), |t| {
-        let (mut success, mut early) = (0, 0);
-        for tr in trace {
-            let Some(s) = tr.iter().find(|s| prob(s) >= t) else {
-                continue;
-            };
-            // The single-view probability starts the climb, whatever rule fired.
-            let chain = s
-                .climb
-                .expect("a chain is recorded wherever the head reaches CLIMB_FROM");
-            let mut last = s.p_reach;
-            let mut ok = chain[moves - 1].1;
-            for &(p, reached) in &chain[..moves] {
-                if p < last {
-                    ok = reached;
-                    break;
-                }
-                last = p;
-            }
-            match ok {
-                true => success += 1,
-                false => early += 1,
-            }
-        }
-        (success, early)
-    });
+        .collect()
 }
 
 /// Whether a STOP succeeds after three 30° turns to the left / right and then 1, 2 or 3
 /// MOVE_FORWARDs (exact motion); None without a running episode.
 fn sideways_success(env: &zsel_sim_bridge::env::Env) -> Option<[[bool; 3]; 2]> {
-    let (target, world, start) = (env.target()?, env.world()?, env.pose()?);
-    let motion = zsel_sim_bridge::motion::MotionConfig::default();
-    let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
+    use zsel_msgs::Action::{MoveForward, TurnLeft, TurnRight};
     let mut out = [[false; 3]; 2];
-    for (row, turn) in out
-        .iter_mut()
-        .zip([zsel_msgs::Action::TurnLeft, zsel_msgs::Action::TurnRight])
-    {
-        let mut pose = start;
-        for action in std::iter::repeat_n(turn, 3)
-            .chain(std::iter::repeat_n(zsel_msgs::Action::MoveForward, 3))
-            .enumerate()
-        {
-            pose =
-                zsel_sim_bridge::motion::step(&world.grid, pose, action.1, &motion, &mut rng).pose;
-            if action.0 >= 3 {
-                row[action.0 - 3] = target.reached(world, pose.position);
-            }
+    for (row, turn) in out.iter_mut().zip([TurnLeft, TurnRight]) {
+        let walk = walk_from(
+            env,
+            &[turn, turn, turn, MoveForward, MoveForward, MoveForward],
+        )?;
+        for (o, (_, reached)) in row.iter_mut().zip(&walk[3..]) {
+            *o = *reached;
         }
     }
     Some(out)
@@ -505,35 +488,26 @@ fn sideways_success(env: &zsel_sim_bridge::env::Env) -> Option<[[bool; 3]; 2]> {
 /// turn 90° that way and walk round((|left| − 0.4) / 0.25) MOVE_FORWARDs (1 to 3), then STOP;
 /// elsewhere one step forward, then STOP" — a last-mile step from the head's firing pose.
 fn last_mile_table(cell: &EvalCell, side: f32, trace: &[Vec<StepRecord>]) {
-    let thresholds: Vec<f32> = THRESHOLDS
-        .iter()
-        .copied()
-        .filter(|&t| t >= CLIMB_FROM)
-        .collect();
     let rule = format!("reach head then last mile (side {side} m)");
-    threshold_table(cell, &rule, &thresholds, trace.len(), |t| {
-        let (mut success, mut early) = (0, 0);
-        for tr in trace {
-            let Some(s) = tr.iter().find(|s| s.p_reach >= t) else {
-                continue;
-            };
+    fired_table(
+        cell,
+        &rule,
+        &climb_thresholds(),
+        trace,
+        |s| s.p_reach,
+        |s| {
             let [_, left] = s
                 .offset
                 .expect("offsets are recorded with ZSEL_OFFSET_HEADS");
-            let ok = match s.sideways {
+            match s.sideways {
                 Some(rows) if left.abs() >= side => {
                     let k = (((left.abs() - 0.4) / 0.25).round() as usize).clamp(1, 3);
                     rows[(left < 0.0) as usize][k - 1]
                 }
                 _ => s.forward_success[0],
-            };
-            match ok {
-                true => success += 1,
-                false => early += 1,
             }
-        }
-        (success, early)
-    });
+        },
+    );
 }
 
 /// Whether a STOP after one and after two MOVE_FORWARDs from the row's pose would succeed.
@@ -541,22 +515,24 @@ fn forward_success(env: &zsel_sim_bridge::env::Env) -> Result<[bool; 2]> {
     Ok(forward_walk(env, 2).map_or([false; 2], |w| [w[0].1, w[1].1]))
 }
 
-/// The poses `moves` MOVE_FORWARDs from the row's pose pass (exact motion, collisions stop),
-/// each with whether a STOP there would succeed; None without a running episode.
+/// The poses `moves` MOVE_FORWARDs from the row's pose pass, each with whether a STOP there
+/// would succeed; None without a running episode.
 fn forward_walk(env: &zsel_sim_bridge::env::Env, moves: usize) -> Option<Vec<(Pose, bool)>> {
+    walk_from(env, &vec![zsel_msgs::Action::MoveForward; moves])
+}
+
+/// The poses `actions` take the row through from its pose (exact motion, collisions stop),
+/// each with whether a STOP there would succeed; None without a running episode.
+fn walk_from(
+    env: &zsel_sim_bridge::env::Env,
+    actions: &[zsel_msgs::Action],
+) -> Option<Vec<(Pose, bool)>> {
     let (target, world, mut pose) = (env.target()?, env.world()?, env.pose()?);
     let motion = zsel_sim_bridge::motion::MotionConfig::default();
     let mut rng = zsel_sim_bridge::scene::SimRng::new(0);
-    let mut out = Vec::with_capacity(moves);
-    for _ in 0..moves {
-        pose = zsel_sim_bridge::motion::step(
-            &world.grid,
-            pose,
-            zsel_msgs::Action::MoveForward,
-            &motion,
-            &mut rng,
-        )
-        .pose;
+    let mut out = Vec::with_capacity(actions.len());
+    for &action in actions {
+        pose = zsel_sim_bridge::motion::step(&world.grid, pose, action, &motion, &mut rng).pose;
         out.push((pose, target.reached(world, pose.position)));
     }
     Some(out)
@@ -652,7 +628,19 @@ fn first_reach_table(
     prob: Probability,
     succeeds: impl Fn(&StepRecord) -> bool,
 ) {
-    threshold_table(cell, rule, &THRESHOLDS, trace.len(), |t| {
+    fired_table(cell, rule, &THRESHOLDS, trace, prob, succeeds);
+}
+
+/// The same over `thresholds`.
+fn fired_table(
+    cell: &EvalCell,
+    rule: &str,
+    thresholds: &[f32],
+    trace: &[Vec<StepRecord>],
+    prob: Probability,
+    succeeds: impl Fn(&StepRecord) -> bool,
+) {
+    threshold_table(cell, rule, thresholds, trace.len(), |t| {
         let (mut success, mut early) = (0, 0);
         for tr in trace {
             match tr.iter().find(|s| prob(s) >= t) {

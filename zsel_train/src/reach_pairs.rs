@@ -239,7 +239,7 @@ pub fn plan_views(
 }
 
 /// Renders `pose` in `world` as RGB (and depth when `depth` is asked for).
-pub fn render_view(
+pub(crate) fn render_view(
     world: &World,
     cam: &Camera,
     pose: &Pose,
@@ -318,22 +318,33 @@ pub fn reach_pairs(
                 views.push((g, p, positive));
             }
         }
-        let goal_inputs: Vec<Tensor> = goal_poses
-            .par_iter()
-            .map(|p| {
-                let data = match modality {
-                    GoalModality::Edgemap => {
-                        let (img, depth) = render_view(world, &cam, p, true)?;
-                        GoalData::Edgemap(edgemap(&img, Some(&depth), &EdgeParams::default()))
-                    }
-                    _ => GoalData::Image(render_view(world, &cam, p, false)?.0),
-                };
-                goal_encoder.prepare(&to_node_goal(&data)?)
-            })
-            .collect::<Result<_>>()?;
+        let goal_inputs = pose_goal_inputs(world, &cam, &goal_poses, goal_encoder)?;
         out.push_house(world, &cam, view, goal_encoder, &goal_inputs, &views)?;
     }
     Ok(out)
+}
+
+/// The goal inputs `goal_encoder` takes for goal views at `poses`: the rendered image (image
+/// goals) or its edgemap (edgemap goals), prepared.
+pub fn pose_goal_inputs(
+    world: &World,
+    cam: &Camera,
+    poses: &[Pose],
+    goal_encoder: &dyn GoalEncoder,
+) -> Result<Vec<Tensor>> {
+    poses
+        .par_iter()
+        .map(|p| {
+            let data = match goal_encoder.modality() {
+                GoalModality::Edgemap => {
+                    let (img, depth) = render_view(world, cam, p, true)?;
+                    GoalData::Edgemap(edgemap(&img, Some(&depth), &EdgeParams::default()))
+                }
+                _ => GoalData::Image(render_view(world, cam, p, false)?.0),
+            };
+            goal_encoder.prepare(&to_node_goal(&data)?)
+        })
+        .collect()
 }
 
 #[cfg(test)]
