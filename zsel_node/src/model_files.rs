@@ -6,8 +6,8 @@
 use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig, ReachView};
 use crate::nn::init::SplitMix64;
 use crate::nn::{
-    frozen_var_builder, seeded_var_builder, Kernels, MapGrid, Policy, PolicyConfig, ReachHead,
-    ResNet9Config, VisualEncoder, DEFAULT_MAP_BLOCK,
+    frozen_var_builder, seeded_var_builder, GoalOffsetHead, Kernels, MapGrid, Policy, PolicyConfig,
+    ReachHead, ResNet9Config, VisualEncoder, DEFAULT_MAP_BLOCK,
 };
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
@@ -166,6 +166,11 @@ pub struct Manifest {
     /// the second's 8×8 cells at 64² tell distances apart that the third's 4×4 blur.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub reach_map_block_by_modality: BTreeMap<String, usize>,
+    /// Modality name → file of its goal-offset head (`nn::goal_offset`: where the goal lies
+    /// from the view, in metres), which `decoding.last_mile_side_by_modality` walks by. It
+    /// reads the features that modality's reach head compares, so it is shaped like it.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub goal_offset_head_by_modality: BTreeMap<String, String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -205,6 +210,7 @@ impl Manifest {
             reach_view_by_modality: BTreeMap::new(),
             reach_head_sees_maps: BTreeSet::new(),
             reach_map_block_by_modality: BTreeMap::new(),
+            goal_offset_head_by_modality: BTreeMap::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -314,6 +320,26 @@ impl Manifest {
                 )
             }
         }
+        for m in self.goal_offset_head_by_modality.keys() {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("goal_offset_head_by_modality key {m:?}"))?;
+            if self.reach_head_file(modality).is_none() {
+                bail!(
+                    "goal_offset_head_by_modality.{m} is set but no reach head serves {m} goals \
+                     (the offset head reads the reach head's features)"
+                )
+            }
+        }
+        for m in self.decoding.last_mile_side_by_modality.keys() {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("decoding.last_mile_side_by_modality key {m:?}"))?;
+            if self.goal_offset_head_file(modality).is_none() {
+                bail!(
+                    "decoding.last_mile_side_by_modality.{m} is set but the manifest names no \
+                     goal-offset head for {m} goals (goal_offset_head_by_modality.{m})"
+                )
+            }
+        }
         let image_view = GoalModality::ALL.into_iter().any(|m| {
             self.reach_head_file(m).is_some() && self.reach_view_for(m) == ReachView::Image
         });
@@ -358,6 +384,19 @@ impl Manifest {
         for_modality(&self.reach_head_by_modality, modality)
             .map(String::as_str)
             .or(self.reach_head.as_deref())
+    }
+
+    /// The goal-offset head file of `modality`'s goals, if it has one.
+    pub fn goal_offset_head_file(&self, modality: GoalModality) -> Option<&str> {
+        for_modality(&self.goal_offset_head_by_modality, modality).map(String::as_str)
+    }
+
+    /// The modalities with a goal-offset head.
+    pub fn goal_offset_head_modalities(&self) -> Vec<GoalModality> {
+        self.goal_offset_head_by_modality
+            .keys()
+            .filter_map(|k| GoalModality::parse(k).ok())
+            .collect()
     }
 
     /// How the reach head of `modality`'s goals sees the view.
@@ -420,6 +459,8 @@ pub struct Model {
     pub reach_head: Option<Part<ReachHead>>,
     /// The reach heads of `reach_head_by_modality`.
     pub reach_heads_by_modality: HashMap<GoalModality, Part<ReachHead>>,
+    /// The goal-offset heads of `goal_offset_head_by_modality`.
+    pub goal_offset_heads: HashMap<GoalModality, Part<GoalOffsetHead>>,
 }
 
 /// A seed for one part, so parts with equal tensor names still get different values.
@@ -475,6 +516,27 @@ pub fn build_reach_head(
     Ok(Part { net, vars })
 }
 
+/// A freshly initialised goal-offset head for `modality`'s goals, shaped like its reach head.
+pub fn build_goal_offset_head(
+    m: &Manifest,
+    modality: GoalModality,
+    seed: u64,
+    dev: &Device,
+) -> Result<Part<GoalOffsetHead>> {
+    let vars = VarMap::new();
+    let vb = seeded_var_builder(&vars, part_seed(seed, "goal_offset_head"), dev);
+    let net = goal_offset_net(m, modality, vb)?;
+    Ok(Part { net, vars })
+}
+
+fn goal_offset_net(m: &Manifest, modality: GoalModality, vb: VarBuilder) -> Result<GoalOffsetHead> {
+    Ok(GoalOffsetHead::new(
+        m.architecture.embedding_size,
+        m.reach_map_grid(modality),
+        vb,
+    )?)
+}
+
 fn build_goal(
     m: &Manifest,
     modality: GoalModality,
@@ -516,6 +578,11 @@ impl Model {
             let salt = part_seed(seed, m.name());
             reach_heads_by_modality.insert(m, build_reach_head(&manifest, m, salt, device)?);
         }
+        let mut goal_offset_heads = HashMap::new();
+        for m in manifest.goal_offset_head_modalities() {
+            let salt = part_seed(seed, m.name());
+            goal_offset_heads.insert(m, build_goal_offset_head(&manifest, m, salt, device)?);
+        }
         Ok(Model {
             manifest,
             observation,
@@ -523,6 +590,7 @@ impl Model {
             goal_encoders,
             reach_head,
             reach_heads_by_modality,
+            goal_offset_heads,
         })
     }
 
@@ -561,6 +629,15 @@ impl Model {
                 .expect("listed in reach_head_by_modality");
             reach_heads_by_modality.insert(m, load_head(m, file)?);
         }
+        let mut goal_offset_heads = HashMap::new();
+        for m in manifest.goal_offset_head_modalities() {
+            let file = manifest
+                .goal_offset_head_file(m)
+                .expect("listed in goal_offset_head_by_modality");
+            let part = build_goal_offset_head(&manifest, m, 0, device)?;
+            load_vars(&part.vars, &dir.join(file), device)?;
+            goal_offset_heads.insert(m, part);
+        }
         Ok(Model {
             manifest,
             observation,
@@ -568,6 +645,7 @@ impl Model {
             goal_encoders,
             reach_head,
             reach_heads_by_modality,
+            goal_offset_heads,
         })
     }
 
@@ -621,6 +699,9 @@ impl Model {
                 frozen_var_builder(&part.vars, device)?,
             )?;
         }
+        for (modality, part) in self.goal_offset_heads.iter_mut() {
+            part.net = goal_offset_net(m, *modality, frozen_var_builder(&part.vars, device)?)?;
+        }
         Ok(())
     }
 
@@ -671,6 +752,14 @@ impl Model {
             save_vars(&part.vars, &dir.join(&file), storage)?;
             manifest
                 .reach_head_by_modality
+                .insert(m.name().to_string(), file);
+        }
+        manifest.goal_offset_head_by_modality.clear();
+        for (m, part) in &self.goal_offset_heads {
+            let file = format!("goal_offset_{}.safetensors", m.name());
+            save_vars(&part.vars, &dir.join(&file), storage)?;
+            manifest
+                .goal_offset_head_by_modality
                 .insert(m.name().to_string(), file);
         }
         manifest.write(dir)
@@ -876,6 +965,55 @@ mod tests {
             Model::load(&dir, Kernels::Stock, &dev).err().unwrap()
         );
         assert!(err.contains("l1.weight"), "{err}");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn a_goal_offset_head_round_trips_beside_its_reach_head_and_needs_one() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("goal_offset");
+        let mut manifest = small_manifest();
+        manifest.reach_head = Some("reach_head.safetensors".into());
+        manifest.reach_head_sees_maps.insert("image".into());
+        manifest.goal_encoders.retain(|m, _| m == "image");
+        manifest
+            .goal_offset_head_by_modality
+            .insert("image".into(), "offsets.safetensors".into());
+        let d = &mut manifest.decoding;
+        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        d.last_mile_side_by_modality.insert("image".into(), 0.5);
+        let model = Model::init(manifest.clone(), 4, Kernels::Stock, &dev)?;
+        model.save(&dir)?;
+        // Saved under its canonical name, in the model's storage.
+        assert!(dir.join("goal_offset_image.safetensors").is_file());
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        let grid = manifest.reach_map_grid(GoalModality::Image).unwrap();
+        let side = manifest.architecture.resolution >> (grid.block + 1);
+        let features = |seed: f64| -> Result<crate::nn::ReachFeatures> {
+            Ok(crate::nn::ReachFeatures {
+                embedding: (Tensor::rand(0f32, 1., (2, 128), &dev)? + seed)?,
+                map: Some(Tensor::rand(0f32, 1., (2, 128, side, side), &dev)?),
+            })
+        };
+        let (v, g) = (features(0.0)?, features(1.0)?);
+        let offsets = |m: &Model| {
+            m.goal_offset_heads[&GoalModality::Image]
+                .net
+                .offsets(&v, &g)
+        };
+        assert_eq!(offsets(&loaded)?, offsets(&model)?);
+        // Without its reach head, or the last mile without the offset head: named errors.
+        let mut headless = manifest.clone();
+        headless.reach_head = None;
+        headless.reach_head_sees_maps.clear();
+        headless.decoding = Decoding::default();
+        let e = format!("{:#}", headless.check().unwrap_err());
+        assert!(e.contains("goal_offset_head_by_modality.image"), "{e}");
+        let mut no_offsets = manifest;
+        no_offsets.goal_offset_head_by_modality.clear();
+        let e = format!("{:#}", no_offsets.check().unwrap_err());
+        assert!(e.contains("last_mile_side_by_modality.image"), "{e}");
         std::fs::remove_dir_all(&dir)?;
         Ok(())
     }

@@ -22,7 +22,6 @@ use anyhow::{Context, Result};
 use candle_core::{Device, Tensor};
 use rayon::prelude::*;
 use zsel_node::agent::reach_in_a_row;
-use zsel_node::nn::ReachFeatures;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::FrameMut;
 use zsel_sim_bridge::scene::Pose;
@@ -63,52 +62,14 @@ struct StepRecord {
     /// Where the goal pose lies from here: metres ahead, metres to the left, and the goal
     /// view's heading minus this one's (degrees, −180..180); None without a pose goal.
     goal_from_here: Option<[f32; 3]>,
-    /// With `ZSEL_OFFSET_HEADS`: where the offset regressors put the goal from here
-    /// [metres ahead, metres to the left].
-    offset: Option<[f32; 2]>,
-    /// Where the head reaches `CLIMB_FROM`: whether a STOP succeeds after turning 90° to the
-    /// left (row 0) or right (row 1) and then 1, 2 or 3 MOVE_FORWARDs.
-    sideways: Option<[[bool; 3]; 2]>,
+    /// With a goal-offset head, where the head reaches `CLIMB_FROM`: whether a STOP succeeds
+    /// after the last mile (`last_mile_moves`, one step forward where it does not turn) from
+    /// each of `LAST_MILE_SIDES`.
+    last_mile: Option<[bool; LAST_MILE_SIDES.len()]>,
 }
 
-/// The offset regressors of `offset_probe` (`ZSEL_OFFSET_HEADS`), ahead and left.
-struct OffsetHeads {
-    ahead: zsel_node::nn::ReachHead,
-    left: zsel_node::nn::ReachHead,
-}
-
-impl OffsetHeads {
-    /// Loads the file `ZSEL_OFFSET_HEADS` names, if it is set.
-    fn from_env(setup: &EvalSetup) -> Result<Option<Self>> {
-        let Some(path) = std::env::var_os("ZSEL_OFFSET_HEADS") else {
-            return Ok(None);
-        };
-        let e = setup.model.manifest.architecture.embedding_size;
-        let grid = setup
-            .model
-            .manifest
-            .reach_map_grid(zsel_msgs::GoalModality::Image);
-        // SAFETY: the file is only read, and not changed while it is mapped.
-        let vb = unsafe {
-            candle_nn::VarBuilder::from_mmaped_safetensors(
-                &[std::path::PathBuf::from(&path)],
-                candle_core::DType::F32,
-                &Device::Cpu,
-            )?
-        };
-        Ok(Some(OffsetHeads {
-            ahead: zsel_node::nn::ReachHead::new(e, grid, vb.pp("ahead"))?,
-            left: zsel_node::nn::ReachHead::new(e, grid, vb.pp("left"))?,
-        }))
-    }
-
-    /// [ahead, left] per row.
-    fn offsets(&self, views: &ReachFeatures, goals: &ReachFeatures) -> Result<Vec<[f32; 2]>> {
-        let a: Vec<f32> = self.ahead.logits(views, goals)?.to_vec1()?;
-        let l: Vec<f32> = self.left.logits(views, goals)?.to_vec1()?;
-        Ok(a.into_iter().zip(l).map(|(a, l)| [a, l]).collect())
-    }
-}
+/// Side distances (m) the last-mile rows try.
+const LAST_MILE_SIDES: [f32; 3] = [0.5, 0.7, 0.9];
 
 /// The lowest head probability whose forward chain is recorded (the climb rules' thresholds
 /// start here).
@@ -174,7 +135,11 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
     let n = episodes.len();
     let mut trace: Vec<Vec<StepRecord>> = vec![Vec::new(); n];
     let reach = setup.reach_stop(cell.modality);
-    let offset_heads = OffsetHeads::from_env(setup)?;
+    let offset_head = setup
+        .model
+        .goal_offset_heads
+        .get(&cell.modality)
+        .map(|p| &p.net);
     walk_masked(
         &agent,
         reach.map_or(WalkViews::None, WalkViews::Reach),
@@ -194,7 +159,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                 }
                 _ => vec![None; n],
             };
-            let offsets: Vec<Option<[f32; 2]>> = match (&offset_heads, w.views) {
+            let offsets: Vec<Option<[f32; 2]>> = match (offset_head, w.views) {
                 (Some(h), Some(v)) => h.offsets(v, w.goals)?.into_iter().map(Some).collect(),
                 _ => vec![None; n],
             };
@@ -212,9 +177,10 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     .unwrap_or(f32::INFINITY);
                 let forward_success = forward_success(env)?;
                 let goal_from_here = goal_from_here(env);
-                let sideways = (p_reach[i] >= CLIMB_FROM)
-                    .then(|| sideways_success(env))
-                    .flatten();
+                let last_mile = match offsets[i] {
+                    Some(o) if p_reach[i] >= CLIMB_FROM => last_mile_success(env, o),
+                    _ => None,
+                };
                 let t = &trace[i];
                 let before: Vec<f32> = t[t.len().saturating_sub(2)..]
                     .iter()
@@ -231,8 +197,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
                     p_scan: p_scan[i],
                     climb: climb[i],
                     goal_from_here,
-                    offset: offsets[i],
-                    sideways,
+                    last_mile,
                 });
             }
             Ok(())
@@ -290,9 +255,9 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, scan_every: usize)
             }
         }
     }
-    if offset_heads.is_some() {
-        for side in [0.5f32, 0.7, 0.9] {
-            last_mile_table(&cell, side, &trace);
+    if offset_head.is_some() {
+        for k in 0..LAST_MILE_SIDES.len() {
+            last_mile_table(&cell, k, &trace);
         }
     }
     if reach.is_some() {
@@ -467,28 +432,27 @@ fn climb_thresholds() -> Vec<f32> {
         .collect()
 }
 
-/// Whether a STOP succeeds after three 30° turns to the left / right and then 1, 2 or 3
-/// MOVE_FORWARDs (exact motion); None without a running episode.
-fn sideways_success(env: &zsel_sim_bridge::env::Env) -> Option<[[bool; 3]; 2]> {
-    use zsel_msgs::Action::{MoveForward, TurnLeft, TurnRight};
-    let mut out = [[false; 3]; 2];
-    for (row, turn) in out.iter_mut().zip([TurnLeft, TurnRight]) {
-        let walk = walk_from(
-            env,
-            &[turn, turn, turn, MoveForward, MoveForward, MoveForward],
-        )?;
-        for (o, (_, reached)) in row.iter_mut().zip(&walk[3..]) {
-            *o = *reached;
-        }
+/// Whether a STOP succeeds after the last mile from each of `LAST_MILE_SIDES`, with the goal
+/// where `offset` puts it (exact motion); None without a running episode.
+fn last_mile_success(
+    env: &zsel_sim_bridge::env::Env,
+    offset: [f32; 2],
+) -> Option<[bool; LAST_MILE_SIDES.len()]> {
+    let mut out = [false; LAST_MILE_SIDES.len()];
+    for (o, side) in out.iter_mut().zip(LAST_MILE_SIDES) {
+        let moves = zsel_node::agent::last_mile_moves(Some(offset), Some(side), 1);
+        *o = walk_from(env, &moves)?
+            .last()
+            .is_some_and(|(_, reached)| *reached);
     }
     Some(out)
 }
 
-/// "Once the head reaches t: where the offset regressors put the goal ≥ `side` m to one side,
-/// turn 90° that way and walk round((|left| − 0.4) / 0.25) MOVE_FORWARDs (1 to 3), then STOP;
-/// elsewhere one step forward, then STOP" — a last-mile step from the head's firing pose.
-fn last_mile_table(cell: &EvalCell, side: f32, trace: &[Vec<StepRecord>]) {
-    let rule = format!("reach head then last mile (side {side} m)");
+/// "Once the head reaches t: the decoding's last mile (`last_mile_moves` from side distance
+/// `LAST_MILE_SIDES[k]`: a quarter turn and 1–3 steps where the goal-offset head puts the goal
+/// that far to one side, else one step forward), then STOP".
+fn last_mile_table(cell: &EvalCell, k: usize, trace: &[Vec<StepRecord>]) {
+    let rule = format!("reach head then last mile (side {} m)", LAST_MILE_SIDES[k]);
     fired_table(
         cell,
         &rule,
@@ -496,16 +460,8 @@ fn last_mile_table(cell: &EvalCell, side: f32, trace: &[Vec<StepRecord>]) {
         trace,
         |s| s.p_reach,
         |s| {
-            let [_, left] = s
-                .offset
-                .expect("offsets are recorded with ZSEL_OFFSET_HEADS");
-            match s.sideways {
-                Some(rows) if left.abs() >= side => {
-                    let k = (((left.abs() - 0.4) / 0.25).round() as usize).clamp(1, 3);
-                    rows[(left < 0.0) as usize][k - 1]
-                }
-                _ => s.forward_success[0],
-            }
+            s.last_mile
+                .expect("recorded where the head reaches CLIMB_FROM")[k]
         },
     );
 }

@@ -199,6 +199,33 @@ pub enum Command {
         #[arg(long, default_value_t = 4)]
         path_stride: usize,
     },
+    /// Fit the model's goal-offset head (where the goal pose lies from the view, in metres
+    /// ahead and to the left, on the features the image reach head compares) on rendered
+    /// last-mile views from training houses; writes it into the model folder.
+    TrainGoalOffset {
+        /// The model folder (its f_G^I and image reach head's map grid; the head is written
+        /// into it).
+        #[arg(long, default_value = "models/zsel-default")]
+        model: PathBuf,
+        /// Training houses: the first N of the train split (the last fifth are held out).
+        #[arg(long, default_value_t = 1000)]
+        houses: usize,
+        /// Goal poses per house (each with a positive, three look-alikes and a near negative
+        /// view; those within 2 m and 75° of the goal are kept).
+        #[arg(long, default_value_t = 40)]
+        goals_per_house: usize,
+        /// Passes over the pairs.
+        #[arg(long, default_value_t = 12)]
+        epochs: usize,
+        /// AdamW learning rate.
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Also switch image goals' last mile on: a reach head STOP first walks to the side
+        /// the head puts the goal when that is at least this far (m); written into the
+        /// manifest's `decoding.last_mile_side_by_modality`.
+        #[arg(long)]
+        last_mile_side: Option<f32>,
+    },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {
         /// The run folder.

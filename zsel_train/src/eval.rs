@@ -16,7 +16,7 @@ use zsel_msgs::{Action, GoalModality};
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal, GoalEncoder};
 use zsel_node::model_files::DEFAULT_REACH_THRESHOLD;
-use zsel_node::nn::{Policy, ReachFeatures, ReachHead, VisualEncoder};
+use zsel_node::nn::{GoalOffsetHead, Policy, ReachFeatures, ReachHead, VisualEncoder};
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalData, GoalSampling, GoalSplit};
 use zsel_sim_bridge::metrics::EpisodeMetrics;
@@ -29,7 +29,9 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{approach_stop, reach_in_a_row, select_action, ActionSelection};
+use zsel_node::agent::{
+    approach_stop, last_mile_moves, reach_in_a_row, select_action, ActionSelection,
+};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -165,6 +167,18 @@ pub struct EvalAgent<'a> {
     pub reach_forward: u32,
     /// The temperature sampled actions are drawn at (`Decoding::move_temperature_by_modality`).
     pub move_temperature: f32,
+    /// With a reach head: the goal-offset head and side distance a STOP's last mile walks by
+    /// (`Decoding::last_mile_side_by_modality`; None: the `reach_forward` steps alone).
+    pub last_mile: Option<LastMile<'a>>,
+}
+
+/// A last mile before a reach head's STOP (`zsel_node::agent::last_mile_moves`).
+#[derive(Clone, Copy)]
+pub struct LastMile<'a> {
+    /// Where the goal lies from the view; it reads the reach head's features.
+    pub head: &'a GoalOffsetHead,
+    /// From how far to one side (m) the STOP first walks there.
+    pub side: f32,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -350,7 +364,7 @@ pub fn run_episodes(
         let mut masks = vec![0f32; n];
         let mut done = vec![false; n];
         let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
-        let mut approach: Vec<Option<u32>> = vec![None; n];
+        let mut approach: Vec<Option<Vec<Action>>> = vec![None; n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -402,12 +416,26 @@ pub fn run_episodes(
                             let u = rng.random::<f32>();
                             let chosen = Action::ALL
                                 [select_action(&p, selection, threshold, a.move_temperature, u)];
-                            match reach {
-                                Some(_) => approach_stop(chosen, &mut approach[i], a.reach_forward),
-                                None => chosen,
-                            }
+                            let (Some(r), Some(g)) = (a.reach, reach_goals.as_ref()) else {
+                                return Ok(chosen);
+                            };
+                            // The offset head runs once an episode, when the head first
+                            // decides STOP.
+                            let offset = match (chosen, &approach[i], a.last_mile) {
+                                (Action::Stop, None, Some(m)) => {
+                                    let frame = &obs[i * len..(i + 1) * len];
+                                    let view = r.view_features(frame, 1, res, &dev)?;
+                                    let goal = g.rows(&Tensor::new(&[i as u32], &dev)?)?;
+                                    m.head.offsets(&view, &goal)?.first().copied()
+                                }
+                                _ => None,
+                            };
+                            let side = a.last_mile.map(|m| m.side);
+                            Ok(approach_stop(chosen, &mut approach[i], || {
+                                last_mile_moves(offset, side, a.reach_forward)
+                            }))
                         })
-                        .collect()
+                        .collect::<Result<_>>()?
                 }
                 (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
             };
@@ -609,7 +637,14 @@ mod tests {
             difficulty: Some(Difficulty::Easy),
         };
         let eps = cell_episodes(&cell, &scenes, 0, 2, &worlds).unwrap();
-        let run = |threshold: f32, reach_steps: u32| {
+        let offsets = zsel_node::model_files::build_goal_offset_head(
+            &model.manifest,
+            GoalModality::Image,
+            7,
+            &dev,
+        )
+        .unwrap();
+        let run_with = |threshold: f32, reach_steps: u32, last_mile: Option<LastMile>| {
             let agent = EvalAgent {
                 observation: &model.observation.net,
                 policy: &model.policy.net,
@@ -626,6 +661,7 @@ mod tests {
                 reach_steps,
                 reach_forward: 0,
                 move_temperature: 1.0,
+                last_mile,
             };
             run_episodes(
                 AgentKind::Zsel,
@@ -639,6 +675,7 @@ mod tests {
             )
             .unwrap()
         };
+        let run = |threshold: f32, reach_steps: u32| run_with(threshold, reach_steps, None);
         // Threshold 0: the head's first probability already reaches it; with three steps in a
         // row, its third.
         assert!(run(0.0, 1).iter().all(|m| m.steps == 1));
@@ -646,6 +683,16 @@ mod tests {
         // Threshold 1: a fresh head never gets there, and the policy's STOP is masked.
         let full = run(1.0, 1);
         assert!(full.iter().zip(&eps).all(|(m, e)| m.steps == e.max_steps));
+        // A last mile from any side distance: a quarter turn, 1–3 steps, then the STOP.
+        let tiny = LastMile {
+            head: &offsets.net,
+            side: 1e-6,
+        };
+        let walked = run_with(0.0, 1, Some(tiny));
+        assert!(
+            walked.iter().all(|m| (5..=7).contains(&m.steps)),
+            "{walked:?}"
+        );
     }
 
     #[test]

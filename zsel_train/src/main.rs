@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use zsel_train::cli::{Cli, Command};
-use zsel_train::{calibrate_stop, pipeline, train_reach};
+use zsel_train::{calibrate_stop, pipeline, train_goal_offset, train_reach};
 
 fn main() {
     let cli = Cli::parse();
@@ -44,6 +44,24 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             &out,
             sample,
             stop_threshold,
+            kernels,
+        ),
+        Command::TrainGoalOffset {
+            model,
+            houses,
+            goals_per_house,
+            epochs,
+            lr,
+            last_mile_side,
+        } => train_goal_offset::run_train_goal_offset(
+            &model,
+            &train_goal_offset::GoalOffsetTraining {
+                houses,
+                goals_per_house,
+                epochs,
+                lr,
+                last_mile_side,
+            },
             kernels,
         ),
         Command::Export {

@@ -58,6 +58,7 @@ pub fn path_reach_pairs(
         reach_steps: 1,
         reach_forward: 0,
         move_temperature: 1.0,
+        last_mile: None,
     };
     let cell = EvalCell {
         task: TaskKind::ImageNav,

@@ -26,7 +26,9 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill, DistillSource};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::{encode_images, ViewEncoder};
-use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS};
+use crate::eval::{
+    default_cells, evaluate, EvalAgent, EvalCell, LastMile, ReachStop, SceneSet, ALL_AGENTS,
+};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::prototype_pairs::{label_prototypes, prototype_accuracy, PrototypePairs};
@@ -853,8 +855,18 @@ impl EvalSetup {
                     reach_steps: self.model.manifest.decoding.reach_steps_for(m),
                     reach_forward: self.model.manifest.decoding.reach_forward_for(m),
                     move_temperature: self.model.manifest.decoding.move_temperature_for(m),
+                    last_mile: self.last_mile(m),
                 },
             )
+    }
+
+    /// The last mile goals of `m` walk before a reach head's STOP, if the decoding sets one
+    /// and the model has their goal-offset head (the manifest's check ties the two).
+    pub fn last_mile(&self, m: GoalModality) -> Option<LastMile<'_>> {
+        Some(LastMile {
+            head: &self.model.goal_offset_heads.get(&m)?.net,
+            side: self.model.manifest.decoding.last_mile_side_for(m)?,
+        })
     }
 
     /// The reach head goals of `m` use, with the encoder it embeds views with (as the
@@ -943,7 +955,7 @@ pub fn describe_decoding(
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head{}{}",
+                "{} {} on the reach head{}{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
                 match decoding.reach_steps_for(m) {
@@ -954,6 +966,13 @@ pub fn describe_decoding(
                     0 => String::new(),
                     1 => ", then one step forward".to_string(),
                     n => format!(", then {n} steps forward"),
+                },
+                match decoding.last_mile_side_for(m) {
+                    None => String::new(),
+                    Some(side) => format!(
+                        " (a last mile where the goal-offset head puts the goal {side} m or more \
+                         to one side)"
+                    ),
                 }
             )),
             StopSource::Policy => stop_threshold(m).map(|t| format!("{} {t}", m.name())),

@@ -2,13 +2,15 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{approach_stop, reach_in_a_row, select_action};
+use super::selection::{approach_stop, last_mile_moves, reach_in_a_row, select_action};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
 use crate::model_files::{Decoding, Model, StopSource};
 use crate::nn::categorical::probabilities;
-use crate::nn::{Policy, ReachFeatures, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS};
+use crate::nn::{
+    GoalOffsetHead, Policy, ReachFeatures, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS,
+};
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
@@ -25,8 +27,8 @@ struct Episode {
     steps: u64,
     /// The reach head's last probabilities, oldest first (a few, for `reach_steps`).
     reach_recent: Vec<f32>,
-    /// After the head decided STOP with `forward` > 0: MOVE_FORWARDs still to take.
-    approach: Option<u32>,
+    /// After the head decided STOP with moves before it: the moves still to take.
+    approach: Option<Vec<Action>>,
 }
 
 /// How one modality's goals STOP, resolved from the decoding.
@@ -40,6 +42,9 @@ struct StopRule {
     reach_steps: u32,
     /// MOVE_FORWARDs a head's STOP becomes first.
     forward: u32,
+    /// From how far to one side (m) the goal-offset head's guess turns those steps into a
+    /// last mile (None: never).
+    last_mile_side: Option<f32>,
     /// The temperature sampled actions are drawn at.
     temperature: f32,
 }
@@ -50,6 +55,7 @@ impl StopRule {
         from_head: false,
         reach_steps: 1,
         forward: 0,
+        last_mile_side: None,
         temperature: 1.0,
     };
 }
@@ -65,6 +71,9 @@ pub struct BatchAgent {
     /// The reach head each modality's STOP may come from (absent: none for it), and how it
     /// sees the view.
     reach_heads: HashMap<GoalModality, (ReachHead, ReachView)>,
+    /// The goal-offset head a modality's last mile walks by (absent: none for it); it sees
+    /// what that modality's reach head sees.
+    goal_offsets: HashMap<GoalModality, GoalOffsetHead>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
@@ -100,6 +109,7 @@ impl BatchAgent {
                 .map(|e| (e.modality(), e))
                 .collect(),
             reach_heads: HashMap::new(),
+            goal_offsets: HashMap::new(),
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
             decoding: Decoding::default(),
@@ -119,10 +129,16 @@ impl BatchAgent {
                 Some((m, (model.reach_head_for(m)?.clone(), view)))
             })
             .collect();
+        let goal_offsets = model
+            .goal_offset_heads
+            .into_iter()
+            .map(|(m, p)| (m, p.net))
+            .collect();
         let encoders = model.goal_encoders.into_values().map(|p| p.net);
         let mut agent =
             BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
         agent.reach_heads = reach_heads;
+        agent.goal_offsets = goal_offsets;
         agent.set_decoding(decoding)?;
         Ok(agent)
     }
@@ -162,6 +178,9 @@ impl BatchAgent {
             {
                 bail!("the decoding takes STOP for {m} goals from a reach head but this agent has none for them")
             }
+            if decoding.last_mile_side_for(m).is_some() && !self.goal_offsets.contains_key(&m) {
+                bail!("the decoding walks a last mile for {m} goals but this agent has no goal-offset head for them")
+            }
         }
         self.stop_thresholds = GoalModality::ALL
             .iter()
@@ -172,6 +191,7 @@ impl BatchAgent {
                         from_head: true,
                         reach_steps: decoding.reach_steps_for(m),
                         forward: decoding.reach_forward_for(m),
+                        last_mile_side: decoding.last_mile_side_for(m),
                         temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {
@@ -197,49 +217,84 @@ impl BatchAgent {
         episodes: &[&Episode],
     ) -> Result<Vec<Option<f32>>> {
         let mut out = vec![None; episodes.len()];
-        for (m, (head, view)) in &self.reach_heads {
+        for (m, (head, _)) in &self.reach_heads {
             let rows: Vec<u32> = (0..episodes.len() as u32)
                 .filter(|&i| episodes[i as usize].modality == *m)
                 .collect();
             if rows.is_empty() {
                 continue;
             }
-            let encoder = self
-                .goal_encoders
-                .get(&view.encoder_modality())
-                .with_context(|| {
-                    format!(
-                        "the {m} reach head needs the {} goal encoder to embed the view",
-                        view.encoder_modality()
-                    )
-                })?;
-            let idx = Tensor::new(rows.as_slice(), &self.device)?;
-            let block = head.map_block();
-            let seen = view.features(encoder.as_ref(), &pixels.index_select(&idx, 0)?, block)?;
-            let goal_map = match block {
-                Some(_) => Some(Tensor::cat(
-                    &rows
-                        .iter()
-                        .map(|&i| {
-                            episodes[i as usize].goal_map.as_ref().with_context(|| {
-                                format!("the {m} reach head compares maps but the goal has none")
-                            })
-                        })
-                        .collect::<Result<Vec<_>>>()?,
-                    0,
-                )?),
-                None => None,
-            };
-            let goal = ReachFeatures {
-                embedding: goals.index_select(&idx, 0)?,
-                map: goal_map,
-            };
+            let (seen, goal) = self.reach_inputs(*m, &rows, pixels, goals, episodes)?;
             let p = head.probabilities(&seen, &goal)?;
             for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
                 out[i as usize] = Some(p);
             }
         }
         Ok(out)
+    }
+
+    /// What `modality`'s reach head compares for episodes `rows` (all of that modality): their
+    /// views `pixels` embedded as the head sees them, and their goals.
+    fn reach_inputs(
+        &self,
+        modality: GoalModality,
+        rows: &[u32],
+        pixels: &Tensor,
+        goals: &Tensor,
+        episodes: &[&Episode],
+    ) -> Result<(ReachFeatures, ReachFeatures)> {
+        let m = modality;
+        let (head, view) = self
+            .reach_heads
+            .get(&m)
+            .with_context(|| format!("no reach head for {m} goals"))?;
+        let encoder = self
+            .goal_encoders
+            .get(&view.encoder_modality())
+            .with_context(|| {
+                format!(
+                    "the {m} reach head needs the {} goal encoder to embed the view",
+                    view.encoder_modality()
+                )
+            })?;
+        let idx = Tensor::new(rows, &self.device)?;
+        let block = head.map_block();
+        let seen = view.features(encoder.as_ref(), &pixels.index_select(&idx, 0)?, block)?;
+        let goal_map = match block {
+            Some(_) => Some(Tensor::cat(
+                &rows
+                    .iter()
+                    .map(|&i| {
+                        episodes[i as usize].goal_map.as_ref().with_context(|| {
+                            format!("the {m} reach head compares maps but the goal has none")
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?,
+                0,
+            )?),
+            None => None,
+        };
+        let goal = ReachFeatures {
+            embedding: goals.index_select(&idx, 0)?,
+            map: goal_map,
+        };
+        Ok((seen, goal))
+    }
+
+    /// Where episode `row`'s goal-offset head puts its goal from its view [ahead, left] (m).
+    fn goal_offset(
+        &self,
+        row: usize,
+        pixels: &Tensor,
+        goals: &Tensor,
+        episodes: &[&Episode],
+    ) -> Result<Option<[f32; 2]>> {
+        let m = episodes[row].modality;
+        let Some(head) = self.goal_offsets.get(&m) else {
+            return Ok(None);
+        };
+        let (seen, goal) = self.reach_inputs(m, &[row as u32], pixels, goals, episodes)?;
+        Ok(head.offsets(&seen, &goal)?.first().copied())
     }
 
     /// The decoding in use.
@@ -475,9 +530,18 @@ impl BatchAgent {
             let id = select_action(&decide, self.selection, rule.threshold, rule.temperature, u);
             let mut action =
                 Action::from_id(id as u8).expect("the policy has one output per action");
-            let mut approach = e.approach;
+            let mut approach = e.approach.clone();
             if rule.from_head {
-                action = approach_stop(action, &mut approach, rule.forward);
+                // The offset head runs once an episode, when its head first decides STOP.
+                let offset = match (action, &approach, rule.last_mile_side) {
+                    (Action::Stop, None, Some(_)) => {
+                        self.goal_offset(i, &pixels, &goals, &episodes)?
+                    }
+                    _ => None,
+                };
+                action = approach_stop(action, &mut approach, || {
+                    last_mile_moves(offset, rule.last_mile_side, rule.forward)
+                });
             }
             approaches.push(approach);
             steps.push(AgentStep {
@@ -487,9 +551,10 @@ impl BatchAgent {
                 reach: p_reach,
             });
         }
-        for (i, (slot, s)) in self.episodes.iter_mut().zip(&steps).enumerate() {
+        let updates = self.episodes.iter_mut().zip(&steps).zip(approaches);
+        for (i, ((slot, s), approach)) in updates.enumerate() {
             let e = slot.as_mut().expect("checked above");
-            e.approach = approaches[i];
+            e.approach = approach;
             e.hidden = out.hidden.narrow(1, i, 1)?;
             e.prev_action = Some(s.action);
             e.steps += 1;
@@ -717,6 +782,73 @@ mod tests {
         let mut all = batch.decoding().clone();
         all.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
         assert!(batch.set_decoding(all).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn a_last_mile_walks_to_the_side_the_offset_head_puts_the_goal_then_stops() -> Result<()> {
+        let with_head = || -> Result<Model> {
+            let mut m = model();
+            m.manifest.reach_head = Some("reach_head.safetensors".into());
+            m.reach_head = Some(crate::model_files::build_reach_head(
+                &m.manifest,
+                GoalModality::Image,
+                3,
+                &Device::Cpu,
+            )?);
+            Ok(m)
+        };
+        let mut m = with_head()?;
+        let offset = crate::model_files::build_goal_offset_head(
+            &m.manifest,
+            GoalModality::Image,
+            4,
+            &Device::Cpu,
+        )?;
+        m.goal_offset_heads.insert(GoalModality::Image, offset);
+        let d = &mut m.manifest.decoding;
+        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        d.set_stop_threshold_for(GoalModality::Image, Some(0.0));
+        d.reach_forward_by_modality.insert("image".into(), 1);
+        let mut batch = BatchAgent::from_model(m, 1)?;
+        let walk = |batch: &mut BatchAgent, side: f32| -> Result<Vec<Action>> {
+            let mut d = batch.decoding().clone();
+            d.last_mile_side_by_modality.insert("image".into(), side);
+            batch.set_decoding(d)?;
+            batch.reset(0, &Goal::Image(frame(3)))?;
+            (0..8)
+                .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+                .collect()
+        };
+        // No side guess is that far: the plain step forward, then the STOP.
+        let plain = walk(&mut batch, 1e6)?;
+        assert_eq!(plain[..2], [Action::MoveForward, Action::Stop]);
+        // Every guess is past a tiny side distance: a quarter turn, 1–3 steps, the STOP.
+        let walked = walk(&mut batch, 1e-6)?;
+        let turn = walked[0];
+        assert!(
+            matches!(turn, Action::TurnLeft | Action::TurnRight),
+            "{walked:?}"
+        );
+        assert_eq!(walked[..3], [turn; 3], "{walked:?}");
+        let forwards = walked[3..]
+            .iter()
+            .take_while(|a| **a == Action::MoveForward)
+            .count();
+        assert!((1..=3).contains(&forwards), "{walked:?}");
+        assert!(
+            walked[3 + forwards..].iter().all(|a| *a == Action::Stop),
+            "{walked:?}"
+        );
+        // The rule without an offset head is refused, naming what is missing.
+        let mut no_offsets = BatchAgent::from_model(with_head()?, 1)?;
+        let e = format!(
+            "{:#}",
+            no_offsets
+                .set_decoding(batch.decoding().clone())
+                .unwrap_err()
+        );
+        assert!(e.contains("goal-offset head"), "{e}");
         Ok(())
     }
 

@@ -59,22 +59,61 @@ pub fn reach_in_a_row(p: f32, recent: &[f32], steps: u32) -> f32 {
         .fold(p, |m, &q| m.min(q))
 }
 
-/// The action taken when a reach head's STOP becomes `forward` MOVE_FORWARDs first (the head
-/// fires a little short of the goal, facing its way). `left` is the episode's approach: None
-/// until the head decides STOP, then the MOVE_FORWARDs still to take; `selected` is what the
-/// decoding chose this step.
-pub fn approach_stop(selected: Action, left: &mut Option<u32>, forward: u32) -> Action {
-    match *left {
-        Some(0) => Action::Stop,
-        Some(k) => {
-            *left = Some(k - 1);
-            Action::MoveForward
-        }
-        None if selected == Action::Stop && forward > 0 => {
-            *left = Some(forward - 1);
-            Action::MoveForward
+/// The action taken when a reach head's STOP becomes a few moves first (the head fires a
+/// little short of the goal, or beside it). `left` is the episode's approach: None until the
+/// head decides STOP, then the moves still to take; `selected` is what the decoding chose this
+/// step, and `plan` gives the moves once it first chooses STOP.
+pub fn approach_stop(
+    selected: Action,
+    left: &mut Option<Vec<Action>>,
+    plan: impl FnOnce() -> Vec<Action>,
+) -> Action {
+    match left {
+        Some(moves) if moves.is_empty() => Action::Stop,
+        Some(moves) => moves.remove(0),
+        None if selected == Action::Stop => {
+            let mut moves = plan();
+            if moves.is_empty() {
+                return Action::Stop;
+            }
+            let first = moves.remove(0);
+            *left = Some(moves);
+            first
         }
         None => selected,
+    }
+}
+
+/// 30° turns that make a quarter turn.
+const QUARTER_TURN: usize = 3;
+/// Where the goal lies this far from the goal pose's side, the last mile stops short of it: the
+/// success radius is 1 m and the offset is a coarse guess.
+const LAST_MILE_SHORT_M: f32 = 0.4;
+/// One MOVE_FORWARD (m).
+const FORWARD_M: f32 = 0.25;
+/// The most MOVE_FORWARDs a last mile walks.
+const LAST_MILE_MAX_FORWARDS: usize = 3;
+
+/// The moves a reach head's STOP becomes: where the goal-offset head puts the goal at least
+/// `side` m to one side (`offset` = [metres ahead, metres to the left]), a quarter turn that
+/// way and round((|left| − 0.4) / 0.25) MOVE_FORWARDs (1 to 3); otherwise `forward`
+/// MOVE_FORWARDs. Chosen on validation paths, where most wrong STOPs lie 0.8–1.2 m beside
+/// the goal (runs/README.md, sessions 11–12).
+pub fn last_mile_moves(offset: Option<[f32; 2]>, side: Option<f32>, forward: u32) -> Vec<Action> {
+    match (offset, side) {
+        (Some([_, left]), Some(side)) if left.abs() >= side => {
+            let turn = if left > 0.0 {
+                Action::TurnLeft
+            } else {
+                Action::TurnRight
+            };
+            let walk = (((left.abs() - LAST_MILE_SHORT_M) / FORWARD_M).round() as usize)
+                .clamp(1, LAST_MILE_MAX_FORWARDS);
+            let mut moves = vec![turn; QUARTER_TURN];
+            moves.extend(std::iter::repeat_n(Action::MoveForward, walk));
+            moves
+        }
+        _ => vec![Action::MoveForward; forward as usize],
     }
 }
 
@@ -105,33 +144,58 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_approach_walks_its_forwards_and_then_stops() {
+    fn an_approach_walks_its_moves_and_then_stops() {
         let mut left = None;
+        let two = || vec![Action::MoveForward; 2];
         assert_eq!(
-            approach_stop(Action::TurnLeft, &mut left, 2),
+            approach_stop(Action::TurnLeft, &mut left, two),
             Action::TurnLeft
         );
         assert_eq!(left, None);
-        let walked: Vec<Action> = [
-            Action::Stop,
-            Action::TurnLeft,
-            Action::TurnRight,
-            Action::Stop,
-        ]
-        .into_iter()
-        .map(|a| approach_stop(a, &mut left, 2))
-        .collect();
+        let mut left = None;
+        let walked: Vec<Action> = [Action::Stop, Action::TurnLeft, Action::TurnRight]
+            .into_iter()
+            .map(|a| approach_stop(a, &mut left, two))
+            .collect();
+        // Once planned, the approach ignores what the decoding chooses and plans no more.
+        assert_eq!(
+            approach_stop(Action::TurnLeft, &mut left, || panic!("planned twice")),
+            Action::Stop
+        );
         assert_eq!(
             walked,
-            [
-                Action::MoveForward,
-                Action::MoveForward,
-                Action::Stop,
-                Action::Stop
-            ]
+            [Action::MoveForward, Action::MoveForward, Action::Stop]
         );
         let mut none = None;
-        assert_eq!(approach_stop(Action::Stop, &mut none, 0), Action::Stop);
+        assert_eq!(
+            approach_stop(Action::Stop, &mut none, Vec::new),
+            Action::Stop
+        );
+        assert_eq!(none, None);
+    }
+
+    #[test]
+    fn the_last_mile_turns_to_the_side_the_goal_is_on_and_walks_its_distance() {
+        use Action::{MoveForward as F, TurnLeft as L, TurnRight as R};
+        // Without an offset head, or with the goal nearly ahead: the plain steps forward.
+        assert_eq!(last_mile_moves(None, Some(0.5), 1), [F]);
+        assert_eq!(last_mile_moves(Some([0.5, 0.3]), Some(0.5), 1), [F]);
+        assert_eq!(last_mile_moves(Some([0.5, 2.0]), None, 0), []);
+        // 1 m to the left: a quarter turn left, then round(0.6 / 0.25) = 2 steps.
+        assert_eq!(
+            last_mile_moves(Some([0.0, 1.0]), Some(0.5), 1),
+            [L, L, L, F, F]
+        );
+        // Just past the side threshold on the right: at least one step.
+        assert_eq!(
+            last_mile_moves(Some([0.2, -0.5]), Some(0.5), 1),
+            [R, R, R, F]
+        );
+        // Far: at most three.
+        assert_eq!(
+            last_mile_moves(Some([0.0, -3.0]), Some(0.5), 0),
+            [R, R, R, F, F, F]
+        );
     }
 
     #[test]

@@ -58,6 +58,13 @@ pub struct Decoding {
     /// straighter while still breaking the loops greedy selection gets stuck in.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub move_temperature_by_modality: BTreeMap<String, f32>,
+    /// Modality name → the side distance (m) from which a STOP its reach head decides first
+    /// walks a last mile (`agent::last_mile_moves`): where the model's goal-offset head puts
+    /// the goal at least this far to one side, a quarter turn that way and 1–3 MOVE_FORWARDs
+    /// replace `reach_forward_by_modality`'s steps. The image head's wrong STOPs lie mostly
+    /// 0.8–1.2 m beside the goal.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub last_mile_side_by_modality: BTreeMap<String, f32>,
 }
 
 impl Decoding {
@@ -71,7 +78,13 @@ impl Decoding {
             reach_steps_by_modality: BTreeMap::new(),
             reach_forward_by_modality: BTreeMap::new(),
             move_temperature_by_modality: BTreeMap::new(),
+            last_mile_side_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// From how far to one side (m) `modality`'s STOP walks a last mile (None: it does not).
+    pub fn last_mile_side_for(&self, modality: GoalModality) -> Option<f32> {
+        for_modality(&self.last_mile_side_by_modality, modality).copied()
     }
 
     /// The temperature `modality`'s sampled moves are drawn at.
@@ -153,14 +166,30 @@ impl Decoding {
                 bail!("decoding.move_temperature_by_modality.{m} is {t}; a temperature is above 0")
             }
         }
-        for m in self.reach_forward_by_modality.keys() {
-            let modality = GoalModality::parse(m)
-                .with_context(|| format!("decoding.reach_forward_by_modality key {m:?}"))?;
-            if self.stop_source_for(modality) != StopSource::ReachHead {
-                bail!(
-                    "decoding.reach_forward_by_modality.{m} is set but {m} goals take STOP from \
-                     the policy, not a reach head"
-                )
+        for (field, modalities) in [
+            (
+                "reach_forward_by_modality",
+                self.reach_forward_by_modality.keys().collect::<Vec<_>>(),
+            ),
+            (
+                "last_mile_side_by_modality",
+                self.last_mile_side_by_modality.keys().collect(),
+            ),
+        ] {
+            for m in modalities {
+                let modality = GoalModality::parse(m)
+                    .with_context(|| format!("decoding.{field} key {m:?}"))?;
+                if self.stop_source_for(modality) != StopSource::ReachHead {
+                    bail!(
+                        "decoding.{field}.{m} is set but {m} goals take STOP from the policy, \
+                         not a reach head"
+                    )
+                }
+            }
+        }
+        for (m, side) in &self.last_mile_side_by_modality {
+            if !(side.is_finite() && *side > 0.0) {
+                bail!("decoding.last_mile_side_by_modality.{m} is {side}; a distance is above 0 m")
             }
         }
         Ok(())
@@ -198,6 +227,34 @@ mod tests {
             serde_yaml::from_str("reach_forward_by_modality:\n  label: 1\n").unwrap();
         let err = format!("{:#}", policy.check().unwrap_err());
         assert!(err.contains("reach_forward_by_modality.label"), "{err}");
+    }
+
+    #[test]
+    fn the_last_mile_is_off_by_default_and_needs_a_reach_head_and_a_distance() {
+        let yaml =
+            "stop_source_by_modality:\n  image: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\n";
+        let d: Decoding = serde_yaml::from_str(yaml).unwrap();
+        d.check().unwrap();
+        assert_eq!(d.last_mile_side_for(GoalModality::Image), Some(0.5));
+        assert_eq!(d.last_mile_side_for(GoalModality::Label), None);
+        for (bad, names) in [
+            (
+                "last_mile_side_by_modality:\n  label: 0.5\n",
+                "last_mile_side_by_modality.label",
+            ),
+            (
+                "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0\n",
+                "above 0",
+            ),
+            (
+                "stop_source: reach_head\nlast_mile_side_by_modality:\n  smell: 1\n",
+                "smell",
+            ),
+        ] {
+            let d: Decoding = serde_yaml::from_str(bad).unwrap();
+            let e = format!("{:#}", d.check().unwrap_err());
+            assert!(e.contains(names), "{bad}: {e}");
+        }
     }
 
     #[test]

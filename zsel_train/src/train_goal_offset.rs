@@ -1,0 +1,455 @@
+//! `zsel_train train-goal-offset`: fits a model's goal-offset head (`zsel_node::nn::goal_offset`:
+//! metres ahead and to the left of the view where the goal pose lies) on the features its image
+//! reach head compares, with f_G^I frozen, and writes it into the model folder
+//! (`goal_offset_image.safetensors`, the manifest's `goal_offset_head_by_modality`, and
+//! `goal_offset_image.json` saying how it was trained and how well it does on held-out houses).
+//!
+//! The pairs are the reach head's kind of views (a positive, three look-alikes, a near negative
+//! per goal pose; `reach_pairs::plan_views`) kept within `RADIUS_M` and `HEADING_DEG` of their
+//! goal: the last mile, where the head fires. Each regressor is fitted alone by mean squared
+//! error. The decoding changes only with `--last-mile-side`, a choice made on validation houses.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::Serialize;
+use zsel_msgs::GoalModality;
+use zsel_node::goal::ReachView;
+use zsel_node::model_files::{save_vars, Manifest, Model};
+use zsel_node::nn::init::seeded_var_builder;
+use zsel_node::nn::{Kernels, ReachHead};
+use zsel_sim_bridge::metrics::heading_difference;
+use zsel_sim_bridge::scene::{Pose, SimRng};
+
+use crate::config::SceneSet as SceneSetConfig;
+use crate::embed::ViewEncoder;
+use crate::pipeline::{log, train_houses};
+use crate::reach_pairs::{plan_views, pose_goal_inputs, ReachPairs, ViewPlan};
+use crate::sim_views::{camera, random_pose, Houses};
+use crate::train_reach::logits;
+
+/// File the image goals' offset head is written to inside the model folder.
+pub const GOAL_OFFSET_FILE: &str = "goal_offset_image.safetensors";
+/// Views farther than this (m) from their goal pose are left out: the last mile.
+pub const RADIUS_M: f32 = 2.0;
+/// … and views whose heading is farther than this (°) from the goal's.
+pub const HEADING_DEG: f32 = 75.0;
+/// Look-alike views per goal pose (with the positive and the near negative).
+const LOOK_ALIKES: usize = 3;
+/// Pairs per AdamW step.
+const BATCH: usize = 256;
+/// The side is scored on held-out views at least this far (m) to one side of the goal.
+const SIDED_M: f32 = 0.5;
+
+/// How to fit the head.
+#[derive(Clone, Debug, Serialize)]
+pub struct GoalOffsetTraining {
+    /// Training houses: the first N of the train split (the last fifth are held out).
+    pub houses: usize,
+    /// Goal poses per house.
+    pub goals_per_house: usize,
+    /// Passes over the training pairs.
+    pub epochs: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Written into the manifest's `decoding.last_mile_side_by_modality.image` when set.
+    pub last_mile_side: Option<f32>,
+}
+
+/// How one regressor does on the held-out houses.
+#[derive(Clone, Debug, Serialize)]
+pub struct AxisScore {
+    /// Root mean squared error (m).
+    pub rmse_m: f64,
+    /// The same when predicting the training mean (m).
+    pub mean_rmse_m: f64,
+    /// 1 − (rmse / mean_rmse)².
+    pub r2: f64,
+}
+
+#[derive(Serialize)]
+struct GoalOffsetReport {
+    settings: GoalOffsetTraining,
+    train_pairs: usize,
+    held_out_pairs: usize,
+    held_out_houses: usize,
+    ahead: AxisScore,
+    left: AxisScore,
+    /// Share of held-out views ≥ `SIDED_M` to one side of the goal whose side is right.
+    side_right: f64,
+    data_seconds: f64,
+    train_seconds: f64,
+}
+
+/// The goal pose's position seen from `view`: [metres ahead, metres to the left].
+pub fn goal_offset(goal: Pose, view: Pose) -> [f32; 2] {
+    let d = goal.position - view.position;
+    let (sin, cos) = view.heading.sin_cos();
+    [d.x * cos + d.y * sin, -d.x * sin + d.y * cos]
+}
+
+/// Last-mile pairs of the houses: features as the image reach head sees them, each with where
+/// its goal lies and the house it comes from.
+struct OffsetPairs {
+    pairs: ReachPairs,
+    offsets: Vec<[f32; 2]>,
+    house_of: Vec<usize>,
+}
+
+fn offset_pairs(
+    houses: &Houses,
+    model: &Model,
+    encoder: &dyn zsel_node::goal::GoalEncoder,
+    goals: usize,
+) -> Result<OffsetPairs> {
+    let grid = model.manifest.reach_map_grid(GoalModality::Image);
+    let view = ViewEncoder {
+        view: ReachView::Image,
+        encoder,
+    };
+    let cam = camera(model.manifest.architecture.resolution)?;
+    let plan = ViewPlan {
+        look_alikes: LOOK_ALIKES,
+        ..ViewPlan::default()
+    };
+    let e = model.manifest.architecture.embedding_size;
+    let mut out = OffsetPairs {
+        pairs: ReachPairs::with_maps(e, grid),
+        offsets: Vec::new(),
+        house_of: Vec::new(),
+    };
+    for (h, world) in houses.worlds.iter().enumerate() {
+        let mut rng = SimRng::new(0x0ff5e7 ^ world.scene.seed());
+        let mut goal_poses = Vec::new();
+        let mut views = Vec::new();
+        for g in 0..goals {
+            let goal = random_pose(world, &mut rng)?;
+            goal_poses.push(goal);
+            for (p, positive) in plan_views(world, goal, plan, &mut rng)? {
+                let off = goal_offset(goal, p);
+                let turn = heading_difference(p.heading, goal.heading);
+                if off[0].hypot(off[1]) <= RADIUS_M && turn <= HEADING_DEG.to_radians() {
+                    views.push((g, p, positive));
+                    out.offsets.push(off);
+                    out.house_of.push(h);
+                }
+            }
+        }
+        let goal_inputs = pose_goal_inputs(world, &cam, &goal_poses, encoder)?;
+        out.pairs
+            .push_house(world, &cam, view, encoder, &goal_inputs, &views)?;
+        if h % 50 == 49 {
+            log(&format!("{} houses, {} pairs", h + 1, out.pairs.len()));
+        }
+    }
+    Ok(out)
+}
+
+/// Fits `head` (fresh, of the reach head's shape; its variables are `vars`) by mean squared
+/// error to `target` on pairs `train`.
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    head: &ReachHead,
+    vars: Vec<Var>,
+    pairs: &ReachPairs,
+    target: &[f32],
+    train: &[u32],
+    settings: &GoalOffsetTraining,
+    seed: u64,
+    dev: &Device,
+) -> Result<()> {
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: settings.lr,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let mut order = train.to_vec();
+    let mut rng = StdRng::seed_from_u64(seed);
+    for epoch in 0..settings.epochs {
+        order.shuffle(&mut rng);
+        let mut total = 0.0;
+        for b in order.chunks(BATCH) {
+            let y: Vec<f32> = b.iter().map(|&i| target[i as usize]).collect();
+            let y = Tensor::from_vec(y, b.len(), dev)?;
+            let loss = candle_nn::loss::mse(&logits(head, pairs, b, dev)?, &y)?;
+            opt.backward_step(&loss)?;
+            total += loss.to_scalar::<f32>()? as f64 * b.len() as f64;
+        }
+        log(&format!(
+            "goal offset axis {seed} epoch {epoch}: training MSE {:.4}",
+            total / order.len().max(1) as f64
+        ));
+    }
+    Ok(())
+}
+
+/// The head's outputs for pairs `idx`, in chunks.
+fn predict(head: &ReachHead, pairs: &ReachPairs, idx: &[u32], dev: &Device) -> Result<Vec<f32>> {
+    let mut out = Vec::with_capacity(idx.len());
+    for chunk in idx.chunks(2048) {
+        out.extend(logits(head, pairs, chunk, dev)?.to_vec1::<f32>()?);
+    }
+    Ok(out)
+}
+
+/// RMSE of `predicted` against `truth`, beside that of predicting `mean`.
+fn axis_score(predicted: &[f32], truth: &[f32], mean: f32) -> AxisScore {
+    let rmse = |p: &dyn Fn(usize) -> f32| {
+        let n = truth.len().max(1) as f64;
+        (truth
+            .iter()
+            .enumerate()
+            .map(|(k, v)| ((p(k) - v) as f64).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+    };
+    let (rmse_m, mean_rmse_m) = (rmse(&|k| predicted[k]), rmse(&|_| mean));
+    AxisScore {
+        rmse_m,
+        mean_rmse_m,
+        r2: 1.0 - (rmse_m / mean_rmse_m).powi(2),
+    }
+}
+
+/// The command: pairs, the two fits, held-out scores, files.
+pub fn run_train_goal_offset(
+    model_dir: &Path,
+    settings: &GoalOffsetTraining,
+    kernels: Kernels,
+) -> Result<()> {
+    let dev = Device::Cpu;
+    let mut manifest = Manifest::read(model_dir)?;
+    if manifest.reach_head_file(GoalModality::Image).is_none() {
+        bail!(
+            "model {}: the goal-offset head reads the image reach head's features, and the \
+             manifest names no image reach head (train-reach-head first)",
+            model_dir.display()
+        )
+    }
+    manifest.goal_offset_head_by_modality.insert(
+        GoalModality::Image.name().to_string(),
+        GOAL_OFFSET_FILE.into(),
+    );
+    if let Some(side) = settings.last_mile_side {
+        manifest
+            .decoding
+            .last_mile_side_by_modality
+            .insert(GoalModality::Image.name().to_string(), side);
+    }
+    manifest.check().context("the manifest with this head")?;
+    let mut model = Model::load(model_dir, kernels, &dev)?;
+    model.freeze(kernels, &dev)?;
+    let encoder = model
+        .goal_encoders
+        .get(&GoalModality::Image)
+        .context("the goal-offset head needs the image-goal encoder f_G^I")?
+        .net
+        .as_ref();
+    let seeds = train_houses(
+        &SceneSetConfig {
+            split: Some("train".into()),
+            count: Some(settings.houses),
+            seeds: None,
+        },
+        settings.houses,
+    )?;
+    let t0 = Instant::now();
+    let houses = Houses::generate(&seeds)?;
+    let data = offset_pairs(&houses, &model, encoder, settings.goals_per_house)?;
+    // Generation drops unhealthy houses: split what is there.
+    let built = houses.worlds.len();
+    let held_from = built - built / 5;
+    let (train, held): (Vec<u32>, Vec<u32>) =
+        (0..data.pairs.len() as u32).partition(|&i| data.house_of[i as usize] < held_from);
+    if train.is_empty() || held.is_empty() {
+        bail!(
+            "{} pairs from {built} houses leave none to train on or to hold out: use more houses",
+            data.pairs.len()
+        )
+    }
+    let data_seconds = t0.elapsed().as_secs_f64();
+    log(&format!(
+        "goal offset: {} pairs within {RADIUS_M} m and {HEADING_DEG}° of their goal, {} training, \
+         {} held out (the last {} houses), in {data_seconds:.0} s",
+        data.pairs.len(),
+        train.len(),
+        held.len(),
+        built - held_from
+    ));
+    let t1 = Instant::now();
+    let (e, grid) = (
+        model.manifest.architecture.embedding_size,
+        model.manifest.reach_map_grid(GoalModality::Image),
+    );
+    let vm = VarMap::new();
+    let mut scores = Vec::new();
+    let mut predicted = Vec::new();
+    for (axis, name) in ["ahead", "left"].iter().enumerate() {
+        let target: Vec<f32> = data.offsets.iter().map(|o| o[axis]).collect();
+        let vb = seeded_var_builder(&vm, axis as u64 + 11, &dev).pp(*name);
+        let head = ReachHead::new(e, grid, vb)?;
+        let own: Vec<Var> = vm
+            .data()
+            .lock()
+            .expect("var map lock")
+            .iter()
+            .filter(|(k, _)| k.starts_with(&format!("{name}.")))
+            .map(|(_, v)| v.clone())
+            .collect();
+        fit(
+            &head,
+            own,
+            &data.pairs,
+            &target,
+            &train,
+            settings,
+            axis as u64,
+            &dev,
+        )?;
+        let p = predict(&head, &data.pairs, &held, &dev)?;
+        let truth: Vec<f32> = held.iter().map(|&i| target[i as usize]).collect();
+        let mean = train.iter().map(|&i| target[i as usize]).sum::<f32>() / train.len() as f32;
+        let s = axis_score(&p, &truth, mean);
+        log(&format!(
+            "{name}: held-out RMSE {:.3} m (predicting the mean: {:.3} m), R² {:.3}",
+            s.rmse_m, s.mean_rmse_m, s.r2
+        ));
+        scores.push(s);
+        predicted.push(p);
+    }
+    let train_seconds = t1.elapsed().as_secs_f64();
+    let sided: Vec<usize> = (0..held.len())
+        .filter(|&k| data.offsets[held[k] as usize][1].abs() >= SIDED_M)
+        .collect();
+    let right = sided
+        .iter()
+        .filter(|&&k| (predicted[1][k] > 0.0) == (data.offsets[held[k] as usize][1] > 0.0))
+        .count();
+    let side_right = right as f64 / sided.len().max(1) as f64;
+    log(&format!(
+        "side: right for {right} of {} held-out views with the goal ≥ {SIDED_M} m to one side \
+         ({:.1} %)",
+        sided.len(),
+        100.0 * side_right
+    ));
+    // Both regressors' variables were made in `vm`, each fit trained only its own.
+    save_vars(&vm, &model_dir.join(GOAL_OFFSET_FILE), manifest.storage)?;
+    manifest.write(model_dir)?;
+    let [ahead, left]: [AxisScore; 2] = scores.try_into().expect("two axes");
+    let report = GoalOffsetReport {
+        settings: settings.clone(),
+        train_pairs: train.len(),
+        held_out_pairs: held.len(),
+        held_out_houses: built - held_from,
+        ahead,
+        left,
+        side_right,
+        data_seconds,
+        train_seconds,
+    };
+    let json = model_dir.join(GOAL_OFFSET_FILE.replace(".safetensors", ".json"));
+    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    log(&format!(
+        "wrote {} and {}",
+        model_dir.join(GOAL_OFFSET_FILE).display(),
+        json.display()
+    ));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec2;
+
+    #[test]
+    fn the_goal_offset_is_in_the_views_own_frame() {
+        let at = |x: f32, y: f32, heading: f32| Pose {
+            position: Vec2::new(x, y),
+            heading,
+        };
+        let close =
+            |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5;
+        // Facing +x, a goal 1 m along +x is ahead; along +y it is to the left.
+        assert!(close(
+            goal_offset(at(1.0, 0.0, 0.0), at(0.0, 0.0, 0.0)),
+            [1.0, 0.0]
+        ));
+        assert!(close(
+            goal_offset(at(0.0, 1.0, 0.0), at(0.0, 0.0, 0.0)),
+            [0.0, 1.0]
+        ));
+        // Facing +y, the +x goal is to the right.
+        let q = std::f32::consts::FRAC_PI_2;
+        assert!(close(
+            goal_offset(at(1.0, 0.0, 0.0), at(0.0, 0.0, q)),
+            [0.0, -1.0]
+        ));
+    }
+
+    #[test]
+    fn writes_the_head_into_the_model_and_refuses_a_model_without_a_reach_head() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = std::env::temp_dir().join(format!("zsel_goal_offset_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut manifest = Manifest::reference(32);
+        manifest.goal_encoders.retain(|m, _| m == "image");
+        Model::init(manifest.clone(), 2, Kernels::Stock, &dev)?.save(&dir)?;
+        let settings = GoalOffsetTraining {
+            houses: 5,
+            goals_per_house: 3,
+            epochs: 1,
+            lr: 1e-3,
+            last_mile_side: Some(0.5),
+        };
+        let e = format!(
+            "{:#}",
+            run_train_goal_offset(&dir, &settings, Kernels::Stock).unwrap_err()
+        );
+        assert!(e.contains("image reach head"), "{e}");
+        manifest.reach_head = Some("reach_head.safetensors".into());
+        manifest.reach_head_sees_maps.insert("image".into());
+        manifest.decoding.set_stop_source_for(
+            GoalModality::Image,
+            zsel_node::model_files::StopSource::ReachHead,
+        );
+        Model::init(manifest, 2, Kernels::Stock, &dev)?.save(&dir)?;
+        run_train_goal_offset(&dir, &settings, Kernels::Stock)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        assert!(loaded.goal_offset_heads.contains_key(&GoalModality::Image));
+        assert_eq!(
+            loaded
+                .manifest
+                .decoding
+                .last_mile_side_for(GoalModality::Image),
+            Some(0.5)
+        );
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
+            dir.join("goal_offset_image.json"),
+        )?)?;
+        assert!(report["train_pairs"].as_u64().unwrap() > 0, "{report}");
+        assert!(report["left"]["r2"].is_number(), "{report}");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn the_score_is_r2_against_predicting_the_mean() {
+        let truth = [0.0f32, 1.0, 2.0, 3.0];
+        let perfect = axis_score(&truth, &truth, 1.5);
+        assert!(perfect.rmse_m < 1e-9 && (perfect.r2 - 1.0).abs() < 1e-9);
+        let mean = axis_score(&[1.5; 4], &truth, 1.5);
+        assert!(mean.r2.abs() < 1e-9, "{mean:?}");
+    }
+}
