@@ -30,7 +30,7 @@ use zsel_sim_bridge::task::{
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{
-    approach_stop, last_mile_moves, reach_in_a_row, select_action, ActionSelection,
+    approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action, ActionSelection,
 };
 use zsel_node::nn::categorical::probabilities;
 
@@ -179,6 +179,9 @@ pub struct LastMile<'a> {
     pub head: &'a GoalOffsetHead,
     /// From how far to one side (m) the STOP first walks there.
     pub side: f32,
+    /// From which reach probability the head steers below the STOP threshold
+    /// (`zsel_node::agent::homing_move`; None: never).
+    pub homing_from: Option<f32>,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -380,8 +383,13 @@ pub fn run_episodes(
                     let o = Tensor::from_vec(o, (n, e), &dev)?;
                     let (goal, reach_goals) =
                         goal_emb.as_ref().expect("agent has a goal embedding");
-                    let reach: Option<Vec<f32>> = match (a.reach, reach_goals) {
-                        (Some(r), Some(g)) => Some(r.probabilities(&obs, n, res, g, &dev)?),
+                    // The views as the head sees them, kept for the goal-offset head.
+                    let views = match (a.reach, reach_goals) {
+                        (Some(r), Some(_)) => Some(r.view_features(&obs, n, res, &dev)?),
+                        _ => None,
+                    };
+                    let reach: Option<Vec<f32>> = match (a.reach, reach_goals, &views) {
+                        (Some(r), Some(g), Some(v)) => Some(r.head.probabilities(v, g)?.to_vec1()?),
                         _ => None,
                     };
                     let threshold = match reach {
@@ -416,18 +424,37 @@ pub fn run_episodes(
                             let u = rng.random::<f32>();
                             let chosen = Action::ALL
                                 [select_action(&p, selection, threshold, a.move_temperature, u)];
-                            let (Some(r), Some(g)) = (a.reach, reach_goals.as_ref()) else {
+                            let (Some(v), Some(g), Some(p_reach)) =
+                                (&views, reach_goals.as_ref(), reach.as_ref().map(|r| r[i]))
+                            else {
                                 return Ok(chosen);
                             };
-                            // The offset head runs once an episode, when the head first
-                            // decides STOP.
-                            let offset = match (chosen, &approach[i], a.last_mile) {
-                                (Action::Stop, None, Some(m)) => {
-                                    let frame = &obs[i * len..(i + 1) * len];
-                                    let view = r.view_features(frame, 1, res, &dev)?;
-                                    let goal = g.rows(&Tensor::new(&[i as u32], &dev)?)?;
-                                    m.head.offsets(&view, &goal)?.first().copied()
+                            let offset_here = |m: &LastMile| -> Result<Option<[f32; 2]>> {
+                                let row = Tensor::new(&[i as u32], &dev)?;
+                                let (view, goal) = (v.rows(&row)?, g.rows(&row)?);
+                                Ok(m.head.offsets(&view, &goal)?.first().copied())
+                            };
+                            let mut chosen = chosen;
+                            if let (Some(m), None) = (a.last_mile, &approach[i]) {
+                                if chosen != Action::Stop
+                                    && m.homing_from.is_some_and(|f| p_reach >= f)
+                                {
+                                    let previous =
+                                        (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
+                                    let recent = &reach_recent[i];
+                                    let blocked = previous == Some(Action::MoveForward)
+                                        && recent.len() >= 2
+                                        && recent[recent.len() - 2] == p_reach;
+                                    if let Some(o) = offset_here(&m)? {
+                                        chosen =
+                                            homing_move(o, previous, blocked).unwrap_or(chosen);
+                                    }
                                 }
+                            }
+                            // The offset head runs once an episode for the last mile, when the
+                            // head first decides STOP.
+                            let offset = match (chosen, &approach[i], a.last_mile) {
+                                (Action::Stop, None, Some(m)) => offset_here(&m)?,
                                 _ => None,
                             };
                             let side = a.last_mile.map(|m| m.side);
@@ -687,6 +714,7 @@ mod tests {
         let tiny = LastMile {
             head: &offsets.net,
             side: 1e-6,
+            homing_from: None,
         };
         let walked = run_with(0.0, 1, Some(tiny));
         assert!(

@@ -866,6 +866,7 @@ impl EvalSetup {
         Some(LastMile {
             head: &self.model.goal_offset_heads.get(&m)?.net,
             side: self.model.manifest.decoding.last_mile_side_for(m)?,
+            homing_from: self.model.manifest.decoding.homing_from_for(m),
         })
     }
 
@@ -955,7 +956,7 @@ pub fn describe_decoding(
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head{}{}{}",
+                "{} {} on the reach head{}{}{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
                 match decoding.reach_steps_for(m) {
@@ -972,6 +973,13 @@ pub fn describe_decoding(
                     Some(side) => format!(
                         " (a last mile where the goal-offset head puts the goal {side} m or more \
                          to one side)"
+                    ),
+                },
+                match decoding.homing_from_for(m) {
+                    None => String::new(),
+                    Some(from) => format!(
+                        ", steering to the goal-offset head's guess from a reach probability \
+                         of {from}"
                     ),
                 }
             )),

@@ -2,7 +2,9 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{approach_stop, last_mile_moves, reach_in_a_row, select_action};
+use super::selection::{
+    approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action,
+};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -45,6 +47,9 @@ struct StopRule {
     /// From how far to one side (m) the goal-offset head's guess turns those steps into a
     /// last mile (None: never).
     last_mile_side: Option<f32>,
+    /// From which reach probability the goal-offset head steers below the threshold (None:
+    /// never).
+    homing_from: Option<f32>,
     /// The temperature sampled actions are drawn at.
     temperature: f32,
 }
@@ -56,9 +61,14 @@ impl StopRule {
         reach_steps: 1,
         forward: 0,
         last_mile_side: None,
+        homing_from: None,
         temperature: 1.0,
     };
 }
+
+/// What each modality's reach head compared in one step: its episodes' rows, their views'
+/// features and their goals'.
+type ReachInputs = HashMap<GoalModality, (Vec<u32>, ReachFeatures, ReachFeatures)>;
 
 /// How many reach probabilities an episode keeps.
 const REACH_HISTORY: usize = 8;
@@ -192,6 +202,7 @@ impl BatchAgent {
                         reach_steps: decoding.reach_steps_for(m),
                         forward: decoding.reach_forward_for(m),
                         last_mile_side: decoding.last_mile_side_for(m),
+                        homing_from: decoding.homing_from_for(m),
                         temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {
@@ -209,14 +220,15 @@ impl BatchAgent {
 
     /// Each episode's reach probability from its modality's head (None where it has none),
     /// rows of one modality going through their head together, their views `pixels` embedded
-    /// as the head sees them.
+    /// as the head sees them; with what each head compared, which the goal-offset heads read.
     fn reach_probabilities(
         &self,
         pixels: &Tensor,
         goals: &Tensor,
         episodes: &[&Episode],
-    ) -> Result<Vec<Option<f32>>> {
+    ) -> Result<(Vec<Option<f32>>, ReachInputs)> {
         let mut out = vec![None; episodes.len()];
+        let mut inputs = ReachInputs::new();
         for (m, (head, _)) in &self.reach_heads {
             let rows: Vec<u32> = (0..episodes.len() as u32)
                 .filter(|&i| episodes[i as usize].modality == *m)
@@ -229,8 +241,9 @@ impl BatchAgent {
             for (&i, p) in rows.iter().zip(p.to_vec1::<f32>()?) {
                 out[i as usize] = Some(p);
             }
+            inputs.insert(*m, (rows, seen, goal));
         }
-        Ok(out)
+        Ok((out, inputs))
     }
 
     /// What `modality`'s reach head compares for episodes `rows` (all of that modality): their
@@ -281,20 +294,27 @@ impl BatchAgent {
         Ok((seen, goal))
     }
 
-    /// Where episode `row`'s goal-offset head puts its goal from its view [ahead, left] (m).
+    /// Where episode `row`'s goal-offset head puts its goal from its view [ahead, left] (m),
+    /// from the features its reach head compared this step (`inputs`).
     fn goal_offset(
         &self,
         row: usize,
-        pixels: &Tensor,
-        goals: &Tensor,
-        episodes: &[&Episode],
+        modality: GoalModality,
+        inputs: &ReachInputs,
     ) -> Result<Option<[f32; 2]>> {
-        let m = episodes[row].modality;
-        let Some(head) = self.goal_offsets.get(&m) else {
+        let (Some(head), Some((rows, seen, goal))) =
+            (self.goal_offsets.get(&modality), inputs.get(&modality))
+        else {
             return Ok(None);
         };
-        let (seen, goal) = self.reach_inputs(m, &[row as u32], pixels, goals, episodes)?;
-        Ok(head.offsets(&seen, &goal)?.first().copied())
+        let Some(k) = rows.iter().position(|&r| r as usize == row) else {
+            return Ok(None);
+        };
+        let idx = Tensor::new(&[k as u32], &self.device)?;
+        Ok(head
+            .offsets(&seen.rows(&idx)?, &goal.rows(&idx)?)?
+            .first()
+            .copied())
     }
 
     /// The decoding in use.
@@ -493,10 +513,11 @@ impl BatchAgent {
                 .get(&e.modality)
                 .is_some_and(|r| r.from_head)
         });
-        let reach: Option<Vec<Option<f32>>> = if any_from_head && !self.reach_heads.is_empty() {
-            Some(self.reach_probabilities(&pixels, &goals, &episodes)?)
+        let (reach, reach_inputs) = if any_from_head && !self.reach_heads.is_empty() {
+            let (p, inputs) = self.reach_probabilities(&pixels, &goals, &episodes)?;
+            (Some(p), inputs)
         } else {
-            None
+            (None, ReachInputs::new())
         };
         if probs
             .iter()
@@ -531,11 +552,23 @@ impl BatchAgent {
             let mut action =
                 Action::from_id(id as u8).expect("the policy has one output per action");
             let mut approach = e.approach.clone();
+            let homing = match (rule.homing_from, p_reach) {
+                (Some(from), Some(p)) => approach.is_none() && action != Action::Stop && p >= from,
+                _ => false,
+            };
+            if homing {
+                // A forward move that left the view as it was did not move: the policy decides.
+                let blocked = e.prev_action == Some(Action::MoveForward)
+                    && e.reach_recent.last().copied() == p_reach;
+                if let Some(o) = self.goal_offset(i, e.modality, &reach_inputs)? {
+                    action = homing_move(o, e.prev_action, blocked).unwrap_or(action);
+                }
+            }
             if rule.from_head {
                 // The offset head runs once an episode, when its head first decides STOP.
                 let offset = match (action, &approach, rule.last_mile_side) {
                     (Action::Stop, None, Some(_)) => {
-                        self.goal_offset(i, &pixels, &goals, &episodes)?
+                        self.goal_offset(i, e.modality, &reach_inputs)?
                     }
                     _ => None,
                 };
@@ -840,6 +873,38 @@ mod tests {
             walked[3 + forwards..].iter().all(|a| *a == Action::Stop),
             "{walked:?}"
         );
+        // Homing from 0 and a STOP threshold no head reaches: every move is the offset
+        // head's. With the goal put 5 m to the left, that is a left turn every step.
+        let part = &mut batch.goal_offsets;
+        let vm = candle_nn::VarMap::new();
+        let vb = crate::nn::seeded_var_builder(&vm, 1, &Device::Cpu);
+        let grid = crate::model_files::Manifest::reference(64).reach_map_grid(GoalModality::Image);
+        let head = GoalOffsetHead::new(128, grid, vb)?;
+        for (name, var) in vm.data().lock().unwrap().iter() {
+            let value = if name == "left.out.bias" { 5.0 } else { 0.0 };
+            if name.contains(".out.") {
+                var.set(&var.as_tensor().ones_like()?.affine(0.0, value)?)?;
+            }
+        }
+        part.insert(GoalModality::Image, head);
+        let mut d = batch.decoding().clone();
+        d.set_stop_threshold_for(GoalModality::Image, Some(1.0));
+        d.last_mile_side_by_modality.insert("image".into(), 0.5);
+        d.homing_from_by_modality.insert("image".into(), 0.0);
+        batch.set_decoding(d.clone())?;
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        let steered: Vec<Action> = (0..4)
+            .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+            .collect::<Result<_>>()?;
+        assert_eq!(steered, [Action::TurnLeft; 4]);
+        // Without homing the same head leaves the moves to the policy.
+        d.homing_from_by_modality.clear();
+        batch.set_decoding(d)?;
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        let policy: Vec<Action> = (0..4)
+            .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+            .collect::<Result<_>>()?;
+        assert_ne!(policy, steered);
         // The rule without an offset head is refused, naming what is missing.
         let mut no_offsets = BatchAgent::from_model(with_head()?, 1)?;
         let e = format!(

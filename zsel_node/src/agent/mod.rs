@@ -7,7 +7,7 @@ mod batch;
 mod selection;
 
 pub use batch::BatchAgent;
-pub use selection::{approach_stop, last_mile_moves, reach_in_a_row, select_action};
+pub use selection::{approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action};
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};

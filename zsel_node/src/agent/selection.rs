@@ -117,6 +117,38 @@ pub fn last_mile_moves(offset: Option<[f32; 2]>, side: Option<f32>, forward: u32
     }
 }
 
+/// Below this distance (m) to where the goal-offset head puts the goal, homing leaves the
+/// move to the policy: the guess is coarser than the distance.
+const HOMING_NEAR_M: f32 = 0.5;
+/// Homing turns when the goal lies more than this (°) off the heading: half a 30° turn.
+const HOMING_DEAD_BAND_DEG: f32 = 15.0;
+
+/// The move toward where the goal-offset head puts the goal (`offset` = [metres ahead, metres
+/// to the left]) while the reach head is fairly sure the goal is near but not sure enough to
+/// STOP: a 30° turn toward it when it lies more than 15° off the heading, else MOVE_FORWARD.
+/// None leaves the move to the policy: the goal is nearer than 0.5 m, the last move was a
+/// MOVE_FORWARD that did not move (`blocked`: the view did not change), or the turn would undo
+/// the last one.
+pub fn homing_move(offset: [f32; 2], previous: Option<Action>, blocked: bool) -> Option<Action> {
+    let [ahead, left] = offset;
+    if ahead.hypot(left) < HOMING_NEAR_M || blocked {
+        return None;
+    }
+    let bearing = left.atan2(ahead).to_degrees();
+    let turn = if bearing > HOMING_DEAD_BAND_DEG {
+        Action::TurnLeft
+    } else if bearing < -HOMING_DEAD_BAND_DEG {
+        Action::TurnRight
+    } else {
+        return Some(Action::MoveForward);
+    };
+    let undoes = matches!(
+        (previous, turn),
+        (Some(Action::TurnLeft), Action::TurnRight) | (Some(Action::TurnRight), Action::TurnLeft)
+    );
+    (!undoes).then_some(turn)
+}
+
 /// Index of the largest entry (ties → lowest index).
 pub fn argmax(p: &[f32]) -> usize {
     (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
@@ -196,6 +228,22 @@ mod tests {
             last_mile_moves(Some([0.0, -3.0]), Some(0.5), 0),
             [R, R, R, F, F, F]
         );
+    }
+
+    #[test]
+    fn homing_turns_toward_the_goal_walks_to_it_and_yields_when_it_cannot() {
+        use Action::{MoveForward as F, TurnLeft as L, TurnRight as R};
+        // Ahead within half a turn: walk; to the left or right: turn that way.
+        assert_eq!(homing_move([1.5, 0.2], None, false), Some(F));
+        assert_eq!(homing_move([1.0, 1.0], Some(F), false), Some(L));
+        assert_eq!(homing_move([0.3, -1.2], Some(F), false), Some(R));
+        // Behind is a turn too.
+        assert_eq!(homing_move([-1.0, 0.1], None, false), Some(L));
+        // Near, blocked, or undoing the last turn: the policy's move.
+        assert_eq!(homing_move([0.3, 0.2], None, false), None);
+        assert_eq!(homing_move([1.5, 0.0], Some(F), true), None);
+        assert_eq!(homing_move([1.0, 1.0], Some(R), false), None);
+        assert_eq!(homing_move([1.0, -1.0], Some(L), false), None);
     }
 
     #[test]

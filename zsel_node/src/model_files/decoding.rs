@@ -65,6 +65,12 @@ pub struct Decoding {
     /// 0.8–1.2 m beside the goal.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub last_mile_side_by_modality: BTreeMap<String, f32>,
+    /// Modality name → the reach probability from which the goal-offset head steers
+    /// (`agent::homing_move`): while the head is at least this sure but below its STOP
+    /// threshold, the agent turns toward where the offset head puts the goal, or walks to it,
+    /// instead of taking the policy's move. Needs `last_mile_side_by_modality` for it too.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub homing_from_by_modality: BTreeMap<String, f32>,
 }
 
 impl Decoding {
@@ -79,7 +85,13 @@ impl Decoding {
             reach_forward_by_modality: BTreeMap::new(),
             move_temperature_by_modality: BTreeMap::new(),
             last_mile_side_by_modality: BTreeMap::new(),
+            homing_from_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// From which reach probability `modality`'s goal-offset head steers (None: never).
+    pub fn homing_from_for(&self, modality: GoalModality) -> Option<f32> {
+        for_modality(&self.homing_from_by_modality, modality).copied()
     }
 
     /// From how far to one side (m) `modality`'s STOP walks a last mile (None: it does not).
@@ -187,6 +199,15 @@ impl Decoding {
                 }
             }
         }
+        for (m, from) in &self.homing_from_by_modality {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("decoding.homing_from_by_modality key {m:?}"))?;
+            check_threshold(Some(*from))
+                .with_context(|| format!("decoding.homing_from_by_modality.{m}"))?;
+            if self.last_mile_side_for(modality).is_none() {
+                bail!("decoding.homing_from_by_modality.{m} is set but last_mile_side_by_modality.{m} is not")
+            }
+        }
         for (m, side) in &self.last_mile_side_by_modality {
             if !(side.is_finite() && *side > 0.0) {
                 bail!("decoding.last_mile_side_by_modality.{m} is {side}; a distance is above 0 m")
@@ -230,13 +251,14 @@ mod tests {
     }
 
     #[test]
-    fn the_last_mile_is_off_by_default_and_needs_a_reach_head_and_a_distance() {
+    fn the_last_mile_and_homing_are_off_by_default_and_checked() {
         let yaml =
             "stop_source_by_modality:\n  image: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\n";
         let d: Decoding = serde_yaml::from_str(yaml).unwrap();
         d.check().unwrap();
         assert_eq!(d.last_mile_side_for(GoalModality::Image), Some(0.5));
         assert_eq!(d.last_mile_side_for(GoalModality::Label), None);
+        assert_eq!(d.homing_from_for(GoalModality::Image), None);
         for (bad, names) in [
             (
                 "last_mile_side_by_modality:\n  label: 0.5\n",
@@ -249,6 +271,14 @@ mod tests {
             (
                 "stop_source: reach_head\nlast_mile_side_by_modality:\n  smell: 1\n",
                 "smell",
+            ),
+            (
+                "stop_source: reach_head\nhoming_from_by_modality:\n  image: 0.3\n",
+                "last_mile_side_by_modality.image is not",
+            ),
+            (
+                "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\nhoming_from_by_modality:\n  image: 1.5\n",
+                "homing_from_by_modality.image",
             ),
         ] {
             let d: Decoding = serde_yaml::from_str(bad).unwrap();
