@@ -10,7 +10,9 @@ use zsel_msgs::GoalModality;
 use zsel_node::agent::Agent;
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal, ReachView};
-use zsel_node::model_files::{build_reach_head, Manifest, Model, StopSource};
+use zsel_node::model_files::{
+    build_goal_offset_head, build_reach_head, Manifest, Model, StopSource,
+};
 use zsel_node::nn::{Kernels, SplitMix64};
 
 const THREADS_ENV: &str = "ZSEL_BENCH_THREADS";
@@ -113,7 +115,8 @@ fn run_child(threads: usize) -> Result<()> {
                 percentile(&mut steps, 0.99)
             );
             // An image goal whose STOP comes from the reach head: one more ResNet9 pass (f_G^I).
-            for maps in [false, true] {
+            // With homing, the goal-offset head also steers every step (it never STOPs).
+            for (maps, homing) in [(false, false), (true, false), (true, true)] {
                 let mut model = Model::init(Manifest::reference(128), 7, kernels, &Device::Cpu)?;
                 model.manifest.reach_head = Some("reach_head.safetensors".into());
                 if maps {
@@ -130,17 +133,34 @@ fn run_child(threads: usize) -> Result<()> {
                     8,
                     &Device::Cpu,
                 )?);
-                model
-                    .manifest
-                    .decoding
-                    .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+                let decoding = &mut model.manifest.decoding;
+                decoding.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+                if homing {
+                    decoding.set_stop_threshold_for(GoalModality::Image, Some(1.0));
+                    decoding
+                        .last_mile_side_by_modality
+                        .insert("image".into(), 0.5);
+                    decoding.homing_from_by_modality.insert("image".into(), 0.0);
+                    model
+                        .manifest
+                        .goal_offset_head_by_modality
+                        .insert("image".into(), "goal_offset_image.safetensors".into());
+                    let head = build_goal_offset_head(
+                        &model.manifest,
+                        GoalModality::Image,
+                        9,
+                        &Device::Cpu,
+                    )?;
+                    model.goal_offset_heads.insert(GoalModality::Image, head);
+                }
                 model.freeze(kernels, &Device::Cpu)?;
                 let mut agent = Agent::from_model(model)?;
                 agent.reset(&Goal::Image(frame.clone()))?;
                 let mut steps = time_ms(|| agent.step(&frame).map(|_| ()), WARMUP, STEPS)?;
                 println!(
-                    "BENCH agent.step{tag}.frozen.reach_head{}.{t}.p50 {:.3} ms",
+                    "BENCH agent.step{tag}.frozen.reach_head{}{}.{t}.p50 {:.3} ms",
                     if maps { "_maps" } else { "" },
+                    if homing { "_homing" } else { "" },
                     percentile(&mut steps, 0.50)
                 );
             }

@@ -163,6 +163,18 @@ fn save_model(model: &Model, run_dir: &Path) -> Result<()> {
     model.save(&model_dir(run_dir))
 }
 
+/// The first `count` houses of the train split (the offline heads' pairs come from there).
+pub fn first_train_houses(count: usize) -> Result<Vec<u64>> {
+    train_houses(
+        &SceneSetConfig {
+            split: Some("train".into()),
+            count: Some(count),
+            seeds: None,
+        },
+        count,
+    )
+}
+
 /// Training houses of the recipe, at most `default_count` unless the recipe says how many.
 pub fn train_houses(set: &SceneSetConfig, default_count: usize) -> Result<Vec<u64>> {
     let seeds: Vec<u64> = match (&set.split, &set.seeds) {

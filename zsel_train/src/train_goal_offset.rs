@@ -27,12 +27,11 @@ use zsel_node::nn::{Kernels, ReachHead};
 use zsel_sim_bridge::metrics::heading_difference;
 use zsel_sim_bridge::scene::{Pose, SimRng};
 
-use crate::config::SceneSet as SceneSetConfig;
 use crate::embed::ViewEncoder;
-use crate::pipeline::{log, train_houses};
+use crate::pipeline::{first_train_houses, log};
 use crate::reach_pairs::{plan_views, pose_goal_inputs, ReachPairs, ViewPlan};
 use crate::sim_views::{camera, random_pose, Houses};
-use crate::train_reach::logits;
+use crate::train_reach::{logits, write_report};
 
 /// File the image goals' offset head is written to inside the model folder.
 pub const GOAL_OFFSET_FILE: &str = "goal_offset_image.safetensors";
@@ -255,14 +254,7 @@ pub fn run_train_goal_offset(
         .context("the goal-offset head needs the image-goal encoder f_G^I")?
         .net
         .as_ref();
-    let seeds = train_houses(
-        &SceneSetConfig {
-            split: Some("train".into()),
-            count: Some(settings.houses),
-            seeds: None,
-        },
-        settings.houses,
-    )?;
+    let seeds = first_train_houses(settings.houses)?;
     let t0 = Instant::now();
     let houses = Houses::generate(&seeds)?;
     let data = offset_pairs(&houses, &model, encoder, settings.goals_per_house)?;
@@ -357,15 +349,7 @@ pub fn run_train_goal_offset(
         data_seconds,
         train_seconds,
     };
-    let json = model_dir.join(GOAL_OFFSET_FILE.replace(".safetensors", ".json"));
-    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
-        .with_context(|| format!("writing {}", json.display()))?;
-    log(&format!(
-        "wrote {} and {}",
-        model_dir.join(GOAL_OFFSET_FILE).display(),
-        json.display()
-    ));
-    Ok(())
+    write_report(model_dir, GOAL_OFFSET_FILE, &report)
 }
 
 #[cfg(test)]

@@ -21,10 +21,9 @@ use zsel_node::nn::{Kernels, ReachHead};
 use zsel_sim_bridge::goal::SketchBank;
 
 use crate::category_reach_pairs::category_reach_pairs;
-use crate::config::SceneSet as SceneSetConfig;
 use crate::embed::ViewEncoder;
 use crate::path_reach_pairs::{path_reach_pairs, PathMining};
-use crate::pipeline::{log, train_houses};
+use crate::pipeline::{first_train_houses, log};
 use crate::pretrain::bce_with_logits;
 use crate::reach_pairs::{reach_pairs, ReachPairs, ViewPlan};
 use crate::sim_views::Houses;
@@ -266,14 +265,7 @@ pub fn run_train_reach_head(
         GoalModality::Sketch => Some(SketchBank::load_default()?),
         _ => None,
     };
-    let seeds = train_houses(
-        &SceneSetConfig {
-            split: Some("train".into()),
-            count: Some(settings.houses),
-            seeds: None,
-        },
-        settings.houses,
-    )?;
+    let seeds = first_train_houses(settings.houses)?;
     let held = (seeds.len() / 20).max(1);
     let (train_seeds, held_seeds) = seeds.split_at(seeds.len() - held);
     let t0 = Instant::now();
@@ -370,12 +362,18 @@ pub fn run_train_reach_head(
         data_seconds,
         train_seconds,
     };
+    write_report(model_dir, &file, &report)
+}
+
+/// Writes `report` (how a head in `model_dir` was trained) beside its weights `file`, as the
+/// same name with `.json`, and logs both.
+pub fn write_report(model_dir: &Path, file: &str, report: &impl Serialize) -> Result<()> {
     let json = model_dir.join(file.replace(".safetensors", ".json"));
-    std::fs::write(&json, serde_json::to_string_pretty(&report)?)
+    std::fs::write(&json, serde_json::to_string_pretty(report)?)
         .with_context(|| format!("writing {}", json.display()))?;
     log(&format!(
         "wrote {} and {}",
-        model_dir.join(&file).display(),
+        model_dir.join(file).display(),
         json.display()
     ));
     Ok(())

@@ -614,6 +614,19 @@ mod tests {
         Model::init(Manifest::reference(64), 21, Kernels::Stock, &Device::Cpu).unwrap()
     }
 
+    /// `model()` with a fresh reach head serving image goals (and every other modality).
+    fn model_with_image_head() -> Result<Model> {
+        let mut m = model();
+        m.manifest.reach_head = Some("reach_head.safetensors".into());
+        m.reach_head = Some(crate::model_files::build_reach_head(
+            &m.manifest,
+            GoalModality::Image,
+            3,
+            &Device::Cpu,
+        )?);
+        Ok(m)
+    }
+
     fn frame(seed: u64) -> Frame<'static> {
         let mut rng = SplitMix64::new(seed);
         let rgb: Vec<u8> = (0..64 * 48 * 3)
@@ -665,14 +678,7 @@ mod tests {
 
     #[test]
     fn the_reach_head_decides_stop_when_the_decoding_says_so() -> Result<()> {
-        let mut m = model();
-        m.manifest.reach_head = Some("reach_head.safetensors".into());
-        m.reach_head = Some(crate::model_files::build_reach_head(
-            &m.manifest,
-            GoalModality::Image,
-            3,
-            &Device::Cpu,
-        )?);
+        let mut m = model_with_image_head()?;
         m.manifest.decoding.stop_source = StopSource::ReachHead;
         // Image: any reach probability passes 0; label: none reaches 1 (a fresh head is unsure).
         m.manifest
@@ -820,18 +826,7 @@ mod tests {
 
     #[test]
     fn a_last_mile_walks_to_the_side_the_offset_head_puts_the_goal_then_stops() -> Result<()> {
-        let with_head = || -> Result<Model> {
-            let mut m = model();
-            m.manifest.reach_head = Some("reach_head.safetensors".into());
-            m.reach_head = Some(crate::model_files::build_reach_head(
-                &m.manifest,
-                GoalModality::Image,
-                3,
-                &Device::Cpu,
-            )?);
-            Ok(m)
-        };
-        let mut m = with_head()?;
+        let mut m = model_with_image_head()?;
         let offset = crate::model_files::build_goal_offset_head(
             &m.manifest,
             GoalModality::Image,
@@ -906,7 +901,7 @@ mod tests {
             .collect::<Result<_>>()?;
         assert_ne!(policy, steered);
         // The rule without an offset head is refused, naming what is missing.
-        let mut no_offsets = BatchAgent::from_model(with_head()?, 1)?;
+        let mut no_offsets = BatchAgent::from_model(model_with_image_head()?, 1)?;
         let e = format!(
             "{:#}",
             no_offsets
