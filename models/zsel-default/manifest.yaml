@@ -29,6 +29,8 @@ reach_view_by_modality:
 reach_head_sees_maps:
 - edgemap
 - image
+goal_offset_head_by_modality:
+  image: goal_offset_image.safetensors
 label_vocabulary:
 - bed
 - chair
@@ -74,8 +76,12 @@ decoding:
     image: 1
     label: 1
     sketch: 2
+  homing_from_by_modality:
+    image: 0.15
+  last_mile_side_by_modality:
+    image: 0.5
 provenance:
-  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9) (see MODEL_CARD.md)
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9), then train-goal-offset --houses 1000 --goals-per-house 40 --last-mile-side 0.5 (session 12) (see MODEL_CARD.md)
   steps: 3252224
   metrics:
     distill_edgemap_steps: 6000.0

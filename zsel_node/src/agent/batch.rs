@@ -825,6 +825,24 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_model_loads_and_steps_with_its_own_decoding() -> Result<()> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(crate::model_files::DEFAULT_MODEL_DIR);
+        let model = Model::load(&dir, Kernels::Stock, &Device::Cpu)?;
+        let decoding = model.manifest.decoding.clone();
+        let mut batch = BatchAgent::from_model(model, 2)?;
+        assert_eq!(batch.decoding(), &decoding);
+        batch.reset(0, &Goal::Image(frame(3)))?;
+        batch.reset(1, &Goal::Label("bed".into()))?;
+        for t in 0..3 {
+            let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
+            assert!(got.iter().all(|s| s.reach.is_some()), "every modality has a head");
+        }
+        Ok(())
+    }
+
+    #[test]
     fn a_last_mile_walks_to_the_side_the_offset_head_puts_the_goal_then_stops() -> Result<()> {
         let mut m = model_with_image_head()?;
         let offset = crate::model_files::build_goal_offset_head(
