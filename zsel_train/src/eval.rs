@@ -29,9 +29,7 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{
-    approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action, ActionSelection,
-};
+use zsel_node::agent::{head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -434,33 +432,26 @@ pub fn run_episodes(
                                 let (view, goal) = (v.rows(&row)?, g.rows(&row)?);
                                 Ok(m.head.offsets(&view, &goal)?.first().copied())
                             };
-                            let mut chosen = chosen;
-                            if let (Some(m), None) = (a.last_mile, &approach[i]) {
-                                if chosen != Action::Stop
-                                    && m.homing_from.is_some_and(|f| p_reach >= f)
-                                {
-                                    let previous =
-                                        (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
-                                    let recent = &reach_recent[i];
-                                    let blocked = previous == Some(Action::MoveForward)
-                                        && recent.len() >= 2
-                                        && recent[recent.len() - 2] == p_reach;
-                                    if let Some(o) = offset_here(&m)? {
-                                        chosen =
-                                            homing_move(o, previous, blocked).unwrap_or(chosen);
-                                    }
-                                }
-                            }
-                            // The offset head runs once an episode for the last mile, when the
-                            // head first decides STOP.
-                            let offset = match (chosen, &approach[i], a.last_mile) {
-                                (Action::Stop, None, Some(m)) => offset_here(&m)?,
-                                _ => None,
+                            let moves = HeadMoves {
+                                forward: a.reach_forward,
+                                last_mile_side: a.last_mile.map(|m| m.side),
+                                homing_from: a.last_mile.and_then(|m| m.homing_from),
                             };
-                            let side = a.last_mile.map(|m| m.side);
-                            Ok(approach_stop(chosen, &mut approach[i], || {
-                                last_mile_moves(offset, side, a.reach_forward)
-                            }))
+                            let recent = &reach_recent[i];
+                            let last_p = recent.len().checked_sub(2).map(|k| recent[k]);
+                            let previous = (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
+                            head_action(
+                                chosen,
+                                p_reach,
+                                last_p,
+                                previous,
+                                &mut approach[i],
+                                moves,
+                                || match &a.last_mile {
+                                    Some(m) => offset_here(m),
+                                    None => Ok(None),
+                                },
+                            )
                         })
                         .collect::<Result<_>>()?
                 }

@@ -2,9 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{
-    approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action,
-};
+use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -42,14 +40,8 @@ struct StopRule {
     from_head: bool,
     /// On how many steps in a row the head must reach the threshold.
     reach_steps: u32,
-    /// MOVE_FORWARDs a head's STOP becomes first.
-    forward: u32,
-    /// From how far to one side (m) the goal-offset head's guess turns those steps into a
-    /// last mile (None: never).
-    last_mile_side: Option<f32>,
-    /// From which reach probability the goal-offset head steers below the threshold (None:
-    /// never).
-    homing_from: Option<f32>,
+    /// How the head's decisions are carried out (steps forward, last mile, homing).
+    moves: HeadMoves,
     /// The temperature sampled actions are drawn at.
     temperature: f32,
 }
@@ -59,9 +51,11 @@ impl StopRule {
         threshold: None,
         from_head: false,
         reach_steps: 1,
-        forward: 0,
-        last_mile_side: None,
-        homing_from: None,
+        moves: HeadMoves {
+            forward: 0,
+            last_mile_side: None,
+            homing_from: None,
+        },
         temperature: 1.0,
     };
 }
@@ -200,9 +194,11 @@ impl BatchAgent {
                         threshold: Some(decoding.reach_threshold_for(m)),
                         from_head: true,
                         reach_steps: decoding.reach_steps_for(m),
-                        forward: decoding.reach_forward_for(m),
-                        last_mile_side: decoding.last_mile_side_for(m),
-                        homing_from: decoding.homing_from_for(m),
+                        moves: HeadMoves {
+                            forward: decoding.reach_forward_for(m),
+                            last_mile_side: decoding.last_mile_side_for(m),
+                            homing_from: decoding.homing_from_for(m),
+                        },
                         temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {
@@ -552,29 +548,16 @@ impl BatchAgent {
             let mut action =
                 Action::from_id(id as u8).expect("the policy has one output per action");
             let mut approach = e.approach.clone();
-            let homing = match (rule.homing_from, p_reach) {
-                (Some(from), Some(p)) => approach.is_none() && action != Action::Stop && p >= from,
-                _ => false,
-            };
-            if homing {
-                // A forward move that left the view as it was did not move: the policy decides.
-                let blocked = e.prev_action == Some(Action::MoveForward)
-                    && e.reach_recent.last().copied() == p_reach;
-                if let Some(o) = self.goal_offset(i, e.modality, &reach_inputs)? {
-                    action = homing_move(o, e.prev_action, blocked).unwrap_or(action);
-                }
-            }
-            if rule.from_head {
-                // The offset head runs once an episode, when its head first decides STOP.
-                let offset = match (action, &approach, rule.last_mile_side) {
-                    (Action::Stop, None, Some(_)) => {
-                        self.goal_offset(i, e.modality, &reach_inputs)?
-                    }
-                    _ => None,
-                };
-                action = approach_stop(action, &mut approach, || {
-                    last_mile_moves(offset, rule.last_mile_side, rule.forward)
-                });
+            if let (true, Some(p)) = (rule.from_head, p_reach) {
+                action = head_action(
+                    action,
+                    p,
+                    e.reach_recent.last().copied(),
+                    e.prev_action,
+                    &mut approach,
+                    rule.moves,
+                    || self.goal_offset(i, e.modality, &reach_inputs),
+                )?;
             }
             approaches.push(approach);
             steps.push(AgentStep {
@@ -837,7 +820,10 @@ mod tests {
         batch.reset(1, &Goal::Label("bed".into()))?;
         for t in 0..3 {
             let got = batch.step(&[frame(2 * t), frame(2 * t + 1)])?;
-            assert!(got.iter().all(|s| s.reach.is_some()), "every modality has a head");
+            assert!(
+                got.iter().all(|s| s.reach.is_some()),
+                "every modality has a head"
+            );
         }
         Ok(())
     }

@@ -7,7 +7,10 @@ mod batch;
 mod selection;
 
 pub use batch::BatchAgent;
-pub use selection::{approach_stop, homing_move, last_mile_moves, reach_in_a_row, select_action};
+pub use selection::{
+    approach_stop, head_action, homing_move, last_mile_moves, reach_in_a_row, select_action,
+    HeadMoves,
+};
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};

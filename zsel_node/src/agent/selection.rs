@@ -149,6 +149,52 @@ pub fn homing_move(offset: [f32; 2], previous: Option<Action>, blocked: bool) ->
     (!undoes).then_some(turn)
 }
 
+/// How a reach head's decisions are carried out for one modality.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadMoves {
+    /// MOVE_FORWARDs a STOP becomes first.
+    pub forward: u32,
+    /// From how far to one side (m) the goal-offset head turns them into a last mile.
+    pub last_mile_side: Option<f32>,
+    /// From which reach probability the goal-offset head steers below the STOP threshold.
+    pub homing_from: Option<f32>,
+}
+
+/// The action of an episode whose STOP comes from a reach head: homing, then the approach a
+/// STOP becomes (`approach_stop`, `last_mile_moves`). `chosen` is the decoding's choice,
+/// `p_reach` this step's head probability and `last_p` the previous step's, `previous` the
+/// last action; `offset` gives where the goal-offset head puts the goal from this view and
+/// runs at most once a step, only where a rule needs it. The node and the evaluation share it.
+pub fn head_action<E>(
+    chosen: Action,
+    p_reach: f32,
+    last_p: Option<f32>,
+    previous: Option<Action>,
+    approach: &mut Option<Vec<Action>>,
+    rule: HeadMoves,
+    mut offset: impl FnMut() -> Result<Option<[f32; 2]>, E>,
+) -> Result<Action, E> {
+    let mut chosen = chosen;
+    if approach.is_none()
+        && chosen != Action::Stop
+        && rule.homing_from.is_some_and(|f| p_reach >= f)
+    {
+        // A forward move that left the view as it was did not move: the policy decides.
+        let blocked = previous == Some(Action::MoveForward) && last_p == Some(p_reach);
+        if let Some(o) = offset()? {
+            chosen = homing_move(o, previous, blocked).unwrap_or(chosen);
+        }
+    }
+    // The offset head runs once an episode for the last mile, when the head first decides STOP.
+    let at_stop = match (chosen, &approach, rule.last_mile_side) {
+        (Action::Stop, None, Some(_)) => offset()?,
+        _ => None,
+    };
+    Ok(approach_stop(chosen, approach, || {
+        last_mile_moves(at_stop, rule.last_mile_side, rule.forward)
+    }))
+}
+
 /// Index of the largest entry (ties → lowest index).
 pub fn argmax(p: &[f32]) -> usize {
     (0..p.len()).fold(0, |best, i| if p[i] > p[best] { i } else { best })
