@@ -29,7 +29,9 @@ use zsel_sim_bridge::task::{
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
-use zsel_node::agent::{head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves};
+use zsel_node::agent::{
+    head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves, HeadState,
+};
 use zsel_node::nn::categorical::probabilities;
 
 /// One cell of the table: a task, a goal modality and (ImageNav) a difficulty.
@@ -180,6 +182,12 @@ pub struct LastMile<'a> {
     /// From which reach probability the head steers below the STOP threshold
     /// (`zsel_node::agent::homing_move`; None: never).
     pub homing_from: Option<f32>,
+    /// After how many steps without one the agent looks around again
+    /// (`zsel_node::agent::LookAround`; None: never).
+    pub look_around_every: Option<u32>,
+    /// For how many steps homing remembers where the goal was put
+    /// (`zsel_node::agent::GoalMemory`; None: it sees only the current view).
+    pub goal_memory_steps: Option<u32>,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -365,7 +373,7 @@ pub fn run_episodes(
         let mut masks = vec![0f32; n];
         let mut done = vec![false; n];
         let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
-        let mut approach: Vec<Option<Vec<Action>>> = vec![None; n];
+        let mut head: Vec<HeadState> = vec![HeadState::default(); n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -436,6 +444,8 @@ pub fn run_episodes(
                                 forward: a.reach_forward,
                                 last_mile_side: a.last_mile.map(|m| m.side),
                                 homing_from: a.last_mile.and_then(|m| m.homing_from),
+                                look_around_every: a.last_mile.and_then(|m| m.look_around_every),
+                                goal_memory_steps: a.last_mile.and_then(|m| m.goal_memory_steps),
                             };
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);
@@ -445,7 +455,7 @@ pub fn run_episodes(
                                 p_reach,
                                 last_p,
                                 previous,
-                                &mut approach[i],
+                                &mut head[i],
                                 moves,
                                 || match &a.last_mile {
                                     Some(m) => offset_here(m),
@@ -706,6 +716,8 @@ mod tests {
             head: &offsets.net,
             side: 1e-6,
             homing_from: None,
+            look_around_every: None,
+            goal_memory_steps: None,
         };
         let walked = run_with(0.0, 1, Some(tiny));
         assert!(

@@ -879,6 +879,8 @@ impl EvalSetup {
             head: &self.model.goal_offset_heads.get(&m)?.net,
             side: self.model.manifest.decoding.last_mile_side_for(m)?,
             homing_from: self.model.manifest.decoding.homing_from_for(m),
+            look_around_every: self.model.manifest.decoding.look_around_every_for(m),
+            goal_memory_steps: self.model.manifest.decoding.goal_memory_steps_for(m),
         })
     }
 
@@ -968,7 +970,7 @@ pub fn describe_decoding(
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head{}{}{}{}",
+                "{} {} on the reach head{}{}{}{}{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
                 match decoding.reach_steps_for(m) {
@@ -992,6 +994,18 @@ pub fn describe_decoding(
                     Some(from) => format!(
                         ", steering to the goal-offset head's guess from a reach probability \
                          of {from}"
+                    ),
+                },
+                match decoding.look_around_every_for(m) {
+                    None => String::new(),
+                    Some(every) => format!(
+                        ", looking around at the start and after every {every} steps without a look"
+                    ),
+                },
+                match decoding.goal_memory_steps_for(m) {
+                    None => String::new(),
+                    Some(keep) => format!(
+                        ", remembering where the goal-offset head put the goal for {keep} steps"
                     ),
                 }
             )),

@@ -2,7 +2,7 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves};
+use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves, HeadState};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -27,8 +27,8 @@ struct Episode {
     steps: u64,
     /// The reach head's last probabilities, oldest first (a few, for `reach_steps`).
     reach_recent: Vec<f32>,
-    /// After the head decided STOP with moves before it: the moves still to take.
-    approach: Option<Vec<Action>>,
+    /// What the head rule carries between steps (an approach under way, looks around).
+    head: HeadState,
 }
 
 /// How one modality's goals STOP, resolved from the decoding.
@@ -55,6 +55,8 @@ impl StopRule {
             forward: 0,
             last_mile_side: None,
             homing_from: None,
+            look_around_every: None,
+            goal_memory_steps: None,
         },
         temperature: 1.0,
     };
@@ -198,6 +200,8 @@ impl BatchAgent {
                             forward: decoding.reach_forward_for(m),
                             last_mile_side: decoding.last_mile_side_for(m),
                             homing_from: decoding.homing_from_for(m),
+                            look_around_every: decoding.look_around_every_for(m),
+                            goal_memory_steps: decoding.goal_memory_steps_for(m),
                         },
                         temperature: decoding.move_temperature_for(m),
                     },
@@ -440,7 +444,7 @@ impl BatchAgent {
             prev_action: None,
             steps: 0,
             reach_recent: Vec::new(),
-            approach: None,
+            head: HeadState::default(),
         });
         Ok(())
     }
@@ -524,7 +528,7 @@ impl BatchAgent {
             bail!("the policy produced non-finite outputs (probabilities {probs:?}, values {values:?})")
         }
         let mut steps = Vec::with_capacity(n);
-        let mut approaches = Vec::with_capacity(n);
+        let mut heads = Vec::with_capacity(n);
         for (i, (p, e)) in probs.iter().zip(&episodes).enumerate() {
             let mut probabilities = [0f32; NUM_ACTIONS];
             probabilities.copy_from_slice(p);
@@ -547,19 +551,19 @@ impl BatchAgent {
             let id = select_action(&decide, self.selection, rule.threshold, rule.temperature, u);
             let mut action =
                 Action::from_id(id as u8).expect("the policy has one output per action");
-            let mut approach = e.approach.clone();
+            let mut head = e.head.clone();
             if let (true, Some(p)) = (rule.from_head, p_reach) {
                 action = head_action(
                     action,
                     p,
                     e.reach_recent.last().copied(),
                     e.prev_action,
-                    &mut approach,
+                    &mut head,
                     rule.moves,
                     || self.goal_offset(i, e.modality, &reach_inputs),
                 )?;
             }
-            approaches.push(approach);
+            heads.push(head);
             steps.push(AgentStep {
                 action,
                 probabilities,
@@ -567,10 +571,10 @@ impl BatchAgent {
                 reach: p_reach,
             });
         }
-        let updates = self.episodes.iter_mut().zip(&steps).zip(approaches);
-        for (i, ((slot, s), approach)) in updates.enumerate() {
+        let updates = self.episodes.iter_mut().zip(&steps).zip(heads);
+        for (i, ((slot, s), head)) in updates.enumerate() {
             let e = slot.as_mut().expect("checked above");
-            e.approach = approach;
+            e.head = head;
             e.hidden = out.hidden.narrow(1, i, 1)?;
             e.prev_action = Some(s.action);
             e.steps += 1;
@@ -828,6 +832,65 @@ mod tests {
         Ok(())
     }
 
+    /// A goal-offset head that puts every goal at `[ahead, left]` metres.
+    fn fixed_offset_head(offset: [f32; 2]) -> Result<GoalOffsetHead> {
+        let vm = candle_nn::VarMap::new();
+        let vb = crate::nn::seeded_var_builder(&vm, 1, &Device::Cpu);
+        let grid = crate::model_files::Manifest::reference(64).reach_map_grid(GoalModality::Image);
+        let head = GoalOffsetHead::new(128, grid, vb)?;
+        for (name, var) in vm.data().lock().unwrap().iter() {
+            let value = match name.as_str() {
+                "ahead.out.bias" => offset[0],
+                "left.out.bias" => offset[1],
+                _ => 0.0,
+            };
+            if name.contains(".out.") {
+                var.set(&var.as_tensor().ones_like()?.affine(0.0, value as f64)?)?;
+            }
+        }
+        Ok(head)
+    }
+
+    #[test]
+    fn a_look_around_turns_on_the_spot_until_homing_takes_over() -> Result<()> {
+        let mut m = model_with_image_head()?;
+        let offset = crate::model_files::build_goal_offset_head(
+            &m.manifest,
+            GoalModality::Image,
+            4,
+            &Device::Cpu,
+        )?;
+        m.goal_offset_heads.insert(GoalModality::Image, offset);
+        let d = &mut m.manifest.decoding;
+        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        d.set_stop_threshold_for(GoalModality::Image, Some(1.0));
+        d.last_mile_side_by_modality.insert("image".into(), 0.5);
+        d.homing_from_by_modality.insert("image".into(), 1.0);
+        d.look_around_every_by_modality.insert("image".into(), 3);
+        let mut batch = BatchAgent::from_model(m, 1)?;
+        batch
+            .goal_offsets
+            .insert(GoalModality::Image, fixed_offset_head([5.0, 0.0])?);
+        let walk = |batch: &mut BatchAgent, homing_from: f32| -> Result<Vec<Action>> {
+            let mut d = batch.decoding().clone();
+            d.homing_from_by_modality
+                .insert("image".into(), homing_from);
+            batch.set_decoding(d)?;
+            batch.reset(0, &Goal::Image(frame(3)))?;
+            (0..30)
+                .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+                .collect()
+        };
+        // A head never sure enough to steer: eleven turns at the start, and again three
+        // steps after.
+        let looked = walk(&mut batch, 1.0)?;
+        assert_eq!(looked[..11], [Action::TurnLeft; 11], "{looked:?}");
+        assert_eq!(looked[14..25], [Action::TurnLeft; 11], "{looked:?}");
+        // Homing from 0 steers every step: the goal is put ahead, so no look, only walking.
+        assert_eq!(walk(&mut batch, 0.0)?, [Action::MoveForward; 30]);
+        Ok(())
+    }
+
     #[test]
     fn a_last_mile_walks_to_the_side_the_offset_head_puts_the_goal_then_stops() -> Result<()> {
         let mut m = model_with_image_head()?;
@@ -874,18 +937,9 @@ mod tests {
         );
         // Homing from 0 and a STOP threshold no head reaches: every move is the offset
         // head's. With the goal put 5 m to the left, that is a left turn every step.
-        let part = &mut batch.goal_offsets;
-        let vm = candle_nn::VarMap::new();
-        let vb = crate::nn::seeded_var_builder(&vm, 1, &Device::Cpu);
-        let grid = crate::model_files::Manifest::reference(64).reach_map_grid(GoalModality::Image);
-        let head = GoalOffsetHead::new(128, grid, vb)?;
-        for (name, var) in vm.data().lock().unwrap().iter() {
-            let value = if name == "left.out.bias" { 5.0 } else { 0.0 };
-            if name.contains(".out.") {
-                var.set(&var.as_tensor().ones_like()?.affine(0.0, value)?)?;
-            }
-        }
-        part.insert(GoalModality::Image, head);
+        batch
+            .goal_offsets
+            .insert(GoalModality::Image, fixed_offset_head([0.0, 5.0])?);
         let mut d = batch.decoding().clone();
         d.set_stop_threshold_for(GoalModality::Image, Some(1.0));
         d.last_mile_side_by_modality.insert("image".into(), 0.5);

@@ -4,12 +4,16 @@
 //! playback, evaluation and tests; `BatchAgent` steps many episodes at once.
 
 mod batch;
+mod goal_memory;
+mod look_around;
 mod selection;
 
 pub use batch::BatchAgent;
+pub use goal_memory::GoalMemory;
+pub use look_around::{LookAround, LOOK_TURNS};
 pub use selection::{
     approach_stop, head_action, homing_move, last_mile_moves, reach_in_a_row, select_action,
-    HeadMoves,
+    HeadMoves, HeadState,
 };
 
 use crate::frame::Frame;

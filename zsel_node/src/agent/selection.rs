@@ -5,6 +5,8 @@
 //! is among the moves. The threshold belongs to the weights (their manifest), so the node and the
 //! evaluation decode a policy the same way.
 
+use super::goal_memory::GoalMemory;
+use super::look_around::LookAround;
 use super::ActionSelection;
 use crate::nn::NUM_ACTIONS;
 use zsel_msgs::Action;
@@ -158,39 +160,77 @@ pub struct HeadMoves {
     pub last_mile_side: Option<f32>,
     /// From which reach probability the goal-offset head steers below the STOP threshold.
     pub homing_from: Option<f32>,
+    /// After how many steps without one the agent looks around again (`LookAround`; the
+    /// first look is at the start).
+    pub look_around_every: Option<u32>,
+    /// For how many steps after the offset head last put the goal somewhere homing goes on
+    /// walking there (`GoalMemory`; None: homing sees only the current view).
+    pub goal_memory_steps: Option<u32>,
 }
 
-/// The action of an episode whose STOP comes from a reach head: homing, then the approach a
-/// STOP becomes (`approach_stop`, `last_mile_moves`). `chosen` is the decoding's choice,
-/// `p_reach` this step's head probability and `last_p` the previous step's, `previous` the
-/// last action; `offset` gives where the goal-offset head puts the goal from this view and
-/// runs at most once a step, only where a rule needs it. The node and the evaluation share it.
+/// What one episode's head rule carries from step to step; a new episode starts from the
+/// default.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HeadState {
+    /// After the head decided STOP with moves before it: the moves still to take.
+    pub approach: Option<Vec<Action>>,
+    /// Where the episode is in its looks around.
+    pub look: LookAround,
+    /// The dead-reckoned pose and where the goal was seen.
+    pub memory: GoalMemory,
+}
+
+/// The action of an episode whose STOP comes from a reach head: homing, looking around, then
+/// the approach a STOP becomes (`approach_stop`, `last_mile_moves`). `chosen` is the
+/// decoding's choice, `p_reach` this step's head probability and `last_p` the previous step's,
+/// `previous` the last action; `offset` gives where the goal-offset head puts the goal from
+/// this view and runs at most once a step, only where a rule needs it. The node and the
+/// evaluation share it.
 pub fn head_action<E>(
     chosen: Action,
     p_reach: f32,
     last_p: Option<f32>,
     previous: Option<Action>,
-    approach: &mut Option<Vec<Action>>,
+    state: &mut HeadState,
     rule: HeadMoves,
     mut offset: impl FnMut() -> Result<Option<[f32; 2]>, E>,
 ) -> Result<Action, E> {
     let mut chosen = chosen;
-    if approach.is_none()
-        && chosen != Action::Stop
-        && rule.homing_from.is_some_and(|f| p_reach >= f)
-    {
-        // A forward move that left the view as it was did not move: the policy decides.
-        let blocked = previous == Some(Action::MoveForward) && last_p == Some(p_reach);
-        if let Some(o) = offset()? {
+    // A forward move that left the view as it was did not move.
+    let blocked = previous == Some(Action::MoveForward) && last_p == Some(p_reach);
+    if rule.goal_memory_steps.is_some() {
+        state.memory.moved(previous, blocked);
+    }
+    if state.approach.is_none() && chosen != Action::Stop {
+        let mut target = None;
+        if rule.homing_from.is_some_and(|f| p_reach >= f) {
+            target = offset()?;
+            if let (Some(o), Some(_)) = (target, rule.goal_memory_steps) {
+                state.memory.saw(o, p_reach);
+            }
+        }
+        if let Some(keep) = rule.goal_memory_steps {
+            target = state.memory.offset(keep);
+            if target.is_some_and(|[ahead, left]| ahead.hypot(left) < HOMING_NEAR_M) {
+                state.memory.forget();
+            }
+        }
+        // Blocked, the policy decides.
+        if let Some(o) = target {
             chosen = homing_move(o, previous, blocked).unwrap_or(chosen);
+        }
+        if let Some(every) = rule.look_around_every {
+            if state.look.turns_now(every, target.is_some()) {
+                chosen = Action::TurnLeft;
+            }
         }
     }
     // The offset head runs once an episode for the last mile, when the head first decides STOP.
-    let at_stop = match (chosen, &approach, rule.last_mile_side) {
+    let at_stop = match (chosen, &state.approach, rule.last_mile_side) {
         (Action::Stop, None, Some(_)) => offset()?,
         _ => None,
     };
-    Ok(approach_stop(chosen, approach, || {
+    Ok(approach_stop(chosen, &mut state.approach, || {
         last_mile_moves(at_stop, rule.last_mile_side, rule.forward)
     }))
 }
@@ -290,6 +330,40 @@ mod tests {
         assert_eq!(homing_move([1.5, 0.0], Some(F), true), None);
         assert_eq!(homing_move([1.0, 1.0], Some(R), false), None);
         assert_eq!(homing_move([1.0, -1.0], Some(L), false), None);
+    }
+
+    #[test]
+    fn homing_with_a_goal_memory_walks_on_where_the_goal_was_seen() {
+        use Action::{MoveForward as F, TurnRight as R};
+        let rule = |keep| HeadMoves {
+            forward: 1,
+            last_mile_side: Some(0.5),
+            homing_from: Some(0.15),
+            look_around_every: None,
+            goal_memory_steps: keep,
+        };
+        // Seen 2 m ahead once, then out of the head's sight; the policy would turn right.
+        let walk = |keep| {
+            let mut state = HeadState::default();
+            let mut previous = None;
+            let mut last_p = None;
+            [0.5, 0.1, 0.11, 0.12, 0.13, 0.14]
+                .into_iter()
+                .map(|p: f32| {
+                    let a = head_action(R, p, last_p, previous, &mut state, rule(keep), || {
+                        Ok::<_, ()>(Some([2.0, 0.0]))
+                    })
+                    .unwrap();
+                    (previous, last_p) = (Some(a), Some(p));
+                    a
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(walk(None), [F, R, R, R, R, R]);
+        // Remembered for two steps: two more forward; for ten, forward on every step (the
+        // goal is still 1.25 m ahead at the last).
+        assert_eq!(walk(Some(2)), [F, F, F, R, R, R]);
+        assert_eq!(walk(Some(10)), [F, F, F, F, F, F]);
     }
 
     #[test]

@@ -71,6 +71,17 @@ pub struct Decoding {
     /// instead of taking the policy's move. Needs `last_mile_side_by_modality` for it too.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub homing_from_by_modality: BTreeMap<String, f32>,
+    /// Modality name → after how many steps without one the agent looks around again
+    /// (`agent::LookAround`: eleven 30° turns on the spot, the first at the episode's start,
+    /// ended early where homing takes over). Needs `homing_from_by_modality` for it too: a
+    /// look is for homing to find the goal by.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub look_around_every_by_modality: BTreeMap<String, u32>,
+    /// Modality name → for how many steps after the goal-offset head last put the goal
+    /// somewhere homing goes on walking there (`agent::GoalMemory`: the guesses are kept and
+    /// averaged in the episode's frame by dead reckoning). Needs `homing_from_by_modality`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub goal_memory_steps_by_modality: BTreeMap<String, u32>,
 }
 
 impl Decoding {
@@ -86,7 +97,19 @@ impl Decoding {
             move_temperature_by_modality: BTreeMap::new(),
             last_mile_side_by_modality: BTreeMap::new(),
             homing_from_by_modality: BTreeMap::new(),
+            look_around_every_by_modality: BTreeMap::new(),
+            goal_memory_steps_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// For how many steps `modality`'s homing remembers where the goal was put (None: none).
+    pub fn goal_memory_steps_for(&self, modality: GoalModality) -> Option<u32> {
+        for_modality(&self.goal_memory_steps_by_modality, modality).copied()
+    }
+
+    /// After how many steps without one `modality`'s agent looks around again (None: never).
+    pub fn look_around_every_for(&self, modality: GoalModality) -> Option<u32> {
+        for_modality(&self.look_around_every_by_modality, modality).copied()
     }
 
     /// From which reach probability `modality`'s goal-offset head steers (None: never).
@@ -208,6 +231,26 @@ impl Decoding {
                 bail!("decoding.homing_from_by_modality.{m} is set but last_mile_side_by_modality.{m} is not")
             }
         }
+        for (field, modalities) in [
+            (
+                "look_around_every_by_modality",
+                self.look_around_every_by_modality
+                    .keys()
+                    .collect::<Vec<_>>(),
+            ),
+            (
+                "goal_memory_steps_by_modality",
+                self.goal_memory_steps_by_modality.keys().collect(),
+            ),
+        ] {
+            for m in modalities {
+                let modality = GoalModality::parse(m)
+                    .with_context(|| format!("decoding.{field} key {m:?}"))?;
+                if self.homing_from_for(modality).is_none() {
+                    bail!("decoding.{field}.{m} is set but homing_from_by_modality.{m} is not")
+                }
+            }
+        }
         for (m, side) in &self.last_mile_side_by_modality {
             if !(side.is_finite() && *side > 0.0) {
                 bail!("decoding.last_mile_side_by_modality.{m} is {side}; a distance is above 0 m")
@@ -259,6 +302,13 @@ mod tests {
         assert_eq!(d.last_mile_side_for(GoalModality::Image), Some(0.5));
         assert_eq!(d.last_mile_side_for(GoalModality::Label), None);
         assert_eq!(d.homing_from_for(GoalModality::Image), None);
+        assert_eq!(d.look_around_every_for(GoalModality::Image), None);
+        let looks: Decoding = serde_yaml::from_str(&format!(
+            "{yaml}homing_from_by_modality:\n  image: 0.15\nlook_around_every_by_modality:\n  image: 50\n"
+        ))
+        .unwrap();
+        looks.check().unwrap();
+        assert_eq!(looks.look_around_every_for(GoalModality::Image), Some(50));
         for (bad, names) in [
             (
                 "last_mile_side_by_modality:\n  label: 0.5\n",
@@ -279,6 +329,14 @@ mod tests {
             (
                 "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\nhoming_from_by_modality:\n  image: 1.5\n",
                 "homing_from_by_modality.image",
+            ),
+            (
+                "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\nlook_around_every_by_modality:\n  image: 50\n",
+                "look_around_every_by_modality.image is set but homing_from_by_modality.image is not",
+            ),
+            (
+                "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\ngoal_memory_steps_by_modality:\n  image: 20\n",
+                "goal_memory_steps_by_modality.image is set but homing_from_by_modality.image is not",
             ),
         ] {
             let d: Decoding = serde_yaml::from_str(bad).unwrap();
