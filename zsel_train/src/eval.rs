@@ -573,6 +573,8 @@ pub fn evaluate<'a>(
             }
             let mut per_seed = Vec::new();
             let (mut steps, mut dtg, mut count) = (0.0f64, 0.0f64, 0usize);
+            // Failures split by how they end: a STOP away from the goal, or the step limit.
+            let (mut wrong_stops, mut step_limits) = (0usize, 0usize);
             for s in 0..seeds {
                 let eps = cell_episodes(cell, scenes, s, episodes, &worlds)?;
                 let m = run_episodes(
@@ -585,6 +587,15 @@ pub fn evaluate<'a>(
                     16,
                     mix64(s ^ 0xe7a1),
                 )?;
+                for (e, ep) in m.iter().zip(&eps) {
+                    if !e.success {
+                        if e.steps >= ep.max_steps {
+                            step_limits += 1;
+                        } else {
+                            wrong_stops += 1;
+                        }
+                    }
+                }
                 steps += m.iter().map(|e| e.steps as f64).sum::<f64>();
                 dtg += m.iter().map(|e| e.distance_to_goal as f64).sum::<f64>();
                 count += m.len();
@@ -599,7 +610,8 @@ pub fn evaluate<'a>(
             );
             log(&format!(
                 "{} {} {} {}: success {:.1} ± {:.1} %, SPL {:.1} ± {:.1} %, mean {:.0} steps, \
-                 {:.2} m to the goal at the end",
+                 {:.2} m to the goal at the end; failed: {} STOPs away from the goal, {} at \
+                 the step limit",
                 row.task,
                 row.modality,
                 row.difficulty,
@@ -609,7 +621,9 @@ pub fn evaluate<'a>(
                 100.0 * row.spl,
                 100.0 * row.spl_std,
                 steps / count.max(1) as f64,
-                dtg / count.max(1) as f64
+                dtg / count.max(1) as f64,
+                wrong_stops,
+                step_limits
             ));
             rows.push(row);
         }
