@@ -78,10 +78,12 @@ decoding:
     sketch: 2
   homing_from_by_modality:
     image: 0.15
+  goal_memory_steps_by_modality:
+    image: 10
   last_mile_side_by_modality:
     image: 0.5
 provenance:
-  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9), then train-goal-offset --houses 1000 --goals-per-house 40 --last-mile-side 0.5 (session 12) (see MODEL_CARD.md)
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9), then train-goal-offset --houses 1000 --goals-per-house 40 --last-mile-side 0.5 (session 12), then a 10-step goal memory for image goals in the decoding (session 14) (see MODEL_CARD.md)
   steps: 3252224
   metrics:
     distill_edgemap_steps: 6000.0
