@@ -832,6 +832,23 @@ mod tests {
         Ok(())
     }
 
+    /// The image-head model with a seeded goal-offset head, image goals taking STOP from the
+    /// reach head.
+    fn model_with_image_and_offset_heads() -> Result<Model> {
+        let mut m = model_with_image_head()?;
+        let offset = crate::model_files::build_goal_offset_head(
+            &m.manifest,
+            GoalModality::Image,
+            4,
+            &Device::Cpu,
+        )?;
+        m.goal_offset_heads.insert(GoalModality::Image, offset);
+        m.manifest
+            .decoding
+            .set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        Ok(m)
+    }
+
     /// A goal-offset head that puts every goal at `[ahead, left]` metres.
     fn fixed_offset_head(offset: [f32; 2]) -> Result<GoalOffsetHead> {
         let vm = candle_nn::VarMap::new();
@@ -853,16 +870,8 @@ mod tests {
 
     #[test]
     fn a_look_around_turns_on_the_spot_until_homing_takes_over() -> Result<()> {
-        let mut m = model_with_image_head()?;
-        let offset = crate::model_files::build_goal_offset_head(
-            &m.manifest,
-            GoalModality::Image,
-            4,
-            &Device::Cpu,
-        )?;
-        m.goal_offset_heads.insert(GoalModality::Image, offset);
+        let mut m = model_with_image_and_offset_heads()?;
         let d = &mut m.manifest.decoding;
-        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
         d.set_stop_threshold_for(GoalModality::Image, Some(1.0));
         d.last_mile_side_by_modality.insert("image".into(), 0.5);
         d.homing_from_by_modality.insert("image".into(), 1.0);
@@ -893,16 +902,8 @@ mod tests {
 
     #[test]
     fn a_last_mile_walks_to_the_side_the_offset_head_puts_the_goal_then_stops() -> Result<()> {
-        let mut m = model_with_image_head()?;
-        let offset = crate::model_files::build_goal_offset_head(
-            &m.manifest,
-            GoalModality::Image,
-            4,
-            &Device::Cpu,
-        )?;
-        m.goal_offset_heads.insert(GoalModality::Image, offset);
+        let mut m = model_with_image_and_offset_heads()?;
         let d = &mut m.manifest.decoding;
-        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
         d.set_stop_threshold_for(GoalModality::Image, Some(0.0));
         d.reach_forward_by_modality.insert("image".into(), 1);
         let mut batch = BatchAgent::from_model(m, 1)?;
