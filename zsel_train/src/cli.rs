@@ -225,6 +225,10 @@ pub enum Command {
         /// manifest's `decoding.last_mile_side_by_modality`.
         #[arg(long)]
         last_mile_side: Option<f32>,
+        /// Per goal pose, this many more views that see the goal position from 1–4.5 m away
+        /// (homing from across a room; 0: the last mile's views only).
+        #[arg(long, default_value_t = 0)]
+        sighted_views: usize,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

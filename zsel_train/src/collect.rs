@@ -16,6 +16,10 @@ use crate::embed::encode_images;
 use crate::envs::{EpisodeEnd, TrainEnvs};
 use crate::rollout::{RolloutStorage, StepRecord};
 
+/// What one policy step gives the collector: each env's logits, the values and the new
+/// hidden state (flat).
+type PolicyStepOut = (Vec<Vec<f32>>, Vec<f32>, Vec<f32>);
+
 /// A frozen network as a batch function (NCHW pixels → embeddings).
 pub type EncodeFn<'a> = &'a dyn Fn(&Tensor) -> candle_core::Result<Tensor>;
 
@@ -232,7 +236,8 @@ impl<E: TrainEnvs> Collector<E> {
         Ok(())
     }
 
-    fn policy_step(&self, policy: &Policy) -> Result<(Vec<Vec<f32>>, Vec<f32>, Vec<f32>)> {
+    /// One GRU step for every env: (logits per env, values, the new hidden state).
+    fn policy_step(&self, policy: &Policy) -> Result<PolicyStepOut> {
         let (n, e, l, h) = self.dims;
         let dev = Device::Cpu;
         let out = policy.forward_step(

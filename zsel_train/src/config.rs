@@ -247,7 +247,7 @@ impl TrainConfig {
 
     /// Checks values that serde cannot: ranges and divisibility.
     pub fn validate(&self) -> Result<()> {
-        if self.resolution < 32 || self.resolution % 16 != 0 {
+        if self.resolution < 32 || !self.resolution.is_multiple_of(16) {
             bail!(
                 "resolution: {} must be a multiple of 16 and at least 32",
                 self.resolution
@@ -258,7 +258,7 @@ impl TrainConfig {
             bail!("train_scenes.split: training on the test split is not allowed");
         }
         let p = &self.ppo;
-        if p.num_mini_batch == 0 || p.num_envs % p.num_mini_batch != 0 {
+        if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
             bail!(
                 "ppo.num_envs ({}) must be a multiple of ppo.num_mini_batch ({})",
                 p.num_envs,

@@ -39,6 +39,7 @@ pub fn labels_absent(v: &LabelledView) -> Vec<GoalLabel> {
 
 /// Makes a raw goal of `modality` that describes (`positive`) or does not describe view `v`;
 /// `None` when the view admits no such goal (e.g. no visible category for a positive sketch).
+#[allow(clippy::too_many_arguments)]
 pub fn make_goal(
     modality: GoalModality,
     v: &LabelledView,

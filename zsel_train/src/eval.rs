@@ -162,32 +162,14 @@ pub struct EvalAgent<'a> {
     pub reach: Option<ReachStop<'a>>,
     /// On how many steps in a row the reach probability must reach the threshold.
     pub reach_steps: u32,
-    /// How many MOVE_FORWARDs a STOP the head decides becomes first (see
-    /// `Decoding::reach_forward_by_modality`).
-    pub reach_forward: u32,
+    /// How a STOP the head decides is carried out, and where the goal-offset head steers
+    /// (`HeadMoves::from_decoding`).
+    pub moves: HeadMoves,
     /// The temperature sampled actions are drawn at (`Decoding::move_temperature_by_modality`).
     pub move_temperature: f32,
-    /// With a reach head: the goal-offset head and side distance a STOP's last mile walks by
-    /// (`Decoding::last_mile_side_by_modality`; None: the `reach_forward` steps alone).
-    pub last_mile: Option<LastMile<'a>>,
-}
-
-/// A last mile before a reach head's STOP (`zsel_node::agent::last_mile_moves`).
-#[derive(Clone, Copy)]
-pub struct LastMile<'a> {
-    /// Where the goal lies from the view; it reads the reach head's features.
-    pub head: &'a GoalOffsetHead,
-    /// From how far to one side (m) the STOP first walks there.
-    pub side: f32,
-    /// From which reach probability the head steers below the STOP threshold
-    /// (`zsel_node::agent::homing_move`; None: never).
-    pub homing_from: Option<f32>,
-    /// After how many steps without one the agent looks around again
-    /// (`zsel_node::agent::LookAround`; None: never).
-    pub look_around_every: Option<u32>,
-    /// For how many steps homing remembers where the goal was put
-    /// (`zsel_node::agent::GoalMemory`; None: it sees only the current view).
-    pub goal_memory_steps: Option<u32>,
+    /// With a reach head: the goal-offset head the last mile, homing and the goal memory walk
+    /// by; it reads the reach head's features (None: rules that need it do nothing).
+    pub goal_offset: Option<&'a GoalOffsetHead>,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -435,17 +417,10 @@ pub fn run_episodes(
                             else {
                                 return Ok(chosen);
                             };
-                            let offset_here = |m: &LastMile| -> Result<Option<[f32; 2]>> {
+                            let offset_here = |head: &GoalOffsetHead| -> Result<Option<[f32; 2]>> {
                                 let row = Tensor::new(&[i as u32], &dev)?;
                                 let (view, goal) = (v.rows(&row)?, g.rows(&row)?);
-                                Ok(m.head.offsets(&view, &goal)?.first().copied())
-                            };
-                            let moves = HeadMoves {
-                                forward: a.reach_forward,
-                                last_mile_side: a.last_mile.map(|m| m.side),
-                                homing_from: a.last_mile.and_then(|m| m.homing_from),
-                                look_around_every: a.last_mile.and_then(|m| m.look_around_every),
-                                goal_memory_steps: a.last_mile.and_then(|m| m.goal_memory_steps),
+                                Ok(head.offsets(&view, &goal)?.first().copied())
                             };
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);
@@ -456,9 +431,9 @@ pub fn run_episodes(
                                 last_p,
                                 previous,
                                 &mut head[i],
-                                moves,
-                                || match &a.last_mile {
-                                    Some(m) => offset_here(m),
+                                a.moves,
+                                || match a.goal_offset {
+                                    Some(head) => offset_here(head),
                                     None => Ok(None),
                                 },
                             )
@@ -686,7 +661,7 @@ mod tests {
             &dev,
         )
         .unwrap();
-        let run_with = |threshold: f32, reach_steps: u32, last_mile: Option<LastMile>| {
+        let run_with = |threshold: f32, reach_steps: u32, last_mile_side: Option<f32>| {
             let agent = EvalAgent {
                 observation: &model.observation.net,
                 policy: &model.policy.net,
@@ -701,9 +676,12 @@ mod tests {
                     },
                 }),
                 reach_steps,
-                reach_forward: 0,
+                moves: HeadMoves {
+                    last_mile_side,
+                    ..HeadMoves::NONE
+                },
                 move_temperature: 1.0,
-                last_mile,
+                goal_offset: Some(&offsets.net),
             };
             run_episodes(
                 AgentKind::Zsel,
@@ -726,14 +704,7 @@ mod tests {
         let full = run(1.0, 1);
         assert!(full.iter().zip(&eps).all(|(m, e)| m.steps == e.max_steps));
         // A last mile from any side distance: a quarter turn, 1–3 steps, then the STOP.
-        let tiny = LastMile {
-            head: &offsets.net,
-            side: 1e-6,
-            homing_from: None,
-            look_around_every: None,
-            goal_memory_steps: None,
-        };
-        let walked = run_with(0.0, 1, Some(tiny));
+        let walked = run_with(0.0, 1, Some(1e-6));
         assert!(
             walked.iter().all(|m| (5..=7).contains(&m.steps)),
             "{walked:?}"

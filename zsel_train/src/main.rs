@@ -53,6 +53,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             epochs,
             lr,
             last_mile_side,
+            sighted_views,
         } => train_goal_offset::run_train_goal_offset(
             &model,
             &train_goal_offset::GoalOffsetTraining {
@@ -61,6 +62,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 epochs,
                 lr,
                 last_mile_side,
+                sighted_views,
             },
             kernels,
         ),

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use zsel_msgs::GoalModality;
+use zsel_node::agent::HeadMoves;
 use zsel_node::goal::{GoalEncoder, ReachView};
 use zsel_node::model_files::Model;
 use zsel_sim_bridge::goal::GoalSplit;
@@ -56,9 +57,9 @@ pub fn path_reach_pairs(
         stop_threshold: None,
         reach: None,
         reach_steps: 1,
-        reach_forward: 0,
+        moves: HeadMoves::NONE,
         move_temperature: 1.0,
-        last_mile: None,
+        goal_offset: None,
     };
     let cell = EvalCell {
         task: TaskKind::ImageNav,

@@ -10,6 +10,7 @@ use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
+use zsel_node::agent::HeadMoves;
 use zsel_node::model_files::{
     check_threshold, Decoding, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
     MANIFEST_FILE,
@@ -26,9 +27,7 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill, DistillSource};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::{encode_images, ViewEncoder};
-use crate::eval::{
-    default_cells, evaluate, EvalAgent, EvalCell, LastMile, ReachStop, SceneSet, ALL_AGENTS,
-};
+use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::prototype_pairs::{label_prototypes, prototype_accuracy, PrototypePairs};
@@ -865,23 +864,11 @@ impl EvalSetup {
                         StopSource::Policy => None,
                     },
                     reach_steps: self.model.manifest.decoding.reach_steps_for(m),
-                    reach_forward: self.model.manifest.decoding.reach_forward_for(m),
+                    moves: HeadMoves::from_decoding(&self.model.manifest.decoding, m),
                     move_temperature: self.model.manifest.decoding.move_temperature_for(m),
-                    last_mile: self.last_mile(m),
+                    goal_offset: self.model.goal_offset_heads.get(&m).map(|p| &p.net),
                 },
             )
-    }
-
-    /// The last mile goals of `m` walk before a reach head's STOP, if the decoding sets one
-    /// and the model has their goal-offset head (the manifest's check ties the two).
-    pub fn last_mile(&self, m: GoalModality) -> Option<LastMile<'_>> {
-        Some(LastMile {
-            head: &self.model.goal_offset_heads.get(&m)?.net,
-            side: self.model.manifest.decoding.last_mile_side_for(m)?,
-            homing_from: self.model.manifest.decoding.homing_from_for(m),
-            look_around_every: self.model.manifest.decoding.look_around_every_for(m),
-            goal_memory_steps: self.model.manifest.decoding.goal_memory_steps_for(m),
-        })
     }
 
     /// The reach head goals of `m` use, with the encoder it embeds views with (as the
@@ -970,7 +957,7 @@ pub fn describe_decoding(
         .iter()
         .filter_map(|&m| match stop_source(m) {
             StopSource::ReachHead => Some(format!(
-                "{} {} on the reach head{}{}{}{}{}{}",
+                "{} {} on the reach head{}{}{}{}{}{}{}",
                 m.name(),
                 stop_threshold(m).unwrap_or(DEFAULT_REACH_THRESHOLD),
                 match decoding.reach_steps_for(m) {
@@ -1006,6 +993,12 @@ pub fn describe_decoding(
                     None => String::new(),
                     Some(keep) => format!(
                         ", remembering where the goal-offset head put the goal for {keep} steps"
+                    ),
+                },
+                match decoding.escape_after_for(m) {
+                    None => String::new(),
+                    Some(after) => format!(
+                        ", walking off toward the least visited side after {after} steps within 1 m"
                     ),
                 }
             )),

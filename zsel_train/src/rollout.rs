@@ -8,6 +8,9 @@ use rand::Rng;
 
 use crate::ppo::gae::gae;
 
+/// The policy inputs of one step, as slices: (obs, goal, prev_actions, masks, hidden).
+pub type StepInputs<'a> = (&'a [f32], &'a [f32], &'a [u32], &'a [f32], &'a [f32]);
+
 /// Sizes of a rollout.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RolloutShape {
@@ -302,7 +305,7 @@ impl RolloutStorage {
     }
 
     /// The policy inputs at the current step: (obs, goal, prev_actions, masks, hidden).
-    pub fn current_inputs(&self) -> (&[f32], &[f32], &[u32], &[f32], &[f32]) {
+    pub fn current_inputs(&self) -> StepInputs<'_> {
         let (n, t) = (self.shape.num_envs, self.step);
         let (od, gd) = (self.shape.obs_dim, self.shape.goal_dim);
         (

@@ -15,6 +15,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarMap};
+use glam::Vec2;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -26,6 +27,7 @@ use zsel_node::nn::init::seeded_var_builder;
 use zsel_node::nn::{Kernels, ReachHead};
 use zsel_sim_bridge::metrics::heading_difference;
 use zsel_sim_bridge::scene::{Pose, SimRng};
+use zsel_sim_bridge::task::World;
 
 use crate::embed::ViewEncoder;
 use crate::pipeline::{first_train_houses, log};
@@ -39,6 +41,12 @@ pub const GOAL_OFFSET_FILE: &str = "goal_offset_image.safetensors";
 pub const RADIUS_M: f32 = 2.0;
 /// … and views whose heading is farther than this (°) from the goal's.
 pub const HEADING_DEG: f32 = 75.0;
+/// Sighted views (`--sighted-views`) lie at most this far (m) from their goal position …
+pub const SIGHT_RADIUS_M: f32 = 4.5;
+/// … and at least this far: nearer ones are the last mile's.
+const SIGHT_MIN_M: f32 = 1.0;
+/// … with the goal position within this angle (°) of the view's axis (the camera sees ±45°).
+const SIGHT_BEARING_DEG: f32 = 35.0;
 /// Look-alike views per goal pose (with the positive and the near negative).
 const LOOK_ALIKES: usize = 3;
 /// Pairs per AdamW step.
@@ -59,6 +67,10 @@ pub struct GoalOffsetTraining {
     pub lr: f64,
     /// Written into the manifest's `decoding.last_mile_side_by_modality.image` when set.
     pub last_mile_side: Option<f32>,
+    /// Per goal pose, this many more views from which the goal position is in sight, 1 to
+    /// `SIGHT_RADIUS_M` away (`sighted_pose`), so that homing can steer from across a room.
+    #[serde(default)]
+    pub sighted_views: usize,
 }
 
 /// How one regressor does on the held-out houses.
@@ -93,6 +105,33 @@ pub fn goal_offset(goal: Pose, view: Pose) -> [f32; 2] {
     [d.x * cos + d.y * sin, -d.x * sin + d.y * cos]
 }
 
+/// A view from which `goal`'s position is in sight: `SIGHT_MIN_M`–`SIGHT_RADIUS_M` away on
+/// the side the goal view looks from (so the view sees what the goal view sees, from
+/// farther), navigable, with a clear sight line at eye height, the goal position within
+/// `SIGHT_BEARING_DEG` of its axis and its heading within `HEADING_DEG` of the goal's; None
+/// when a dozen tries find none.
+pub fn sighted_pose(world: &World, goal: Pose, rng: &mut SimRng) -> Option<Pose> {
+    let (lo, hi) = (SIGHT_MIN_M * SIGHT_MIN_M, SIGHT_RADIUS_M * SIGHT_RADIUS_M);
+    for _ in 0..12 {
+        let r = rng.uniform(lo, hi).sqrt();
+        let behind = goal.heading + rng.uniform(-1.0, 1.0) * HEADING_DEG.to_radians();
+        let at = goal.position - Vec2::new(behind.cos(), behind.sin()) * r;
+        if !world.grid.is_navigable(at) || !world.occlusion.clear(at, goal.position, None) {
+            continue;
+        }
+        let to_goal = goal.position - at;
+        let bearing = SIGHT_BEARING_DEG.to_radians();
+        let view = Pose {
+            position: at,
+            heading: to_goal.y.atan2(to_goal.x) + rng.uniform(-bearing, bearing),
+        };
+        if heading_difference(view.heading, goal.heading) <= HEADING_DEG.to_radians() {
+            return Some(view);
+        }
+    }
+    None
+}
+
 /// Last-mile pairs of the houses: features as the image reach head sees them, each with where
 /// its goal lies and the house it comes from.
 struct OffsetPairs {
@@ -106,6 +145,7 @@ fn offset_pairs(
     model: &Model,
     encoder: &dyn zsel_node::goal::GoalEncoder,
     goals: usize,
+    sighted: usize,
 ) -> Result<OffsetPairs> {
     let grid = model.manifest.reach_map_grid(GoalModality::Image);
     let view = ViewEncoder {
@@ -138,6 +178,11 @@ fn offset_pairs(
                     out.offsets.push(off);
                     out.house_of.push(h);
                 }
+            }
+            for p in (0..sighted).filter_map(|_| sighted_pose(world, goal, &mut rng)) {
+                views.push((g, p, false));
+                out.offsets.push(goal_offset(goal, p));
+                out.house_of.push(h);
             }
         }
         let goal_inputs = pose_goal_inputs(world, &cam, &goal_poses, encoder)?;
@@ -257,7 +302,13 @@ pub fn run_train_goal_offset(
     let seeds = first_train_houses(settings.houses)?;
     let t0 = Instant::now();
     let houses = Houses::generate(&seeds)?;
-    let data = offset_pairs(&houses, &model, encoder, settings.goals_per_house)?;
+    let data = offset_pairs(
+        &houses,
+        &model,
+        encoder,
+        settings.goals_per_house,
+        settings.sighted_views,
+    )?;
     // Generation drops unhealthy houses: split what is there.
     let built = houses.worlds.len();
     let held_from = built - built / 5;
@@ -271,9 +322,11 @@ pub fn run_train_goal_offset(
     }
     let data_seconds = t0.elapsed().as_secs_f64();
     log(&format!(
-        "goal offset: {} pairs within {RADIUS_M} m and {HEADING_DEG}° of their goal, {} training, \
-         {} held out (the last {} houses), in {data_seconds:.0} s",
+        "goal offset: {} pairs within {RADIUS_M} m and {HEADING_DEG}° of their goal (and {} \
+         sighted views per goal), {} training, {} held out (the last {} houses), in \
+         {data_seconds:.0} s",
         data.pairs.len(),
+        settings.sighted_views,
         train.len(),
         held.len(),
         built - held_from
@@ -355,7 +408,6 @@ pub fn run_train_goal_offset(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec2;
 
     #[test]
     fn the_goal_offset_is_in_the_views_own_frame() {
@@ -383,6 +435,40 @@ mod tests {
     }
 
     #[test]
+    fn sighted_views_see_the_goal_position_from_across_the_room() -> Result<()> {
+        let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11, 12]))?;
+        let mut rng = SimRng::new(5);
+        let mut found = 0;
+        for world in &houses.worlds {
+            for _ in 0..40 {
+                let goal = random_pose(world, &mut rng)?;
+                let Some(v) = sighted_pose(world, goal, &mut rng) else {
+                    continue;
+                };
+                found += 1;
+                let [ahead, left] = goal_offset(goal, v);
+                let d = ahead.hypot(left);
+                assert!(
+                    (SIGHT_MIN_M - 1e-4..=SIGHT_RADIUS_M + 1e-4).contains(&d),
+                    "{d}"
+                );
+                // In front of the camera, inside its half field of view, and unoccluded.
+                assert!(
+                    ahead > 0.0 && left.atan2(ahead).abs() <= SIGHT_BEARING_DEG.to_radians() + 1e-4
+                );
+                assert!(world.grid.is_navigable(v.position));
+                assert!(world.occlusion.clear(v.position, goal.position, None));
+                assert!(
+                    heading_difference(v.heading, goal.heading) <= HEADING_DEG.to_radians() + 1e-4
+                );
+            }
+        }
+        // Most goal poses have such a view.
+        assert!(found >= 40, "{found} of 80");
+        Ok(())
+    }
+
+    #[test]
     fn writes_the_head_into_the_model_and_refuses_a_model_without_a_reach_head() -> Result<()> {
         let dev = Device::Cpu;
         let dir = std::env::temp_dir().join(format!("zsel_goal_offset_{}", std::process::id()));
@@ -396,6 +482,7 @@ mod tests {
             epochs: 1,
             lr: 1e-3,
             last_mile_side: Some(0.5),
+            sighted_views: 2,
         };
         let e = format!(
             "{:#}",

@@ -78,7 +78,7 @@ pub fn batch_layout(num_envs: usize, batch: usize) -> (usize, usize) {
     let batch = batch.max(1);
     if batch >= num_envs {
         (1, (batch / num_envs).max(1))
-    } else if num_envs % (num_envs / batch) == 0 {
+    } else if num_envs.is_multiple_of(num_envs / batch) {
         (num_envs / batch, 1)
     } else {
         (1, 1)

@@ -51,13 +51,7 @@ impl StopRule {
         threshold: None,
         from_head: false,
         reach_steps: 1,
-        moves: HeadMoves {
-            forward: 0,
-            last_mile_side: None,
-            homing_from: None,
-            look_around_every: None,
-            goal_memory_steps: None,
-        },
+        moves: HeadMoves::NONE,
         temperature: 1.0,
     };
 }
@@ -196,13 +190,7 @@ impl BatchAgent {
                         threshold: Some(decoding.reach_threshold_for(m)),
                         from_head: true,
                         reach_steps: decoding.reach_steps_for(m),
-                        moves: HeadMoves {
-                            forward: decoding.reach_forward_for(m),
-                            last_mile_side: decoding.last_mile_side_for(m),
-                            homing_from: decoding.homing_from_for(m),
-                            look_around_every: decoding.look_around_every_for(m),
-                            goal_memory_steps: decoding.goal_memory_steps_for(m),
-                        },
+                        moves: HeadMoves::from_decoding(&decoding, m),
                         temperature: decoding.move_temperature_for(m),
                     },
                     StopSource::Policy => StopRule {

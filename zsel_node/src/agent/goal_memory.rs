@@ -85,6 +85,11 @@ impl GoalMemory {
         Some([dx * c + dy * s, -dx * s + dy * c])
     }
 
+    /// The dead-reckoned position (x, y, m) and heading (rad) from the episode's start.
+    pub fn pose(&self) -> [f32; 3] {
+        self.pose
+    }
+
     /// Drops the remembered goal (homing has walked to it).
     pub fn forget(&mut self) {
         self.goal = None;

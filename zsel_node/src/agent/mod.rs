@@ -4,11 +4,13 @@
 //! playback, evaluation and tests; `BatchAgent` steps many episodes at once.
 
 mod batch;
+mod escape;
 mod goal_memory;
 mod look_around;
 mod selection;
 
 pub use batch::BatchAgent;
+pub use escape::Escape;
 pub use goal_memory::GoalMemory;
 pub use look_around::{LookAround, LOOK_TURNS};
 pub use selection::{

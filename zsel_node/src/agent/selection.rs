@@ -5,11 +5,13 @@
 //! is among the moves. The threshold belongs to the weights (their manifest), so the node and the
 //! evaluation decode a policy the same way.
 
+use super::escape::Escape;
 use super::goal_memory::GoalMemory;
 use super::look_around::LookAround;
 use super::ActionSelection;
+use crate::model_files::Decoding;
 use crate::nn::NUM_ACTIONS;
-use zsel_msgs::Action;
+use zsel_msgs::{Action, GoalModality};
 
 const STOP: usize = Action::Stop as usize;
 
@@ -166,6 +168,34 @@ pub struct HeadMoves {
     /// For how many steps after the offset head last put the goal somewhere homing goes on
     /// walking there (`GoalMemory`; None: homing sees only the current view).
     pub goal_memory_steps: Option<u32>,
+    /// After how many steps within a metre of one spot the agent walks off toward where it
+    /// has been least (`Escape`; None: never).
+    pub escape_after: Option<u32>,
+}
+
+impl HeadMoves {
+    /// No head rule: the head's STOP is taken where it is decided and the policy walks.
+    pub const NONE: HeadMoves = HeadMoves {
+        forward: 0,
+        last_mile_side: None,
+        homing_from: None,
+        look_around_every: None,
+        goal_memory_steps: None,
+        escape_after: None,
+    };
+
+    /// The rule `decoding` sets for goals of modality `m`; the node and the evaluation both
+    /// read it from here, so they carry out a head's decisions alike.
+    pub fn from_decoding(decoding: &Decoding, m: GoalModality) -> HeadMoves {
+        HeadMoves {
+            forward: decoding.reach_forward_for(m),
+            last_mile_side: decoding.last_mile_side_for(m),
+            homing_from: decoding.homing_from_for(m),
+            look_around_every: decoding.look_around_every_for(m),
+            goal_memory_steps: decoding.goal_memory_steps_for(m),
+            escape_after: decoding.escape_after_for(m),
+        }
+    }
 }
 
 /// What one episode's head rule carries from step to step; a new episode starts from the
@@ -178,6 +208,8 @@ pub struct HeadState {
     pub look: LookAround,
     /// The dead-reckoned pose and where the goal was seen.
     pub memory: GoalMemory,
+    /// Where the episode has been, and an escape under way.
+    pub escape: Escape,
 }
 
 /// The action of an episode whose STOP comes from a reach head: homing, looking around, then
@@ -198,7 +230,7 @@ pub fn head_action<E>(
     let mut chosen = chosen;
     // A forward move that left the view as it was did not move.
     let blocked = previous == Some(Action::MoveForward) && last_p == Some(p_reach);
-    if rule.goal_memory_steps.is_some() {
+    if rule.goal_memory_steps.is_some() || rule.escape_after.is_some() {
         state.memory.moved(previous, blocked);
     }
     if state.approach.is_none() && chosen != Action::Stop {
@@ -218,6 +250,15 @@ pub fn head_action<E>(
         // Blocked, the policy decides.
         if let Some(o) = target {
             chosen = homing_move(o, previous, blocked).unwrap_or(chosen);
+        }
+        if let Some(after) = rule.escape_after {
+            let escape = state.escape.step(state.memory.pose(), blocked, after);
+            match (target, escape) {
+                // Homing has something to walk to.
+                (Some(_), _) => state.escape.cancel(),
+                (None, Some(a)) => chosen = a,
+                (None, None) => {}
+            }
         }
         if let Some(every) = rule.look_around_every {
             if state.look.turns_now(every, target.is_some()) {
@@ -341,6 +382,7 @@ mod tests {
             homing_from: Some(0.15),
             look_around_every: None,
             goal_memory_steps: keep,
+            escape_after: None,
         };
         // Seen 2 m ahead once, then out of the head's sight; the policy would turn right.
         let walk = |keep| {
@@ -364,6 +406,39 @@ mod tests {
         // goal is still 1.25 m ahead at the last).
         assert_eq!(walk(Some(2)), [F, F, F, R, R, R]);
         assert_eq!(walk(Some(10)), [F, F, F, F, F, F]);
+    }
+
+    #[test]
+    fn a_policy_spinning_on_the_spot_is_walked_off_unless_homing_has_a_goal() {
+        use Action::{MoveForward as F, TurnLeft as L};
+        let rule = |homing_from| HeadMoves {
+            escape_after: Some(4),
+            homing_from,
+            last_mile_side: Some(0.5),
+            ..HeadMoves::NONE
+        };
+        // The policy turns left on every step; the head sees nothing (p 0, a new value each
+        // step so that no move reads as blocked).
+        let walk = |homing_from, goal: Option<[f32; 2]>| {
+            let mut state = HeadState::default();
+            let mut previous = None;
+            (0..8)
+                .map(|k| {
+                    let p = 0.001 * k as f32;
+                    let a =
+                        head_action(L, p, None, previous, &mut state, rule(homing_from), || {
+                            Ok::<_, ()>(goal)
+                        })
+                        .unwrap();
+                    previous = Some(a);
+                    a
+                })
+                .collect::<Vec<_>>()
+        };
+        // Four steps of spinning, then the escape walks straight off (nothing is visited yet).
+        assert_eq!(walk(None, None), [L, L, L, L, F, F, F, F]);
+        // With the goal 2 m ahead for homing, homing walks there and no escape starts.
+        assert_eq!(walk(Some(0.0), Some([2.0, 0.0])), [F; 8]);
     }
 
     #[test]

@@ -82,6 +82,11 @@ pub struct Decoding {
     /// averaged in the episode's frame by dead reckoning). Needs `homing_from_by_modality`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub goal_memory_steps_by_modality: BTreeMap<String, u32>,
+    /// Modality name → after how many steps within a metre of one spot the agent walks off
+    /// toward where it has been least (`agent::Escape`, by dead reckoning), then gives the
+    /// moves back to the policy. Needs a reach head for the modality's STOP.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub escape_after_by_modality: BTreeMap<String, u32>,
 }
 
 impl Decoding {
@@ -99,7 +104,13 @@ impl Decoding {
             homing_from_by_modality: BTreeMap::new(),
             look_around_every_by_modality: BTreeMap::new(),
             goal_memory_steps_by_modality: BTreeMap::new(),
+            escape_after_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// After how many steps on one spot `modality`'s agent escapes (None: never).
+    pub fn escape_after_for(&self, modality: GoalModality) -> Option<u32> {
+        for_modality(&self.escape_after_by_modality, modality).copied()
     }
 
     /// For how many steps `modality`'s homing remembers where the goal was put (None: none).
@@ -210,6 +221,10 @@ impl Decoding {
                 "last_mile_side_by_modality",
                 self.last_mile_side_by_modality.keys().collect(),
             ),
+            (
+                "escape_after_by_modality",
+                self.escape_after_by_modality.keys().collect(),
+            ),
         ] {
             for m in modalities {
                 let modality = GoalModality::parse(m)
@@ -249,6 +264,11 @@ impl Decoding {
                 if self.homing_from_for(modality).is_none() {
                     bail!("decoding.{field}.{m} is set but homing_from_by_modality.{m} is not")
                 }
+            }
+        }
+        for (m, after) in &self.escape_after_by_modality {
+            if *after == 0 {
+                bail!("decoding.escape_after_by_modality.{m} is 0; it counts steps, 1 or more")
             }
         }
         for (m, side) in &self.last_mile_side_by_modality {
@@ -309,6 +329,12 @@ mod tests {
         .unwrap();
         looks.check().unwrap();
         assert_eq!(looks.look_around_every_for(GoalModality::Image), Some(50));
+        assert_eq!(looks.escape_after_for(GoalModality::Image), None);
+        let escapes: Decoding =
+            serde_yaml::from_str(&format!("{yaml}escape_after_by_modality:\n  image: 40\n"))
+                .unwrap();
+        escapes.check().unwrap();
+        assert_eq!(escapes.escape_after_for(GoalModality::Image), Some(40));
         for (bad, names) in [
             (
                 "last_mile_side_by_modality:\n  label: 0.5\n",
@@ -337,6 +363,14 @@ mod tests {
             (
                 "stop_source: reach_head\nlast_mile_side_by_modality:\n  image: 0.5\ngoal_memory_steps_by_modality:\n  image: 20\n",
                 "goal_memory_steps_by_modality.image is set but homing_from_by_modality.image is not",
+            ),
+            (
+                "escape_after_by_modality:\n  image: 40\n",
+                "escape_after_by_modality.image is set but image goals take STOP from the policy",
+            ),
+            (
+                "stop_source: reach_head\nescape_after_by_modality:\n  image: 0\n",
+                "escape_after_by_modality.image is 0",
             ),
         ] {
             let d: Decoding = serde_yaml::from_str(bad).unwrap();

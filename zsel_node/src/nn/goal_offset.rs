@@ -5,7 +5,7 @@
 //! lets a last-mile step walk there before the STOP (`agent::last_mile_moves`).
 //!
 //! Two regressors of the reach head's shape (`ahead.*`, `left.*`), fitted offline on rendered
-//! views within 2 m and 75° of their goal with f_G^I frozen (`zsel_train --example offset_probe`).
+//! views within 2 m and 75° of their goal with f_G^I frozen (`zsel_train train-goal-offset`).
 
 use super::reach_head::{MapGrid, ReachFeatures, ReachHead};
 use candle_core::Result;

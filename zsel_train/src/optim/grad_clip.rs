@@ -61,7 +61,7 @@ mod tests {
         let a = Var::new(&[1.0f32], &Device::Cpu).unwrap();
         let loss = (a.as_tensor() * 0.1).unwrap().sum_all().unwrap();
         let mut grads = loss.backward().unwrap();
-        let norm = clip_grad_norm(&[a.clone()], &mut grads, 0.2).unwrap();
+        let norm = clip_grad_norm(std::slice::from_ref(&a), &mut grads, 0.2).unwrap();
         assert!((norm - 0.1).abs() < 1e-6);
         let g: Vec<f32> = grads.get(a.as_tensor()).unwrap().to_vec1().unwrap();
         assert!((g[0] - 0.1).abs() < 1e-7);

@@ -15,7 +15,7 @@ pub fn gae(
     lambda: f32,
 ) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
     let n = num_envs;
-    if n == 0 || rewards.len() % n != 0 {
+    if n == 0 || !rewards.len().is_multiple_of(n) {
         anyhow::bail!(
             "gae: rewards length {} is not a multiple of num_envs {}",
             rewards.len(),
@@ -67,8 +67,8 @@ mod tests {
         let values = [0.5, 1.0, -1.0, 3.0];
         let masks = [1.0, 1.0, 1.0];
         let (adv, ret) = gae(&rewards, &values, &masks, 1, g, l).unwrap();
-        let d2 = 2.0 + g * 3.0 - (-1.0);
-        let d1 = 0.0 + g * -1.0 - 1.0;
+        let d2 = 2.0 + g * 3.0 + 1.0; // − v_2, with v_2 = −1
+        let d1 = 0.0 - g * 1.0 - 1.0; // g v_2, with v_2 = −1
         let d0 = 1.0 + g * 1.0 - 0.5;
         let a2 = d2;
         let a1 = d1 + g * l * a2;

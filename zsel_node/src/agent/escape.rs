@@ -1,0 +1,169 @@
+//! Escaping a place the policy keeps circling. The learned walk turns on most of its steps and
+//! its failed episodes cover a few square metres of a house in 1000 steps; so once the agent
+//! has stayed within `STAY_M` of one spot for `after` steps, it turns to the heading whose next
+//! two metres it has visited least (by dead reckoning, cells a MOVE_FORWARD was blocked by
+//! count heavily) and walks that way, then hands the moves back to the policy.
+
+use std::collections::HashMap;
+
+use zsel_msgs::Action;
+
+/// Side (m) of the floor cells visits are counted in.
+const CELL_M: f32 = 0.5;
+/// A stay ends when the agent gets this far (m) from where it began.
+const STAY_M: f32 = 1.0;
+/// MOVE_FORWARDs an escape walks at most.
+const WALK_STEPS: u32 = 8;
+/// Distances (m) along a heading whose cells score it.
+const RAY_M: [f32; 4] = [0.5, 1.0, 1.5, 2.0];
+/// What a cell a MOVE_FORWARD was blocked by counts, in visits.
+const BLOCKED_VISITS: u32 = 50;
+/// 30° turns in a full turn.
+const HEADINGS: i32 = 12;
+
+/// An escape under way: turns still to make (positive: left) and MOVE_FORWARDs left.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Plan {
+    turns: i32,
+    walk: u32,
+}
+
+/// One episode's visit counts and escape state.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Escape {
+    visits: HashMap<(i32, i32), u32>,
+    /// Where the current stay began and how many steps it has lasted.
+    stay: Option<([f32; 2], u32)>,
+    plan: Option<Plan>,
+}
+
+fn cell(x: f32, y: f32) -> (i32, i32) {
+    ((x / CELL_M).floor() as i32, (y / CELL_M).floor() as i32)
+}
+
+impl Escape {
+    /// Counts this step at dead-reckoned `pose` (x, y, heading) and returns the escape's move,
+    /// if one is under way or the stay has lasted `after` steps; `blocked`: the last
+    /// MOVE_FORWARD did not move. `None` leaves the move to the policy.
+    pub fn step(&mut self, pose: [f32; 3], blocked: bool, after: u32) -> Option<Action> {
+        let [x, y, heading] = pose;
+        if blocked {
+            let ahead = cell(x + 0.25 * heading.cos(), y + 0.25 * heading.sin());
+            *self.visits.entry(ahead).or_default() += BLOCKED_VISITS;
+            // A blocked escape walk is over.
+            if self.plan.is_some_and(|p| p.turns == 0) {
+                self.plan = None;
+            }
+        }
+        *self.visits.entry(cell(x, y)).or_default() += 1;
+        self.stay = match self.stay {
+            Some((at, n)) if (at[0] - x).hypot(at[1] - y) <= STAY_M => Some((at, n + 1)),
+            _ => Some(([x, y], 0)),
+        };
+        if self.plan.is_none() && self.stay.is_some_and(|(_, n)| n >= after) {
+            self.plan = Some(Plan {
+                turns: self.least_visited_turns(x, y, heading),
+                walk: WALK_STEPS,
+            });
+            self.stay = Some(([x, y], 0));
+        }
+        let plan = self.plan.as_mut()?;
+        let action = if plan.turns > 0 {
+            plan.turns -= 1;
+            Action::TurnLeft
+        } else if plan.turns < 0 {
+            plan.turns += 1;
+            Action::TurnRight
+        } else {
+            plan.walk -= 1;
+            Action::MoveForward
+        };
+        if plan.turns == 0 && plan.walk == 0 {
+            self.plan = None;
+        }
+        Some(action)
+    }
+
+    /// Whether an escape is under way.
+    pub fn escaping(&self) -> bool {
+        self.plan.is_some()
+    }
+
+    /// Ends an escape under way (something else takes the moves over).
+    pub fn cancel(&mut self) {
+        self.plan = None;
+    }
+
+    /// The signed number of 30° turns (positive: left) to the heading whose next metres hold
+    /// the fewest visits; ties go to fewer turns.
+    fn least_visited_turns(&self, x: f32, y: f32, heading: f32) -> i32 {
+        let score = |turns: i32| -> u32 {
+            let h = heading + turns as f32 * std::f32::consts::TAU / HEADINGS as f32;
+            RAY_M
+                .iter()
+                .map(|d| {
+                    let c = cell(x + d * h.cos(), y + d * h.sin());
+                    self.visits.get(&c).copied().unwrap_or(0)
+                })
+                .sum()
+        };
+        // 0, 1, −1, 2, −2, …, 6: fewer turns first.
+        let order = (0..=HEADINGS / 2).flat_map(|k| {
+            if k == 0 || k == HEADINGS / 2 {
+                vec![k]
+            } else {
+                vec![k, -k]
+            }
+        });
+        order
+            .min_by_key(|&t| (score(t), t.unsigned_abs()))
+            .unwrap_or(0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use Action::{MoveForward as F, TurnRight as R};
+
+    #[test]
+    fn a_short_stay_leaves_the_moves_to_the_policy() {
+        let mut e = Escape::default();
+        for _ in 0..5 {
+            assert_eq!(e.step([0.0, 0.0, 0.0], false, 10), None);
+        }
+        assert!(!e.escaping());
+    }
+
+    #[test]
+    fn a_long_stay_walks_off_toward_the_least_visited_side() {
+        let mut e = Escape::default();
+        // Come from +x, then on the spot facing +x: the cells ahead were visited.
+        for k in 0..4 {
+            e.step([2.0 - 0.5 * k as f32, 0.1, 0.0], false, 100);
+        }
+        let mut moves = Vec::new();
+        for _ in 0..11 {
+            if let Some(a) = e.step([0.1, 0.1, 0.0], false, 10) {
+                moves.push(a);
+            }
+        }
+        // Ahead (and 30° left of it, through the cell at x 0.5) is visited, 30° right is
+        // not: one turn that way, then the walk.
+        assert_eq!(moves, [R, F], "{moves:?}");
+    }
+
+    #[test]
+    fn a_blocked_escape_walk_ends_it() {
+        let mut e = Escape::default();
+        let here = [0.0, 0.0, 0.0];
+        // Nothing visited around: the escape walks straight on at once.
+        assert_eq!(e.step(here, false, 2), None);
+        assert_eq!(e.step(here, false, 2), None);
+        assert_eq!(e.step(here, false, 2), Some(F));
+        assert!(e.escaping());
+        // The walk runs into something: the policy has the moves again.
+        assert_eq!(e.step(here, true, 2), None);
+        assert!(!e.escaping());
+    }
+}
