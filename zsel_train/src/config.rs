@@ -166,6 +166,12 @@ pub struct PpoConfig {
     /// The policy then learns the walking only.
     #[serde(default)]
     pub stop_from_reach: bool,
+    /// Reward added the first time an episode stands in each 0.5 m floor cell (0: none, the
+    /// official view reward alone). The view reward pays for getting nearer the goal and the
+    /// slack penalty is all that turning on the spot costs, so a policy that cannot see the
+    /// goal learns to turn in place; paying for new ground asks it to search instead.
+    #[serde(default)]
+    pub coverage_bonus: f32,
 }
 
 /// Stage 4: goal-encoder distillation.
@@ -258,6 +264,12 @@ impl TrainConfig {
             bail!("train_scenes.split: training on the test split is not allowed");
         }
         let p = &self.ppo;
+        if !(p.coverage_bonus.is_finite() && (0.0..=1.0).contains(&p.coverage_bonus)) {
+            bail!(
+                "ppo.coverage_bonus ({}) must lie in [0, 1] (reward per new 0.5 m cell)",
+                p.coverage_bonus
+            );
+        }
         if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
             bail!(
                 "ppo.num_envs ({}) must be a multiple of ppo.num_mini_batch ({})",

@@ -4,6 +4,7 @@
 //! its goal view drawn anew (view augmentation). The oracle's labels turn to face the goal view
 //! before STOP, which is what the view reward pays for.
 
+use std::collections::HashSet;
 use std::sync::Arc;
 
 use anyhow::{bail, Result};
@@ -28,6 +29,24 @@ pub const VIEW_STOP_TOLERANCE_DEG: f32 = crate::reach_pairs::POSITIVE_HEADING_DE
 struct Slot {
     env: Env,
     rng: SimRng,
+    /// The 0.5 m floor cells this episode has stood in (for the coverage bonus).
+    visited: HashSet<(i32, i32)>,
+}
+
+/// Side (m) of the floor cells the coverage bonus counts.
+const COVERAGE_CELL_M: f32 = 0.5;
+
+impl Slot {
+    /// Whether the agent stands in a floor cell of this episode's it had not stood in before
+    /// (and marks it).
+    fn on_new_ground(&mut self) -> bool {
+        let Some(pose) = self.env.pose() else {
+            return false;
+        };
+        let p = pose.position / COVERAGE_CELL_M;
+        self.visited
+            .insert((p.x.floor() as i32, p.y.floor() as i32))
+    }
 }
 
 /// N ImageNav training environments over a fixed set of houses.
@@ -40,6 +59,7 @@ pub struct SimTrainEnvs {
     goals: Vec<u8>,
     generator: GeneratorConfig,
     stop_on_view: bool,
+    coverage_bonus: f32,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -51,6 +71,7 @@ fn new_episode(
     obs: &mut [u8],
     goal: &mut [u8],
 ) -> Result<()> {
+    slot.visited.clear();
     let mut last_err = None;
     for _ in 0..20 {
         let seed = houses[slot.rng.below(houses.len())];
@@ -72,6 +93,7 @@ fn new_episode(
                 semantic: None,
             },
         )?;
+        slot.on_new_ground();
         match g {
             GoalData::Image(img) if img.as_raw().len() == goal.len() => {
                 goal.copy_from_slice(img.as_raw());
@@ -139,6 +161,7 @@ impl SimTrainEnvs {
             slots.push(Slot {
                 env: Env::new(config, worlds.clone(), s)?,
                 rng: SimRng::new(s ^ 0xe9150de),
+                visited: HashSet::new(),
             });
         }
         let len = res * res * 3;
@@ -151,6 +174,7 @@ impl SimTrainEnvs {
             goals: vec![0; n * len],
             generator: GeneratorConfig::default(),
             stop_on_view: false,
+            coverage_bonus: 0.0,
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -169,6 +193,13 @@ impl SimTrainEnvs {
     /// STOP a reach head takes over); the STOP's reward is added to the step's.
     pub fn stop_on_view(mut self, on: bool) -> Self {
         self.stop_on_view = on;
+        self
+    }
+
+    /// Adds `bonus` to the reward of every step that first enters a 0.5 m floor cell of its
+    /// episode (`PpoConfig::coverage_bonus`).
+    pub fn coverage_bonus(mut self, bonus: f32) -> Self {
+        self.coverage_bonus = bonus;
         self
     }
 }
@@ -229,7 +260,7 @@ impl TrainEnvs for SimTrainEnvs {
         }
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
-        let stop_on_view = self.stop_on_view;
+        let (stop_on_view, bonus) = (self.stop_on_view, self.coverage_bonus);
         self.slots
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(len))
@@ -237,6 +268,9 @@ impl TrainEnvs for SimTrainEnvs {
             .zip(actions.par_iter())
             .map(|(((slot, o), g), a)| {
                 let mut info = slot.env.step(*a, rgb_only(o))?;
+                if bonus > 0.0 && !info.done && slot.on_new_ground() {
+                    info.reward += bonus;
+                }
                 if stop_on_view && !info.done && at_goal_view(&slot.env) {
                     let reward = info.reward;
                     info = slot.env.step(Action::Stop, rgb_only(o))?;
@@ -325,5 +359,38 @@ mod tests {
         }
         assert!(ends.len() >= 6, "{} episodes ended", ends.len());
         assert!(ends.iter().all(|e| e.success), "{ends:?}");
+    }
+
+    #[test]
+    fn the_coverage_bonus_pays_for_new_floor_cells_only() {
+        // The same environments and actions with and without the bonus: the rewards differ by
+        // the bonus exactly on steps that enter a new 0.5 m cell, never on a turn.
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let mut plain = SimTrainEnvs::new(2, houses.clone(), 32, 9).unwrap();
+        let mut paid = SimTrainEnvs::new(2, houses, 32, 9)
+            .unwrap()
+            .coverage_bonus(0.5);
+        let (mut bonuses, mut turns_paid) = (0, 0);
+        for step in 0..60 {
+            // Walk forward, with a turn every fourth step; never STOP.
+            let a = if step % 4 == 3 {
+                Action::TurnLeft
+            } else {
+                Action::MoveForward
+            };
+            let actions = vec![a; 2];
+            let (p, q) = (plain.step(&actions).unwrap(), paid.step(&actions).unwrap());
+            for (p, q) in p.iter().zip(&q) {
+                assert_eq!(p.done, q.done);
+                let extra = q.reward - p.reward;
+                assert!(extra.abs() < 1e-5 || (extra - 0.5).abs() < 1e-5, "{extra}");
+                if extra > 0.25 {
+                    bonuses += 1;
+                    turns_paid += usize::from(a == Action::TurnLeft);
+                }
+            }
+        }
+        assert!(bonuses > 0, "no new cell was ever paid for");
+        assert_eq!(turns_paid, 0);
     }
 }

@@ -244,6 +244,7 @@ mod tests {
             reward_window: 10,
             checkpoint_every_s: 3600.0,
             stop_from_reach: false,
+            coverage_bonus: 0.0,
         }
     }
 
