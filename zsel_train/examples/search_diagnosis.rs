@@ -16,6 +16,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use zsel_sim_bridge::nav::NavConfig;
+use zsel_sim_bridge::scene::wrap_angle;
 use zsel_sim_bridge::task::{EpisodeGoal, WorldCache};
 use zsel_train::cli::SceneArgs;
 use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, EvalCell};
@@ -153,9 +154,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                     }
                 }
                 let to_goal = goal - here;
-                let bearing = (to_goal.y.atan2(to_goal.x) - pose.heading + std::f32::consts::PI)
-                    .rem_euclid(std::f32::consts::TAU)
-                    - std::f32::consts::PI;
+                let bearing = wrap_angle(to_goal.y.atan2(to_goal.x) - pose.heading);
                 let seen = bearing.abs() <= half_fov && world.occlusion.clear(here, goal, None);
                 for (k, d) in SIGHT_M.iter().enumerate() {
                     if seen && to_goal.length() <= *d && walk.first_sight[k].is_none() {
