@@ -48,7 +48,8 @@ impl Escape {
     pub fn step(&mut self, pose: [f32; 3], blocked: bool, after: u32) -> Option<Action> {
         let [x, y, heading] = pose;
         if blocked {
-            let ahead = cell(x + 0.25 * heading.cos(), y + 0.25 * heading.sin());
+            // The first cell a heading's score reads (0.25 m ahead often is the agent's own).
+            let ahead = cell(x + RAY_M[0] * heading.cos(), y + RAY_M[0] * heading.sin());
             *self.visits.entry(ahead).or_default() += BLOCKED_VISITS;
             // A blocked escape walk is over.
             if self.plan.is_some_and(|p| p.turns == 0) {
@@ -82,11 +83,6 @@ impl Escape {
             self.plan = None;
         }
         Some(action)
-    }
-
-    /// Whether an escape is under way.
-    pub fn escaping(&self) -> bool {
-        self.plan.is_some()
     }
 
     /// Ends an escape under way (something else takes the moves over).
@@ -132,7 +128,7 @@ mod tests {
         for _ in 0..5 {
             assert_eq!(e.step([0.0, 0.0, 0.0], false, 10), None);
         }
-        assert!(!e.escaping());
+        assert!(!e.plan.is_some());
     }
 
     #[test]
@@ -161,9 +157,21 @@ mod tests {
         assert_eq!(e.step(here, false, 2), None);
         assert_eq!(e.step(here, false, 2), None);
         assert_eq!(e.step(here, false, 2), Some(F));
-        assert!(e.escaping());
+        assert!(e.plan.is_some());
         // The walk runs into something: the policy has the moves again.
         assert_eq!(e.step(here, true, 2), None);
-        assert!(!e.escaping());
+        assert!(!e.plan.is_some());
+    }
+
+    #[test]
+    fn a_blocked_move_steers_the_next_escape_off_that_heading() {
+        let mut e = Escape::default();
+        // Facing +x 0.1 m into a cell, bumping into something ahead (0.25 m on is still
+        // this cell).
+        let here = [0.1, 0.25, 0.0];
+        assert_eq!(e.step(here, true, 100), None);
+        // The cell the bump marked is the one the straight-on heading reads first, so the
+        // escape turns away from it: 30° right reads that cell too, 30° left does not.
+        assert_eq!(e.least_visited_turns(0.1, 0.25, 0.0), 1);
     }
 }

@@ -44,11 +44,6 @@ impl LookAround {
         }
         true
     }
-
-    /// Whether a look is under way.
-    pub fn looking(&self) -> bool {
-        self.turns_left > 0
-    }
 }
 
 #[cfg(test)]
@@ -80,9 +75,9 @@ mod tests {
         // Homing in the middle of a look ends it; the count starts again from there.
         let mut look = LookAround::default();
         assert!(look.turns_now(2, false));
-        assert!(look.looking());
+        assert!(look.turns_left > 0);
         assert!(!look.turns_now(2, true));
-        assert!(!look.looking());
+        assert!(!look.turns_left > 0);
         assert!(!look.turns_now(2, false));
         assert!(!look.turns_now(2, false));
         assert!(look.turns_now(2, false));
