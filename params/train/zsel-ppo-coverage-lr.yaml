@@ -1,11 +1,13 @@
-# Session 16: zsel-ppo-coverage.yaml resumed from its checkpoint at 1,814,528 env steps with a
-# 3x learning rate (7.5e-4 instead of the official 2.5e-4). In runs/zsel-ppo-coverage the
-# clip fraction stayed at 0-1 % and the approximate KL at 1e-4-2e-3 per update, with every
-# minibatch's gradient clipped to norm 0.2: the policy moved very little per 1024 env steps.
-# `mkdir -p runs/zsel-ppo-coverage-lr/ppo && cp runs/zsel-ppo-coverage/ppo/{checkpoint.safetensors,log.csv}
-#  runs/zsel-ppo-coverage-lr/ppo/ && cp -r runs/zsel-ppo-coverage/model runs/zsel-ppo-coverage-lr/model`, then
-# `zsel_train --threads 2 --kernels zsel ppo --recipe params/train/zsel-ppo-coverage-lr.yaml
-#  --run-dir runs/zsel-ppo-coverage-lr --resume`.
+# Session 16: zsel-ppo-coverage.yaml resumed from its checkpoint at 1,762,304 env steps (the
+# shipped policy) with a 3x learning rate (7.5e-4 instead of the official 2.5e-4). In
+# runs/zsel-ppo-coverage the clip fraction stayed at 0-1 % and the approximate KL at
+# 1e-4-2e-3 per update, every minibatch's gradient clipped to norm 0.2: the policy moved very
+# little per 1024 env steps. Stopped at 2,722,816 env steps (checkpoint at 2,644,992; runs/zsel-ppo-coverage-lr): the
+# training window fell (success 0.77-0.79 -> 0.64-0.74, SPL 0.29 -> 0.19-0.28 over 100-update
+# windows), so the run went on at the official rate instead.
+# To continue it: `mkdir -p runs/zsel-ppo-coverage-lr && cp -r runs/zsel-ppo-coverage/model
+#  runs/zsel-ppo-coverage-lr/model`, then `zsel_train --threads 2 --kernels zsel ppo --recipe
+#  params/train/zsel-ppo-coverage-lr.yaml --run-dir runs/zsel-ppo-coverage-lr --resume`.
 # Session 15: PPO from the shipped policy (models/zsel-default: session 7's PPO checkpoint at
 # 991,232 env steps) with STOP left to the reach head, as zsel-ppo-reach.yaml, plus a coverage
 # bonus (ppo.coverage_bonus): the STOP-masked walks of the shipped policy turn on ~59 % of
