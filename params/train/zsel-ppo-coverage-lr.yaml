@@ -2,9 +2,11 @@
 # shipped policy) with a 3x learning rate (7.5e-4 instead of the official 2.5e-4). In
 # runs/zsel-ppo-coverage the clip fraction stayed at 0-1 % and the approximate KL at
 # 1e-4-2e-3 per update, every minibatch's gradient clipped to norm 0.2: the policy moved very
-# little per 1024 env steps. Stopped at 2,722,816 env steps (checkpoint at 2,644,992; runs/zsel-ppo-coverage-lr): the
-# training window fell (success 0.77-0.79 -> 0.64-0.74, SPL 0.29 -> 0.19-0.28 over 100-update
-# windows), so the run went on at the official rate instead.
+# little per 1024 env steps. Stopped at 2,722,816 env steps (checkpoint at 2,644,992;
+# runs/zsel-ppo-coverage-lr): over the same 200,000-step windows from 1.8M to 2.8M its training
+# window fell behind the official rate's (success 0.66-0.73 against 0.73-0.79, SPL 0.22-0.26
+# against 0.24-0.31; runs/zsel-default/evals_session16/ppo_coverage_training_windows.txt), so
+# the run went on at the official rate instead.
 # To continue it: `mkdir -p runs/zsel-ppo-coverage-lr && cp -r runs/zsel-ppo-coverage/model
 #  runs/zsel-ppo-coverage-lr/model`, then `zsel_train --threads 2 --kernels zsel ppo --recipe
 #  params/train/zsel-ppo-coverage-lr.yaml --run-dir runs/zsel-ppo-coverage-lr --resume`.

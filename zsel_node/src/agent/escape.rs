@@ -41,6 +41,11 @@ fn cell(x: f32, y: f32) -> (i32, i32) {
     ((x / CELL_M).floor() as i32, (y / CELL_M).floor() as i32)
 }
 
+/// The cell `d` metres from (x, y) along `heading`.
+fn cell_along(x: f32, y: f32, heading: f32, d: f32) -> (i32, i32) {
+    cell(x + d * heading.cos(), y + d * heading.sin())
+}
+
 impl Escape {
     /// Counts this step at dead-reckoned `pose` (x, y, heading) and returns the escape's move,
     /// if one is under way or the stay has lasted `after` steps; `blocked`: the last
@@ -49,7 +54,7 @@ impl Escape {
         let [x, y, heading] = pose;
         if blocked {
             // The first cell a heading's score reads (0.25 m ahead often is the agent's own).
-            let ahead = cell(x + RAY_M[0] * heading.cos(), y + RAY_M[0] * heading.sin());
+            let ahead = cell_along(x, y, heading, RAY_M[0]);
             *self.visits.entry(ahead).or_default() += BLOCKED_VISITS;
             // A blocked escape walk is over.
             if self.plan.is_some_and(|p| p.turns == 0) {
@@ -97,8 +102,8 @@ impl Escape {
             let h = heading + turns as f32 * std::f32::consts::TAU / HEADINGS as f32;
             RAY_M
                 .iter()
-                .map(|d| {
-                    let c = cell(x + d * h.cos(), y + d * h.sin());
+                .map(|&d| {
+                    let c = cell_along(x, y, h, d);
                     self.visits.get(&c).copied().unwrap_or(0)
                 })
                 .sum()
@@ -128,7 +133,7 @@ mod tests {
         for _ in 0..5 {
             assert_eq!(e.step([0.0, 0.0, 0.0], false, 10), None);
         }
-        assert!(!e.plan.is_some());
+        assert!(e.plan.is_none());
     }
 
     #[test]
@@ -160,7 +165,7 @@ mod tests {
         assert!(e.plan.is_some());
         // The walk runs into something: the policy has the moves again.
         assert_eq!(e.step(here, true, 2), None);
-        assert!(!e.plan.is_some());
+        assert!(e.plan.is_none());
     }
 
     #[test]

@@ -77,7 +77,7 @@ mod tests {
         assert!(look.turns_now(2, false));
         assert!(look.turns_left > 0);
         assert!(!look.turns_now(2, true));
-        assert!(!look.turns_left > 0);
+        assert_eq!(look.turns_left, 0);
         assert!(!look.turns_now(2, false));
         assert!(!look.turns_now(2, false));
         assert!(look.turns_now(2, false));
