@@ -172,6 +172,12 @@ pub struct PpoConfig {
     /// goal learns to turn in place; paying for new ground asks it to search instead.
     #[serde(default)]
     pub coverage_bonus: f32,
+    /// Reward added at a successful episode's end, times its SPL (0: none). The view reward
+    /// pays the same for a success reached straight or after a long detour of the same number
+    /// of steps; SPL counts metres walked, not turns, so this asks the policy to look (turn)
+    /// more and walk less.
+    #[serde(default)]
+    pub success_spl_bonus: f32,
 }
 
 /// Stage 4: goal-encoder distillation.
@@ -268,6 +274,12 @@ impl TrainConfig {
             bail!(
                 "ppo.coverage_bonus ({}) must lie in [0, 1] (reward per new 0.5 m cell)",
                 p.coverage_bonus
+            );
+        }
+        if !(p.success_spl_bonus.is_finite() && (0.0..=100.0).contains(&p.success_spl_bonus)) {
+            bail!(
+                "ppo.success_spl_bonus ({}) must lie in [0, 100] (reward times a success's SPL)",
+                p.success_spl_bonus
             );
         }
         if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
@@ -380,6 +392,20 @@ mod tests {
     }
 
     #[test]
+    fn every_recipe_under_params_train_loads_and_validates() {
+        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../params/train"));
+        let mut n = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "yaml") {
+                TrainConfig::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+                n += 1;
+            }
+        }
+        assert!(n >= 2, "{n} recipes");
+    }
+
+    #[test]
     fn per_modality_distillation_overrides_apply_and_are_checked() {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -418,6 +444,18 @@ mod tests {
         let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
         cfg.ppo.num_envs = 3;
         assert!(cfg.validate().unwrap_err().to_string().contains("num_envs"));
+        for (field, set) in [
+            (
+                "coverage_bonus",
+                (|c: &mut TrainConfig| c.ppo.coverage_bonus = -0.1) as fn(&mut _),
+            ),
+            ("success_spl_bonus", |c| c.ppo.success_spl_bonus = f32::NAN),
+        ] {
+            let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
+            set(&mut cfg);
+            let err = cfg.validate().unwrap_err().to_string();
+            assert!(err.contains(&format!("ppo.{field}")), "{err}");
+        }
         let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
         cfg.train_scenes = SceneSet {
             split: Some("test".into()),

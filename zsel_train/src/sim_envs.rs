@@ -60,6 +60,7 @@ pub struct SimTrainEnvs {
     generator: GeneratorConfig,
     stop_on_view: bool,
     coverage_bonus: f32,
+    success_spl_bonus: f32,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -175,6 +176,7 @@ impl SimTrainEnvs {
             generator: GeneratorConfig::default(),
             stop_on_view: false,
             coverage_bonus: 0.0,
+            success_spl_bonus: 0.0,
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -200,6 +202,13 @@ impl SimTrainEnvs {
     /// episode (`PpoConfig::coverage_bonus`).
     pub fn coverage_bonus(mut self, bonus: f32) -> Self {
         self.coverage_bonus = bonus;
+        self
+    }
+
+    /// Adds `bonus` × SPL to the reward of the step that ends a successful episode
+    /// (`PpoConfig::success_spl_bonus`).
+    pub fn success_spl_bonus(mut self, bonus: f32) -> Self {
+        self.success_spl_bonus = bonus;
         self
     }
 }
@@ -261,6 +270,7 @@ impl TrainEnvs for SimTrainEnvs {
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
         let (stop_on_view, bonus) = (self.stop_on_view, self.coverage_bonus);
+        let spl_bonus = self.success_spl_bonus;
         self.slots
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(len))
@@ -279,6 +289,9 @@ impl TrainEnvs for SimTrainEnvs {
                 let mut end = None;
                 if info.done {
                     if let Some(m) = slot.env.result() {
+                        if m.success {
+                            info.reward += spl_bonus * m.spl;
+                        }
                         end = Some(EpisodeEnd {
                             success: m.success,
                             spl: m.spl,
@@ -392,5 +405,38 @@ mod tests {
         }
         assert!(bonuses > 0, "no new cell was ever paid for");
         assert_eq!(turns_paid, 0);
+    }
+
+    #[test]
+    fn the_spl_bonus_is_paid_once_at_a_successful_end_times_its_spl() {
+        // The oracle with and without the bonus: the rewards differ only on the steps that end
+        // an episode, by the bonus times that episode's SPL.
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let mut plain = SimTrainEnvs::new(2, houses.clone(), 32, 5).unwrap();
+        let mut paid = SimTrainEnvs::new(2, houses, 32, 5)
+            .unwrap()
+            .success_spl_bonus(4.0);
+        let mut paid_ends = 0;
+        for _ in 0..400 {
+            let a = plain.oracle_actions().unwrap();
+            assert_eq!(a, paid.oracle_actions().unwrap());
+            let (p, q) = (plain.step(&a).unwrap(), paid.step(&a).unwrap());
+            for (p, q) in p.iter().zip(&q) {
+                assert_eq!(p.done, q.done);
+                let extra = q.reward - p.reward;
+                match &q.end {
+                    Some(e) if e.success => {
+                        assert!((extra - 4.0 * e.spl).abs() < 1e-4, "{extra} vs {}", e.spl);
+                        assert!(e.spl > 0.0);
+                        paid_ends += 1;
+                    }
+                    _ => assert!(extra.abs() < 1e-5, "{extra}"),
+                }
+            }
+            if paid_ends >= 4 {
+                break;
+            }
+        }
+        assert!(paid_ends >= 4, "{paid_ends} successful ends");
     }
 }

@@ -245,6 +245,7 @@ mod tests {
             checkpoint_every_s: 3600.0,
             stop_from_reach: false,
             coverage_bonus: 0.0,
+            success_spl_bonus: 0.0,
         }
     }
 
