@@ -269,8 +269,11 @@ impl TrainEnvs for SimTrainEnvs {
         }
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
-        let (stop_on_view, bonus) = (self.stop_on_view, self.coverage_bonus);
-        let spl_bonus = self.success_spl_bonus;
+        let (stop_on_view, bonus, spl_bonus) = (
+            self.stop_on_view,
+            self.coverage_bonus,
+            self.success_spl_bonus,
+        );
         self.slots
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(len))
@@ -374,15 +377,23 @@ mod tests {
         assert!(ends.iter().all(|e| e.success), "{ends:?}");
     }
 
+    /// Two environments over the same two training houses and seed, the second with `pay`'s
+    /// reward change: stepped alike, their rewards differ by what `pay` adds.
+    fn plain_and_paid(
+        seed: u64,
+        pay: impl FnOnce(SimTrainEnvs) -> SimTrainEnvs,
+    ) -> (SimTrainEnvs, SimTrainEnvs) {
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let plain = SimTrainEnvs::new(2, houses.clone(), 32, seed).unwrap();
+        let paid = pay(SimTrainEnvs::new(2, houses, 32, seed).unwrap());
+        (plain, paid)
+    }
+
     #[test]
     fn the_coverage_bonus_pays_for_new_floor_cells_only() {
         // The same environments and actions with and without the bonus: the rewards differ by
         // the bonus exactly on steps that enter a new 0.5 m cell, never on a turn.
-        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
-        let mut plain = SimTrainEnvs::new(2, houses.clone(), 32, 9).unwrap();
-        let mut paid = SimTrainEnvs::new(2, houses, 32, 9)
-            .unwrap()
-            .coverage_bonus(0.5);
+        let (mut plain, mut paid) = plain_and_paid(9, |e| e.coverage_bonus(0.5));
         let (mut bonuses, mut turns_paid) = (0, 0);
         for step in 0..60 {
             // Walk forward, with a turn every fourth step; never STOP.
@@ -411,11 +422,7 @@ mod tests {
     fn the_spl_bonus_is_paid_once_at_a_successful_end_times_its_spl() {
         // The oracle with and without the bonus: the rewards differ only on the steps that end
         // an episode, by the bonus times that episode's SPL.
-        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
-        let mut plain = SimTrainEnvs::new(2, houses.clone(), 32, 5).unwrap();
-        let mut paid = SimTrainEnvs::new(2, houses, 32, 5)
-            .unwrap()
-            .success_spl_bonus(4.0);
+        let (mut plain, mut paid) = plain_and_paid(5, |e| e.success_spl_bonus(4.0));
         let mut paid_ends = 0;
         for _ in 0..400 {
             let a = plain.oracle_actions().unwrap();
