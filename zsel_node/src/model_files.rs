@@ -58,6 +58,9 @@ pub struct Architecture {
     /// Whether the policy's input carries the goal-match features (see `PolicyConfig`).
     #[serde(default)]
     pub policy_goal_match: bool,
+    /// Whether the policy's observation carries the visit features (`agent::VisitFeatures`).
+    #[serde(default)]
+    pub policy_visit_features: bool,
 }
 
 impl Architecture {
@@ -74,6 +77,7 @@ impl Architecture {
             recurrent_layers: 2,
             prev_action_size: 32,
             policy_goal_match: false,
+            policy_visit_features: false,
         }
     }
 
@@ -98,6 +102,11 @@ impl Architecture {
             hidden_size: self.hidden_size,
             num_layers: self.recurrent_layers,
             goal_match: self.policy_goal_match,
+            extra_inputs: if self.policy_visit_features {
+                crate::agent::VISIT_FEATURES
+            } else {
+                0
+            },
         }
     }
 }
@@ -664,6 +673,36 @@ impl Model {
         Ok(())
     }
 
+    /// Gives the policy the visit features (`agent::VisitFeatures`) as extra inputs: the GRU's
+    /// first input weights get zero columns for them, so the policy acts exactly as before
+    /// until training teaches it to use them. An error if it already has them.
+    pub fn widen_policy_for_visit_features(&mut self, device: &Device) -> Result<()> {
+        if self.manifest.architecture.policy_visit_features {
+            bail!("the policy already takes the visit features")
+        }
+        self.manifest.architecture.policy_visit_features = true;
+        let widened = build_policy(&self.manifest, 0, device)?;
+        let old = self.policy.vars.data().lock().expect("policy vars");
+        for (name, var) in widened.vars.data().lock().expect("policy vars").iter() {
+            let from = old
+                .get(name)
+                .with_context(|| format!("policy has no tensor {name}"))?
+                .as_tensor();
+            let value = if from.dims() == var.dims() {
+                from.clone()
+            } else {
+                let (rows, cols) = from.dims2()?;
+                let extra = var.dims2()?.1 - cols;
+                let zeros = Tensor::zeros((rows, extra), from.dtype(), device)?;
+                Tensor::cat(&[from, &zeros], 1)?
+            };
+            var.set(&value)?;
+        }
+        drop(old);
+        self.policy = widened;
+        Ok(())
+    }
+
     /// Rebuilds every net over detached copies of its variables (`frozen_var_builder`), for
     /// inference: the kernels then cache packed weights instead of repacking them on every call.
     /// The `vars` stay as they were; the nets no longer follow them, so do not train afterwards.
@@ -933,6 +972,37 @@ mod tests {
             }
         }
         assert_eq!(loaded.goal_encoders.len(), 2);
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn a_policy_widened_for_visit_features_acts_as_before_and_round_trips() -> Result<()> {
+        let dev = Device::Cpu;
+        let dir = tmpdir("widen");
+        let mut model = Model::init(small_manifest(), 11, Kernels::Stock, &dev)?;
+        let obs = Tensor::rand(0f32, 1., (2, 128), &dev)?;
+        let goal = Tensor::rand(0f32, 1., (2, 128), &dev)?;
+        let logits = |p: &Policy, obs: &Tensor| -> Result<Vec<Vec<f32>>> {
+            let out = p.forward_step(
+                obs,
+                &goal,
+                &Tensor::new(&[0u32, 1], &dev)?,
+                &Tensor::new(&[0f32, 1.], &dev)?,
+                &p.zero_state(2, &dev)?,
+            )?;
+            Ok(out.logits.to_vec2()?)
+        };
+        let before = logits(&model.policy.net, &obs)?;
+        model.widen_policy_for_visit_features(&dev)?;
+        let features = Tensor::full(0.7f32, (2, crate::agent::VISIT_FEATURES), &dev)?;
+        let widened_obs = Tensor::cat(&[&obs, &features], 1)?;
+        assert_eq!(logits(&model.policy.net, &widened_obs)?, before);
+        assert!(model.widen_policy_for_visit_features(&dev).is_err());
+        model.save(&dir)?;
+        let loaded = Model::load(&dir, Kernels::Stock, &dev)?;
+        assert!(loaded.manifest.architecture.policy_visit_features);
+        assert_eq!(logits(&loaded.policy.net, &widened_obs)?, before);
         std::fs::remove_dir_all(&dir)?;
         Ok(())
     }

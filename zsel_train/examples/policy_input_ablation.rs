@@ -79,8 +79,7 @@ fn main() -> Result<()> {
         col.collect(&mut st, policy, &enc, Acting::OracleMix { beta: 1.0 })?;
         st.compute_returns(&col.bootstrap_values(policy)?, 0.99, 0.95)?;
         let mb = st.recurrent_minibatches(1, &mut rng)?.remove(0);
-        let [obs, goal, prev, masks, h0] =
-            minibatch_inputs(&mb, pc.embedding_size, pc.num_layers, pc.hidden_size)?;
+        let [obs, goal, prev, masks, h0] = minibatch_inputs(&mb, &shape)?;
         let b = mb.num_steps * mb.num_envs;
         let labels = Tensor::from_slice(&mb.actions, b, &dev)?.unsqueeze(1)?;
         for (k, (o, g)) in [

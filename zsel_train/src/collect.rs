@@ -10,6 +10,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use zsel_msgs::Action;
+use zsel_node::agent::{append_features, VisitFeatures, VISIT_FEATURES};
 use zsel_node::nn::Policy;
 
 use crate::embed::encode_images;
@@ -145,6 +146,26 @@ pub struct Collector<E: TrainEnvs> {
     pub env_steps: u64,
     /// Sampling never picks STOP (`mask_stop`).
     stop_masked: bool,
+    /// Each env's visit features, where the policy takes them (`with_visit_features`); `obs`
+    /// then holds [embedding ‖ features] rows.
+    visits: Option<Vec<VisitFeatures>>,
+}
+
+/// `obs` rows (`e` values each) with each env's visit features for this step appended;
+/// `previous[i]`: env i's executed action (None: its episode starts).
+fn with_features(
+    visits: &mut [VisitFeatures],
+    obs: &[f32],
+    e: usize,
+    previous: &[Option<Action>],
+) -> Vec<f32> {
+    let features: Vec<_> = visits
+        .iter_mut()
+        .zip(obs.chunks(e))
+        .zip(previous)
+        .map(|((v, row), p)| v.step(*p, row))
+        .collect();
+    append_features(obs, e, &features)
 }
 
 /// The logit STOP gets where it is masked: no sample picks it, and log-softmax and entropy stay
@@ -217,7 +238,25 @@ impl<E: TrainEnvs> Collector<E> {
             window: EpisodeWindow::new(window),
             env_steps: 0,
             stop_masked: false,
+            visits: None,
         })
+    }
+
+    /// Appends the visit features to every observation (for a policy whose
+    /// `extra_inputs` are `VISIT_FEATURES`); call before `start`.
+    pub fn with_visit_features(mut self, on: bool) -> Self {
+        if on && self.visits.is_none() {
+            let (n, e, _, _) = self.dims;
+            let mut visits = vec![VisitFeatures::default(); n];
+            self.obs = with_features(&mut visits, &self.obs, e, &vec![None; n]);
+            self.visits = Some(visits);
+        }
+        self
+    }
+
+    /// Values per observation row the policy takes.
+    pub fn observation_size(&self) -> usize {
+        self.dims.1 + self.visits.as_ref().map_or(0, |_| VISIT_FEATURES)
     }
 
     /// Never samples STOP (its logit is set to [`MASKED_LOGIT`] before sampling, so the stored
@@ -241,7 +280,7 @@ impl<E: TrainEnvs> Collector<E> {
         let (n, e, l, h) = self.dims;
         let dev = Device::Cpu;
         let out = policy.forward_step(
-            &Tensor::from_slice(&self.obs, (n, e), &dev)?,
+            &Tensor::from_slice(&self.obs, (n, self.observation_size()), &dev)?,
             &Tensor::from_slice(&self.goal, (n, e), &dev)?,
             &Tensor::from_slice(&self.prev, n, &dev)?,
             &Tensor::from_slice(&self.masks, n, &dev)?,
@@ -314,6 +353,13 @@ impl<E: TrainEnvs> Collector<E> {
 
             let t2 = Instant::now();
             self.obs = encode_images(enc.observation, self.envs.observations(), n, res, 32, &dev)?;
+            if let Some(visits) = &mut self.visits {
+                // A finished env shows its next episode's first view.
+                let previous: Vec<Option<Action>> = (0..n)
+                    .map(|i| (!results[i].done).then_some(actions[i]))
+                    .collect();
+                self.obs = with_features(visits, &self.obs, e, &previous);
+            }
             let done: Vec<usize> = (0..n).filter(|i| results[*i].done).collect();
             if !done.is_empty() {
                 let goals = self.envs.goal_images();
@@ -401,6 +447,62 @@ mod tests {
         assert_eq!(dagger_action(1, STOP, false), 1);
         assert_eq!(dagger_action(STOP, STOP, false), STOP);
         assert_eq!(dagger_action(STOP, 3, false), 3);
+    }
+
+    #[test]
+    fn visit_features_ride_along_each_observation_and_restart_with_episodes() {
+        use crate::envs::toy::ToyEnvs;
+        use crate::rollout::RolloutShape;
+        use zsel_node::nn::{seeded_var_builder, PolicyConfig};
+        let (enc, _, _) = crate::imitation::tests::tiny_nets();
+        let f = |x: &Tensor| enc.forward(x);
+        let frozen = FrozenEncoders {
+            observation: &f,
+            goal: &f,
+        };
+        let vars = candle_nn::VarMap::new();
+        let cfg = PolicyConfig {
+            embedding_size: 16,
+            prev_action_size: 4,
+            hidden_size: 16,
+            num_layers: 2,
+            goal_match: true,
+            extra_inputs: VISIT_FEATURES,
+        };
+        let policy = Policy::new(cfg, seeded_var_builder(&vars, 12, &Device::Cpu)).unwrap();
+        let mut col = Collector::new(ToyEnvs::new(2, 32, 8, 5), &frozen, 16, 2, 16, 1, 20)
+            .unwrap()
+            .with_visit_features(true);
+        let width = col.observation_size();
+        assert_eq!(width, 16 + VISIT_FEATURES);
+        let shape = RolloutShape {
+            num_steps: 12,
+            num_envs: 2,
+            obs_dim: width,
+            goal_dim: 16,
+            hidden_layers: 2,
+            hidden_size: 16,
+        };
+        let mut st = RolloutStorage::new(shape).unwrap();
+        col.start(&mut st).unwrap();
+        col.collect(&mut st, &policy, &frozen, Acting::Sample)
+            .unwrap();
+        let mb = st
+            .recurrent_minibatches(1, &mut StdRng::seed_from_u64(1))
+            .unwrap()
+            .remove(0);
+        // The own cell's visits (the second-last feature): one at every episode start (the
+        // toy episodes last 8 steps, so step 8 starts anew), more where the walk stayed.
+        let own = |k: usize| mb.obs[k * width + width - 2];
+        let one = 2f32.ln() / 3.0;
+        let starts: Vec<usize> = (0..mb.masks.len())
+            .filter(|&k| mb.masks[k] == 0.0)
+            .collect();
+        assert!(starts.len() >= 4, "{:?}", mb.masks);
+        for k in starts {
+            assert!((own(k) - one).abs() < 1e-6, "step {k}: {}", own(k));
+        }
+        assert!((0..mb.masks.len()).any(|k| own(k) > one + 1e-3));
     }
 
     #[test]

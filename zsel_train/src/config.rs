@@ -21,6 +21,10 @@ pub struct TrainConfig {
     /// Policy input carries the goal-match features (unit obs ⊙ unit goal); see PolicyConfig.
     #[serde(default)]
     pub policy_goal_match: bool,
+    /// Policy input carries the visit features (`zsel_node::agent::VisitFeatures`); a run whose
+    /// policy lacks them gets them with zero weights, so it starts acting as before.
+    #[serde(default)]
+    pub policy_visit_features: bool,
     /// Training scenes (never the test split).
     pub train_scenes: SceneSet,
     /// Offline encoder pretraining on rendered views.

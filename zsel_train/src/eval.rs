@@ -30,7 +30,8 @@ use zsel_sim_bridge::task::{
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{
-    head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves, HeadState,
+    append_features, head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves,
+    HeadState, VisitFeatures, VISIT_FEATURES,
 };
 use zsel_node::nn::categorical::probabilities;
 
@@ -356,6 +357,7 @@ pub fn run_episodes(
         let mut done = vec![false; n];
         let mut reach_recent: Vec<Vec<f32>> = vec![Vec::new(); n];
         let mut head: Vec<HeadState> = vec![HeadState::default(); n];
+        let mut visits = vec![VisitFeatures::default(); n];
         while done.iter().any(|d| !d) {
             let actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
@@ -368,7 +370,19 @@ pub fn run_episodes(
                 (AgentKind::Zsel, Some(a)) => {
                     let o = encode_images(&|x| a.observation.forward(x), &obs, n, res, 32, &dev)?;
                     let e = a.observation.embedding_size();
-                    let o = Tensor::from_vec(o, (n, e), &dev)?;
+                    let o = if a.policy.config().extra_inputs > 0 {
+                        let features: Vec<_> = (0..n)
+                            .map(|i| {
+                                let previous =
+                                    (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
+                                visits[i].step(previous, &o[i * e..(i + 1) * e])
+                            })
+                            .collect();
+                        let with = append_features(&o, e, &features);
+                        Tensor::from_vec(with, (n, e + VISIT_FEATURES), &dev)?
+                    } else {
+                        Tensor::from_vec(o, (n, e), &dev)?
+                    };
                     let (goal, reach_goals) =
                         goal_emb.as_ref().expect("agent has a goal embedding");
                     // The views as the head sees them, kept for the goal-offset head.

@@ -182,8 +182,7 @@ pub fn imitation_update(
         for group in pieces.chunks(s.merge.max(1)) {
             let mut mb = RecurrentMinibatch::concat_envs(group, shape.hidden_layers)?;
             perturb_goals(&mut mb.goal, shape.goal_dim, s.goal_noise, rng);
-            let [obs, goal, prev, masks, h0] =
-                minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
+            let [obs, goal, prev, masks, h0] = minibatch_inputs(&mb, &shape)?;
             let b = mb.num_steps * mb.num_envs;
             // With f_O in training, the embeddings come fresh from the stored pixels, as a
             // variable whose gradient is then pushed through f_O.
@@ -273,6 +272,7 @@ pub(crate) mod tests {
             hidden_size: 16,
             num_layers: 2,
             goal_match: true,
+            extra_inputs: 0,
         };
         let policy = Policy::new(pcfg, seeded_var_builder(&pol_vars, 12, &Device::Cpu)).unwrap();
         (enc, policy, pol_vars)

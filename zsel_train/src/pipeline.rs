@@ -139,6 +139,21 @@ pub fn load_or_init_model(run_dir: &Path, cfg: &TrainConfig, kernels: Kernels) -
             m.reinit_policy(cfg.seed, &Device::Cpu)?;
             m.save(&dir)?;
         }
+        match (
+            m.manifest.architecture.policy_visit_features,
+            cfg.policy_visit_features,
+        ) {
+            (false, true) => {
+                log("policy_visit_features false -> true: the policy is widened with zero weights");
+                m.widen_policy_for_visit_features(&Device::Cpu)?;
+                m.save(&dir)?;
+            }
+            (true, false) => bail!(
+                "the run's policy takes the visit features but the recipe does not set \
+                 policy_visit_features"
+            ),
+            _ => {}
+        }
         if m.manifest.architecture.resolution != cfg.resolution {
             bail!(
                 "run model {} is at resolution {}, the recipe asks for {}",
@@ -153,6 +168,7 @@ pub fn load_or_init_model(run_dir: &Path, cfg: &TrainConfig, kernels: Kernels) -
     manifest.architecture.base_planes = cfg.base_planes;
     manifest.architecture.num_groups = (cfg.base_planes / 2).max(1);
     manifest.architecture.policy_goal_match = cfg.policy_goal_match;
+    manifest.architecture.policy_visit_features = cfg.policy_visit_features;
     let model = Model::init(manifest, cfg.seed, kernels, &Device::Cpu)?;
     model.save(&dir)?;
     Ok(model)

@@ -130,11 +130,19 @@ pub fn train_ppo<E: TrainEnvs>(
         seed ^ state.update,
         cfg.reward_window,
     )?
-    .mask_stop(cfg.stop_from_reach);
+    .mask_stop(cfg.stop_from_reach)
+    .with_visit_features(pc.extra_inputs > 0);
+    if collector.observation_size() != pc.observation_size() {
+        anyhow::bail!(
+            "the policy takes {} extra inputs; the collector gives only the visit features' {}",
+            pc.extra_inputs,
+            zsel_node::agent::VISIT_FEATURES
+        )
+    }
     let shape = RolloutShape {
         num_steps: cfg.num_steps,
         num_envs: n,
-        obs_dim: pc.embedding_size,
+        obs_dim: pc.observation_size(),
         goal_dim: pc.embedding_size,
         hidden_layers: pc.num_layers,
         hidden_size: pc.hidden_size,

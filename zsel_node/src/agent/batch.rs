@@ -3,6 +3,7 @@
 //! single-episode `Agent` is a batch of one.
 
 use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves, HeadState};
+use super::visit_features::{append_features, VisitFeatures, VISIT_FEATURES};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -29,6 +30,8 @@ struct Episode {
     reach_recent: Vec<f32>,
     /// What the head rule carries between steps (an approach under way, looks around).
     head: HeadState,
+    /// Where the episode has been, for a policy that takes visit features.
+    visits: VisitFeatures,
 }
 
 /// How one modality's goals STOP, resolved from the decoding.
@@ -433,6 +436,7 @@ impl BatchAgent {
             steps: 0,
             reach_recent: Vec::new(),
             head: HeadState::default(),
+            visits: VisitFeatures::default(),
         });
         Ok(())
     }
@@ -474,6 +478,21 @@ impl BatchAgent {
         }
         let pixels = frames_to_batch(frames, self.resolution(), &self.device)?;
         let obs = self.observation.forward(&pixels)?;
+        let mut visits: Vec<VisitFeatures> = episodes.iter().map(|e| e.visits.clone()).collect();
+        let policy_obs = if self.policy.config().extra_inputs > 0 {
+            let rows: Vec<Vec<f32>> = obs.to_dtype(DType::F32)?.to_vec2()?;
+            let features: Vec<_> = visits
+                .iter_mut()
+                .zip(&episodes)
+                .zip(&rows)
+                .map(|((v, e), row)| v.step(e.prev_action, row))
+                .collect();
+            let e = rows.first().map_or(0, Vec::len);
+            let flat = append_features(&rows.concat(), e, &features);
+            Tensor::from_vec(flat, (n, e + VISIT_FEATURES), &self.device)?
+        } else {
+            obs.clone()
+        };
         let goals = Tensor::cat(&episodes.iter().map(|e| &e.goal).collect::<Vec<_>>(), 0)?;
         let hidden = Tensor::cat(&episodes.iter().map(|e| &e.hidden).collect::<Vec<_>>(), 1)?;
         let prev: Vec<u32> = episodes
@@ -485,7 +504,7 @@ impl BatchAgent {
             .map(|e| if e.prev_action.is_some() { 1.0 } else { 0.0 })
             .collect();
         let out = self.policy.forward_step(
-            &obs,
+            &policy_obs,
             &goals,
             &Tensor::new(prev.as_slice(), &self.device)?,
             &Tensor::new(masks.as_slice(), &self.device)?,
@@ -559,10 +578,11 @@ impl BatchAgent {
                 reach: p_reach,
             });
         }
-        let updates = self.episodes.iter_mut().zip(&steps).zip(heads);
-        for (i, ((slot, s), head)) in updates.enumerate() {
+        let updates = self.episodes.iter_mut().zip(&steps).zip(heads).zip(visits);
+        for (i, (((slot, s), head), visits)) in updates.enumerate() {
             let e = slot.as_mut().expect("checked above");
             e.head = head;
+            e.visits = visits;
             e.hidden = out.hidden.narrow(1, i, 1)?;
             e.prev_action = Some(s.action);
             e.steps += 1;
@@ -648,6 +668,57 @@ mod tests {
             }
         }
         assert_eq!(batch.episode_steps(1), 2);
+        Ok(())
+    }
+
+    /// `model()` with the visit features, their weights set to 0.05 so that they matter.
+    fn model_with_visit_features() -> Result<Model> {
+        let m = {
+            let mut m = model();
+            m.widen_policy_for_visit_features(&Device::Cpu)?;
+            m
+        };
+        {
+            let data = m.policy.vars.data().lock().unwrap();
+            let w = &data["gru.weight_ih_l0"];
+            let (rows, cols) = w.dims2()?;
+            let kept = w.as_tensor().narrow(1, 0, cols - VISIT_FEATURES)?;
+            let extra = Tensor::full(0.05f32, (rows, VISIT_FEATURES), &Device::Cpu)?;
+            w.set(&Tensor::cat(&[&kept, &extra], 1)?)?;
+        }
+        Ok(m)
+    }
+
+    #[test]
+    fn visit_features_reach_the_policy_and_are_kept_per_episode() -> Result<()> {
+        let goal = Goal::Image(frame(9));
+        let mut batch = BatchAgent::from_model(model_with_visit_features()?, 2)?;
+        let mut singles: Vec<Agent> = (0..2)
+            .map(|_| Agent::from_model(model_with_visit_features().unwrap()).unwrap())
+            .collect();
+        let mut plain = Agent::from_model(model())?;
+        for i in 0..2 {
+            batch.reset(i, &goal)?;
+            singles[i].reset(&goal)?;
+        }
+        plain.reset(&goal)?;
+        for t in 0..6u64 {
+            // Env 0 always sees one view (its forward moves are blocked), env 1 new ones.
+            let frames = [frame(100), frame(10 * t + 1)];
+            let got = batch.step(&frames)?;
+            for i in 0..2 {
+                let want = singles[i].step(&frames[i])?;
+                assert_eq!(want.action, got[i].action, "t {t} env {i}");
+                for (a, b) in want.probabilities.iter().zip(got[i].probabilities) {
+                    assert!((a - b).abs() < 1e-5, "t {t} env {i}: {a} vs {b}");
+                }
+            }
+            if t == 0 {
+                // The features (the own cell's visit at least) move the policy's output.
+                let without = plain.step(&frames[0])?;
+                assert_ne!(without.probabilities, got[0].probabilities);
+            }
+        }
         Ok(())
     }
 

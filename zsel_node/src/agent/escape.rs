@@ -4,22 +4,14 @@
 //! two metres it has visited least (by dead reckoning, cells a MOVE_FORWARD was blocked by
 //! count heavily) and walks that way, then hands the moves back to the policy.
 
-use std::collections::HashMap;
-
 use zsel_msgs::Action;
 
-/// Side (m) of the floor cells visits are counted in.
-const CELL_M: f32 = 0.5;
+use super::visit_counts::{VisitCounts, HEADINGS};
+
 /// A stay ends when the agent gets this far (m) from where it began.
 const STAY_M: f32 = 1.0;
 /// MOVE_FORWARDs an escape walks at most.
 const WALK_STEPS: u32 = 8;
-/// Distances (m) along a heading whose cells score it.
-const RAY_M: [f32; 4] = [0.5, 1.0, 1.5, 2.0];
-/// What a cell a MOVE_FORWARD was blocked by counts, in visits.
-const BLOCKED_VISITS: u32 = 50;
-/// 30° turns in a full turn.
-const HEADINGS: i32 = 12;
 
 /// An escape under way: turns still to make (positive: left) and MOVE_FORWARDs left.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,19 +23,10 @@ struct Plan {
 /// One episode's visit counts and escape state.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Escape {
-    visits: HashMap<(i32, i32), u32>,
+    visits: VisitCounts,
     /// Where the current stay began and how many steps it has lasted.
     stay: Option<([f32; 2], u32)>,
     plan: Option<Plan>,
-}
-
-fn cell(x: f32, y: f32) -> (i32, i32) {
-    ((x / CELL_M).floor() as i32, (y / CELL_M).floor() as i32)
-}
-
-/// The cell `d` metres from (x, y) along `heading`.
-fn cell_along(x: f32, y: f32, heading: f32, d: f32) -> (i32, i32) {
-    cell(x + d * heading.cos(), y + d * heading.sin())
 }
 
 impl Escape {
@@ -52,16 +35,11 @@ impl Escape {
     /// MOVE_FORWARD did not move. `None` leaves the move to the policy.
     pub fn step(&mut self, pose: [f32; 3], blocked: bool, after: u32) -> Option<Action> {
         let [x, y, heading] = pose;
-        if blocked {
-            // The first cell a heading's score reads (0.25 m ahead often is the agent's own).
-            let ahead = cell_along(x, y, heading, RAY_M[0]);
-            *self.visits.entry(ahead).or_default() += BLOCKED_VISITS;
-            // A blocked escape walk is over.
-            if self.plan.is_some_and(|p| p.turns == 0) {
-                self.plan = None;
-            }
+        // A blocked escape walk is over.
+        if blocked && self.plan.is_some_and(|p| p.turns == 0) {
+            self.plan = None;
         }
-        *self.visits.entry(cell(x, y)).or_default() += 1;
+        self.visits.visit(pose, blocked);
         self.stay = match self.stay {
             Some((at, n)) if (at[0] - x).hypot(at[1] - y) <= STAY_M => Some((at, n + 1)),
             _ => Some(([x, y], 0)),
@@ -98,19 +76,11 @@ impl Escape {
     /// The signed number of 30° turns (positive: left) to the heading whose next metres hold
     /// the fewest visits; ties go to fewer turns.
     fn least_visited_turns(&self, x: f32, y: f32, heading: f32) -> i32 {
-        let score = |turns: i32| -> u32 {
-            let h = heading + turns as f32 * std::f32::consts::TAU / HEADINGS as f32;
-            RAY_M
-                .iter()
-                .map(|&d| {
-                    let c = cell_along(x, y, h, d);
-                    self.visits.get(&c).copied().unwrap_or(0)
-                })
-                .sum()
-        };
+        let score = |turns: i32| self.visits.along_turned(x, y, heading, turns);
         // 0, 1, −1, 2, −2, …, 6: fewer turns first.
-        let order = (0..=HEADINGS / 2).flat_map(|k| {
-            if k == 0 || k == HEADINGS / 2 {
+        let half = HEADINGS as i32 / 2;
+        let order = (0..=half).flat_map(|k| {
+            if k == 0 || k == half {
                 vec![k]
             } else {
                 vec![k, -k]

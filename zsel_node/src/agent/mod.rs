@@ -8,6 +8,8 @@ mod escape;
 mod goal_memory;
 mod look_around;
 mod selection;
+mod visit_counts;
+mod visit_features;
 
 pub use batch::BatchAgent;
 pub use escape::Escape;
@@ -17,6 +19,7 @@ pub use selection::{
     approach_stop, head_action, homing_move, last_mile_moves, reach_in_a_row, select_action,
     HeadMoves, HeadState,
 };
+pub use visit_features::{append_features, view_unchanged, VisitFeatures, VISIT_FEATURES};
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};

@@ -24,6 +24,10 @@ pub struct PolicyConfig {
     pub num_layers: usize,
     /// Append the goal-match features `E · (obs/‖obs‖) ⊙ (goal/‖goal‖)` to the GRU input.
     pub goal_match: bool,
+    /// Features appended to each observation embedding (`agent::VisitFeatures`; 0: none). The
+    /// observation the policy takes is then [embedding ‖ features], and the GRU input ends with
+    /// the features, so a policy widened with zero weights for them acts as before.
+    pub extra_inputs: usize,
 }
 
 impl PolicyConfig {
@@ -35,12 +39,20 @@ impl PolicyConfig {
             hidden_size: 128,
             num_layers: 2,
             goal_match: false,
+            extra_inputs: 0,
         }
     }
 
-    /// Size of the GRU input: obs, goal, (goal match,) previous action.
+    /// Size of the GRU input: obs, goal, (goal match,) previous action, extra features.
     pub fn input_size(&self) -> usize {
-        (2 + self.goal_match as usize) * self.embedding_size + self.prev_action_size
+        (2 + self.goal_match as usize) * self.embedding_size
+            + self.prev_action_size
+            + self.extra_inputs
+    }
+
+    /// Size of the observation the policy takes: the embedding and the extra features.
+    pub fn observation_size(&self) -> usize {
+        self.embedding_size + self.extra_inputs
     }
 }
 
@@ -127,7 +139,7 @@ impl Policy {
         self.gru.zero_state(n, device)
     }
 
-    /// Runs a sequence. `obs` [T,N,E]; `goal` [T,N,E] or [N,E] (the same goal every step);
+    /// Runs a sequence. `obs` [T,N,E+X] (the embedding, then `extra_inputs` features); `goal` [T,N,E] or [N,E] (the same goal every step);
     /// `prev_actions` [T,N] action ids (u32, any value where the mask is 0); `masks` [T,N] (0 =
     /// first step of an episode: hidden state and previous action are reset); `hidden` [L,N,H].
     pub fn forward_sequence(
@@ -138,14 +150,22 @@ impl Policy {
         masks: &Tensor,
         hidden: &Tensor,
     ) -> Result<PolicyOutput> {
-        let (t, n, e) = obs.dims3()?;
-        if e != self.config.embedding_size {
+        let (t, n, width) = obs.dims3()?;
+        if width != self.config.observation_size() {
             bail!(
-                "policy: observation embedding must have {} features, got obs {:?}",
+                "policy: observations must have {} values ({} embedding + {} extra), got obs {:?}",
+                self.config.observation_size(),
                 self.config.embedding_size,
+                self.config.extra_inputs,
                 obs.dims()
             )
         }
+        let e = self.config.embedding_size;
+        let extra = match self.config.extra_inputs {
+            0 => None,
+            x => Some(obs.narrow(2, e, x)?),
+        };
+        let obs = &obs.narrow(2, 0, e)?;
         // A goal given once per episode is normalised once, then broadcast over the steps.
         let per_step = |g: &Tensor| -> Result<Tensor> {
             match g.dims() {
@@ -183,12 +203,13 @@ impl Policy {
             .prev_action_embedding
             .forward(&index.flatten_all()?)?
             .reshape((t, n, ()))?;
-        let x = if let Some(unit_goal) = unit_goal {
-            let matched = ((unit_rows(obs)? * unit_goal)? * e as f64)?;
-            Tensor::cat(&[obs, &goal, &matched, &prev_emb], 2)?
-        } else {
-            Tensor::cat(&[obs, &goal, &prev_emb], 2)?
-        };
+        let mut parts = vec![obs.clone(), goal];
+        if let Some(unit_goal) = unit_goal {
+            parts.push(((unit_rows(obs)? * unit_goal)? * e as f64)?);
+        }
+        parts.push(prev_emb);
+        parts.extend(extra);
+        let x = Tensor::cat(&parts, 2)?;
         let (features, hidden) = self.gru.forward_sequence(&x, hidden, &masks)?;
         let logits = self.actor.forward(&features)?;
         let values = self.critic.forward(&features)?.squeeze(2)?;
@@ -310,6 +331,56 @@ mod tests {
             &p.zero_state(2, &dev)?,
         )?;
         assert_eq!(out.logits.dims(), &[2, 4]);
+        Ok(())
+    }
+
+    #[test]
+    fn extra_inputs_end_the_gru_input_and_zero_weights_ignore_them() -> Result<()> {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let cfg = PolicyConfig {
+            goal_match: true,
+            extra_inputs: 3,
+            ..PolicyConfig::reference()
+        };
+        assert_eq!((cfg.input_size(), cfg.observation_size()), (419, 131));
+        let p = Policy::new(cfg, seeded_var_builder(&vm, 5, &dev))?;
+        // Zero the extra inputs' columns: the features then change nothing.
+        {
+            let data = vm.data().lock().unwrap();
+            let w = &data["gru.weight_ih_l0"];
+            let kept = w.as_tensor().narrow(1, 0, 416)?;
+            w.set(&Tensor::cat(
+                &[&kept, &Tensor::zeros((384, 3), DType::F32, &dev)?],
+                1,
+            )?)?;
+        }
+        let emb = Tensor::rand(0f32, 1., (2, 128), &dev)?;
+        let goal = Tensor::rand(0f32, 1., (2, 128), &dev)?;
+        let run = |extra: f32| -> Result<Vec<Vec<f32>>> {
+            let obs = Tensor::cat(&[&emb, &Tensor::full(extra, (2, 3), &dev)?], 1)?;
+            let out = p.forward_step(
+                &obs,
+                &goal,
+                &Tensor::new(&[0u32, 2], &dev)?,
+                &Tensor::new(&[0f32, 1.], &dev)?,
+                &p.zero_state(2, &dev)?,
+            )?;
+            out.logits.to_vec2()
+        };
+        assert_eq!(run(0.0)?, run(5.0)?);
+        // Without the features the observation is the wrong size.
+        let err = p
+            .forward_step(
+                &emb,
+                &goal,
+                &Tensor::new(&[0u32, 2], &dev)?,
+                &Tensor::new(&[0f32, 1.], &dev)?,
+                &p.zero_state(2, &dev)?,
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("131 values"), "{err}");
         Ok(())
     }
 

@@ -10,7 +10,7 @@ use zsel_node::nn::Policy;
 use crate::collect::MASKED_LOGIT;
 use crate::optim::{clip_grad_norm, Adam};
 use crate::ppo::loss::{ppo_loss, PpoBatch, PpoCoefficients};
-use crate::rollout::{RecurrentMinibatch, RolloutStorage};
+use crate::rollout::{RecurrentMinibatch, RolloutShape, RolloutStorage};
 
 const STOP: usize = zsel_msgs::Action::Stop as usize;
 
@@ -46,21 +46,21 @@ pub struct UpdateStats {
     pub grad_norm: f64,
 }
 
-/// The minibatch's sequence inputs as tensors: (obs, goal, prev, masks, hidden0).
-pub fn minibatch_inputs(
-    mb: &RecurrentMinibatch,
-    embed: usize,
-    layers: usize,
-    hidden: usize,
-) -> Result<[Tensor; 5]> {
+/// The minibatch's sequence inputs as tensors: (obs, goal, prev, masks, hidden0), sized by the
+/// storage's `shape`.
+pub fn minibatch_inputs(mb: &RecurrentMinibatch, shape: &RolloutShape) -> Result<[Tensor; 5]> {
     let dev = Device::Cpu;
     let (t, n) = (mb.num_steps, mb.num_envs);
     Ok([
-        Tensor::from_slice(&mb.obs, (t, n, embed), &dev)?,
-        Tensor::from_slice(&mb.goal, (t, n, embed), &dev)?,
+        Tensor::from_slice(&mb.obs, (t, n, shape.obs_dim), &dev)?,
+        Tensor::from_slice(&mb.goal, (t, n, shape.goal_dim), &dev)?,
         Tensor::from_slice(&mb.prev_actions, (t, n), &dev)?,
         Tensor::from_slice(&mb.masks, (t, n), &dev)?,
-        Tensor::from_slice(&mb.hidden0, (layers, n, hidden), &dev)?,
+        Tensor::from_slice(
+            &mb.hidden0,
+            (shape.hidden_layers, n, shape.hidden_size),
+            &dev,
+        )?,
     ])
 }
 
@@ -92,8 +92,7 @@ pub fn ppo_update(
     let dev = Device::Cpu;
     for _ in 0..s.ppo_epoch {
         for mb in storage.recurrent_minibatches(s.num_mini_batch, rng)? {
-            let [obs, goal, prev, masks, h0] =
-                minibatch_inputs(&mb, shape.obs_dim, shape.hidden_layers, shape.hidden_size)?;
+            let [obs, goal, prev, masks, h0] = minibatch_inputs(&mb, &shape)?;
             let out = policy.forward_sequence(&obs, &goal, &prev, &masks, &h0)?;
             let b = mb.num_steps * mb.num_envs;
             let mut logits = out.logits.reshape((b, ()))?;
