@@ -10,6 +10,7 @@ architecture:
   recurrent_layers: 2
   prev_action_size: 32
   policy_goal_match: true
+  policy_visit_features: true
 observation_encoder: observation.safetensors
 policy: policy.safetensors
 goal_encoders:
@@ -83,21 +84,21 @@ decoding:
   last_mile_side_by_modality:
     image: 0.5
 provenance:
-  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9), then train-goal-offset --houses 1000 --goals-per-house 40 --last-mile-side 0.5 (session 12), then a 10-step goal memory for image goals in the decoding (session 14), then the policy fine-tuned further by params/train/zsel-ppo-coverage.yaml (PPO with a coverage bonus of 0.1 per new 0.5 m cell, 1,762,304 more env steps in session 15 and 2,157,568 more in session 16, 3,919,872 in all), the edgemap threshold re-chosen on validation (0.7, session 16), the image threshold re-chosen on validation (0.85, session 17) (see MODEL_CARD.md)
-  steps: 7172096
+  recipe: params/train/zsel-default.yaml (stages 1-3, imitation to round 46), then params/train/zsel-ppo-reach.yaml (PPO, 991,232 env steps), then params/train/zsel-distill-session8.yaml (sketch and edgemap students), then train-reach-head --maps --look-alikes 2 for the image and edgemap heads (session 9), then train-goal-offset --houses 1000 --goals-per-house 40 --last-mile-side 0.5 (session 12), then a 10-step goal memory for image goals in the decoding (session 14), then the policy fine-tuned further by params/train/zsel-ppo-coverage.yaml (PPO with a coverage bonus of 0.1 per new 0.5 m cell, 1,762,304 more env steps in session 15 and 2,157,568 more in session 16, 3,919,872 in all), the edgemap threshold re-chosen on validation (0.7, session 16), the image threshold re-chosen on validation (0.85, session 17), then the policy given the visit features (dead-reckoned visit counts around the agent, zero weights to start) and fine-tuned by params/train/zsel-ppo-visits.yaml (3,790,848 more env steps, session 18) (see MODEL_CARD.md)
+  steps: 10962944
   metrics:
     distill_edgemap_steps: 6000.0
     distill_sketch_steps: 3000.0
     imitation_env_steps: 2260992.0
     imitation_hours: 2.864304423080277
     imitation_rounds: 46.0
-    ppo_env_steps: 4911104.0
-    ppo_hours: 1.4034024777777778
-    ppo_updates: 4796.0
+    ppo_env_steps: 8701952.0
+    ppo_hours: 2.2046760381
+    ppo_updates: 8498.0
     pretrain_hours: 0.1395190012283334
     pretrain_images: 72000.0
     pretrain_steps: 1500.0
     retrieval_edgemap_top1: 0.08333333333333333
     retrieval_sketch_top1: 0.575
     sketch_category_top1: 0.775
-  notes: policy from the PPO checkpoint of runs/zsel-ppo-coverage at 3,919,872 env steps (sessions 15-16, ppo.coverage_bonus 0.1), which started from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; label and audio encoders and the image, label and audio reach heads as in session 7; sketch encoder (label prototypes, 3000 steps) and edgemap encoder (6000 steps) from runs/zsel-distill-session8, with their reach heads (the edgemap head sees the view's edgemap) retrained on them (session 8); image and edgemap reach heads retrained in session 9 to also compare the goal's and the view's third-block maps, with look-alike negatives (train-reach-head --maps --look-alikes 2 --epochs 10), decoding image 0.85 then one step forward (0.8 until session 16), edgemap 0.7 on two steps (0.5 until session 14, 0.6 in session 15)
+  notes: policy from the PPO checkpoint of runs/zsel-ppo-visits at 3,790,848 env steps (session 18, policy_visit_features, widened with zero weights from the checkpoint below, otherwise the coverage recipe), which started from the PPO checkpoint of runs/zsel-ppo-coverage at 3,919,872 env steps (sessions 15-16, ppo.coverage_bonus 0.1), which started from the PPO checkpoint of runs/zsel-ppo-reach at 991,232 env steps (session 7), which started from the round-46 imitation policy of runs/zsel-default; f_O from imitation round 46; label and audio encoders and the image, label and audio reach heads as in session 7; sketch encoder (label prototypes, 3000 steps) and edgemap encoder (6000 steps) from runs/zsel-distill-session8, with their reach heads (the edgemap head sees the view's edgemap) retrained on them (session 8); image and edgemap reach heads retrained in session 9 to also compare the goal's and the view's third-block maps, with look-alike negatives (train-reach-head --maps --look-alikes 2 --epochs 10), decoding image 0.85 then one step forward (0.8 until session 16), edgemap 0.7 on two steps (0.5 until session 14, 0.6 in session 15)
