@@ -370,19 +370,7 @@ pub fn run_episodes(
                 (AgentKind::Zsel, Some(a)) => {
                     let o = encode_images(&|x| a.observation.forward(x), &obs, n, res, 32, &dev)?;
                     let e = a.observation.embedding_size();
-                    let o = if a.policy.config().extra_inputs > 0 {
-                        let features: Vec<_> = (0..n)
-                            .map(|i| {
-                                let previous =
-                                    (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
-                                visits[i].step(previous, &o[i * e..(i + 1) * e])
-                            })
-                            .collect();
-                        let with = append_features(&o, e, &features);
-                        Tensor::from_vec(with, (n, e + VISIT_FEATURES), &dev)?
-                    } else {
-                        Tensor::from_vec(o, (n, e), &dev)?
-                    };
+                    let o = policy_observations(a.policy, o, e, &mut visits, &prev, &masks)?;
                     let (goal, reach_goals) =
                         goal_emb.as_ref().expect("agent has a goal embedding");
                     // The views as the head sees them, kept for the goal-offset head.
@@ -468,6 +456,32 @@ pub fn run_episodes(
         }
     }
     Ok(results)
+}
+
+/// The policy's observations [n, E (+ visit features)] from the embeddings `o` (n × `e`): each
+/// env's visit features appended where the policy takes them. `prev` and `masks` are the
+/// policy's previous actions and episode masks (0: the episode starts).
+pub fn policy_observations(
+    policy: &Policy,
+    o: Vec<f32>,
+    e: usize,
+    visits: &mut [VisitFeatures],
+    prev: &[u32],
+    masks: &[f32],
+) -> Result<Tensor> {
+    let n = visits.len();
+    let dev = Device::Cpu;
+    if policy.config().extra_inputs == 0 {
+        return Ok(Tensor::from_vec(o, (n, e), &dev)?);
+    }
+    let features: Vec<_> = (0..n)
+        .map(|i| {
+            let previous = (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
+            visits[i].step(previous, &o[i * e..(i + 1) * e])
+        })
+        .collect();
+    let with = append_features(&o, e, &features);
+    Ok(Tensor::from_vec(with, (n, e + VISIT_FEATURES), &dev)?)
 }
 
 /// Resets environment i to `episodes[i]`, all in parallel, rendering its first RGB frame into

@@ -11,13 +11,15 @@ use candle_core::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use zsel_msgs::Action;
-use zsel_node::agent::{select_action, ActionSelection};
+use zsel_node::agent::{select_action, ActionSelection, VisitFeatures};
 use zsel_node::nn::categorical::probabilities;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::task::{Episode, WorldCache};
 
 use crate::embed::{encode_images, goal_features, ViewEncoder};
-use crate::eval::{reset_all, step_unfinished, to_node_goal, EvalAgent, ReachStop};
+use crate::eval::{
+    policy_observations, reset_all, step_unfinished, to_node_goal, EvalAgent, ReachStop,
+};
 use zsel_node::nn::ReachFeatures;
 
 /// A threshold no probability reaches: STOP is never selected.
@@ -85,12 +87,14 @@ pub fn walk_masked(
     let mut rng = StdRng::seed_from_u64(action_seed);
     let (mut prev, mut masks) = (vec![0u32; n], vec![0f32; n]);
     let mut live = vec![true; n];
+    let mut visits = vec![VisitFeatures::default(); n];
     let e = agent.observation.embedding_size();
     let mut step = 0;
     while live.iter().any(|l| *l) {
         let o = encode_images(&|x| agent.observation.forward(x), &obs, n, res, 32, &dev)?;
+        let o = policy_observations(agent.policy, o, e, &mut visits, &prev, &masks)?;
         let out = agent.policy.forward_step(
-            &Tensor::from_vec(o, (n, e), &dev)?,
+            &o,
             &goals.embedding,
             &Tensor::from_slice(&prev, n, &dev)?,
             &Tensor::from_slice(&masks, n, &dev)?,
