@@ -10,7 +10,7 @@ use candle_core::{DType, Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use zsel_msgs::Action;
-use zsel_node::agent::{append_features, VisitFeatures, VISIT_FEATURES};
+use zsel_node::agent::{step_and_append, VisitFeatures, VISIT_FEATURES};
 use zsel_node::nn::Policy;
 
 use crate::embed::encode_images;
@@ -151,23 +151,6 @@ pub struct Collector<E: TrainEnvs> {
     visits: Option<Vec<VisitFeatures>>,
 }
 
-/// `obs` rows (`e` values each) with each env's visit features for this step appended;
-/// `previous[i]`: env i's executed action (None: its episode starts).
-fn with_features(
-    visits: &mut [VisitFeatures],
-    obs: &[f32],
-    e: usize,
-    previous: &[Option<Action>],
-) -> Vec<f32> {
-    let features: Vec<_> = visits
-        .iter_mut()
-        .zip(obs.chunks(e))
-        .zip(previous)
-        .map(|((v, row), p)| v.step(*p, row))
-        .collect();
-    append_features(obs, e, &features)
-}
-
 /// The logit STOP gets where it is masked: no sample picks it, and log-softmax and entropy stay
 /// finite (−∞ would give NaN in p·log p).
 pub const MASKED_LOGIT: f32 = -1.0e4;
@@ -248,7 +231,7 @@ impl<E: TrainEnvs> Collector<E> {
         if on && self.visits.is_none() {
             let (n, e, _, _) = self.dims;
             let mut visits = vec![VisitFeatures::default(); n];
-            self.obs = with_features(&mut visits, &self.obs, e, &vec![None; n]);
+            self.obs = step_and_append(&mut visits, &self.obs, e, &vec![None; n]);
             self.visits = Some(visits);
         }
         self
@@ -358,7 +341,7 @@ impl<E: TrainEnvs> Collector<E> {
                 let previous: Vec<Option<Action>> = (0..n)
                     .map(|i| (!results[i].done).then_some(actions[i]))
                     .collect();
-                self.obs = with_features(visits, &self.obs, e, &previous);
+                self.obs = step_and_append(visits, &self.obs, e, &previous);
             }
             let done: Vec<usize> = (0..n).filter(|i| results[*i].done).collect();
             if !done.is_empty() {

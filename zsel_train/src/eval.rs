@@ -30,7 +30,7 @@ use zsel_sim_bridge::task::{
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{
-    append_features, head_action, reach_in_a_row, select_action, ActionSelection, HeadMoves,
+    head_action, reach_in_a_row, select_action, step_and_append, ActionSelection, HeadMoves,
     HeadState, VisitFeatures, VISIT_FEATURES,
 };
 use zsel_node::nn::categorical::probabilities;
@@ -474,13 +474,10 @@ pub fn policy_observations(
     if policy.config().extra_inputs == 0 {
         return Ok(Tensor::from_vec(o, (n, e), &dev)?);
     }
-    let features: Vec<_> = (0..n)
-        .map(|i| {
-            let previous = (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
-            visits[i].step(previous, &o[i * e..(i + 1) * e])
-        })
+    let previous: Vec<Option<Action>> = (0..n)
+        .map(|i| (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]))
         .collect();
-    let with = append_features(&o, e, &features);
+    let with = step_and_append(visits, &o, e, &previous);
     Ok(Tensor::from_vec(with, (n, e + VISIT_FEATURES), &dev)?)
 }
 

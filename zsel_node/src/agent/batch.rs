@@ -3,7 +3,7 @@
 //! single-episode `Agent` is a batch of one.
 
 use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves, HeadState};
-use super::visit_features::{append_features, VisitFeatures, VISIT_FEATURES};
+use super::visit_features::{step_and_append, VisitFeatures, VISIT_FEATURES};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
 use crate::goal::{Goal, GoalEncoder, ReachView};
@@ -481,14 +481,9 @@ impl BatchAgent {
         let mut visits: Vec<VisitFeatures> = episodes.iter().map(|e| e.visits.clone()).collect();
         let policy_obs = if self.policy.config().extra_inputs > 0 {
             let rows: Vec<Vec<f32>> = obs.to_dtype(DType::F32)?.to_vec2()?;
-            let features: Vec<_> = visits
-                .iter_mut()
-                .zip(&episodes)
-                .zip(&rows)
-                .map(|((v, e), row)| v.step(e.prev_action, row))
-                .collect();
+            let previous: Vec<Option<Action>> = episodes.iter().map(|e| e.prev_action).collect();
             let e = rows.first().map_or(0, Vec::len);
-            let flat = append_features(&rows.concat(), e, &features);
+            let flat = step_and_append(&mut visits, &rows.concat(), e, &previous);
             Tensor::from_vec(flat, (n, e + VISIT_FEATURES), &self.device)?
         } else {
             obs.clone()

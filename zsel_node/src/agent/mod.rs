@@ -19,7 +19,7 @@ pub use selection::{
     approach_stop, head_action, homing_move, last_mile_moves, reach_in_a_row, select_action,
     HeadMoves, HeadState,
 };
-pub use visit_features::{append_features, view_unchanged, VisitFeatures, VISIT_FEATURES};
+pub use visit_features::{step_and_append, view_unchanged, VisitFeatures, VISIT_FEATURES};
 
 use crate::frame::Frame;
 use crate::goal::{Goal, GoalEncoder};

@@ -70,8 +70,25 @@ impl VisitFeatures {
     }
 }
 
+/// Rows of `obs` (`e` values each, one per episode) with this step's visit features appended:
+/// steps each `visits[i]` with `previous[i]`, episode i's executed action (None: it starts).
+pub fn step_and_append(
+    visits: &mut [VisitFeatures],
+    obs: &[f32],
+    e: usize,
+    previous: &[Option<Action>],
+) -> Vec<f32> {
+    let features: Vec<_> = visits
+        .iter_mut()
+        .zip(obs.chunks(e))
+        .zip(previous)
+        .map(|((v, row), p)| v.step(*p, row))
+        .collect();
+    append_features(obs, e, &features)
+}
+
 /// Rows of `obs` (`e` values each) with each row's `extra` features appended.
-pub fn append_features(obs: &[f32], e: usize, extra: &[[f32; VISIT_FEATURES]]) -> Vec<f32> {
+fn append_features(obs: &[f32], e: usize, extra: &[[f32; VISIT_FEATURES]]) -> Vec<f32> {
     let mut out = Vec::with_capacity(extra.len() * (e + VISIT_FEATURES));
     for (row, f) in obs.chunks(e).zip(extra) {
         out.extend_from_slice(row);
