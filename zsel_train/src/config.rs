@@ -182,6 +182,11 @@ pub struct PpoConfig {
     /// more and walk less.
     #[serde(default)]
     pub success_spl_bonus: f32,
+    /// Reward taken off per metre walked (0: none). The slack penalty charges a turn as much
+    /// as a step forward, and the coverage bonus pays for walking onto new ground, while SPL
+    /// charges the metres only: this makes a look around cheaper than a walk around.
+    #[serde(default)]
+    pub path_cost: f32,
 }
 
 /// Stage 4: goal-encoder distillation.
@@ -284,6 +289,12 @@ impl TrainConfig {
             bail!(
                 "ppo.success_spl_bonus ({}) must lie in [0, 100] (reward times a success's SPL)",
                 p.success_spl_bonus
+            );
+        }
+        if !(p.path_cost.is_finite() && (0.0..=1.0).contains(&p.path_cost)) {
+            bail!(
+                "ppo.path_cost ({}) must lie in [0, 1] (reward taken off per metre walked)",
+                p.path_cost
             );
         }
         if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
@@ -454,6 +465,7 @@ mod tests {
                 (|c: &mut TrainConfig| c.ppo.coverage_bonus = -0.1) as fn(&mut _),
             ),
             ("success_spl_bonus", |c| c.ppo.success_spl_bonus = f32::NAN),
+            ("path_cost", |c| c.ppo.path_cost = 2.0),
         ] {
             let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
             set(&mut cfg);

@@ -390,7 +390,8 @@ pub fn run_ppo(args: &RunArgs, kernels: Kernels) -> Result<()> {
     let envs = SimTrainEnvs::new(cfg.ppo.num_envs, houses, cfg.resolution, cfg.seed ^ 0x990)?
         .stop_on_view(cfg.ppo.stop_from_reach)
         .coverage_bonus(cfg.ppo.coverage_bonus)
-        .success_spl_bonus(cfg.ppo.success_spl_bonus);
+        .success_spl_bonus(cfg.ppo.success_spl_bonus)
+        .path_cost(cfg.ppo.path_cost);
     let state: PpoState = with_frozen(&model, kernels, false, |enc| {
         train_ppo(
             envs,

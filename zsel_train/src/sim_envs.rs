@@ -61,6 +61,7 @@ pub struct SimTrainEnvs {
     stop_on_view: bool,
     coverage_bonus: f32,
     success_spl_bonus: f32,
+    path_cost: f32,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -177,6 +178,7 @@ impl SimTrainEnvs {
             stop_on_view: false,
             coverage_bonus: 0.0,
             success_spl_bonus: 0.0,
+            path_cost: 0.0,
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -209,6 +211,12 @@ impl SimTrainEnvs {
     /// (`PpoConfig::success_spl_bonus`).
     pub fn success_spl_bonus(mut self, bonus: f32) -> Self {
         self.success_spl_bonus = bonus;
+        self
+    }
+
+    /// Takes `cost` off the reward per metre each step walks (`PpoConfig::path_cost`).
+    pub fn path_cost(mut self, cost: f32) -> Self {
+        self.path_cost = cost;
         self
     }
 }
@@ -269,10 +277,11 @@ impl TrainEnvs for SimTrainEnvs {
         }
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
-        let (stop_on_view, bonus, spl_bonus) = (
+        let (stop_on_view, bonus, spl_bonus, path_cost) = (
             self.stop_on_view,
             self.coverage_bonus,
             self.success_spl_bonus,
+            self.path_cost,
         );
         self.slots
             .par_iter_mut()
@@ -280,7 +289,13 @@ impl TrainEnvs for SimTrainEnvs {
             .zip(self.goals.par_chunks_mut(len))
             .zip(actions.par_iter())
             .map(|(((slot, o), g), a)| {
+                let before = slot.env.pose().map(|p| p.position);
                 let mut info = slot.env.step(*a, rgb_only(o))?;
+                if let (true, Some(before), Some(after)) =
+                    (path_cost > 0.0, before, slot.env.pose().map(|p| p.position))
+                {
+                    info.reward -= path_cost * (after - before).length();
+                }
                 if bonus > 0.0 && !info.done && slot.on_new_ground() {
                     info.reward += bonus;
                 }
@@ -416,6 +431,39 @@ mod tests {
         }
         assert!(bonuses > 0, "no new cell was ever paid for");
         assert_eq!(turns_paid, 0);
+    }
+
+    #[test]
+    fn the_path_cost_charges_the_metres_walked_not_the_turns() {
+        // The same walk with and without the cost: each step costs the rate times the metres
+        // its agent moved (0.25 m a free step forward), a turn nothing.
+        let (mut plain, mut paid) = plain_and_paid(9, |e| e.path_cost(0.4));
+        let (mut charged, mut turns_charged) = (0, 0);
+        for step in 0..60 {
+            let a = if step % 4 == 3 {
+                Action::TurnLeft
+            } else {
+                Action::MoveForward
+            };
+            let actions = vec![a; 2];
+            let before: Vec<_> = paid.slots.iter().map(|s| s.env.pose().unwrap()).collect();
+            let (p, q) = (plain.step(&actions).unwrap(), paid.step(&actions).unwrap());
+            for ((p, q), (slot, before)) in p.iter().zip(&q).zip(paid.slots.iter().zip(&before)) {
+                assert_eq!(p.done, q.done);
+                if q.done {
+                    continue;
+                }
+                let moved = (slot.env.pose().unwrap().position - before.position).length();
+                let extra = p.reward - q.reward;
+                assert!((extra - 0.4 * moved).abs() < 1e-5, "{extra} for {moved} m");
+                if extra > 0.05 {
+                    charged += 1;
+                    turns_charged += usize::from(a == Action::TurnLeft);
+                }
+            }
+        }
+        assert!(charged > 20, "only {charged} steps were charged");
+        assert_eq!(turns_charged, 0);
     }
 
     #[test]

@@ -254,6 +254,7 @@ mod tests {
             stop_from_reach: false,
             coverage_bonus: 0.0,
             success_spl_bonus: 0.0,
+            path_cost: 0.0,
         }
     }
 
