@@ -404,6 +404,15 @@ mod tests {
         (plain, paid)
     }
 
+    /// A walk forward with a turn every fourth step, never a STOP.
+    fn forward_turning_every_fourth(step: usize) -> Action {
+        if step % 4 == 3 {
+            Action::TurnLeft
+        } else {
+            Action::MoveForward
+        }
+    }
+
     #[test]
     fn the_coverage_bonus_pays_for_new_floor_cells_only() {
         // The same environments and actions with and without the bonus: the rewards differ by
@@ -411,12 +420,7 @@ mod tests {
         let (mut plain, mut paid) = plain_and_paid(9, |e| e.coverage_bonus(0.5));
         let (mut bonuses, mut turns_paid) = (0, 0);
         for step in 0..60 {
-            // Walk forward, with a turn every fourth step; never STOP.
-            let a = if step % 4 == 3 {
-                Action::TurnLeft
-            } else {
-                Action::MoveForward
-            };
+            let a = forward_turning_every_fourth(step);
             let actions = vec![a; 2];
             let (p, q) = (plain.step(&actions).unwrap(), paid.step(&actions).unwrap());
             for (p, q) in p.iter().zip(&q) {
@@ -440,11 +444,7 @@ mod tests {
         let (mut plain, mut paid) = plain_and_paid(9, |e| e.path_cost(0.4));
         let (mut charged, mut turns_charged) = (0, 0);
         for step in 0..60 {
-            let a = if step % 4 == 3 {
-                Action::TurnLeft
-            } else {
-                Action::MoveForward
-            };
+            let a = forward_turning_every_fourth(step);
             let actions = vec![a; 2];
             let before: Vec<_> = paid.slots.iter().map(|s| s.env.pose().unwrap()).collect();
             let (p, q) = (plain.step(&actions).unwrap(), paid.step(&actions).unwrap());
