@@ -289,11 +289,10 @@ impl TrainEnvs for SimTrainEnvs {
             .zip(self.goals.par_chunks_mut(len))
             .zip(actions.par_iter())
             .map(|(((slot, o), g), a)| {
-                let before = slot.env.pose().map(|p| p.position);
+                let position = |env: &Env| env.pose().map(|p| p.position);
+                let before = (path_cost > 0.0).then(|| position(&slot.env)).flatten();
                 let mut info = slot.env.step(*a, rgb_only(o))?;
-                if let (true, Some(before), Some(after)) =
-                    (path_cost > 0.0, before, slot.env.pose().map(|p| p.position))
-                {
+                if let (Some(before), Some(after)) = (before, position(&slot.env)) {
                     info.reward -= path_cost * (after - before).length();
                 }
                 if bonus > 0.0 && !info.done && slot.on_new_ground() {
