@@ -36,6 +36,10 @@ struct Walk {
     first_arrival: Option<usize>,
     /// Path length (m) when first arriving.
     path_at_arrival: f32,
+    /// Path walked (m) and geodesic distance left (m) at the first sight within 3 m and at the
+    /// head's first alarm: what a perfect walk from there on would add.
+    at_sight: Option<(f32, f32)>,
+    at_alarm: Option<(f32, f32)>,
     start_distance: f32,
     min_distance: f32,
     path: f32,
@@ -159,10 +163,14 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                 for (k, d) in SIGHT_M.iter().enumerate() {
                     if seen && to_goal.length() <= *d && walk.first_sight[k].is_none() {
                         walk.first_sight[k] = Some(w.step);
+                        if k == 1 {
+                            walk.at_sight = Some((walk.path, distance));
+                        }
                     }
                 }
                 if p[i] >= ALARM && walk.first_alarm.is_none() {
                     walk.first_alarm = Some(w.step);
+                    walk.at_alarm = Some((walk.path, distance));
                 }
                 if w.success[i] && walk.first_arrival.is_none() {
                     walk.first_arrival = Some(w.step);
@@ -238,6 +246,24 @@ fn report(cell: &EvalCell, walks: &[Walk]) {
     println!(
         "SPL of a perfect STOP at the first arrival: {:.1}",
         100.0 * spl
+    );
+    // The same arrivals with the walk after a moment replaced by the shortest path from there.
+    let shortcut = |at: &dyn Fn(&Walk) -> Option<(f32, f32)>| {
+        arrived
+            .iter()
+            .map(|w| {
+                let path = at(w)
+                    .map(|(p, d)| (p + d).min(w.path_at_arrival))
+                    .unwrap_or(w.path_at_arrival);
+                w.start_distance / path.max(w.start_distance).max(1e-3)
+            })
+            .sum::<f32>()
+            / n.max(1) as f32
+    };
+    println!(
+        "SPL of the same arrivals walking the shortest path on from the first sight within 3 m: {:.1}; from the head's first alarm: {:.1}",
+        100.0 * shortcut(&|w| w.at_sight),
+        100.0 * shortcut(&|w| w.at_alarm)
     );
     let in_goal_room = never
         .iter()

@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use zsel_msgs::GoalModality;
+use zsel_sim_bridge::metrics::SUCCESS_DISTANCE;
 
 /// The whole recipe.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -187,6 +188,16 @@ pub struct PpoConfig {
     /// charges the metres only: this makes a look around cheaper than a walk around.
     #[serde(default)]
     pub path_cost: f32,
+    /// With `stop_from_reach`: the environment STOPs only within this geodesic distance (m) of
+    /// the goal position (None: the success distance). The image head fires where the view
+    /// is nearly the goal view's; at the edge of the success region, even facing the goal
+    /// view, it hardly does, so a policy taught to walk just inside the region walks on past
+    /// the goal at evaluation (runs/README.md, session 20).
+    #[serde(default)]
+    pub view_stop_radius_m: Option<f32>,
+    /// … and only facing the goal view within this angle (°; None: 30, the head's positives).
+    #[serde(default)]
+    pub view_stop_heading_deg: Option<f32>,
 }
 
 /// Stage 4: goal-encoder distillation.
@@ -296,6 +307,23 @@ impl TrainConfig {
                 "ppo.path_cost ({}) must lie in [0, 1] (reward taken off per metre walked)",
                 p.path_cost
             );
+        }
+        if let Some(r) = p.view_stop_radius_m {
+            if !(r.is_finite() && r > 0.0 && r <= SUCCESS_DISTANCE) {
+                bail!(
+                    "ppo.view_stop_radius_m ({r}) must lie in (0, {SUCCESS_DISTANCE}] m (inside the success region)"
+                );
+            }
+        }
+        if let Some(h) = p.view_stop_heading_deg {
+            if !(h.is_finite() && h > 0.0 && h <= 180.0) {
+                bail!("ppo.view_stop_heading_deg ({h}) must lie in (0, 180] degrees");
+            }
+        }
+        if (p.view_stop_radius_m.is_some() || p.view_stop_heading_deg.is_some())
+            && !p.stop_from_reach
+        {
+            bail!("ppo.view_stop_radius_m and ppo.view_stop_heading_deg need ppo.stop_from_reach: true");
         }
         if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
             bail!(
@@ -466,6 +494,19 @@ mod tests {
             ),
             ("success_spl_bonus", |c| c.ppo.success_spl_bonus = f32::NAN),
             ("path_cost", |c| c.ppo.path_cost = 2.0),
+            ("view_stop_radius_m", |c| {
+                c.ppo.stop_from_reach = true;
+                c.ppo.view_stop_radius_m = Some(1.5)
+            }),
+            ("view_stop_heading_deg", |c| {
+                c.ppo.stop_from_reach = true;
+                c.ppo.view_stop_heading_deg = Some(0.0)
+            }),
+            // A zone without the environment's STOP does nothing: an error, not a no-op.
+            ("view_stop_radius_m", |c| {
+                c.ppo.stop_from_reach = false;
+                c.ppo.view_stop_radius_m = Some(0.5)
+            }),
         ] {
             let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();
             set(&mut cfg);

@@ -313,6 +313,46 @@ pub fn run_episodes(
     batch: usize,
     seed: u64,
 ) -> Result<Vec<EpisodeMetrics>> {
+    run_episodes_observed(
+        kind,
+        agent,
+        cell,
+        episodes,
+        worlds,
+        res,
+        batch,
+        seed,
+        &mut |_| Ok(()),
+    )
+}
+
+/// What an observer of `run_episodes_observed` sees before each step of a batch.
+pub struct EvalStep<'a> {
+    /// Index in `episodes` of the batch's first episode.
+    pub first: usize,
+    /// The environments, one per episode of the batch (pose, world, target).
+    pub envs: &'a [Env],
+    /// The actions about to be taken; an observer may replace them (oracle interventions in
+    /// diagnostics), and the agent then takes the replacement as its previous action.
+    pub actions: &'a mut [Action],
+    /// Episodes already over (their action is not taken).
+    pub done: &'a [bool],
+}
+
+/// `run_episodes` with `observe` called before every step: the decoding's real walks, for
+/// diagnostics that need more than the end-of-episode metrics.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episodes_observed(
+    kind: AgentKind,
+    agent: Option<&EvalAgent<'_>>,
+    cell: &EvalCell,
+    episodes: &[Episode],
+    worlds: Arc<WorldCache>,
+    res: usize,
+    batch: usize,
+    seed: u64,
+    observe: &mut dyn FnMut(&mut EvalStep<'_>) -> Result<()>,
+) -> Result<Vec<EpisodeMetrics>> {
     let config = eval_env_config(cell, res);
     let mut results = Vec::with_capacity(episodes.len());
     let len = res * res * 3;
@@ -359,7 +399,7 @@ pub fn run_episodes(
         let mut head: Vec<HeadState> = vec![HeadState::default(); n];
         let mut visits = vec![VisitFeatures::default(); n];
         while done.iter().any(|d| !d) {
-            let actions: Vec<Action> = match (kind, agent) {
+            let mut actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
                     .iter()
                     .map(|e| e.oracle_action().unwrap_or(Action::Stop))
@@ -444,6 +484,12 @@ pub fn run_episodes(
                 }
                 (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
             };
+            observe(&mut EvalStep {
+                first: chunk_i * batch.max(1),
+                envs: &envs,
+                actions: &mut actions,
+                done: &done,
+            })?;
             step_unfinished(&mut envs, &mut obs, &actions, &mut done)?;
             prev = actions.iter().map(|a| a.id() as u32).collect();
             masks = vec![1.0; n];

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use zsel_msgs::Action;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::GoalData;
+use zsel_sim_bridge::metrics::SUCCESS_DISTANCE;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::{CameraConfig, FrameMut};
 use zsel_sim_bridge::scene::{mix64, wrap_angle, SceneSplit, SimRng};
@@ -25,6 +26,25 @@ pub const ORACLE_VIEW_TOLERANCE_DEG: f32 = 15.0;
 /// With `stop_on_view`, the environment STOPs for the agent within this angle (degrees) of the
 /// goal view (the image reach head's positives lie within it).
 pub const VIEW_STOP_TOLERANCE_DEG: f32 = crate::reach_pairs::POSITIVE_HEADING_DEG;
+
+/// Where the environment STOPs for the agent with `stop_on_view`: within `radius_m` (geodesic)
+/// of the goal position, inside the success region, facing the goal view within `heading_deg`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewStopZone {
+    /// Geodesic distance (m) to the goal position; the success distance by default.
+    pub radius_m: f32,
+    /// Heading off the goal view's (°).
+    pub heading_deg: f32,
+}
+
+impl Default for ViewStopZone {
+    fn default() -> Self {
+        ViewStopZone {
+            radius_m: SUCCESS_DISTANCE,
+            heading_deg: VIEW_STOP_TOLERANCE_DEG,
+        }
+    }
+}
 
 struct Slot {
     env: Env,
@@ -62,6 +82,7 @@ pub struct SimTrainEnvs {
     coverage_bonus: f32,
     success_spl_bonus: f32,
     path_cost: f32,
+    view_stop_zone: ViewStopZone,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -179,6 +200,7 @@ impl SimTrainEnvs {
             coverage_bonus: 0.0,
             success_spl_bonus: 0.0,
             path_cost: 0.0,
+            view_stop_zone: ViewStopZone::default(),
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -197,6 +219,12 @@ impl SimTrainEnvs {
     /// STOP a reach head takes over); the STOP's reward is added to the step's.
     pub fn stop_on_view(mut self, on: bool) -> Self {
         self.stop_on_view = on;
+        self
+    }
+
+    /// Narrows where `stop_on_view` STOPs (`PpoConfig::view_stop_radius_m`, `…_heading_deg`).
+    pub fn view_stop_zone(mut self, zone: ViewStopZone) -> Self {
+        self.view_stop_zone = zone;
         self
     }
 
@@ -230,16 +258,19 @@ fn rgb_only(rgb: &mut [u8]) -> FrameMut<'_> {
     }
 }
 
-/// Whether `env`'s agent stands where a STOP succeeds, facing the goal view within
-/// [`VIEW_STOP_TOLERANCE_DEG`].
-pub fn at_goal_view(env: &Env) -> bool {
+/// Whether `env`'s agent stands where a STOP succeeds, inside `zone`.
+pub fn at_goal_view(env: &Env, zone: ViewStopZone) -> bool {
     let (Some(pose), Some(target), Some(world)) = (env.pose(), env.target(), env.world()) else {
         return false;
     };
     let facing = env
         .goal_heading()
-        .is_none_or(|g| wrap_angle(g - pose.heading).abs() <= VIEW_STOP_TOLERANCE_DEG.to_radians());
-    facing && target.reached(world, pose.position)
+        .is_none_or(|g| wrap_angle(g - pose.heading).abs() <= zone.heading_deg.to_radians());
+    let near = target
+        .field
+        .distance(pose.position)
+        .is_some_and(|d| d < zone.radius_m);
+    facing && near && target.reached(world, pose.position)
 }
 
 impl TrainEnvs for SimTrainEnvs {
@@ -277,6 +308,7 @@ impl TrainEnvs for SimTrainEnvs {
         }
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
+        let zone = self.view_stop_zone;
         let (stop_on_view, bonus, spl_bonus, path_cost) = (
             self.stop_on_view,
             self.coverage_bonus,
@@ -298,7 +330,7 @@ impl TrainEnvs for SimTrainEnvs {
                 if bonus > 0.0 && !info.done && slot.on_new_ground() {
                     info.reward += bonus;
                 }
-                if stop_on_view && !info.done && at_goal_view(&slot.env) {
+                if stop_on_view && !info.done && at_goal_view(&slot.env, zone) {
                     let reward = info.reward;
                     info = slot.env.step(Action::Stop, rgb_only(o))?;
                     info.reward += reward;
@@ -389,6 +421,53 @@ mod tests {
         }
         assert!(ends.len() >= 6, "{} episodes ended", ends.len());
         assert!(ends.iter().all(|e| e.success), "{ends:?}");
+    }
+
+    #[test]
+    fn the_view_stop_zone_bounds_the_distance_and_the_heading() {
+        // Walked by the oracle to where a STOP first succeeds (the edge of the success region),
+        // the agent is in the default zone with any heading, but not within 0.5 m, and inside
+        // a heading bound only if it faces the goal view that closely.
+        let houses: Vec<u64> = scene_seeds(SceneSplit::Train).take(2).collect();
+        let mut envs = SimTrainEnvs::new(1, houses, 32, 4).unwrap();
+        let env = &mut envs.slots[0].env;
+        let mut rgb = vec![0u8; 32 * 32 * 3];
+        let inside = |env: &Env| {
+            let (pose, target, world) = (
+                env.pose().unwrap(),
+                env.target().unwrap(),
+                env.world().unwrap(),
+            );
+            target.reached(world, pose.position)
+        };
+        for _ in 0..200 {
+            if inside(env) {
+                break;
+            }
+            let a = env.oracle_action().unwrap();
+            assert_ne!(a, Action::Stop, "the oracle STOPs only inside");
+            env.step(a, rgb_only(&mut rgb)).unwrap();
+        }
+        assert!(inside(env), "the oracle walked to the goal");
+        let pose = env.pose().unwrap();
+        let d = env.target().unwrap().field.distance(pose.position).unwrap();
+        assert!(
+            (0.5..SUCCESS_DISTANCE).contains(&d),
+            "first arrival at {d} m"
+        );
+        let off = wrap_angle(env.goal_heading().unwrap() - pose.heading)
+            .abs()
+            .to_degrees();
+        let zone = |radius_m, heading_deg| ViewStopZone {
+            radius_m,
+            heading_deg,
+        };
+        assert!(at_goal_view(env, zone(SUCCESS_DISTANCE, 180.0)));
+        assert!(!at_goal_view(env, zone(0.5, 180.0)));
+        assert!(at_goal_view(env, zone(SUCCESS_DISTANCE, off + 1.0)));
+        if off > 1.0 {
+            assert!(!at_goal_view(env, zone(SUCCESS_DISTANCE, off - 1.0)));
+        }
     }
 
     /// Two environments over the same two training houses and seed, the second with `pay`'s

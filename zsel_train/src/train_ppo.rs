@@ -255,6 +255,8 @@ mod tests {
             coverage_bonus: 0.0,
             success_spl_bonus: 0.0,
             path_cost: 0.0,
+            view_stop_radius_m: None,
+            view_stop_heading_deg: None,
         }
     }
 
