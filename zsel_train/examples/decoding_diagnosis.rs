@@ -12,7 +12,8 @@
 //! goal view's heading; the decoding goes on from there (a STOP it decides is kept).
 //!
 //! `cargo run --release -p zsel_train --example decoding_diagnosis -- MODEL_DIR [EPISODES]
-//! [DIFFICULTY|all] [FIRST_HOUSES] [none|look|face]`
+//! [DIFFICULTY|all] [FIRST_HOUSES] [none|look|face] [SEED]` (SEED: `eval`'s seed index, 0 by
+//! default)
 
 use std::path::Path;
 use std::sync::Arc;
@@ -23,10 +24,7 @@ use zsel_node::agent::LOOK_TURNS;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::scene::{mix64, wrap_angle};
 use zsel_sim_bridge::task::{EpisodeGoal, WorldCache};
-use zsel_train::cli::SceneArgs;
-use zsel_train::eval::{
-    cell_episodes, default_cells, eval_env_config, run_episodes_observed, EvalCell,
-};
+use zsel_train::eval::{cell_episodes, eval_env_config, run_episodes_observed, EvalCell};
 use zsel_train::pipeline::EvalSetup;
 use zsel_train::report::AgentKind;
 
@@ -72,30 +70,28 @@ fn main() -> Result<()> {
         "face" => Oracle::Face,
         other => anyhow::bail!("ORACLE is none, look or face, not {other:?}"),
     };
-    let scenes = SceneArgs {
-        split: "val".into(),
-        scene_seeds: None,
-        max_houses: Some(houses),
-    };
-    let setup = EvalSetup::load(Path::new(dir), &scenes, zsel_node::nn::Kernels::Zsel)?;
-    let cells: Vec<EvalCell> = default_cells(&["imagenav".to_string()])?
-        .into_iter()
-        .filter(|c| wanted == "all" || c.difficulty_name() == wanted)
-        .collect();
+    let seed: u64 = args.get(6).map(|s| s.parse()).transpose()?.unwrap_or(0);
+    let (setup, cells) = EvalSetup::imagenav_validation(Path::new(dir), houses, wanted)?;
     for cell in &cells {
-        diagnose(&setup, cell, count, oracle)?;
+        diagnose(&setup, cell, count, oracle, seed)?;
     }
     Ok(())
 }
 
-fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, oracle: Oracle) -> Result<()> {
+fn diagnose(
+    setup: &EvalSetup,
+    cell: &EvalCell,
+    count: usize,
+    oracle: Oracle,
+    seed: u64,
+) -> Result<()> {
     let decoding = &setup.model.manifest.decoding;
     let agent = setup
         .agent_for(cell.modality, true, &|m| decoding.stop_threshold_for(m))
         .context("model has no image encoder")?;
     let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
-    // Seed 0 of `zsel_train eval`: the same episodes, environments and draws.
-    let episodes = cell_episodes(cell, &setup.scenes, 0, count, &worlds)?;
+    // Seed `seed` of `zsel_train eval`: the same episodes, environments and draws.
+    let episodes = cell_episodes(cell, &setup.scenes, seed, count, &worlds)?;
     let half_fov = eval_env_config(cell, setup.resolution())
         .camera
         .hfov_deg
@@ -110,7 +106,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, oracle: Oracle) ->
         worlds,
         setup.resolution(),
         16,
-        mix64(0xe7a1),
+        mix64(seed ^ 0xe7a1),
         &mut |s| {
             for (i, env) in s.envs.iter().enumerate() {
                 if s.done[i] {
@@ -198,7 +194,7 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize, oracle: Oracle) ->
     });
     let arrived = walks.iter().filter(|w| w.at_arrival.is_some()).count() as f32;
     println!(
-        "== imagenav/image/{} · {} episodes, full decoding{} ==",
+        "== imagenav/image/{} · {} episodes (seed {seed}), full decoding{} ==",
         cell.difficulty_name(),
         metrics.len(),
         match oracle {

@@ -18,8 +18,7 @@ use anyhow::{Context, Result};
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::scene::wrap_angle;
 use zsel_sim_bridge::task::{EpisodeGoal, WorldCache};
-use zsel_train::cli::SceneArgs;
-use zsel_train::eval::{cell_episodes, default_cells, eval_env_config, EvalCell};
+use zsel_train::eval::{cell_episodes, eval_env_config, EvalCell};
 use zsel_train::masked_walk::{walk_masked, WalkViews};
 use zsel_train::pipeline::EvalSetup;
 
@@ -67,16 +66,7 @@ fn main() -> Result<()> {
     let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(60);
     let wanted = args.get(3).map(String::as_str).unwrap_or("all");
     let houses: usize = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(30);
-    let scenes = SceneArgs {
-        split: "val".into(),
-        scene_seeds: None,
-        max_houses: Some(houses),
-    };
-    let setup = EvalSetup::load(Path::new(dir), &scenes, zsel_node::nn::Kernels::Zsel)?;
-    let cells: Vec<EvalCell> = default_cells(&["imagenav".to_string()])?
-        .into_iter()
-        .filter(|c| wanted == "all" || c.difficulty_name() == wanted)
-        .collect();
+    let (setup, cells) = EvalSetup::imagenav_validation(Path::new(dir), houses, wanted)?;
     for cell in &cells {
         diagnose(&setup, cell, count)?;
     }

@@ -916,6 +916,26 @@ impl EvalSetup {
         })
     }
 
+    /// The model in `model_dir` on the first `first_houses` validation houses, with the
+    /// ImageNav cells of `difficulty` (`all`: every one): what the diagnostic examples walk.
+    pub fn imagenav_validation(
+        model_dir: &Path,
+        first_houses: usize,
+        difficulty: &str,
+    ) -> Result<(Self, Vec<EvalCell>)> {
+        let scenes = SceneArgs {
+            split: "val".into(),
+            scene_seeds: None,
+            max_houses: Some(first_houses),
+        };
+        let setup = EvalSetup::load(model_dir, &scenes, Kernels::Zsel)?;
+        let cells = default_cells(&["imagenav".to_string()])?
+            .into_iter()
+            .filter(|c| difficulty == "all" || c.difficulty_name() == difficulty)
+            .collect();
+        Ok((setup, cells))
+    }
+
     /// The model's input resolution.
     pub fn resolution(&self) -> usize {
         self.model.manifest.architecture.resolution
