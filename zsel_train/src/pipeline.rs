@@ -929,10 +929,13 @@ impl EvalSetup {
             max_houses: Some(first_houses),
         };
         let setup = EvalSetup::load(model_dir, &scenes, Kernels::Zsel)?;
-        let cells = default_cells(&["imagenav".to_string()])?
+        let cells: Vec<EvalCell> = default_cells(&["imagenav".to_string()])?
             .into_iter()
             .filter(|c| difficulty == "all" || c.difficulty_name() == difficulty)
             .collect();
+        if cells.is_empty() {
+            bail!("difficulty {difficulty:?}: not an ImageNav cell (easy, medium, hard or all)");
+        }
         Ok((setup, cells))
     }
 
