@@ -23,8 +23,9 @@ use zsel_msgs::Action;
 use zsel_node::agent::LOOK_TURNS;
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::scene::{mix64, wrap_angle};
-use zsel_sim_bridge::task::{EpisodeGoal, WorldCache};
+use zsel_sim_bridge::task::WorldCache;
 use zsel_train::eval::{cell_episodes, eval_env_config, run_episodes_observed, EvalCell};
+use zsel_train::goal_sight::GoalSight;
 use zsel_train::pipeline::EvalSetup;
 use zsel_train::report::AgentKind;
 
@@ -113,25 +114,14 @@ fn diagnose(
                     continue;
                 }
                 let walk = &mut walks[s.first + i];
-                let (pose, world, target) = (
-                    env.pose().context("pose")?,
-                    env.world().context("world")?,
-                    env.target().context("target")?,
-                );
-                let EpisodeGoal::Pose { position: goal } = target.goal else {
-                    anyhow::bail!("an ImageNav goal is a pose");
-                };
+                let at = GoalSight::of(env)?;
+                let (pose, world, target, distance) = (at.pose, at.world, at.target, at.distance);
                 let here = pose.position;
                 if let Some(last) = walk.last {
                     walk.path += (here - last).length();
                 }
                 walk.last = Some(here);
-                let distance = target.field.distance(here).unwrap_or(f32::INFINITY);
-                let to_goal = goal - here;
-                let bearing = wrap_angle(to_goal.y.atan2(to_goal.x) - pose.heading);
-                let seen = bearing.abs() <= half_fov
-                    && to_goal.length() <= SIGHT_M
-                    && world.occlusion.clear(here, goal, None);
+                let seen = at.in_sight(half_fov, SIGHT_M);
                 if seen && walk.at_sight.is_none() {
                     walk.at_sight = Some((walk.path, distance));
                 }

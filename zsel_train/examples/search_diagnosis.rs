@@ -16,9 +16,9 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use zsel_sim_bridge::nav::NavConfig;
-use zsel_sim_bridge::scene::wrap_angle;
-use zsel_sim_bridge::task::{EpisodeGoal, WorldCache};
+use zsel_sim_bridge::task::WorldCache;
 use zsel_train::eval::{cell_episodes, eval_env_config, EvalCell};
+use zsel_train::goal_sight::GoalSight;
 use zsel_train::masked_walk::{walk_masked, WalkViews};
 use zsel_train::pipeline::EvalSetup;
 
@@ -103,16 +103,9 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                     continue;
                 }
                 let env = &w.envs[i];
-                let (pose, world, target) = (
-                    env.pose().context("pose")?,
-                    env.world().context("world")?,
-                    env.target().context("target")?,
-                );
-                let EpisodeGoal::Pose { position: goal } = target.goal else {
-                    anyhow::bail!("an ImageNav goal is a pose");
-                };
+                let at = GoalSight::of(env)?;
+                let (pose, world, goal, distance) = (at.pose, at.world, at.goal, at.distance);
                 let here = pose.position;
-                let distance = target.field.distance(here).unwrap_or(f32::INFINITY);
                 if w.step == 0 {
                     walk.start_distance = distance;
                     walk.min_distance = distance;
@@ -147,11 +140,8 @@ fn diagnose(setup: &EvalSetup, cell: &EvalCell, count: usize) -> Result<()> {
                         walk.entered_goal_room = Some(w.step);
                     }
                 }
-                let to_goal = goal - here;
-                let bearing = wrap_angle(to_goal.y.atan2(to_goal.x) - pose.heading);
-                let seen = bearing.abs() <= half_fov && world.occlusion.clear(here, goal, None);
                 for (k, d) in SIGHT_M.iter().enumerate() {
-                    if seen && to_goal.length() <= *d && walk.first_sight[k].is_none() {
+                    if walk.first_sight[k].is_none() && at.in_sight(half_fov, *d) {
                         walk.first_sight[k] = Some(w.step);
                         if k == 1 {
                             walk.at_sight = Some((walk.path, distance));

@@ -18,6 +18,7 @@ pub mod envs;
 pub mod eval;
 pub mod font5x7;
 pub mod goal_noise;
+pub mod goal_sight;
 pub mod imitation;
 pub mod masked_walk;
 pub mod optim;

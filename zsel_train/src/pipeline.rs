@@ -32,14 +32,13 @@ use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::prototype_pairs::{label_prototypes, prototype_accuracy, PrototypePairs};
 use crate::report::{AgentKind, EvalReport, ResultRow};
-use crate::sim_envs::{SimTrainEnvs, ViewStopZone, VIEW_STOP_TOLERANCE_DEG};
+use crate::sim_envs::{SimTrainEnvs, ViewStopZone};
 use crate::sim_views::{view_bank, Houses, SimViewPairs};
 use crate::stage::StageDir;
 use crate::train_imitation::{
     imitation_panels, train_imitation, ImitationState, OBSERVATION_PREFIX,
 };
 use crate::train_ppo::{ppo_panels, train_ppo, PpoState};
-use zsel_sim_bridge::metrics::SUCCESS_DISTANCE;
 
 /// Houses used by the offline stages (pretraining, distillation) when the recipe gives no count.
 pub const DEFAULT_OFFLINE_HOUSES: usize = 200;
@@ -393,13 +392,10 @@ pub fn run_ppo(args: &RunArgs, kernels: Kernels) -> Result<()> {
         .coverage_bonus(cfg.ppo.coverage_bonus)
         .success_spl_bonus(cfg.ppo.success_spl_bonus)
         .path_cost(cfg.ppo.path_cost)
-        .view_stop_zone(ViewStopZone {
-            radius_m: cfg.ppo.view_stop_radius_m.unwrap_or(SUCCESS_DISTANCE),
-            heading_deg: cfg
-                .ppo
-                .view_stop_heading_deg
-                .unwrap_or(VIEW_STOP_TOLERANCE_DEG),
-        });
+        .view_stop_zone(ViewStopZone::narrowed(
+            cfg.ppo.view_stop_radius_m,
+            cfg.ppo.view_stop_heading_deg,
+        ));
     let state: PpoState = with_frozen(&model, kernels, false, |enc| {
         train_ppo(
             envs,

@@ -37,6 +37,17 @@ pub struct ViewStopZone {
     pub heading_deg: f32,
 }
 
+impl ViewStopZone {
+    /// The default zone with the bounds that are given in place of its own.
+    pub fn narrowed(radius_m: Option<f32>, heading_deg: Option<f32>) -> Self {
+        let d = ViewStopZone::default();
+        ViewStopZone {
+            radius_m: radius_m.unwrap_or(d.radius_m),
+            heading_deg: heading_deg.unwrap_or(d.heading_deg),
+        }
+    }
+}
+
 impl Default for ViewStopZone {
     fn default() -> Self {
         ViewStopZone {
