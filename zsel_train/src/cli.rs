@@ -164,6 +164,10 @@ pub enum Command {
         /// STOP succeeds within 1 m; a smaller radius makes the head fire nearer the goal).
         #[arg(long, default_value_t = crate::reach_pairs::POSITIVE_RADIUS_M)]
         positive_radius: f32,
+        /// Image and edgemap heads: … and within this many degrees of its heading (a STOP
+        /// succeeds at any heading; a wider bound shows the head less of the goal photo).
+        #[arg(long, default_value_t = crate::reach_pairs::POSITIVE_HEADING_DEG)]
+        positive_heading: f32,
         /// Image and edgemap heads: negatives lie at least this far (m) from the goal pose (1 or
         /// more: a STOP fails from 1 m).
         #[arg(long, default_value_t = crate::reach_pairs::NEGATIVE_MIN_DISTANCE_M)]

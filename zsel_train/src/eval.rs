@@ -30,8 +30,8 @@ use zsel_sim_bridge::task::{
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{
-    head_action, reach_in_a_row, select_action, step_and_append, ActionSelection, HeadMoves,
-    HeadState, VisitFeatures, VISIT_FEATURES,
+    head_action, reach_in_a_row, select_action, step_and_append, ActionSelection, GoalMemory,
+    HeadMoves, HeadState, VisitFeatures, VISIT_FEATURES,
 };
 use zsel_node::nn::categorical::probabilities;
 
@@ -337,6 +337,24 @@ pub struct EvalStep<'a> {
     pub actions: &'a mut [Action],
     /// Episodes already over (their action is not taken).
     pub done: &'a [bool],
+    /// What the decoding saw this step, one per episode (empty for the random and oracle
+    /// agents).
+    pub signals: &'a [StepSignals],
+}
+
+/// What the decoding saw of one episode at one step, for diagnostics of its STOP.
+#[derive(Clone, Debug)]
+pub struct StepSignals {
+    /// The policy's GRU state after this step, its layers one after the other.
+    pub hidden: Vec<f32>,
+    /// The policy's value estimate.
+    pub value: f32,
+    /// The policy's own STOP probability (the reach head's STOP replaces it).
+    pub policy_stop: f32,
+    /// The reach head's probability (None without a head).
+    pub reach: Option<f32>,
+    /// The dead-reckoned pose and remembered goal after this step's decision.
+    pub memory: GoalMemory,
 }
 
 /// `run_episodes` with `observe` called before every step: the decoding's real walks, for
@@ -399,6 +417,7 @@ pub fn run_episodes_observed(
         let mut head: Vec<HeadState> = vec![HeadState::default(); n];
         let mut visits = vec![VisitFeatures::default(); n];
         while done.iter().any(|d| !d) {
+            let mut signals = Vec::new();
             let mut actions: Vec<Action> = match (kind, agent) {
                 (AgentKind::Oracle, _) => envs
                     .iter()
@@ -434,6 +453,13 @@ pub fn run_episodes_observed(
                         hidden.as_ref().expect("agent has a hidden state"),
                     )?;
                     hidden = Some(out.hidden.detach());
+                    let (layers, _, size) = out.hidden.dims3()?;
+                    let states: Vec<Vec<f32>> = out
+                        .hidden
+                        .transpose(0, 1)?
+                        .reshape((n, layers * size))?
+                        .to_vec2()?;
+                    let values: Vec<f32> = out.values.to_vec1()?;
                     let probs: Vec<Vec<f32>> = probabilities(&out.logits)?.to_vec2()?;
                     let selection = if a.sample {
                         ActionSelection::Sample { seed }
@@ -451,13 +477,14 @@ pub fn run_episodes_observed(
                                     reach_in_a_row(r[i], recent, a.reach_steps);
                                 recent.push(r[i]);
                             }
+                            let policy_stop = p[Action::Stop as usize];
                             let u = rng.random::<f32>();
                             let chosen = Action::ALL
                                 [select_action(&p, selection, threshold, a.move_temperature, u)];
                             let (Some(v), Some(g), Some(p_reach)) =
                                 (&views, reach_goals.as_ref(), reach.as_ref().map(|r| r[i]))
                             else {
-                                return Ok(chosen);
+                                return Ok((chosen, None, policy_stop));
                             };
                             let offset_here = |head: &GoalOffsetHead| -> Result<Option<[f32; 2]>> {
                                 let row = Tensor::new(&[i as u32], &dev)?;
@@ -467,7 +494,7 @@ pub fn run_episodes_observed(
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);
                             let previous = (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
-                            head_action(
+                            let action = head_action(
                                 chosen,
                                 p_reach,
                                 last_p,
@@ -478,9 +505,23 @@ pub fn run_episodes_observed(
                                     Some(head) => offset_here(head),
                                     None => Ok(None),
                                 },
-                            )
+                            )?;
+                            Ok((action, Some(p_reach), policy_stop))
                         })
-                        .collect::<Result<_>>()?
+                        .collect::<Result<Vec<_>>>()?
+                        .into_iter()
+                        .enumerate()
+                        .map(|(i, (action, reach, policy_stop))| {
+                            signals.push(StepSignals {
+                                hidden: states[i].clone(),
+                                value: values[i],
+                                policy_stop,
+                                reach,
+                                memory: head[i].memory,
+                            });
+                            action
+                        })
+                        .collect()
                 }
                 (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
             };
@@ -489,6 +530,7 @@ pub fn run_episodes_observed(
                 envs: &envs,
                 actions: &mut actions,
                 done: &done,
+                signals: &signals,
             })?;
             step_unfinished(&mut envs, &mut obs, &actions, &mut done)?;
             prev = actions.iter().map(|a| a.id() as u32).collect();

@@ -919,8 +919,18 @@ impl EvalSetup {
         first_houses: usize,
         difficulty: &str,
     ) -> Result<(Self, Vec<EvalCell>)> {
+        Self::imagenav_on("val", model_dir, first_houses, difficulty)
+    }
+
+    /// `imagenav_validation` on the first houses of `split` (train, val or test).
+    pub fn imagenav_on(
+        split: &str,
+        model_dir: &Path,
+        first_houses: usize,
+        difficulty: &str,
+    ) -> Result<(Self, Vec<EvalCell>)> {
         let scenes = SceneArgs {
-            split: "val".into(),
+            split: split.into(),
             scene_seeds: None,
             max_houses: Some(first_houses),
         };

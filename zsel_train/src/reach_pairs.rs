@@ -167,10 +167,38 @@ pub struct ViewPlan {
     /// looks like one 1.1 m beside it, where a STOP fails: a smaller radius moves the head's
     /// firing inwards (views between it and `negative_min_distance_m` are not sampled).
     pub positive_radius_m: f32,
+    /// … and within this many degrees of its heading. A STOP succeeds at any heading; a
+    /// wider bound lets the head fire where the agent arrives beside the goal view's heading,
+    /// with less of the goal photo in view.
+    pub positive_heading_deg: f32,
     /// Negatives (and look-alikes) lie at least this far (m) from the goal pose. The head's
     /// wrong STOPs on validation paths lie mostly 1–1.5 m from the goal, beside it: with the
     /// default 1.2 m, the band just outside the 1 m success radius is never shown as negative.
     pub negative_min_distance_m: f32,
+}
+
+impl ViewPlan {
+    /// Whether positives and negatives are apart and a STOP at every positive succeeds.
+    pub fn check(&self) -> Result<()> {
+        if !(self.positive_radius_m > 0.0
+            && self.positive_radius_m < self.negative_min_distance_m
+            && self.negative_min_distance_m >= 1.0)
+        {
+            bail!(
+                "positives must lie within a radius above 0 and below the negatives' least \
+             distance, itself 1 m (the success radius) or more; got {} m and {} m",
+                self.positive_radius_m,
+                self.negative_min_distance_m
+            )
+        }
+        if !(self.positive_heading_deg > 0.0 && self.positive_heading_deg <= 180.0) {
+            bail!(
+                "positives' heading bound must lie in (0°, 180°]; got {}°",
+                self.positive_heading_deg
+            )
+        }
+        Ok(())
+    }
 }
 
 impl Default for ViewPlan {
@@ -178,6 +206,7 @@ impl Default for ViewPlan {
         ViewPlan {
             look_alikes: 0,
             positive_radius_m: POSITIVE_RADIUS_M,
+            positive_heading_deg: POSITIVE_HEADING_DEG,
             negative_min_distance_m: NEGATIVE_MIN_DISTANCE_M,
         }
     }
@@ -196,7 +225,7 @@ pub fn plan_views(
             world,
             goal,
             plan.positive_radius_m,
-            POSITIVE_HEADING_DEG,
+            plan.positive_heading_deg,
             rng,
         ),
         true,
@@ -290,17 +319,7 @@ pub fn reach_pairs(
     map: Option<MapGrid>,
     seed: u64,
 ) -> Result<ReachPairs> {
-    if !(plan.positive_radius_m > 0.0
-        && plan.positive_radius_m < plan.negative_min_distance_m
-        && plan.negative_min_distance_m >= 1.0)
-    {
-        bail!(
-            "positives must lie within a radius above 0 and below the negatives' least \
-             distance, itself 1 m (the success radius) or more; got {} m and {} m",
-            plan.positive_radius_m,
-            plan.negative_min_distance_m
-        )
-    }
+    plan.check()?;
     let modality = goal_encoder.modality();
     if !matches!(modality, GoalModality::Image | GoalModality::Edgemap) {
         bail!("pose-goal reach pairs are for image and edgemap goals, not {modality}")
@@ -453,9 +472,10 @@ mod tests {
         let plan = ViewPlan {
             look_alikes: 2,
             positive_radius_m: 0.5,
+            positive_heading_deg: 60.0,
             negative_min_distance_m: 1.0,
         };
-        let mut beyond_half = 0;
+        let (mut beyond_half, mut beyond_30) = (0, 0);
         for _ in 0..30 {
             let goal = random_pose(world, &mut rng).unwrap();
             let views = plan_views(world, goal, plan, &mut rng).unwrap();
@@ -464,6 +484,11 @@ mod tests {
                 views[0].1 && d <= 0.5 + 1e-4,
                 "positive {d} m from its goal"
             );
+            let turned =
+                zsel_sim_bridge::metrics::heading_difference(views[0].0.heading, goal.heading)
+                    .to_degrees();
+            assert!(turned <= 60.0 + 1e-3, "positive {turned}° off its goal");
+            beyond_30 += (turned > 30.0) as usize;
             for (p, _) in &views[1..] {
                 assert!((p.position - goal.position).length() >= 1.0, "{p:?}");
             }
@@ -474,6 +499,13 @@ mod tests {
             beyond_half > 0,
             "the default 0.9 m radius never went past 0.5 m"
         );
+        assert!(beyond_30 > 0, "a 60° bound never went past 30°");
+        let bad = ViewPlan {
+            positive_heading_deg: 0.0,
+            ..ViewPlan::default()
+        };
+        assert!(bad.check().is_err());
+        assert!(plan.check().is_ok());
     }
 
     #[test]

@@ -58,6 +58,8 @@ pub struct ReachTraining {
     /// Image and edgemap heads: positives lie within this distance (m) of the goal pose
     /// (`reach_pairs::ViewPlan`).
     pub positive_radius_m: f32,
+    /// … and within this many degrees of its heading.
+    pub positive_heading_deg: f32,
     /// … and negatives at least this far (m).
     pub negative_min_distance_m: f32,
     /// The head also compares the goal's and the view's maps (image goals, or edgemap goals
@@ -294,6 +296,7 @@ pub fn run_train_reach_head(
                 ViewPlan {
                     look_alikes: settings.look_alikes,
                     positive_radius_m: settings.positive_radius_m,
+                    positive_heading_deg: settings.positive_heading_deg,
                     negative_min_distance_m: settings.negative_min_distance_m,
                 },
                 grid,
@@ -412,6 +415,7 @@ mod tests {
             goals_per_house: 0,
             look_alikes: 0,
             positive_radius_m: crate::reach_pairs::POSITIVE_RADIUS_M,
+            positive_heading_deg: crate::reach_pairs::POSITIVE_HEADING_DEG,
             negative_min_distance_m: crate::reach_pairs::NEGATIVE_MIN_DISTANCE_M,
             maps: false,
             map_block: None,

@@ -90,6 +90,11 @@ impl GoalMemory {
         self.pose
     }
 
+    /// The remembered goal's total weight (decayed) and the steps since it was last seen.
+    pub fn sighting(&self) -> Option<(f32, u32)> {
+        self.goal.map(|g| (g.weight, g.age))
+    }
+
     /// Drops the remembered goal (homing has walked to it).
     pub fn forget(&mut self) {
         self.goal = None;
