@@ -16,18 +16,14 @@
 //! default)
 
 use std::path::Path;
-use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use zsel_msgs::Action;
 use zsel_node::agent::LOOK_TURNS;
-use zsel_sim_bridge::nav::NavConfig;
-use zsel_sim_bridge::scene::{mix64, wrap_angle};
-use zsel_sim_bridge::task::WorldCache;
-use zsel_train::eval::{cell_episodes, eval_env_config, run_episodes_observed, EvalCell};
+use zsel_sim_bridge::scene::wrap_angle;
+use zsel_train::eval::{eval_env_config, EvalCell};
 use zsel_train::goal_sight::GoalSight;
 use zsel_train::pipeline::EvalSetup;
-use zsel_train::report::AgentKind;
 
 /// Sight distance (m): the goal is in view and this near.
 const SIGHT_M: f32 = 3.0;
@@ -86,83 +82,60 @@ fn diagnose(
     oracle: Oracle,
     seed: u64,
 ) -> Result<()> {
-    let decoding = &setup.model.manifest.decoding;
-    let agent = setup
-        .agent_for(cell.modality, true, &|m| decoding.stop_threshold_for(m))
-        .context("model has no image encoder")?;
-    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
-    // Seed `seed` of `zsel_train eval`: the same episodes, environments and draws.
-    let episodes = cell_episodes(cell, &setup.scenes, seed, count, &worlds)?;
     let half_fov = eval_env_config(cell, setup.resolution())
         .camera
         .hfov_deg
         .to_radians()
         / 2.0;
-    let mut walks = vec![Walk::default(); episodes.len()];
-    let metrics = run_episodes_observed(
-        AgentKind::Zsel,
-        Some(&agent),
-        cell,
-        &episodes,
-        worlds,
-        setup.resolution(),
-        16,
-        mix64(seed ^ 0xe7a1),
-        &mut |s| {
-            for (i, env) in s.envs.iter().enumerate() {
-                if s.done[i] {
-                    continue;
-                }
-                let walk = &mut walks[s.first + i];
-                let at = GoalSight::of(env)?;
-                let (pose, world, target, distance) = (at.pose, at.world, at.target, at.distance);
-                let here = pose.position;
-                if let Some(last) = walk.last {
-                    walk.path += (here - last).length();
-                }
-                walk.last = Some(here);
-                let seen = at.in_sight(half_fov, SIGHT_M);
-                if seen && walk.at_sight.is_none() {
-                    walk.at_sight = Some((walk.path, distance));
-                }
-                let inside = target.reached(world, here);
-                if inside && walk.at_arrival.is_none() {
-                    walk.at_arrival = Some(walk.path);
-                    match oracle {
-                        Oracle::None => {}
-                        Oracle::Look => walk.oracle_turns = LOOK_TURNS,
-                        Oracle::Face => walk.facing = true,
-                    }
-                    walk.heading_off_at_arrival = env
-                        .goal_heading()
-                        .map(|g| wrap_angle(pose.heading - g).abs().to_degrees());
-                }
-                let action = &mut s.actions[i];
-                if *action == Action::Stop {
-                    (walk.oracle_turns, walk.facing) = (0, false);
-                } else if walk.oracle_turns > 0 {
-                    walk.oracle_turns -= 1;
-                    *action = Action::TurnLeft;
-                } else if walk.facing {
-                    let off = env
-                        .goal_heading()
-                        .map_or(0.0, |g| wrap_angle(g - pose.heading).to_degrees());
-                    if off.abs() <= 15.0 {
-                        walk.facing = false;
-                    } else {
-                        *action = if off > 0.0 {
-                            Action::TurnLeft
-                        } else {
-                            Action::TurnRight
-                        };
-                    }
-                }
-                walk.left_goal |= walk.was_in && !inside;
-                walk.was_in = inside;
+    let mut walks = vec![Walk::default(); count];
+    let (episodes, metrics) = setup.walk_cell(cell, count, seed, &mut |k, env, action, _| {
+        let walk = &mut walks[k];
+        let at = GoalSight::of(env)?;
+        let (pose, world, target, distance) = (at.pose, at.world, at.target, at.distance);
+        let here = pose.position;
+        if let Some(last) = walk.last {
+            walk.path += (here - last).length();
+        }
+        walk.last = Some(here);
+        let seen = at.in_sight(half_fov, SIGHT_M);
+        if seen && walk.at_sight.is_none() {
+            walk.at_sight = Some((walk.path, distance));
+        }
+        let inside = target.reached(world, here);
+        if inside && walk.at_arrival.is_none() {
+            walk.at_arrival = Some(walk.path);
+            match oracle {
+                Oracle::None => {}
+                Oracle::Look => walk.oracle_turns = LOOK_TURNS,
+                Oracle::Face => walk.facing = true,
             }
-            Ok(())
-        },
-    )?;
+            walk.heading_off_at_arrival = env
+                .goal_heading()
+                .map(|g| wrap_angle(pose.heading - g).abs().to_degrees());
+        }
+        if *action == Action::Stop {
+            (walk.oracle_turns, walk.facing) = (0, false);
+        } else if walk.oracle_turns > 0 {
+            walk.oracle_turns -= 1;
+            *action = Action::TurnLeft;
+        } else if walk.facing {
+            let off = env
+                .goal_heading()
+                .map_or(0.0, |g| wrap_angle(g - pose.heading).to_degrees());
+            if off.abs() <= 15.0 {
+                walk.facing = false;
+            } else {
+                *action = if off > 0.0 {
+                    Action::TurnLeft
+                } else {
+                    Action::TurnRight
+                };
+            }
+        }
+        walk.left_goal |= walk.was_in && !inside;
+        walk.was_in = inside;
+        Ok(())
+    })?;
     let n = metrics.len().max(1) as f32;
     let pct = |x: f32| 100.0 * x / n;
     let success = metrics.iter().filter(|m| m.success).count() as f32;

@@ -18,16 +18,12 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use zsel_sim_bridge::nav::NavConfig;
-use zsel_sim_bridge::scene::{mix64, wrap_angle};
-use zsel_sim_bridge::task::WorldCache;
-use zsel_train::eval::{cell_episodes, run_episodes_observed, EvalCell};
+use zsel_sim_bridge::scene::wrap_angle;
+use zsel_train::eval::EvalCell;
 use zsel_train::goal_sight::GoalSight;
 use zsel_train::pipeline::EvalSetup;
-use zsel_train::report::AgentKind;
 
 /// One episode's walk so far.
 #[derive(Default, Clone, Copy)]
@@ -87,73 +83,50 @@ fn record(
     episodes_csv: &mut String,
     hidden: &mut Vec<u8>,
 ) -> Result<()> {
-    let decoding = &setup.model.manifest.decoding;
-    let agent = setup
-        .agent_for(cell.modality, true, &|m| decoding.stop_threshold_for(m))
-        .context("model has no image encoder")?;
-    let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
-    let episodes = cell_episodes(cell, &setup.scenes, seed, count, &worlds)?;
     let name = cell.difficulty_name();
-    let mut walks = vec![Walk::default(); episodes.len()];
-    let metrics = run_episodes_observed(
-        AgentKind::Zsel,
-        Some(&agent),
-        cell,
-        &episodes,
-        worlds,
-        setup.resolution(),
-        16,
-        mix64(seed ^ 0xe7a1),
-        &mut |s| {
-            for (i, env) in s.envs.iter().enumerate() {
-                if s.done[i] {
-                    continue;
-                }
-                let k = s.first + i;
-                let walk = &mut walks[k];
-                let at = GoalSight::of(env)?;
-                let here = at.pose.position;
-                if let Some(last) = walk.last {
-                    walk.path += (here - last).length();
-                }
-                walk.last = Some(here);
-                let signal = s.signals.get(i).context("the agent reports its signals")?;
-                let memory = signal.memory;
-                let [x, y, heading] = memory.pose();
-                if let Some([ahead, left]) = memory.offset(u32::MAX) {
-                    let (sn, c) = heading.sin_cos();
-                    walk.remembered = Some([x + ahead * c - left * sn, y + ahead * sn + left * c]);
-                }
-                let (weight, age) = memory.sighting().unwrap_or((0.0, u32::MAX));
-                let memory_distance = walk
-                    .remembered
-                    .map_or(f32::INFINITY, |[gx, gy]| (gx - x).hypot(gy - y));
-                let heading_off = env.goal_heading().map_or(f32::NAN, |g| {
-                    wrap_angle(at.pose.heading - g).abs().to_degrees()
-                });
-                writeln!(
-                    steps,
-                    "{name},{k},{},{},{:.3},{:.3},{:.1},{:.4},{:.4},{:.4},{},{:.3},{}",
-                    walk.step,
-                    u8::from(at.target.reached(at.world, here)),
-                    walk.path,
-                    at.distance,
-                    heading_off,
-                    signal.reach.unwrap_or(f32::NAN),
-                    signal.policy_stop,
-                    weight,
-                    if age == u32::MAX { -1 } else { age as i64 },
-                    memory_distance,
-                    s.actions[i].id(),
-                )?;
-                for x in std::iter::once(signal.value).chain(signal.hidden.iter().copied()) {
-                    hidden.extend_from_slice(&x.to_le_bytes());
-                }
-                walk.step += 1;
-            }
-            Ok(())
-        },
-    )?;
+    let mut walks = vec![Walk::default(); count];
+    let (_, metrics) = setup.walk_cell(cell, count, seed, &mut |k, env, action, signal| {
+        let walk = &mut walks[k];
+        let at = GoalSight::of(env)?;
+        let here = at.pose.position;
+        if let Some(last) = walk.last {
+            walk.path += (here - last).length();
+        }
+        walk.last = Some(here);
+        let memory = signal.memory;
+        let [x, y, heading] = memory.pose();
+        if let Some([ahead, left]) = memory.offset(u32::MAX) {
+            let (sn, c) = heading.sin_cos();
+            walk.remembered = Some([x + ahead * c - left * sn, y + ahead * sn + left * c]);
+        }
+        let (weight, age) = memory.sighting().unwrap_or((0.0, u32::MAX));
+        let memory_distance = walk
+            .remembered
+            .map_or(f32::INFINITY, |[gx, gy]| (gx - x).hypot(gy - y));
+        let heading_off = env.goal_heading().map_or(f32::NAN, |g| {
+            wrap_angle(at.pose.heading - g).abs().to_degrees()
+        });
+        writeln!(
+            steps,
+            "{name},{k},{},{},{:.3},{:.3},{:.1},{:.4},{:.4},{:.4},{},{:.3},{}",
+            walk.step,
+            u8::from(at.target.reached(at.world, here)),
+            walk.path,
+            at.distance,
+            heading_off,
+            signal.reach.unwrap_or(f32::NAN),
+            signal.policy_stop,
+            weight,
+            if age == u32::MAX { -1 } else { age as i64 },
+            memory_distance,
+            action.id(),
+        )?;
+        for x in std::iter::once(signal.value).chain(signal.hidden.iter().copied()) {
+            hidden.extend_from_slice(&x.to_le_bytes());
+        }
+        walk.step += 1;
+        Ok(())
+    })?;
     for (k, m) in metrics.iter().enumerate() {
         writeln!(
             episodes_csv,

@@ -4,20 +4,25 @@
 //! with its provenance into `models/`.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
-use zsel_msgs::GoalModality;
+use zsel_msgs::{Action, GoalModality};
 use zsel_node::agent::HeadMoves;
 use zsel_node::model_files::{
     check_threshold, Decoding, Manifest, Model, Part, StopSource, Storage, DEFAULT_REACH_THRESHOLD,
     MANIFEST_FILE,
 };
 use zsel_node::nn::{Kernels, VisualEncoder};
+use zsel_sim_bridge::env::Env;
 use zsel_sim_bridge::goal::{GoalSplit, SketchBank};
-use zsel_sim_bridge::scene::{scene_seeds, SceneSplit};
+use zsel_sim_bridge::metrics::EpisodeMetrics;
+use zsel_sim_bridge::nav::NavConfig;
+use zsel_sim_bridge::scene::{mix64, scene_seeds, SceneSplit};
+use zsel_sim_bridge::task::{Episode, WorldCache};
 
 use crate::checkpoint::{load, load_varmap};
 use crate::cli::{KernelChoice, RunArgs, SceneArgs};
@@ -27,7 +32,10 @@ use crate::curves::plot_csv;
 use crate::distill::{distill_panels, train_distill, DistillSource};
 use crate::distill_data::{retrieval, BankPairs};
 use crate::embed::{encode_images, ViewEncoder};
-use crate::eval::{default_cells, evaluate, EvalAgent, EvalCell, ReachStop, SceneSet, ALL_AGENTS};
+use crate::eval::{
+    cell_episodes, default_cells, evaluate, run_episodes_observed, EvalAgent, EvalCell, ReachStop,
+    SceneSet, StepSignals, ALL_AGENTS,
+};
 use crate::pretrain::{pretrain_panels, train_pretrain, PretrainState};
 use crate::progress::timestamp;
 use crate::prototype_pairs::{label_prototypes, prototype_accuracy, PrototypePairs};
@@ -943,6 +951,45 @@ impl EvalSetup {
             bail!("difficulty {difficulty:?}: not an ImageNav cell (easy, medium, hard or all)");
         }
         Ok((setup, cells))
+    }
+
+    /// The model's full decoding on `count` episodes of `cell`, those of `eval`'s seed `seed`
+    /// (the same episodes, environments and draws), with `each` called before every step of
+    /// every unfinished episode: its index, its environment, the action about to be taken (an
+    /// oracle may replace it) and what the decoding saw. Returns the episodes and their metrics.
+    pub fn walk_cell(
+        &self,
+        cell: &EvalCell,
+        count: usize,
+        seed: u64,
+        each: &mut dyn FnMut(usize, &Env, &mut Action, &StepSignals) -> Result<()>,
+    ) -> Result<(Vec<Episode>, Vec<EpisodeMetrics>)> {
+        let decoding = &self.model.manifest.decoding;
+        let agent = self
+            .agent_for(cell.modality, true, &|m| decoding.stop_threshold_for(m))
+            .with_context(|| format!("model has no {} encoder", cell.modality))?;
+        let worlds = Arc::new(WorldCache::new(NavConfig::default(), 64));
+        let episodes = cell_episodes(cell, &self.scenes, seed, count, &worlds)?;
+        let metrics = run_episodes_observed(
+            AgentKind::Zsel,
+            Some(&agent),
+            cell,
+            &episodes,
+            worlds,
+            self.resolution(),
+            16,
+            mix64(seed ^ 0xe7a1),
+            &mut |s| {
+                for (i, env) in s.envs.iter().enumerate() {
+                    if !s.done[i] {
+                        let signal = s.signals.get(i).context("the agent reports its signals")?;
+                        each(s.first + i, env, &mut s.actions[i], signal)?;
+                    }
+                }
+                Ok(())
+            },
+        )?;
+        Ok((episodes, metrics))
     }
 
     /// The model's input resolution.
