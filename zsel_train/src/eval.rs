@@ -313,17 +313,7 @@ pub fn run_episodes(
     batch: usize,
     seed: u64,
 ) -> Result<Vec<EpisodeMetrics>> {
-    run_episodes_observed(
-        kind,
-        agent,
-        cell,
-        episodes,
-        worlds,
-        res,
-        batch,
-        seed,
-        &mut |_| Ok(()),
-    )
+    run_episodes_observed(kind, agent, cell, episodes, worlds, res, batch, seed, None)
 }
 
 /// What an observer of `run_episodes_observed` sees before each step of a batch.
@@ -358,7 +348,8 @@ pub struct StepSignals {
 }
 
 /// `run_episodes` with `observe` called before every step: the decoding's real walks, for
-/// diagnostics that need more than the end-of-episode metrics.
+/// diagnostics that need more than the end-of-episode metrics. Without an observer the
+/// per-step signals are not gathered.
 #[allow(clippy::too_many_arguments)]
 pub fn run_episodes_observed(
     kind: AgentKind,
@@ -369,8 +360,9 @@ pub fn run_episodes_observed(
     res: usize,
     batch: usize,
     seed: u64,
-    observe: &mut dyn FnMut(&mut EvalStep<'_>) -> Result<()>,
+    mut observe: Option<&mut dyn FnMut(&mut EvalStep<'_>) -> Result<()>>,
 ) -> Result<Vec<EpisodeMetrics>> {
+    let watched = observe.is_some();
     let config = eval_env_config(cell, res);
     let mut results = Vec::with_capacity(episodes.len());
     let len = res * res * 3;
@@ -453,13 +445,19 @@ pub fn run_episodes_observed(
                         hidden.as_ref().expect("agent has a hidden state"),
                     )?;
                     hidden = Some(out.hidden.detach());
-                    let (layers, _, size) = out.hidden.dims3()?;
-                    let states: Vec<Vec<f32>> = out
-                        .hidden
-                        .transpose(0, 1)?
-                        .reshape((n, layers * size))?
-                        .to_vec2()?;
-                    let values: Vec<f32> = out.values.to_vec1()?;
+                    // What an observer sees of the policy; nothing is copied out without one.
+                    let (mut states, values): (Vec<Vec<f32>>, Vec<f32>) = if watched {
+                        let (layers, _, size) = out.hidden.dims3()?;
+                        (
+                            out.hidden
+                                .transpose(0, 1)?
+                                .reshape((n, layers * size))?
+                                .to_vec2()?,
+                            out.values.to_vec1()?,
+                        )
+                    } else {
+                        (Vec::new(), Vec::new())
+                    };
                     let probs: Vec<Vec<f32>> = probabilities(&out.logits)?.to_vec2()?;
                     let selection = if a.sample {
                         ActionSelection::Sample { seed }
@@ -512,26 +510,30 @@ pub fn run_episodes_observed(
                         .into_iter()
                         .enumerate()
                         .map(|(i, (action, reach, policy_stop))| {
-                            signals.push(StepSignals {
-                                hidden: states[i].clone(),
-                                value: values[i],
-                                policy_stop,
-                                reach,
-                                memory: head[i].memory,
-                            });
+                            if watched {
+                                signals.push(StepSignals {
+                                    hidden: std::mem::take(&mut states[i]),
+                                    value: values[i],
+                                    policy_stop,
+                                    reach,
+                                    memory: head[i].memory,
+                                });
+                            }
                             action
                         })
                         .collect()
                 }
                 (AgentKind::Zsel, None) => bail!("the zsel agent needs networks"),
             };
-            observe(&mut EvalStep {
-                first: chunk_i * batch.max(1),
-                envs: &envs,
-                actions: &mut actions,
-                done: &done,
-                signals: &signals,
-            })?;
+            if let Some(observe) = observe.as_mut() {
+                observe(&mut EvalStep {
+                    first: chunk_i * batch.max(1),
+                    envs: &envs,
+                    actions: &mut actions,
+                    done: &done,
+                    signals: &signals,
+                })?;
+            }
             step_unfinished(&mut envs, &mut obs, &actions, &mut done)?;
             prev = actions.iter().map(|a| a.id() as u32).collect();
             masks = vec![1.0; n];

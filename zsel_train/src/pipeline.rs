@@ -979,7 +979,7 @@ impl EvalSetup {
             self.resolution(),
             16,
             mix64(seed ^ 0xe7a1),
-            &mut |s| {
+            Some(&mut |s| {
                 for (i, env) in s.envs.iter().enumerate() {
                     if !s.done[i] {
                         let signal = s.signals.get(i).context("the agent reports its signals")?;
@@ -987,7 +987,7 @@ impl EvalSetup {
                     }
                 }
                 Ok(())
-            },
+            }),
         )?;
         Ok((episodes, metrics))
     }
