@@ -202,6 +202,15 @@ pub enum Command {
         /// Every N-th step of a path becomes a pair.
         #[arg(long, default_value_t = 4)]
         path_stride: usize,
+        /// Image heads only: also walk this many ImageNav episodes in the training houses with
+        /// the model's full decoding (its current head, homing, goal memory) and add the views
+        /// along the walks as pairs, labelled as the rendered ones (the band between the
+        /// positive radius and the negatives' distance left out). 0: none.
+        #[arg(long, default_value_t = 0)]
+        decoding_walks: usize,
+        /// Every N-th step of such a walk becomes a pair.
+        #[arg(long, default_value_t = 2)]
+        decoding_walk_stride: u32,
     },
     /// Fit the model's goal-offset head (where the goal pose lies from the view, in metres
     /// ahead and to the left, on the features the image reach head compares) on rendered

@@ -469,13 +469,14 @@ pub fn run_episodes_observed(
                         .enumerate()
                         .map(|(i, p)| {
                             let mut p: [f32; 4] = p[..].try_into().expect("four actions");
+                            // The policy's own, before a reach head's probability replaces it.
+                            let policy_stop = p[Action::Stop as usize];
                             if let Some(r) = &reach {
                                 let recent = &mut reach_recent[i];
                                 p[Action::Stop as usize] =
                                     reach_in_a_row(r[i], recent, a.reach_steps);
                                 recent.push(r[i]);
                             }
-                            let policy_stop = p[Action::Stop as usize];
                             let u = rng.random::<f32>();
                             let chosen = Action::ALL
                                 [select_action(&p, selection, threshold, a.move_temperature, u)];
@@ -823,6 +824,54 @@ mod tests {
         assert!(
             walked.iter().all(|m| (5..=7).contains(&m.steps)),
             "{walked:?}"
+        );
+        // An observer sees the policy's own STOP probability, not the head's that replaced it.
+        let agent = EvalAgent {
+            observation: &model.observation.net,
+            policy: &model.policy.net,
+            goal_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+            sample: true,
+            stop_threshold: Some(1.0),
+            reach: Some(ReachStop {
+                head: &head.net,
+                view: ViewEncoder {
+                    view: zsel_node::goal::ReachView::Image,
+                    encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
+                },
+            }),
+            reach_steps: 1,
+            moves: HeadMoves::NONE,
+            move_temperature: 1.0,
+            goal_offset: None,
+        };
+        let mut seen = Vec::new();
+        let short: Vec<Episode> = eps
+            .iter()
+            .map(|e| Episode {
+                max_steps: 4,
+                ..e.clone()
+            })
+            .collect();
+        run_episodes_observed(
+            AgentKind::Zsel,
+            Some(&agent),
+            &cell,
+            &short,
+            worlds.clone(),
+            32,
+            2,
+            3,
+            Some(&mut |s| {
+                seen.extend(s.signals.iter().map(|g| (g.policy_stop, g.reach.unwrap())));
+                Ok(())
+            }),
+        )
+        .unwrap();
+        assert!(!seen.is_empty());
+        assert!(
+            seen.iter()
+                .all(|&(policy, reach)| (0.0..=1.0).contains(&policy) && policy != reach),
+            "{seen:?}"
         );
     }
 

@@ -11,6 +11,7 @@ pub mod collect;
 pub mod config;
 pub mod csv_log;
 pub mod curves;
+pub mod decoding_reach_pairs;
 pub mod distill;
 pub mod distill_data;
 pub mod embed;

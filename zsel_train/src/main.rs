@@ -111,6 +111,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             path_episodes,
             path_max_steps,
             path_stride,
+            decoding_walks,
+            decoding_walk_stride,
         } => train_reach::run_train_reach_head(
             &model,
             &train_reach::ReachTraining {
@@ -135,6 +137,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     stride: path_stride,
                     batch: 128,
                 }),
+                decoding_walks: (decoding_walks > 0).then_some(
+                    zsel_train::decoding_reach_pairs::DecodingMining {
+                        episodes: decoding_walks,
+                        stride: decoding_walk_stride,
+                    },
+                ),
             },
             kernels,
         ),

@@ -21,12 +21,13 @@ use zsel_node::nn::{Kernels, ReachHead};
 use zsel_sim_bridge::goal::SketchBank;
 
 use crate::category_reach_pairs::category_reach_pairs;
+use crate::decoding_reach_pairs::{decoding_reach_pairs, DecodingMining};
 use crate::embed::ViewEncoder;
 use crate::path_reach_pairs::{path_reach_pairs, PathMining};
 use crate::pipeline::{first_train_houses, log};
 use crate::pretrain::bce_with_logits;
 use crate::reach_pairs::{reach_pairs, ReachPairs, ViewPlan};
-use crate::sim_views::Houses;
+use crate::sim_views::{camera, Houses};
 
 /// File the shared (image-goal) head is written to inside the model folder.
 pub const REACH_HEAD_FILE: &str = "reach_head.safetensors";
@@ -77,6 +78,9 @@ pub struct ReachTraining {
     pub seed: u64,
     /// Image heads: pairs also from the frozen agent's STOP-masked ImageNav paths.
     pub paths: Option<PathMining>,
+    /// Image heads: pairs also from the model's full decoding's ImageNav walks (its current
+    /// head included), labelled as the rendered pairs are.
+    pub decoding_walks: Option<DecodingMining>,
 }
 
 /// Loss and accuracy on pairs.
@@ -104,6 +108,9 @@ struct ReachReport {
     /// pairs only).
     held_out_paths: Option<ReachScore>,
     train_path_pairs: usize,
+    /// On decoding-walk pairs in the held-out houses (with `decoding_walks`).
+    held_out_walks: Option<ReachScore>,
+    train_walk_pairs: usize,
     data_seconds: f64,
     train_seconds: f64,
 }
@@ -331,6 +338,45 @@ pub fn run_train_reach_head(
         train.append(on_train)?;
         held_paths = Some(on_held);
     }
+    let (mut train_walk_pairs, mut held_walks) = (0, None);
+    if let Some(mining) = &settings.decoding_walks {
+        if modality != GoalModality::Image {
+            bail!("decoding walks are walked with image goals (the source task), not {modality} goals");
+        }
+        let plan = ViewPlan {
+            look_alikes: settings.look_alikes,
+            positive_radius_m: settings.positive_radius_m,
+            positive_heading_deg: settings.positive_heading_deg,
+            negative_min_distance_m: settings.negative_min_distance_m,
+        };
+        let cam = camera(model.manifest.architecture.resolution)?;
+        let grid = model.manifest.reach_map_grid(modality);
+        // The folder's files are as they were: the walker decodes with the current head.
+        let walk = |houses: &[u64], mining: &DecodingMining, salt: u64| -> Result<ReachPairs> {
+            let mut walker = Model::load(model_dir, kernels, &dev)?;
+            walker.freeze(kernels, &dev)?;
+            let seed = settings.seed ^ salt;
+            decoding_reach_pairs(
+                walker,
+                houses,
+                mining,
+                &plan,
+                grid,
+                view,
+                goal_encoder,
+                &cam,
+                seed,
+            )
+        };
+        let on_train = walk(train_seeds, mining, 0)?;
+        let held_mining = DecodingMining {
+            episodes: (mining.episodes / 20).max(3),
+            ..*mining
+        };
+        held_walks = Some(walk(held_seeds, &held_mining, 0x5eed)?);
+        train_walk_pairs = on_train.len();
+        train.append(on_train)?;
+    }
     let data_seconds = t0.elapsed().as_secs_f64();
     log(&format!(
         "reach head: {} training pairs from {} houses, {} held out from {}, in {data_seconds:.0} s",
@@ -342,14 +388,14 @@ pub fn run_train_reach_head(
     let t1 = Instant::now();
     let (part, epoch_loss) = fit(&model, &train, settings, &dev)?;
     let train_seconds = t1.elapsed().as_secs_f64();
-    let held_paths_score = match &held_paths {
-        Some(p) => {
-            let s = score(&part.net, p, &dev)?;
-            log(&format!("reach head on held-out houses' paths: {s:?}"));
-            Some(s)
-        }
-        None => None,
+    let held_score_on = |pairs: &Option<ReachPairs>, what: &str| -> Result<Option<ReachScore>> {
+        let Some(p) = pairs else { return Ok(None) };
+        let s = score(&part.net, p, &dev)?;
+        log(&format!("reach head on held-out houses' {what}: {s:?}"));
+        Ok(Some(s))
     };
+    let held_paths_score = held_score_on(&held_paths, "paths")?;
+    let held_walks_score = held_score_on(&held_walks, "decoding walks")?;
     let held_score = score(&part.net, &held_out, &dev)?;
     log(&format!("reach head on held-out houses: {held_score:?}"));
     save_vars(&part.vars, &model_dir.join(&file), manifest.storage)?;
@@ -362,6 +408,8 @@ pub fn run_train_reach_head(
         held_out: held_score,
         held_out_paths: held_paths_score,
         train_path_pairs,
+        held_out_walks: held_walks_score,
+        train_walk_pairs,
         data_seconds,
         train_seconds,
     };
@@ -424,6 +472,7 @@ mod tests {
             batch: 32,
             seed: 4,
             paths: None,
+            decoding_walks: None,
         };
         let fresh = build_reach_head(&model.manifest, GoalModality::Image, 9, &dev).unwrap();
         let before = score(&fresh.net, &pairs, &dev).unwrap();
