@@ -777,8 +777,8 @@ mod tests {
             &dev,
         )
         .unwrap();
-        let run_with = |threshold: f32, reach_steps: u32, last_mile_side: Option<f32>| {
-            let agent = EvalAgent {
+        let agent_with =
+            |threshold: f32, reach_steps: u32, last_mile_side: Option<f32>| EvalAgent {
                 observation: &model.observation.net,
                 policy: &model.policy.net,
                 goal_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
@@ -799,6 +799,8 @@ mod tests {
                 move_temperature: 1.0,
                 goal_offset: Some(&offsets.net),
             };
+        let run_with = |threshold: f32, reach_steps: u32, last_mile_side: Option<f32>| {
+            let agent = agent_with(threshold, reach_steps, last_mile_side);
             run_episodes(
                 AgentKind::Zsel,
                 Some(&agent),
@@ -826,24 +828,7 @@ mod tests {
             "{walked:?}"
         );
         // An observer sees the policy's own STOP probability, not the head's that replaced it.
-        let agent = EvalAgent {
-            observation: &model.observation.net,
-            policy: &model.policy.net,
-            goal_encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
-            sample: true,
-            stop_threshold: Some(1.0),
-            reach: Some(ReachStop {
-                head: &head.net,
-                view: ViewEncoder {
-                    view: zsel_node::goal::ReachView::Image,
-                    encoder: model.goal_encoders[&GoalModality::Image].net.as_ref(),
-                },
-            }),
-            reach_steps: 1,
-            moves: HeadMoves::NONE,
-            move_temperature: 1.0,
-            goal_offset: None,
-        };
+        let agent = agent_with(1.0, 1, None);
         let mut seen = Vec::new();
         let short: Vec<Episode> = eps
             .iter()

@@ -283,6 +283,13 @@ pub fn run_train_reach_head(
     {
         bail!("look-alike negatives are for pose goals (image, edgemap), not {modality} goals")
     }
+    // Where positives and negatives lie, for the rendered pairs and the decoding walks alike.
+    let plan = ViewPlan {
+        look_alikes: settings.look_alikes,
+        positive_radius_m: settings.positive_radius_m,
+        positive_heading_deg: settings.positive_heading_deg,
+        negative_min_distance_m: settings.negative_min_distance_m,
+    };
     let make = |s: &[u64], salt: u64| -> Result<ReachPairs> {
         let houses = Houses::generate(s)?;
         let (e, res, n, seed) = (
@@ -293,22 +300,9 @@ pub fn run_train_reach_head(
         );
         let grid = model.manifest.reach_map_grid(modality);
         match modality {
-            GoalModality::Image | GoalModality::Edgemap => reach_pairs(
-                &houses,
-                view,
-                goal_encoder,
-                e,
-                res,
-                n,
-                ViewPlan {
-                    look_alikes: settings.look_alikes,
-                    positive_radius_m: settings.positive_radius_m,
-                    positive_heading_deg: settings.positive_heading_deg,
-                    negative_min_distance_m: settings.negative_min_distance_m,
-                },
-                grid,
-                seed,
-            ),
+            GoalModality::Image | GoalModality::Edgemap => {
+                reach_pairs(&houses, view, goal_encoder, e, res, n, plan, grid, seed)
+            }
             _ => category_reach_pairs(
                 &houses,
                 view,
@@ -343,12 +337,6 @@ pub fn run_train_reach_head(
         if modality != GoalModality::Image {
             bail!("decoding walks are walked with image goals (the source task), not {modality} goals");
         }
-        let plan = ViewPlan {
-            look_alikes: settings.look_alikes,
-            positive_radius_m: settings.positive_radius_m,
-            positive_heading_deg: settings.positive_heading_deg,
-            negative_min_distance_m: settings.negative_min_distance_m,
-        };
         let cam = camera(model.manifest.architecture.resolution)?;
         let grid = model.manifest.reach_map_grid(modality);
         // The folder's files are as they were: the walker decodes with the current head.
