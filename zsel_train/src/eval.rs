@@ -347,6 +347,9 @@ pub struct StepSignals {
     pub memory: GoalMemory,
 }
 
+/// A hook `run_episodes_observed` calls before every step of a batch.
+pub type StepObserver<'o> = &'o mut dyn FnMut(&mut EvalStep<'_>) -> Result<()>;
+
 /// `run_episodes` with `observe` called before every step: the decoding's real walks, for
 /// diagnostics that need more than the end-of-episode metrics. Without an observer the
 /// per-step signals are not gathered.
@@ -360,7 +363,7 @@ pub fn run_episodes_observed(
     res: usize,
     batch: usize,
     seed: u64,
-    mut observe: Option<&mut dyn FnMut(&mut EvalStep<'_>) -> Result<()>>,
+    mut observe: Option<StepObserver<'_>>,
 ) -> Result<Vec<EpisodeMetrics>> {
     let watched = observe.is_some();
     let config = eval_env_config(cell, res);
