@@ -2,7 +2,9 @@
 //! for all of them per call. Evaluation and bag playback of many episodes use it directly; the
 //! single-episode `Agent` is a batch of one.
 
-use super::selection::{head_action, reach_in_a_row, select_action, HeadMoves, HeadState};
+use super::selection::{
+    head_action, policy_stop_or, reach_in_a_row, select_action, HeadMoves, HeadState,
+};
 use super::visit_features::{step_and_append, VisitFeatures, VISIT_FEATURES};
 use super::{ActionSelection, AgentStep};
 use crate::frame::{frames_to_batch, Frame};
@@ -564,6 +566,7 @@ impl BatchAgent {
                     rule.moves,
                     || self.goal_offset(i, e.modality, &reach_inputs),
                 )?;
+                action = policy_stop_or(action, probabilities[Action::Stop as usize], rule.moves);
             }
             heads.push(head);
             steps.push(AgentStep {
@@ -692,9 +695,9 @@ mod tests {
             .map(|_| Agent::from_model(model_with_visit_features().unwrap()).unwrap())
             .collect();
         let mut plain = Agent::from_model(model())?;
-        for i in 0..2 {
+        for (i, single) in singles.iter_mut().enumerate() {
             batch.reset(i, &goal)?;
-            singles[i].reset(&goal)?;
+            single.reset(&goal)?;
         }
         plain.reset(&goal)?;
         for t in 0..6u64 {
@@ -763,6 +766,29 @@ mod tests {
         };
         assert!(plain.set_decoding(d).is_err());
         assert_eq!(plain.decoding().stop_source, StopSource::Policy);
+        Ok(())
+    }
+
+    #[test]
+    fn the_policys_own_stop_decides_beside_the_head_where_the_decoding_says_so() -> Result<()> {
+        // The image head never reaches 1; the policy's STOP probability is above 0.
+        let mut d = Decoding::default();
+        d.set_stop_source_for(GoalModality::Image, StopSource::ReachHead);
+        d.set_stop_threshold_for(GoalModality::Image, Some(1.0));
+        let mut batch = BatchAgent::from_model(model_with_image_head()?, 1)?;
+        let mut actions = |d: &Decoding| -> Result<Vec<Action>> {
+            batch.set_decoding(d.clone())?;
+            batch.reset(0, &Goal::Image(frame(3)))?;
+            (0..3)
+                .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+                .collect()
+        };
+        assert!(actions(&d)?.iter().all(|a| *a != Action::Stop));
+        d.policy_stop_from_by_modality.insert("image".into(), 0.0);
+        assert!(actions(&d)?.iter().all(|a| *a == Action::Stop));
+        // A label goal takes its STOP from the policy already: the setting is refused.
+        d.policy_stop_from_by_modality.insert("label".into(), 0.0);
+        assert!(batch.set_decoding(d).is_err());
         Ok(())
     }
 

@@ -16,8 +16,8 @@ pub use escape::Escape;
 pub use goal_memory::GoalMemory;
 pub use look_around::{LookAround, LOOK_TURNS};
 pub use selection::{
-    approach_stop, head_action, homing_move, last_mile_moves, reach_in_a_row, select_action,
-    HeadMoves, HeadState,
+    approach_stop, head_action, homing_move, last_mile_moves, policy_stop_or, reach_in_a_row,
+    select_action, HeadMoves, HeadState,
 };
 pub use visit_features::{step_and_append, view_unchanged, VisitFeatures, VISIT_FEATURES};
 

@@ -171,6 +171,9 @@ pub struct HeadMoves {
     /// After how many steps within a metre of one spot the agent walks off toward where it
     /// has been least (`Escape`; None: never).
     pub escape_after: Option<u32>,
+    /// From which of the policy's own STOP probabilities the agent STOPs as well as by the
+    /// head (`policy_stop_or`; None: the head alone).
+    pub policy_stop_from: Option<f32>,
 }
 
 impl HeadMoves {
@@ -182,6 +185,7 @@ impl HeadMoves {
         look_around_every: None,
         goal_memory_steps: None,
         escape_after: None,
+        policy_stop_from: None,
     };
 
     /// The rule `decoding` sets for goals of modality `m`; the node and the evaluation both
@@ -194,6 +198,7 @@ impl HeadMoves {
             look_around_every: decoding.look_around_every_for(m),
             goal_memory_steps: decoding.goal_memory_steps_for(m),
             escape_after: decoding.escape_after_for(m),
+            policy_stop_from: decoding.policy_stop_from_for(m),
         }
     }
 }
@@ -274,6 +279,16 @@ pub fn head_action<E>(
     Ok(approach_stop(chosen, &mut state.approach, || {
         last_mile_moves(at_stop, rule.last_mile_side, rule.forward)
     }))
+}
+
+/// `action` (the head rule's, `head_action`), or STOP where the policy's own STOP probability
+/// `policy_stop` reaches `rule.policy_stop_from`: a STOP at once, without the approach a head's
+/// STOP becomes, since the policy judges arrival from its walk, not from facing the goal view.
+pub fn policy_stop_or(action: Action, policy_stop: f32, rule: HeadMoves) -> Action {
+    match rule.policy_stop_from {
+        Some(from) if policy_stop >= from => Action::Stop,
+        _ => action,
+    }
 }
 
 /// Index of the largest entry (ties → lowest index).
@@ -374,6 +389,18 @@ mod tests {
     }
 
     #[test]
+    fn the_policys_stop_overrides_the_head_rule_only_from_its_threshold() {
+        let rule = HeadMoves {
+            policy_stop_from: Some(0.6),
+            ..HeadMoves::NONE
+        };
+        let f = Action::MoveForward;
+        assert_eq!(policy_stop_or(f, 0.59, rule), f);
+        assert_eq!(policy_stop_or(f, 0.6, rule), Action::Stop);
+        assert_eq!(policy_stop_or(f, 1.0, HeadMoves::NONE), f);
+    }
+
+    #[test]
     fn homing_with_a_goal_memory_walks_on_where_the_goal_was_seen() {
         use Action::{MoveForward as F, TurnRight as R};
         let rule = |keep| HeadMoves {
@@ -382,7 +409,7 @@ mod tests {
             homing_from: Some(0.15),
             look_around_every: None,
             goal_memory_steps: keep,
-            escape_after: None,
+            ..HeadMoves::NONE
         };
         // Seen 2 m ahead once, then out of the head's sight; the policy would turn right.
         let walk = |keep| {

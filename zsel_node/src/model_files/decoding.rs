@@ -87,6 +87,12 @@ pub struct Decoding {
     /// moves back to the policy. Needs a reach head for the modality's STOP.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub escape_after_by_modality: BTreeMap<String, u32>,
+    /// Modality name → the policy's own STOP probability from which it STOPs as well as its
+    /// reach head (`agent::policy_stop_or`; None: the head alone). The head sees the goal only
+    /// facing the goal view, and most first arrivals face away; a policy trained with
+    /// `ppo.policy_stop` may know it has arrived from its walk.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub policy_stop_from_by_modality: BTreeMap<String, f32>,
 }
 
 impl Decoding {
@@ -105,7 +111,14 @@ impl Decoding {
             look_around_every_by_modality: BTreeMap::new(),
             goal_memory_steps_by_modality: BTreeMap::new(),
             escape_after_by_modality: BTreeMap::new(),
+            policy_stop_from_by_modality: BTreeMap::new(),
         }
+    }
+
+    /// From which of the policy's own STOP probabilities `modality`'s agent STOPs beside its
+    /// reach head (None: never).
+    pub fn policy_stop_from_for(&self, modality: GoalModality) -> Option<f32> {
+        for_modality(&self.policy_stop_from_by_modality, modality).copied()
     }
 
     /// After how many steps on one spot `modality`'s agent escapes (None: never).
@@ -225,6 +238,10 @@ impl Decoding {
                 "escape_after_by_modality",
                 self.escape_after_by_modality.keys().collect(),
             ),
+            (
+                "policy_stop_from_by_modality",
+                self.policy_stop_from_by_modality.keys().collect(),
+            ),
         ] {
             for m in modalities {
                 let modality = GoalModality::parse(m)
@@ -266,6 +283,10 @@ impl Decoding {
                 }
             }
         }
+        for (m, from) in &self.policy_stop_from_by_modality {
+            check_threshold(Some(*from))
+                .with_context(|| format!("decoding.policy_stop_from_by_modality.{m}"))?;
+        }
         for (m, after) in &self.escape_after_by_modality {
             if *after == 0 {
                 bail!("decoding.escape_after_by_modality.{m} is 0; it counts steps, 1 or more")
@@ -299,6 +320,35 @@ pub fn check_threshold(threshold: Option<f32>) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_policys_stop_beside_the_head_is_off_by_default_and_checked() {
+        let yaml = "stop_source_by_modality:\n  image: reach_head\n";
+        let head: Decoding = serde_yaml::from_str(yaml).unwrap();
+        assert_eq!(head.policy_stop_from_for(GoalModality::Image), None);
+        let both: Decoding = serde_yaml::from_str(&format!(
+            "{yaml}policy_stop_from_by_modality:\n  image: 0.6\n"
+        ))
+        .unwrap();
+        both.check().unwrap();
+        assert_eq!(both.policy_stop_from_for(GoalModality::Image), Some(0.6));
+        assert_eq!(both.policy_stop_from_for(GoalModality::Label), None);
+        for (yaml, field) in [
+            // Without a head the policy's STOP decides already.
+            (
+                "policy_stop_from_by_modality:\n  label: 0.6\n",
+                "policy_stop_from_by_modality.label",
+            ),
+            (
+                "stop_source_by_modality:\n  image: reach_head\npolicy_stop_from_by_modality:\n  image: 1.5\n",
+                "policy_stop_from_by_modality.image",
+            ),
+        ] {
+            let d: Decoding = serde_yaml::from_str(yaml).unwrap();
+            let err = format!("{:#}", d.check().unwrap_err());
+            assert!(err.contains(field), "{err}");
+        }
+    }
 
     #[test]
     fn reach_forward_defaults_to_none_and_needs_a_reach_head() {
