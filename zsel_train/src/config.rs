@@ -171,6 +171,21 @@ pub struct PpoConfig {
     /// The policy then learns the walking only.
     #[serde(default)]
     pub stop_from_reach: bool,
+    /// With `stop_from_reach`: the policy's own STOP is not masked, so besides the
+    /// environment's STOP at the goal view the policy may STOP wherever it judges it has
+    /// arrived (a success within the success distance, at any heading). At run time the
+    /// reach head fires at the goal view only, and most first arrivals face away from it
+    /// (runs/README.md, sessions 20–22): this teaches the policy's STOP the rest.
+    #[serde(default)]
+    pub policy_stop: bool,
+    /// Where the policy's STOP is not masked: a STOP where no STOP succeeds costs this much
+    /// reward and the episode goes on (at most `sim_envs::WRONG_STOPS_PER_EPISODE` times),
+    /// instead of ending it (None: it ends it). A wrong STOP that ends the episode teaches
+    /// the policy that STOP is to be avoided before it has learnt where it pays, and its STOP
+    /// probability falls to ~0 within 1M steps (runs/README.md, session 23); charged and
+    /// survived, STOP goes on being tried.
+    #[serde(default)]
+    pub wrong_stop_penalty: Option<f32>,
     /// Reward added the first time an episode stands in each 0.5 m floor cell (0: none, the
     /// official view reward alone). The view reward pays for getting nearer the goal and the
     /// slack penalty is all that turning on the spot costs, so a policy that cannot see the
@@ -198,6 +213,14 @@ pub struct PpoConfig {
     /// … and only facing the goal view within this angle (°; None: 30, the head's positives).
     #[serde(default)]
     pub view_stop_heading_deg: Option<f32>,
+}
+
+impl PpoConfig {
+    /// Whether the rollouts and the update mask the policy's STOP out: where the environment
+    /// STOPs for it, unless `policy_stop` keeps the policy's own as well.
+    pub fn stop_masked(&self) -> bool {
+        self.stop_from_reach && !self.policy_stop
+    }
 }
 
 /// Stage 4: goal-encoder distillation.
@@ -324,6 +347,17 @@ impl TrainConfig {
             && !p.stop_from_reach
         {
             bail!("ppo.view_stop_radius_m and ppo.view_stop_heading_deg need ppo.stop_from_reach: true");
+        }
+        if let Some(w) = p.wrong_stop_penalty {
+            if !(w.is_finite() && (0.0..=100.0).contains(&w)) {
+                bail!("ppo.wrong_stop_penalty ({w}) must lie in [0, 100] (reward per wrong STOP)");
+            }
+            if p.stop_masked() {
+                bail!("ppo.wrong_stop_penalty needs the policy's STOP unmasked (ppo.stop_from_reach: false, or ppo.policy_stop: true)");
+            }
+        }
+        if p.policy_stop && !p.stop_from_reach {
+            bail!("ppo.policy_stop needs ppo.stop_from_reach: true (without it the policy's STOP is the only STOP already)");
         }
         if p.num_mini_batch == 0 || !p.num_envs.is_multiple_of(p.num_mini_batch) {
             bail!(
@@ -506,6 +540,17 @@ mod tests {
             ("view_stop_radius_m", |c| {
                 c.ppo.stop_from_reach = false;
                 c.ppo.view_stop_radius_m = Some(0.5)
+            }),
+            ("policy_stop", |c| {
+                c.ppo.stop_from_reach = false;
+                c.ppo.policy_stop = true
+            }),
+            ("wrong_stop_penalty", |c| {
+                c.ppo.stop_from_reach = true;
+                c.ppo.wrong_stop_penalty = Some(1.0)
+            }),
+            ("wrong_stop_penalty", |c| {
+                c.ppo.wrong_stop_penalty = Some(-1.0)
             }),
         ] {
             let mut cfg: TrainConfig = serde_yaml::from_str(&recipe()).unwrap();

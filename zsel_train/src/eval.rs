@@ -30,8 +30,8 @@ use zsel_sim_bridge::task::{
 use crate::embed::{encode_images, goal_features, ViewEncoder};
 use crate::report::{AgentKind, ResultRow, SeedResult};
 use zsel_node::agent::{
-    head_action, reach_in_a_row, select_action, step_and_append, ActionSelection, GoalMemory,
-    HeadMoves, HeadState, VisitFeatures, VISIT_FEATURES,
+    head_action, policy_stop_or, reach_in_a_row, select_action, step_and_append, ActionSelection,
+    GoalMemory, HeadMoves, HeadState, VisitFeatures, VISIT_FEATURES,
 };
 use zsel_node::nn::categorical::probabilities;
 
@@ -508,6 +508,7 @@ pub fn run_episodes_observed(
                                     None => Ok(None),
                                 },
                             )?;
+                            let action = policy_stop_or(action, policy_stop, a.moves);
                             Ok((action, Some(p_reach), policy_stop))
                         })
                         .collect::<Result<Vec<_>>>()?
@@ -824,6 +825,21 @@ mod tests {
         // Threshold 1: a fresh head never gets there, and the policy's STOP is masked.
         let full = run(1.0, 1);
         assert!(full.iter().zip(&eps).all(|(m, e)| m.steps == e.max_steps));
+        // … unless the policy's own STOP may decide beside it: from 0, it STOPs at once.
+        let mut both = agent_with(1.0, 1, None);
+        both.moves.policy_stop_from = Some(0.0);
+        let stopped = run_episodes(
+            AgentKind::Zsel,
+            Some(&both),
+            &cell,
+            &eps,
+            worlds.clone(),
+            32,
+            2,
+            3,
+        )
+        .unwrap();
+        assert!(stopped.iter().all(|m| m.steps == 1), "{stopped:?}");
         // A last mile from any side distance: a quarter turn, 1–3 steps, then the STOP.
         let walked = run_with(0.0, 1, Some(1e-6));
         assert!(

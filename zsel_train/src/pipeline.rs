@@ -400,6 +400,7 @@ pub fn run_ppo(args: &RunArgs, kernels: Kernels) -> Result<()> {
         .coverage_bonus(cfg.ppo.coverage_bonus)
         .success_spl_bonus(cfg.ppo.success_spl_bonus)
         .path_cost(cfg.ppo.path_cost)
+        .wrong_stop_penalty(cfg.ppo.wrong_stop_penalty)
         .view_stop_zone(ViewStopZone::narrowed(
             cfg.ppo.view_stop_radius_m,
             cfg.ppo.view_stop_heading_deg,

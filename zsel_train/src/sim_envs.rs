@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use zsel_msgs::Action;
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::GoalData;
-use zsel_sim_bridge::metrics::SUCCESS_DISTANCE;
+use zsel_sim_bridge::metrics::{SLACK_REWARD, SUCCESS_DISTANCE};
 use zsel_sim_bridge::nav::NavConfig;
 use zsel_sim_bridge::render::{CameraConfig, FrameMut};
 use zsel_sim_bridge::scene::{mix64, wrap_angle, SceneSplit, SimRng};
@@ -62,7 +62,14 @@ struct Slot {
     rng: SimRng,
     /// The 0.5 m floor cells this episode has stood in (for the coverage bonus).
     visited: HashSet<(i32, i32)>,
+    /// STOPs away from the goal this episode has been charged for and went on after
+    /// (`wrong_stop_penalty`).
+    wrong_stops: u32,
 }
+
+/// How many STOPs away from the goal an episode may go on after (`wrong_stop_penalty`); the
+/// next is a real STOP, so a policy that keeps stopping still ends its episode.
+pub const WRONG_STOPS_PER_EPISODE: u32 = 50;
 
 /// Side (m) of the floor cells the coverage bonus counts.
 const COVERAGE_CELL_M: f32 = 0.5;
@@ -94,6 +101,7 @@ pub struct SimTrainEnvs {
     success_spl_bonus: f32,
     path_cost: f32,
     view_stop_zone: ViewStopZone,
+    wrong_stop_penalty: Option<f32>,
 }
 
 /// Starts a fresh training episode in `slot`, writing its first observation and goal image.
@@ -106,6 +114,7 @@ fn new_episode(
     goal: &mut [u8],
 ) -> Result<()> {
     slot.visited.clear();
+    slot.wrong_stops = 0;
     let mut last_err = None;
     for _ in 0..20 {
         let seed = houses[slot.rng.below(houses.len())];
@@ -196,6 +205,7 @@ impl SimTrainEnvs {
                 env: Env::new(config, worlds.clone(), s)?,
                 rng: SimRng::new(s ^ 0xe9150de),
                 visited: HashSet::new(),
+                wrong_stops: 0,
             });
         }
         let len = res * res * 3;
@@ -212,6 +222,7 @@ impl SimTrainEnvs {
             success_spl_bonus: 0.0,
             path_cost: 0.0,
             view_stop_zone: ViewStopZone::default(),
+            wrong_stop_penalty: None,
         };
         let (worlds, houses, gen) = (envs.worlds.clone(), envs.houses.clone(), envs.generator);
         envs.slots
@@ -258,6 +269,13 @@ impl SimTrainEnvs {
         self.path_cost = cost;
         self
     }
+
+    /// A STOP where no STOP succeeds costs `penalty` and the episode goes on, the agent where
+    /// it stood (`PpoConfig::wrong_stop_penalty`; None: a STOP always ends the episode).
+    pub fn wrong_stop_penalty(mut self, penalty: Option<f32>) -> Self {
+        self.wrong_stop_penalty = penalty;
+        self
+    }
 }
 
 /// A frame that renders RGB only.
@@ -266,6 +284,14 @@ fn rgb_only(rgb: &mut [u8]) -> FrameMut<'_> {
         rgb,
         depth: None,
         semantic: None,
+    }
+}
+
+/// Whether `env`'s agent stands where a STOP succeeds.
+fn at_success(env: &Env) -> bool {
+    match (env.pose(), env.target(), env.world()) {
+        (Some(pose), Some(target), Some(world)) => target.reached(world, pose.position),
+        _ => false,
     }
 }
 
@@ -320,6 +346,7 @@ impl TrainEnvs for SimTrainEnvs {
         let len = self.res * self.res * 3;
         let (worlds, houses, gen) = (self.worlds.clone(), self.houses.clone(), self.generator);
         let zone = self.view_stop_zone;
+        let wrong_stop_penalty = self.wrong_stop_penalty;
         let (stop_on_view, bonus, spl_bonus, path_cost) = (
             self.stop_on_view,
             self.coverage_bonus,
@@ -332,6 +359,20 @@ impl TrainEnvs for SimTrainEnvs {
             .zip(self.goals.par_chunks_mut(len))
             .zip(actions.par_iter())
             .map(|(((slot, o), g), a)| {
+                if let Some(penalty) = wrong_stop_penalty {
+                    if *a == Action::Stop
+                        && slot.wrong_stops < WRONG_STOPS_PER_EPISODE
+                        && !at_success(&slot.env)
+                    {
+                        // The view stays as it is: nothing moved.
+                        slot.wrong_stops += 1;
+                        return Ok(StepResult {
+                            reward: SLACK_REWARD - penalty,
+                            done: false,
+                            end: None,
+                        });
+                    }
+                }
                 let position = |env: &Env| env.pose().map(|p| p.position);
                 let before = (path_cost > 0.0).then(|| position(&slot.env)).flatten();
                 let mut info = slot.env.step(*a, rgb_only(o))?;
@@ -553,6 +594,52 @@ mod tests {
         }
         assert!(charged > 20, "only {charged} steps were charged");
         assert_eq!(turns_charged, 0);
+    }
+
+    #[test]
+    fn a_charged_wrong_stop_goes_on_where_it_stood_until_the_budget_is_spent() {
+        let (_, mut envs) = plain_and_paid(9, |e| e.wrong_stop_penalty(Some(1.5)));
+        // Training episodes start away from their goal.
+        assert!(envs.slots.iter().all(|s| !at_success(&s.env)));
+        let poses: Vec<_> = envs.slots.iter().map(|s| s.env.pose().unwrap()).collect();
+        let views = envs.observations().to_vec();
+        for k in 0..WRONG_STOPS_PER_EPISODE {
+            for r in envs.step(&[Action::Stop, Action::Stop]).unwrap() {
+                assert!(
+                    !r.done && r.end.is_none(),
+                    "wrong STOP {k} ended the episode"
+                );
+                assert!(
+                    (r.reward - (SLACK_REWARD - 1.5)).abs() < 1e-6,
+                    "{}",
+                    r.reward
+                );
+            }
+        }
+        let now: Vec<_> = envs.slots.iter().map(|s| s.env.pose().unwrap()).collect();
+        assert_eq!(now, poses);
+        assert_eq!(envs.observations(), &views[..]);
+        // The next STOP is a real one: a failure, and a new episode.
+        for r in envs.step(&[Action::Stop, Action::Stop]).unwrap() {
+            assert!(r.done);
+            assert!(!r.end.expect("the episode ended").success);
+        }
+        assert!(envs.slots.iter().all(|s| s.wrong_stops == 0));
+        // The oracle's STOPs are where a STOP succeeds: they end episodes as successes.
+        let mut ends = Vec::new();
+        for _ in 0..400 {
+            let a = envs.oracle_actions().unwrap();
+            for r in envs.step(&a).unwrap() {
+                ends.extend(r.end);
+            }
+            if ends.len() >= 2 {
+                break;
+            }
+        }
+        assert!(
+            ends.len() >= 2 && ends.iter().all(|e| e.success),
+            "{ends:?}"
+        );
     }
 
     #[test]

@@ -130,7 +130,7 @@ pub fn train_ppo<E: TrainEnvs>(
         seed ^ state.update,
         cfg.reward_window,
     )?
-    .mask_stop(cfg.stop_from_reach)
+    .mask_stop(cfg.stop_masked())
     .with_visit_features(pc.extra_inputs > 0);
     if collector.observation_size() != pc.observation_size() {
         anyhow::bail!(
@@ -159,7 +159,7 @@ pub fn train_ppo<E: TrainEnvs>(
         ppo_epoch: cfg.ppo_epoch,
         num_mini_batch: cfg.num_mini_batch,
         max_grad_norm: cfg.max_grad_norm,
-        stop_masked: cfg.stop_from_reach,
+        stop_masked: cfg.stop_masked(),
     };
     let mut rng = StdRng::seed_from_u64(seed.wrapping_mul(31).wrapping_add(state.update));
     let mut timer = CheckpointTimer::new(cfg.checkpoint_every_s);
@@ -252,6 +252,8 @@ mod tests {
             reward_window: 10,
             checkpoint_every_s: 3600.0,
             stop_from_reach: false,
+            policy_stop: false,
+            wrong_stop_penalty: None,
             coverage_bonus: 0.0,
             success_spl_bonus: 0.0,
             path_cost: 0.0,
