@@ -180,6 +180,11 @@ pub struct Manifest {
     /// reads the features that modality's reach head compares, so it is shaped like it.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub goal_offset_head_by_modality: BTreeMap<String, String>,
+    /// Modalities whose goal-offset head also has a gate (`gate.*`: the probability that the
+    /// view faces the goal view's way near it, where its offsets mean something), which
+    /// `decoding.offset_gate_from_by_modality` reads.
+    #[serde(default, skip_serializing_if = "BTreeSet::is_empty")]
+    pub goal_offset_gated: BTreeSet<String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -220,6 +225,7 @@ impl Manifest {
             reach_head_sees_maps: BTreeSet::new(),
             reach_map_block_by_modality: BTreeMap::new(),
             goal_offset_head_by_modality: BTreeMap::new(),
+            goal_offset_gated: BTreeSet::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -336,6 +342,21 @@ impl Manifest {
                 bail!(
                     "goal_offset_head_by_modality.{m} is set but no reach head serves {m} goals \
                      (the offset head reads the reach head's features)"
+                )
+            }
+        }
+        for m in &self.goal_offset_gated {
+            let modality =
+                GoalModality::parse(m).with_context(|| format!("goal_offset_gated entry {m:?}"))?;
+            if self.goal_offset_head_file(modality).is_none() {
+                bail!("goal_offset_gated lists {m} but no goal-offset head serves {m} goals")
+            }
+        }
+        for m in self.decoding.offset_gate_from_by_modality.keys() {
+            if !self.goal_offset_gated.contains(m) {
+                bail!(
+                    "decoding.offset_gate_from_by_modality.{m} is set but {m} goals' goal-offset \
+                     head has no gate (goal_offset_gated does not list {m})"
                 )
             }
         }
@@ -542,6 +563,7 @@ fn goal_offset_net(m: &Manifest, modality: GoalModality, vb: VarBuilder) -> Resu
     Ok(GoalOffsetHead::new(
         m.architecture.embedding_size,
         m.reach_map_grid(modality),
+        m.goal_offset_gated.contains(modality.name()),
         vb,
     )?)
 }
@@ -1073,6 +1095,30 @@ mod tests {
                 .offsets(&v, &g)
         };
         assert_eq!(offsets(&loaded)?, offsets(&model)?);
+        assert!(!loaded.goal_offset_heads[&GoalModality::Image].net.gated());
+        // A gated head round-trips its gate; a gate threshold needs one.
+        let mut gated = manifest.clone();
+        gated.goal_offset_gated.insert("image".into());
+        gated
+            .decoding
+            .offset_gate_from_by_modality
+            .insert("image".into(), 0.5);
+        let gated_model = Model::init(gated.clone(), 4, Kernels::Stock, &dev)?;
+        gated_model.save(&dir)?;
+        let loaded_gated = Model::load(&dir, Kernels::Stock, &dev)?;
+        let gated_offsets = |m: &Model| {
+            m.goal_offset_heads[&GoalModality::Image]
+                .net
+                .gated_offsets(&v, &g, Some(0.5))
+        };
+        assert!(loaded_gated.goal_offset_heads[&GoalModality::Image]
+            .net
+            .gated());
+        assert_eq!(gated_offsets(&loaded_gated)?, gated_offsets(&gated_model)?);
+        let mut ungated = gated.clone();
+        ungated.goal_offset_gated.clear();
+        let e = format!("{:#}", ungated.check().unwrap_err());
+        assert!(e.contains("offset_gate_from_by_modality.image"), "{e}");
         // Without its reach head, or the last mile without the offset head: named errors.
         let mut headless = manifest.clone();
         headless.reach_head = None;

@@ -242,6 +242,11 @@ pub enum Command {
         /// (homing from across a room; 0: the last mile's views only).
         #[arg(long, default_value_t = 0)]
         sighted_views: usize,
+        /// Per goal pose, this many more views within 3 m at any heading, for a gate
+        /// (`gate.*`): the probability that the view faces within 45° of the goal view, where
+        /// its offsets mean something (0: no gate).
+        #[arg(long, default_value_t = 0)]
+        gate_views: usize,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

@@ -491,7 +491,12 @@ pub fn run_episodes_observed(
                             let offset_here = |head: &GoalOffsetHead| -> Result<Option<[f32; 2]>> {
                                 let row = Tensor::new(&[i as u32], &dev)?;
                                 let (view, goal) = (v.rows(&row)?, g.rows(&row)?);
-                                Ok(head.offsets(&view, &goal)?.first().copied())
+                                let gate_from = a.moves.offset_gate_from;
+                                Ok(head
+                                    .gated_offsets(&view, &goal, gate_from)?
+                                    .first()
+                                    .copied()
+                                    .flatten())
                             };
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);

@@ -54,6 +54,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             lr,
             last_mile_side,
             sighted_views,
+            gate_views,
         } => train_goal_offset::run_train_goal_offset(
             &model,
             &train_goal_offset::GoalOffsetTraining {
@@ -63,6 +64,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 lr,
                 last_mile_side,
                 sighted_views,
+                gate_views,
             },
             kernels,
         ),

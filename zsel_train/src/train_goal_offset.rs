@@ -47,6 +47,13 @@ pub const SIGHT_RADIUS_M: f32 = 4.5;
 const SIGHT_MIN_M: f32 = 1.0;
 /// … with the goal position within this angle (°) of the view's axis (the camera sees ±45°).
 const SIGHT_BEARING_DEG: f32 = 35.0;
+/// Gate views (`--gate-views`) lie within this distance (m) of their goal position, at any
+/// heading: where the decoding asks the head.
+pub const GATE_RADIUS_M: f32 = 3.0;
+/// The gate's positives: views within `GATE_RADIUS_M` facing within this angle (°) of the goal
+/// view, where the offsets mean something (facing away, they are guesses about what is out
+/// of view).
+pub const GATE_HEADING_DEG: f32 = 45.0;
 /// Look-alike views per goal pose (with the positive and the near negative).
 const LOOK_ALIKES: usize = 3;
 /// Pairs per AdamW step.
@@ -71,6 +78,11 @@ pub struct GoalOffsetTraining {
     /// `SIGHT_RADIUS_M` away (`sighted_pose`), so that homing can steer from across a room.
     #[serde(default)]
     pub sighted_views: usize,
+    /// Per goal pose, this many more views anywhere within `GATE_RADIUS_M`, at any heading,
+    /// for a third regressor (`gate.*`): the probability that the view faces within
+    /// `GATE_HEADING_DEG` of the goal view there (`gate_label`). They do not train the offsets.
+    #[serde(default)]
+    pub gate_views: usize,
 }
 
 /// How one regressor does on the held-out houses.
@@ -94,6 +106,8 @@ struct GoalOffsetReport {
     left: AxisScore,
     /// Share of held-out views ≥ `SIDED_M` to one side of the goal whose side is right.
     side_right: f64,
+    /// The gate on held-out views (with `gate_views`).
+    gate: Option<GateScore>,
     data_seconds: f64,
     train_seconds: f64,
 }
@@ -103,6 +117,41 @@ pub fn goal_offset(goal: Pose, view: Pose) -> [f32; 2] {
     let d = goal.position - view.position;
     let (sin, cos) = view.heading.sin_cos();
     [d.x * cos + d.y * sin, -d.x * sin + d.y * cos]
+}
+
+/// How the gate does on the held-out houses' views.
+#[derive(Clone, Debug, Serialize)]
+pub struct GateScore {
+    /// Binary cross-entropy.
+    pub bce: f64,
+    /// Right at 0.5.
+    pub accuracy: f64,
+    /// Share of held-out views that are positives.
+    pub positive_share: f64,
+}
+
+/// The gate's label: `view` lies within `GATE_RADIUS_M` of `goal`'s position and faces within
+/// `GATE_HEADING_DEG` of its heading.
+pub fn gate_label(goal: Pose, view: Pose) -> bool {
+    goal.position.distance(view.position) <= GATE_RADIUS_M
+        && heading_difference(view.heading, goal.heading) <= GATE_HEADING_DEG.to_radians()
+}
+
+/// A navigable pose within `GATE_RADIUS_M` of `goal`'s position (uniform over the disc) at a
+/// uniform heading; None when a dozen tries find none.
+pub fn gate_pose(world: &World, goal: Pose, rng: &mut SimRng) -> Option<Pose> {
+    for _ in 0..12 {
+        let r = GATE_RADIUS_M * rng.uniform(0.0, 1.0).sqrt();
+        let a = rng.uniform(-std::f32::consts::PI, std::f32::consts::PI);
+        let at = goal.position + Vec2::new(a.cos(), a.sin()) * r;
+        if world.grid.is_navigable(at) {
+            return Some(Pose {
+                position: at,
+                heading: rng.uniform(-std::f32::consts::PI, std::f32::consts::PI),
+            });
+        }
+    }
+    None
 }
 
 /// A view from which `goal`'s position is in sight: `SIGHT_MIN_M`–`SIGHT_RADIUS_M` away on
@@ -138,6 +187,8 @@ struct OffsetPairs {
     pairs: ReachPairs,
     offsets: Vec<[f32; 2]>,
     house_of: Vec<usize>,
+    /// A gate view: it trains the gate only.
+    gate_only: Vec<bool>,
 }
 
 fn offset_pairs(
@@ -146,6 +197,7 @@ fn offset_pairs(
     encoder: &dyn zsel_node::goal::GoalEncoder,
     goals: usize,
     sighted: usize,
+    gated: usize,
 ) -> Result<OffsetPairs> {
     let grid = model.manifest.reach_map_grid(GoalModality::Image);
     let view = ViewEncoder {
@@ -162,6 +214,7 @@ fn offset_pairs(
         pairs: ReachPairs::with_maps(e, grid),
         offsets: Vec::new(),
         house_of: Vec::new(),
+        gate_only: Vec::new(),
     };
     for (h, world) in houses.worlds.iter().enumerate() {
         let mut rng = SimRng::new(0x0ff5e7 ^ world.scene.seed());
@@ -170,19 +223,28 @@ fn offset_pairs(
         for g in 0..goals {
             let goal = random_pose(world, &mut rng)?;
             goal_poses.push(goal);
-            for (p, positive) in plan_views(world, goal, plan, &mut rng)? {
+            // The pairs' labels are the gate's.
+            for (p, _) in plan_views(world, goal, plan, &mut rng)? {
                 let off = goal_offset(goal, p);
                 let turn = heading_difference(p.heading, goal.heading);
                 if off[0].hypot(off[1]) <= RADIUS_M && turn <= HEADING_DEG.to_radians() {
-                    views.push((g, p, positive));
+                    views.push((g, p, gate_label(goal, p)));
                     out.offsets.push(off);
                     out.house_of.push(h);
+                    out.gate_only.push(false);
                 }
             }
             for p in (0..sighted).filter_map(|_| sighted_pose(world, goal, &mut rng)) {
-                views.push((g, p, false));
+                views.push((g, p, gate_label(goal, p)));
                 out.offsets.push(goal_offset(goal, p));
                 out.house_of.push(h);
+                out.gate_only.push(false);
+            }
+            for p in (0..gated).filter_map(|_| gate_pose(world, goal, &mut rng)) {
+                views.push((g, p, gate_label(goal, p)));
+                out.offsets.push(goal_offset(goal, p));
+                out.house_of.push(h);
+                out.gate_only.push(true);
             }
         }
         let goal_inputs = pose_goal_inputs(world, &cam, &goal_poses, encoder)?;
@@ -207,6 +269,7 @@ fn fit(
     settings: &GoalOffsetTraining,
     seed: u64,
     dev: &Device,
+    loss_of: fn(&Tensor, &Tensor) -> Result<Tensor>,
 ) -> Result<()> {
     let mut opt = AdamW::new(
         vars,
@@ -224,12 +287,12 @@ fn fit(
         for b in order.chunks(BATCH) {
             let y: Vec<f32> = b.iter().map(|&i| target[i as usize]).collect();
             let y = Tensor::from_vec(y, b.len(), dev)?;
-            let loss = candle_nn::loss::mse(&logits(head, pairs, b, dev)?, &y)?;
+            let loss = loss_of(&logits(head, pairs, b, dev)?, &y)?;
             opt.backward_step(&loss)?;
             total += loss.to_scalar::<f32>()? as f64 * b.len() as f64;
         }
         log(&format!(
-            "goal offset axis {seed} epoch {epoch}: training MSE {:.4}",
+            "goal offset head {seed} epoch {epoch}: training loss {:.4}",
             total / order.len().max(1) as f64
         ));
     }
@@ -265,6 +328,30 @@ fn axis_score(predicted: &[f32], truth: &[f32], mean: f32) -> AxisScore {
     }
 }
 
+/// BCE and accuracy of gate logits `z` against labels `y`.
+fn gate_score(z: &[f32], y: &[f32]) -> GateScore {
+    let n = z.len().max(1) as f64;
+    let bce = z
+        .iter()
+        .zip(y)
+        .map(|(&z, &y)| {
+            let (z, y) = (z as f64, y as f64);
+            z.max(0.0) - z * y + (-z.abs()).exp().ln_1p()
+        })
+        .sum::<f64>()
+        / n;
+    let right = z
+        .iter()
+        .zip(y)
+        .filter(|(&z, &y)| (z >= 0.0) == (y > 0.5))
+        .count();
+    GateScore {
+        bce,
+        accuracy: right as f64 / n,
+        positive_share: y.iter().filter(|&&y| y > 0.5).count() as f64 / n,
+    }
+}
+
 /// The command: pairs, the two fits, held-out scores, files.
 pub fn run_train_goal_offset(
     model_dir: &Path,
@@ -284,6 +371,21 @@ pub fn run_train_goal_offset(
         GoalModality::Image.name().to_string(),
         GOAL_OFFSET_FILE.into(),
     );
+    // The gate's tensors are written only when it is trained; a decoding that reads it needs
+    // them.
+    if settings.gate_views > 0 {
+        manifest
+            .goal_offset_gated
+            .insert(GoalModality::Image.name().to_string());
+    } else {
+        manifest
+            .goal_offset_gated
+            .remove(GoalModality::Image.name());
+        manifest
+            .decoding
+            .offset_gate_from_by_modality
+            .remove(GoalModality::Image.name());
+    }
     if let Some(side) = settings.last_mile_side {
         manifest
             .decoding
@@ -308,12 +410,20 @@ pub fn run_train_goal_offset(
         encoder,
         settings.goals_per_house,
         settings.sighted_views,
+        settings.gate_views,
     )?;
     // Generation drops unhealthy houses: split what is there.
     let built = houses.worlds.len();
     let held_from = built - built / 5;
-    let (train, held): (Vec<u32>, Vec<u32>) =
+    let (gate_train, gate_held): (Vec<u32>, Vec<u32>) =
         (0..data.pairs.len() as u32).partition(|&i| data.house_of[i as usize] < held_from);
+    let offsets_only = |idx: &[u32]| -> Vec<u32> {
+        idx.iter()
+            .copied()
+            .filter(|&i| !data.gate_only[i as usize])
+            .collect()
+    };
+    let (train, held) = (offsets_only(&gate_train), offsets_only(&gate_held));
     if train.is_empty() || held.is_empty() {
         bail!(
             "{} pairs from {built} houses leave none to train on or to hold out: use more houses",
@@ -323,10 +433,11 @@ pub fn run_train_goal_offset(
     let data_seconds = t0.elapsed().as_secs_f64();
     log(&format!(
         "goal offset: {} pairs within {RADIUS_M} m and {HEADING_DEG}° of their goal (and {} \
-         sighted views per goal), {} training, {} held out (the last {} houses), in \
-         {data_seconds:.0} s",
-        data.pairs.len(),
+         sighted views per goal) and {} gate views; offsets from {} training, {} held out (the \
+         last {} houses), in {data_seconds:.0} s",
+        data.pairs.len() - data.gate_only.iter().filter(|g| **g).count(),
         settings.sighted_views,
+        data.gate_only.iter().filter(|g| **g).count(),
         train.len(),
         held.len(),
         built - held_from
@@ -360,6 +471,7 @@ pub fn run_train_goal_offset(
             settings,
             axis as u64,
             &dev,
+            |z, y| Ok(candle_nn::loss::mse(z, y)?),
         )?;
         let p = predict(&head, &data.pairs, &held, &dev)?;
         let truth: Vec<f32> = held.iter().map(|&i| target[i as usize]).collect();
@@ -372,6 +484,48 @@ pub fn run_train_goal_offset(
         scores.push(s);
         predicted.push(p);
     }
+    let gate = if settings.gate_views > 0 {
+        let vb = seeded_var_builder(&vm, 13, &dev).pp("gate");
+        let head = ReachHead::new(e, grid, vb)?;
+        let own: Vec<Var> = vm
+            .data()
+            .lock()
+            .expect("var map lock")
+            .iter()
+            .filter(|(k, _)| k.starts_with("gate."))
+            .map(|(_, v)| v.clone())
+            .collect();
+        let labels = &data.pairs.labels;
+        fit(
+            &head,
+            own,
+            &data.pairs,
+            labels,
+            &gate_train,
+            settings,
+            2,
+            &dev,
+            crate::pretrain::bce_with_logits,
+        )?;
+        let z = predict(&head, &data.pairs, &gate_held, &dev)?;
+        let s = gate_score(
+            &z,
+            &gate_held
+                .iter()
+                .map(|&i| labels[i as usize])
+                .collect::<Vec<_>>(),
+        );
+        log(&format!(
+            "gate: held-out BCE {:.3}, accuracy {:.1} % ({:.1} % positives, {} views)",
+            s.bce,
+            100.0 * s.accuracy,
+            100.0 * s.positive_share,
+            gate_held.len()
+        ));
+        Some(s)
+    } else {
+        None
+    };
     let train_seconds = t1.elapsed().as_secs_f64();
     let sided: Vec<usize> = (0..held.len())
         .filter(|&k| data.offsets[held[k] as usize][1].abs() >= SIDED_M)
@@ -399,6 +553,7 @@ pub fn run_train_goal_offset(
         ahead,
         left,
         side_right,
+        gate,
         data_seconds,
         train_seconds,
     };
@@ -483,6 +638,7 @@ mod tests {
             lr: 1e-3,
             last_mile_side: Some(0.5),
             sighted_views: 2,
+            gate_views: 2,
         };
         let e = format!(
             "{:#}",

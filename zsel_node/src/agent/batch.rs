@@ -186,6 +186,11 @@ impl BatchAgent {
             if decoding.last_mile_side_for(m).is_some() && !self.goal_offsets.contains_key(&m) {
                 bail!("the decoding walks a last mile for {m} goals but this agent has no goal-offset head for them")
             }
+            if decoding.offset_gate_from_for(m).is_some()
+                && !self.goal_offsets.get(&m).is_some_and(GoalOffsetHead::gated)
+            {
+                bail!("the decoding gates the goal-offset guesses for {m} goals but this agent's goal-offset head for them has no gate")
+            }
         }
         self.stop_thresholds = GoalModality::ALL
             .iter()
@@ -304,10 +309,12 @@ impl BatchAgent {
             return Ok(None);
         };
         let idx = Tensor::new(&[k as u32], &self.device)?;
+        let gate_from = self.decoding.offset_gate_from_for(modality);
         Ok(head
-            .offsets(&seen.rows(&idx)?, &goal.rows(&idx)?)?
+            .gated_offsets(&seen.rows(&idx)?, &goal.rows(&idx)?, gate_from)?
             .first()
-            .copied())
+            .copied()
+            .flatten())
     }
 
     /// The decoding in use.
@@ -931,14 +938,20 @@ mod tests {
 
     /// A goal-offset head that puts every goal at `[ahead, left]` metres.
     fn fixed_offset_head(offset: [f32; 2]) -> Result<GoalOffsetHead> {
+        fixed_gated_offset_head(offset, None)
+    }
+
+    /// The same with a gate whose logit is `gate` everywhere (None: no gate).
+    fn fixed_gated_offset_head(offset: [f32; 2], gate: Option<f32>) -> Result<GoalOffsetHead> {
         let vm = candle_nn::VarMap::new();
         let vb = crate::nn::seeded_var_builder(&vm, 1, &Device::Cpu);
         let grid = crate::model_files::Manifest::reference(64).reach_map_grid(GoalModality::Image);
-        let head = GoalOffsetHead::new(128, grid, vb)?;
+        let head = GoalOffsetHead::new(128, grid, gate.is_some(), vb)?;
         for (name, var) in vm.data().lock().unwrap().iter() {
             let value = match name.as_str() {
                 "ahead.out.bias" => offset[0],
                 "left.out.bias" => offset[1],
+                "gate.out.bias" => gate.unwrap_or(0.0),
                 _ => 0.0,
             };
             if name.contains(".out.") {
@@ -1039,6 +1052,36 @@ mod tests {
             .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
             .collect::<Result<_>>()?;
         assert_ne!(policy, steered);
+        // A gate that is sure the view tells nothing leaves the moves to the policy too; one
+        // that trusts it, to homing. Gating a head without a gate is refused.
+        let mut gated = batch.decoding().clone();
+        gated.homing_from_by_modality.insert("image".into(), 0.0);
+        gated
+            .offset_gate_from_by_modality
+            .insert("image".into(), 0.5);
+        let e = format!("{:#}", batch.set_decoding(gated.clone()).unwrap_err());
+        assert!(e.contains("has no gate"), "{e}");
+        for (logit, want_steered) in [(-20.0, false), (20.0, true)] {
+            batch.goal_offsets.insert(
+                GoalModality::Image,
+                fixed_gated_offset_head([0.0, 5.0], Some(logit))?,
+            );
+            batch.set_decoding(gated.clone())?;
+            batch.reset(0, &Goal::Image(frame(3)))?;
+            let walked: Vec<Action> = (0..4)
+                .map(|t| Ok(batch.step(&[frame(t)])?[0].action))
+                .collect::<Result<_>>()?;
+            assert_eq!(
+                walked == steered,
+                want_steered,
+                "gate logit {logit}: {walked:?}"
+            );
+            assert_eq!(
+                walked == policy,
+                !want_steered,
+                "gate logit {logit}: {walked:?}"
+            );
+        }
         // The rule without an offset head is refused, naming what is missing.
         let mut no_offsets = BatchAgent::from_model(model_with_image_head()?, 1)?;
         let e = format!(

@@ -174,6 +174,9 @@ pub struct HeadMoves {
     /// From which of the policy's own STOP probabilities the agent STOPs as well as by the
     /// head (`policy_stop_or`; None: the head alone).
     pub policy_stop_from: Option<f32>,
+    /// From which gate probability the goal-offset head's guesses count
+    /// (`GoalOffsetHead::gated_offsets`; None: all count).
+    pub offset_gate_from: Option<f32>,
 }
 
 impl HeadMoves {
@@ -186,6 +189,7 @@ impl HeadMoves {
         goal_memory_steps: None,
         escape_after: None,
         policy_stop_from: None,
+        offset_gate_from: None,
     };
 
     /// The rule `decoding` sets for goals of modality `m`; the node and the evaluation both
@@ -199,6 +203,7 @@ impl HeadMoves {
             goal_memory_steps: decoding.goal_memory_steps_for(m),
             escape_after: decoding.escape_after_for(m),
             policy_stop_from: decoding.policy_stop_from_for(m),
+            offset_gate_from: decoding.offset_gate_from_for(m),
         }
     }
 }

@@ -82,6 +82,12 @@ pub struct Decoding {
     /// averaged in the episode's frame by dead reckoning). Needs `homing_from_by_modality`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub goal_memory_steps_by_modality: BTreeMap<String, u32>,
+    /// Modality name → the goal-offset head's gate probability from which its guesses count
+    /// (homing, the goal memory, the last mile); below it the view is taken to tell nothing of
+    /// where the goal is. The head fires near the goal facing away from the goal view too,
+    /// and its guesses there are noise. Needs a gated head (`goal_offset_gated`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub offset_gate_from_by_modality: BTreeMap<String, f32>,
     /// Modality name → after how many steps within a metre of one spot the agent walks off
     /// toward where it has been least (`agent::Escape`, by dead reckoning), then gives the
     /// moves back to the policy. Needs a reach head for the modality's STOP.
@@ -110,6 +116,7 @@ impl Decoding {
             homing_from_by_modality: BTreeMap::new(),
             look_around_every_by_modality: BTreeMap::new(),
             goal_memory_steps_by_modality: BTreeMap::new(),
+            offset_gate_from_by_modality: BTreeMap::new(),
             escape_after_by_modality: BTreeMap::new(),
             policy_stop_from_by_modality: BTreeMap::new(),
         }
@@ -124,6 +131,11 @@ impl Decoding {
     /// After how many steps on one spot `modality`'s agent escapes (None: never).
     pub fn escape_after_for(&self, modality: GoalModality) -> Option<u32> {
         for_modality(&self.escape_after_by_modality, modality).copied()
+    }
+
+    /// From which gate probability `modality`'s goal-offset guesses count (None: all count).
+    pub fn offset_gate_from_for(&self, modality: GoalModality) -> Option<f32> {
+        for_modality(&self.offset_gate_from_by_modality, modality).copied()
     }
 
     /// For how many steps `modality`'s homing remembers where the goal was put (None: none).
@@ -281,6 +293,15 @@ impl Decoding {
                 if self.homing_from_for(modality).is_none() {
                     bail!("decoding.{field}.{m} is set but homing_from_by_modality.{m} is not")
                 }
+            }
+        }
+        for (m, from) in &self.offset_gate_from_by_modality {
+            check_threshold(Some(*from))
+                .with_context(|| format!("decoding.offset_gate_from_by_modality.{m}"))?;
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("decoding.offset_gate_from_by_modality key {m:?}"))?;
+            if self.last_mile_side_for(modality).is_none() {
+                bail!("decoding.offset_gate_from_by_modality.{m} is set but last_mile_side_by_modality.{m} is not")
             }
         }
         for (m, from) in &self.policy_stop_from_by_modality {
