@@ -328,6 +328,29 @@ fn axis_score(predicted: &[f32], truth: &[f32], mean: f32) -> AxisScore {
     }
 }
 
+/// A fresh head of the reach head's shape under `name` in `vm`, with its own variables (each
+/// fit trains only its own).
+fn fresh_head(
+    vm: &VarMap,
+    name: &str,
+    seed: u64,
+    e: usize,
+    grid: Option<zsel_node::nn::MapGrid>,
+    dev: &Device,
+) -> Result<(ReachHead, Vec<Var>)> {
+    let head = ReachHead::new(e, grid, seeded_var_builder(vm, seed, dev).pp(name))?;
+    let prefix = format!("{name}.");
+    let own = vm
+        .data()
+        .lock()
+        .expect("var map lock")
+        .iter()
+        .filter(|(k, _)| k.starts_with(&prefix))
+        .map(|(_, v)| v.clone())
+        .collect();
+    Ok((head, own))
+}
+
 /// BCE and accuracy of gate logits `z` against labels `y`.
 fn gate_score(z: &[f32], y: &[f32]) -> GateScore {
     let n = z.len().max(1) as f64;
@@ -452,16 +475,7 @@ pub fn run_train_goal_offset(
     let mut predicted = Vec::new();
     for (axis, name) in ["ahead", "left"].iter().enumerate() {
         let target: Vec<f32> = data.offsets.iter().map(|o| o[axis]).collect();
-        let vb = seeded_var_builder(&vm, axis as u64 + 11, &dev).pp(*name);
-        let head = ReachHead::new(e, grid, vb)?;
-        let own: Vec<Var> = vm
-            .data()
-            .lock()
-            .expect("var map lock")
-            .iter()
-            .filter(|(k, _)| k.starts_with(&format!("{name}.")))
-            .map(|(_, v)| v.clone())
-            .collect();
+        let (head, own) = fresh_head(&vm, name, axis as u64 + 11, e, grid, &dev)?;
         fit(
             &head,
             own,
@@ -485,16 +499,7 @@ pub fn run_train_goal_offset(
         predicted.push(p);
     }
     let gate = if settings.gate_views > 0 {
-        let vb = seeded_var_builder(&vm, 13, &dev).pp("gate");
-        let head = ReachHead::new(e, grid, vb)?;
-        let own: Vec<Var> = vm
-            .data()
-            .lock()
-            .expect("var map lock")
-            .iter()
-            .filter(|(k, _)| k.starts_with("gate."))
-            .map(|(_, v)| v.clone())
-            .collect();
+        let (head, own) = fresh_head(&vm, "gate", 13, e, grid, &dev)?;
         let labels = &data.pairs.labels;
         fit(
             &head,
