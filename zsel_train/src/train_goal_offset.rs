@@ -352,27 +352,21 @@ fn fresh_head(
 }
 
 /// BCE and accuracy of gate logits `z` against labels `y`.
-fn gate_score(z: &[f32], y: &[f32]) -> GateScore {
+fn gate_score(z: &[f32], y: &[f32]) -> Result<GateScore> {
     let n = z.len().max(1) as f64;
-    let bce = z
-        .iter()
-        .zip(y)
-        .map(|(&z, &y)| {
-            let (z, y) = (z as f64, y as f64);
-            z.max(0.0) - z * y + (-z.abs()).exp().ln_1p()
-        })
-        .sum::<f64>()
-        / n;
+    let column = |v: &[f32]| Tensor::from_slice(v, v.len(), &Device::Cpu);
+    let bce =
+        crate::pretrain::bce_with_logits(&column(z)?, &column(y)?)?.to_scalar::<f32>()? as f64;
     let right = z
         .iter()
         .zip(y)
         .filter(|(&z, &y)| (z >= 0.0) == (y > 0.5))
         .count();
-    GateScore {
+    Ok(GateScore {
         bce,
         accuracy: right as f64 / n,
         positive_share: y.iter().filter(|&&y| y > 0.5).count() as f64 / n,
-    }
+    })
 }
 
 /// The command: pairs, the two fits, held-out scores, files.
@@ -519,7 +513,7 @@ pub fn run_train_goal_offset(
                 .iter()
                 .map(|&i| labels[i as usize])
                 .collect::<Vec<_>>(),
-        );
+        )?;
         log(&format!(
             "gate: held-out BCE {:.3}, accuracy {:.1} % ({:.1} % positives, {} views)",
             s.bce,

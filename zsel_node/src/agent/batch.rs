@@ -293,12 +293,14 @@ impl BatchAgent {
     }
 
     /// Where episode `row`'s goal-offset head puts its goal from its view [ahead, left] (m),
-    /// from the features its reach head compared this step (`inputs`).
+    /// from the features its reach head compared this step (`inputs`); None where its gate is
+    /// below `gate_from`.
     fn goal_offset(
         &self,
         row: usize,
         modality: GoalModality,
         inputs: &ReachInputs,
+        gate_from: Option<f32>,
     ) -> Result<Option<[f32; 2]>> {
         let (Some(head), Some((rows, seen, goal))) =
             (self.goal_offsets.get(&modality), inputs.get(&modality))
@@ -309,7 +311,6 @@ impl BatchAgent {
             return Ok(None);
         };
         let idx = Tensor::new(&[k as u32], &self.device)?;
-        let gate_from = self.decoding.offset_gate_from_for(modality);
         Ok(head
             .gated_offsets(&seen.rows(&idx)?, &goal.rows(&idx)?, gate_from)?
             .first()
@@ -571,7 +572,7 @@ impl BatchAgent {
                     e.prev_action,
                     &mut head,
                     rule.moves,
-                    || self.goal_offset(i, e.modality, &reach_inputs),
+                    || self.goal_offset(i, e.modality, &reach_inputs, rule.moves.offset_gate_from),
                 )?;
                 action = policy_stop_or(action, probabilities[Action::Stop as usize], rule.moves);
             }
