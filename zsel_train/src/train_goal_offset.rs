@@ -623,6 +623,47 @@ mod tests {
     }
 
     #[test]
+    fn gate_views_lie_near_the_goal_and_are_labelled_by_their_heading() -> Result<()> {
+        let houses = Houses::generate(&crate::sim_views::healthy_seeds(&[11, 12]))?;
+        let mut rng = SimRng::new(7);
+        let (mut found, mut positives) = (0, 0);
+        for world in &houses.worlds {
+            for _ in 0..40 {
+                let goal = random_pose(world, &mut rng)?;
+                let Some(v) = gate_pose(world, goal, &mut rng) else {
+                    continue;
+                };
+                found += 1;
+                assert!(goal.position.distance(v.position) <= GATE_RADIUS_M + 1e-4);
+                assert!(world.grid.is_navigable(v.position));
+                let aligned =
+                    heading_difference(v.heading, goal.heading) <= GATE_HEADING_DEG.to_radians();
+                assert_eq!(gate_label(goal, v), aligned);
+                positives += aligned as usize;
+            }
+        }
+        // Any heading: about a quarter face the goal view's way.
+        assert!(found >= 60, "{found} of 80");
+        assert!(
+            (5..=found / 2).contains(&positives),
+            "{positives} of {found}"
+        );
+        // Facing its way but too far is a negative.
+        let goal = Pose {
+            position: Vec2::ZERO,
+            heading: 0.0,
+        };
+        let at = |x: f32, heading: f32| Pose {
+            position: Vec2::new(x, 0.0),
+            heading,
+        };
+        assert!(gate_label(goal, at(-2.0, 0.3)));
+        assert!(!gate_label(goal, at(-2.0, 1.0)));
+        assert!(!gate_label(goal, at(-3.5, 0.0)));
+        Ok(())
+    }
+
+    #[test]
     fn writes_the_head_into_the_model_and_refuses_a_model_without_a_reach_head() -> Result<()> {
         let dev = Device::Cpu;
         let dir = std::env::temp_dir().join(format!("zsel_goal_offset_{}", std::process::id()));
@@ -666,6 +707,10 @@ mod tests {
         )?)?;
         assert!(report["train_pairs"].as_u64().unwrap() > 0, "{report}");
         assert!(report["left"]["r2"].is_number(), "{report}");
+        // With gate views the gate is fitted, listed and scored.
+        assert!(report["gate"]["accuracy"].is_number(), "{report}");
+        assert!(loaded.manifest.goal_offset_gated.contains("image"));
+        assert!(loaded.goal_offset_heads[&GoalModality::Image].net.gated());
         std::fs::remove_dir_all(&dir)?;
         Ok(())
     }
