@@ -6,8 +6,8 @@
 use crate::goal::{build_goal_encoder, GoalEncoder, GoalEncoderConfig, MelConfig, ReachView};
 use crate::nn::init::SplitMix64;
 use crate::nn::{
-    frozen_var_builder, seeded_var_builder, GoalOffsetHead, Kernels, MapGrid, Policy, PolicyConfig,
-    ReachHead, ResNet9Config, VisualEncoder, DEFAULT_MAP_BLOCK,
+    frozen_var_builder, seeded_var_builder, GoalLocator, GoalOffsetHead, Kernels, MapGrid, Policy,
+    PolicyConfig, ReachHead, ResNet9Config, VisualEncoder, DEFAULT_MAP_BLOCK, LOCATOR_MAP_BLOCK,
 };
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
@@ -185,6 +185,13 @@ pub struct Manifest {
     /// `decoding.offset_gate_from_by_modality` reads.
     #[serde(default, skip_serializing_if = "BTreeSet::is_empty")]
     pub goal_offset_gated: BTreeSet<String>,
+    /// Modality name → file of its goal locator (`nn::goal_locator`: where the goal lies
+    /// and whether the view faces its way, from both views' first-block f_G^I maps). Where a
+    /// modality has one, the decoding's last mile, homing and goal memory walk by it instead
+    /// of the goal-offset head, and `decoding.offset_gate_from_by_modality` gates by its
+    /// facing probability. Image goals only: the view and the goal go through f_G^I.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub goal_locator_by_modality: BTreeMap<String, String>,
     /// Label vocabulary in input-id order (canonical names).
     pub label_vocabulary: Vec<String>,
     /// Spectrogram settings of the audio encoder.
@@ -226,6 +233,7 @@ impl Manifest {
             reach_map_block_by_modality: BTreeMap::new(),
             goal_offset_head_by_modality: BTreeMap::new(),
             goal_offset_gated: BTreeSet::new(),
+            goal_locator_by_modality: BTreeMap::new(),
             label_vocabulary: GoalLabel::all()
                 .iter()
                 .map(|l| l.name().to_string())
@@ -352,21 +360,42 @@ impl Manifest {
                 bail!("goal_offset_gated lists {m} but no goal-offset head serves {m} goals")
             }
         }
+        for m in self.goal_locator_by_modality.keys() {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("goal_locator_by_modality key {m:?}"))?;
+            if modality != GoalModality::Image {
+                bail!(
+                    "goal_locator_by_modality.{m}: a goal locator compares the view's and the \
+                     goal's f_G^I maps, so it serves image goals only"
+                )
+            }
+            if self.reach_head_file(modality).is_none() {
+                bail!(
+                    "goal_locator_by_modality.{m} is set but no reach head serves {m} goals \
+                     (the decoding asks the locator where the reach head fires)"
+                )
+            }
+        }
         for m in self.decoding.offset_gate_from_by_modality.keys() {
-            if !self.goal_offset_gated.contains(m) {
+            if !self.goal_offset_gated.contains(m) && !self.goal_locator_by_modality.contains_key(m)
+            {
                 bail!(
                     "decoding.offset_gate_from_by_modality.{m} is set but {m} goals' goal-offset \
-                     head has no gate (goal_offset_gated does not list {m})"
+                     head has no gate (goal_offset_gated does not list {m}) and they have no \
+                     goal locator"
                 )
             }
         }
         for m in self.decoding.last_mile_side_by_modality.keys() {
             let modality = GoalModality::parse(m)
                 .with_context(|| format!("decoding.last_mile_side_by_modality key {m:?}"))?;
-            if self.goal_offset_head_file(modality).is_none() {
+            if self.goal_offset_head_file(modality).is_none()
+                && self.goal_locator_file(modality).is_none()
+            {
                 bail!(
                     "decoding.last_mile_side_by_modality.{m} is set but the manifest names no \
-                     goal-offset head for {m} goals (goal_offset_head_by_modality.{m})"
+                     goal-offset head for {m} goals (goal_offset_head_by_modality.{m}) and no \
+                     goal locator"
                 )
             }
         }
@@ -429,6 +458,28 @@ impl Manifest {
             .collect()
     }
 
+    /// The goal locator file of `modality`'s goals, if it has one.
+    pub fn goal_locator_file(&self, modality: GoalModality) -> Option<&str> {
+        for_modality(&self.goal_locator_by_modality, modality).map(String::as_str)
+    }
+
+    /// The modalities with a goal locator.
+    pub fn goal_locator_modalities(&self) -> Vec<GoalModality> {
+        self.goal_locator_by_modality
+            .keys()
+            .filter_map(|k| GoalModality::parse(k).ok())
+            .collect()
+    }
+
+    /// The [channels, side] of the maps a goal locator compares (`LOCATOR_MAP_BLOCK`'s).
+    pub fn locator_map_shape(&self) -> [usize; 2] {
+        let b = LOCATOR_MAP_BLOCK;
+        [
+            self.architecture.base_planes << (b - 1),
+            self.architecture.resolution >> (b + 1),
+        ]
+    }
+
     /// How the reach head of `modality`'s goals sees the view.
     pub fn reach_view_for(&self, modality: GoalModality) -> ReachView {
         for_modality(&self.reach_view_by_modality, modality).map_or(ReachView::Image, |v| *v)
@@ -446,6 +497,21 @@ impl Manifest {
         Some(MapGrid {
             block,
             cells: (self.architecture.resolution >> (block + 1)).pow(2),
+        })
+    }
+
+    /// The grid of backbone block `block`'s map at this architecture's resolution.
+    pub fn map_grid(&self, block: usize) -> Result<MapGrid> {
+        let side = self.architecture.resolution >> (block + 1);
+        if block == 0 || side == 0 {
+            bail!(
+                "block {block} has no map at resolution {}",
+                self.architecture.resolution
+            )
+        }
+        Ok(MapGrid {
+            block,
+            cells: side * side,
         })
     }
 
@@ -491,6 +557,8 @@ pub struct Model {
     pub reach_heads_by_modality: HashMap<GoalModality, Part<ReachHead>>,
     /// The goal-offset heads of `goal_offset_head_by_modality`.
     pub goal_offset_heads: HashMap<GoalModality, Part<GoalOffsetHead>>,
+    /// The goal locators of `goal_locator_by_modality`.
+    pub goal_locators: HashMap<GoalModality, Part<GoalLocator>>,
 }
 
 /// A seed for one part, so parts with equal tensor names still get different values.
@@ -568,6 +636,15 @@ fn goal_offset_net(m: &Manifest, modality: GoalModality, vb: VarBuilder) -> Resu
     )?)
 }
 
+/// A freshly initialised goal locator, shaped by `m`'s first-block maps.
+pub fn build_goal_locator(m: &Manifest, seed: u64, dev: &Device) -> Result<Part<GoalLocator>> {
+    let vars = VarMap::new();
+    let vb = seeded_var_builder(&vars, part_seed(seed, "goal_locator"), dev);
+    let [channels, side] = m.locator_map_shape();
+    let net = GoalLocator::new(channels, side, vb)?;
+    Ok(Part { net, vars })
+}
+
 fn build_goal(
     m: &Manifest,
     modality: GoalModality,
@@ -614,6 +691,11 @@ impl Model {
             let salt = part_seed(seed, m.name());
             goal_offset_heads.insert(m, build_goal_offset_head(&manifest, m, salt, device)?);
         }
+        let mut goal_locators = HashMap::new();
+        for m in manifest.goal_locator_modalities() {
+            let salt = part_seed(seed, m.name());
+            goal_locators.insert(m, build_goal_locator(&manifest, salt, device)?);
+        }
         Ok(Model {
             manifest,
             observation,
@@ -622,6 +704,7 @@ impl Model {
             reach_head,
             reach_heads_by_modality,
             goal_offset_heads,
+            goal_locators,
         })
     }
 
@@ -669,6 +752,15 @@ impl Model {
             load_vars(&part.vars, &dir.join(file), device)?;
             goal_offset_heads.insert(m, part);
         }
+        let mut goal_locators = HashMap::new();
+        for m in manifest.goal_locator_modalities() {
+            let file = manifest
+                .goal_locator_file(m)
+                .expect("listed in goal_locator_by_modality");
+            let part = build_goal_locator(&manifest, 0, device)?;
+            load_vars(&part.vars, &dir.join(file), device)?;
+            goal_locators.insert(m, part);
+        }
         Ok(Model {
             manifest,
             observation,
@@ -677,6 +769,7 @@ impl Model {
             reach_head,
             reach_heads_by_modality,
             goal_offset_heads,
+            goal_locators,
         })
     }
 
@@ -821,6 +914,14 @@ impl Model {
             save_vars(&part.vars, &dir.join(&file), storage)?;
             manifest
                 .goal_offset_head_by_modality
+                .insert(m.name().to_string(), file);
+        }
+        manifest.goal_locator_by_modality.clear();
+        for (m, part) in &self.goal_locators {
+            let file = format!("goal_locator_{}.safetensors", m.name());
+            save_vars(&part.vars, &dir.join(&file), storage)?;
+            manifest
+                .goal_locator_by_modality
                 .insert(m.name().to_string(), file);
         }
         manifest.write(dir)

@@ -247,6 +247,43 @@ pub enum Command {
         /// its offsets mean something (0: no gate).
         #[arg(long, default_value_t = 0)]
         gate_views: usize,
+        /// Correlate this backbone block's maps (the second is 8×8 at 64²) instead of the
+        /// image reach head's.
+        #[arg(long)]
+        map_block: Option<usize>,
+    },
+    /// Fit the model's goal locator (where the goal pose lies from the view, from both views'
+    /// first-block f_G^I maps) on rendered views of training houses; it is written into the
+    /// model folder beside a report on held-out houses.
+    TrainGoalLocator {
+        /// The model folder (its f_G^I; the locator is written into it).
+        #[arg(long, default_value = "models/zsel-default")]
+        model: PathBuf,
+        /// Training houses: the first N of the train split (the last fifth are held out).
+        #[arg(long, default_value_t = 400)]
+        houses: usize,
+        /// Goal poses per house.
+        #[arg(long, default_value_t = 40)]
+        goals_per_house: usize,
+        /// Views per goal pose within 3 m of it, at any heading.
+        #[arg(long, default_value_t = 6)]
+        near_views: usize,
+        /// Views per goal pose that see the goal position from 1–4.5 m.
+        #[arg(long, default_value_t = 2)]
+        sighted_views: usize,
+        /// Views per goal pose anywhere in the house (negatives for "faces the goal view's
+        /// way" where the reach head fires far from the goal).
+        #[arg(long, default_value_t = 1)]
+        far_views: usize,
+        /// Passes over the training views.
+        #[arg(long, default_value_t = 8)]
+        epochs: usize,
+        /// AdamW learning rate (cosine-annealed to a tenth).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Views per step.
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

@@ -16,7 +16,9 @@ use zsel_msgs::{Action, GoalModality};
 use zsel_node::frame::{Frame, PixelEncoding};
 use zsel_node::goal::{AudioClip, Goal, GoalEncoder};
 use zsel_node::model_files::DEFAULT_REACH_THRESHOLD;
-use zsel_node::nn::{GoalOffsetHead, Policy, ReachFeatures, ReachHead, VisualEncoder};
+use zsel_node::nn::{
+    GoalLocator, GoalOffsetHead, Policy, ReachFeatures, ReachHead, VisualEncoder, LOCATOR_MAP_BLOCK,
+};
 use zsel_sim_bridge::env::{Env, EnvConfig};
 use zsel_sim_bridge::goal::{GoalData, GoalSampling, GoalSplit};
 use zsel_sim_bridge::metrics::EpisodeMetrics;
@@ -171,6 +173,9 @@ pub struct EvalAgent<'a> {
     /// With a reach head: the goal-offset head the last mile, homing and the goal memory walk
     /// by; it reads the reach head's features (None: rules that need it do nothing).
     pub goal_offset: Option<&'a GoalOffsetHead>,
+    /// With a reach head: the goal locator those rules walk by instead of the goal-offset
+    /// head (image goals; None: the head, if any).
+    pub goal_locator: Option<&'a GoalLocator>,
 }
 
 /// The reach head and the encoder that embeds the view for it.
@@ -384,6 +389,8 @@ pub fn run_episodes_observed(
         let mut obs = vec![0u8; n * len];
         let goals = reset_all(&mut envs, &mut obs, chunk)?;
         let mut rng = StdRng::seed_from_u64(mix64(seed ^ 0xa11 ^ chunk_i as u64));
+        // The goals' first-block maps, for a goal locator.
+        let mut locator_goals: Option<Tensor> = None;
         let (goal_emb, mut hidden) = match agent {
             Some(a) => {
                 let inputs: Vec<Tensor> = goals
@@ -396,6 +403,10 @@ pub fn run_episodes_observed(
                     .detach();
                 let reach_goals = match a.reach {
                     Some(r) => Some(r.goal_features(a.goal_encoder, &inputs)?),
+                    None => None,
+                };
+                locator_goals = match a.goal_locator {
+                    Some(_) => goal_features(a.goal_encoder, &inputs, Some(LOCATOR_MAP_BLOCK))?.map,
                     None => None,
                 };
                 (
@@ -498,6 +509,26 @@ pub fn run_episodes_observed(
                                     .copied()
                                     .flatten())
                             };
+                            let locate_here = |loc: &GoalLocator| -> Result<Option<[f32; 2]>> {
+                                let goal = locator_goals
+                                    .as_ref()
+                                    .context("a goal locator needs the goals' maps")?
+                                    .narrow(0, i, 1)?;
+                                let r = a
+                                    .reach
+                                    .context("a goal locator needs the reach head's view")?;
+                                let frame = &obs[i * res * res * 3..(i + 1) * res * res * 3];
+                                let view = r
+                                    .view
+                                    .features_frames(frame, 1, res, Some(LOCATOR_MAP_BLOCK), &dev)?
+                                    .map
+                                    .context("f_G^I gave no map")?;
+                                let here = loc.locate(&view, &goal)?[0];
+                                let gate_from = a.moves.offset_gate_from;
+                                Ok(gate_from
+                                    .is_none_or(|from| here.facing >= from)
+                                    .then_some(here.offset))
+                            };
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);
                             let previous = (masks[i] > 0.0).then(|| Action::ALL[prev[i] as usize]);
@@ -508,9 +539,10 @@ pub fn run_episodes_observed(
                                 previous,
                                 &mut head[i],
                                 a.moves,
-                                || match a.goal_offset {
-                                    Some(head) => offset_here(head),
-                                    None => Ok(None),
+                                || match (a.goal_locator, a.goal_offset) {
+                                    (Some(loc), _) => locate_here(loc),
+                                    (None, Some(head)) => offset_here(head),
+                                    (None, None) => Ok(None),
                                 },
                             )?;
                             let action = policy_stop_or(action, policy_stop, a.moves);
@@ -807,6 +839,7 @@ mod tests {
                 },
                 move_temperature: 1.0,
                 goal_offset: Some(&offsets.net),
+                goal_locator: None,
             };
         let run_with = |threshold: f32, reach_steps: u32, last_mile_side: Option<f32>| {
             let agent = agent_with(threshold, reach_steps, last_mile_side);

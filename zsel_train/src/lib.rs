@@ -35,6 +35,7 @@ pub mod rollout;
 pub mod sim_envs;
 pub mod sim_views;
 pub mod stage;
+pub mod train_goal_locator;
 pub mod train_goal_offset;
 pub mod train_imitation;
 pub mod train_ppo;

@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use zsel_train::cli::{Cli, Command};
-use zsel_train::{calibrate_stop, pipeline, train_goal_offset, train_reach};
+use zsel_train::{calibrate_stop, pipeline, train_goal_locator, train_goal_offset, train_reach};
 
 fn main() {
     let cli = Cli::parse();
@@ -55,6 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             last_mile_side,
             sighted_views,
             gate_views,
+            map_block,
         } => train_goal_offset::run_train_goal_offset(
             &model,
             &train_goal_offset::GoalOffsetTraining {
@@ -65,6 +66,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 last_mile_side,
                 sighted_views,
                 gate_views,
+                map_block,
+            },
+            kernels,
+        ),
+        Command::TrainGoalLocator {
+            model,
+            houses,
+            goals_per_house,
+            near_views,
+            sighted_views,
+            far_views,
+            epochs,
+            lr,
+            batch,
+        } => train_goal_locator::run_train_goal_locator(
+            &model,
+            &train_goal_locator::GoalLocatorTraining {
+                houses,
+                goals_per_house,
+                near_views,
+                sighted_views,
+                far_views,
+                epochs,
+                lr,
+                batch,
             },
             kernels,
         ),

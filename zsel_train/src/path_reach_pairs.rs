@@ -60,6 +60,7 @@ pub fn path_reach_pairs(
         moves: HeadMoves::NONE,
         move_temperature: 1.0,
         goal_offset: None,
+        goal_locator: None,
     };
     let cell = EvalCell {
         task: TaskKind::ImageNav,

@@ -899,6 +899,7 @@ impl EvalSetup {
                     moves: HeadMoves::from_decoding(&self.model.manifest.decoding, m),
                     move_temperature: self.model.manifest.decoding.move_temperature_for(m),
                     goal_offset: self.model.goal_offset_heads.get(&m).map(|p| &p.net),
+                    goal_locator: self.model.goal_locators.get(&m).map(|p| &p.net),
                 },
             )
     }

@@ -91,10 +91,8 @@ impl ReachPairs {
         goal_inputs: &[Tensor],
         plan: &[(usize, Pose, bool)],
     ) -> Result<()> {
-        let view_inputs: Vec<Tensor> = plan
-            .par_iter()
-            .map(|(_, p, _)| view_input(world, cam, p))
-            .collect::<Result<_>>()?;
+        let poses: Vec<Pose> = plan.iter().map(|(_, p, _)| *p).collect();
+        let view_inputs = render_view_inputs(world, cam, &poses)?;
         if plan.is_empty() {
             return Ok(()); // a house without views adds no pairs
         }
@@ -295,6 +293,14 @@ pub(crate) fn render_view(
 }
 
 /// `pose`'s view in `world` as the frame-goal encoders take it: `[3, res, res]`, 0..255.
+/// Renders `poses` (in parallel) as the encoders' inputs.
+pub fn render_view_inputs(world: &World, cam: &Camera, poses: &[Pose]) -> Result<Vec<Tensor>> {
+    poses
+        .par_iter()
+        .map(|p| view_input(world, cam, p))
+        .collect()
+}
+
 fn view_input(world: &World, cam: &Camera, pose: &Pose) -> Result<Tensor> {
     let (img, _) = render_view(world, cam, pose, false)?;
     let (w, h) = img.dimensions();

@@ -83,6 +83,9 @@ pub struct GoalOffsetTraining {
     /// `GATE_HEADING_DEG` of the goal view there (`gate_label`). They do not train the offsets.
     #[serde(default)]
     pub gate_views: usize,
+    /// The backbone block whose maps the head correlates (None: the image reach head's).
+    #[serde(default)]
+    pub map_block: Option<usize>,
 }
 
 /// How one regressor does on the held-out houses.
@@ -108,6 +111,10 @@ struct GoalOffsetReport {
     side_right: f64,
     /// The gate on held-out views (with `gate_views`).
     gate: Option<GateScore>,
+    /// The offsets on the held-out gate views that are the gate's positives (within
+    /// `GATE_RADIUS_M`, facing within `GATE_HEADING_DEG`): where a gated decoding uses them.
+    /// No such view trains the offsets.
+    gate_positive_offsets: Option<OffsetScore>,
     data_seconds: f64,
     train_seconds: f64,
 }
@@ -128,6 +135,47 @@ pub struct GateScore {
     pub accuracy: f64,
     /// Share of held-out views that are positives.
     pub positive_share: f64,
+}
+
+/// How the offsets do on a set of held-out views.
+#[derive(Clone, Debug, Serialize)]
+pub struct OffsetScore {
+    /// Views.
+    pub views: usize,
+    /// Median distance from the view to the goal (m).
+    pub median_distance_m: f64,
+    /// Median distance from the guess to the goal (m).
+    pub median_error_m: f64,
+    /// Median of error / distance.
+    pub median_relative_error: f64,
+    /// Share of views whose guess is within half the distance.
+    pub within_half_distance: f64,
+}
+
+/// `OffsetScore` of guesses `predicted` for true offsets `truth`.
+pub fn offset_score(predicted: &[[f32; 2]], truth: &[[f32; 2]]) -> OffsetScore {
+    let median = |mut v: Vec<f64>| -> f64 {
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let d: Vec<f64> = truth.iter().map(|t| t[0].hypot(t[1]) as f64).collect();
+    let e: Vec<f64> = predicted
+        .iter()
+        .zip(truth)
+        .map(|(p, t)| (p[0] - t[0]).hypot(p[1] - t[1]) as f64)
+        .collect();
+    let rel: Vec<f64> = e.iter().zip(&d).map(|(e, d)| e / d.max(0.05)).collect();
+    OffsetScore {
+        views: truth.len(),
+        median_distance_m: median(d),
+        median_error_m: median(e),
+        within_half_distance: rel.iter().filter(|&&r| r <= 0.5).count() as f64
+            / rel.len().max(1) as f64,
+        median_relative_error: median(rel),
+    }
 }
 
 /// The gate's label: `view` lies within `GATE_RADIUS_M` of `goal`'s position and faces within
@@ -198,8 +246,8 @@ fn offset_pairs(
     goals: usize,
     sighted: usize,
     gated: usize,
+    grid: Option<zsel_node::nn::MapGrid>,
 ) -> Result<OffsetPairs> {
-    let grid = model.manifest.reach_map_grid(GoalModality::Image);
     let view = ViewEncoder {
         view: ReachView::Image,
         encoder,
@@ -352,7 +400,7 @@ fn fresh_head(
 }
 
 /// BCE and accuracy of gate logits `z` against labels `y`.
-fn gate_score(z: &[f32], y: &[f32]) -> Result<GateScore> {
+pub(crate) fn gate_score(z: &[f32], y: &[f32]) -> Result<GateScore> {
     let n = z.len().max(1) as f64;
     let column = |v: &[f32]| Tensor::from_slice(v, v.len(), &Device::Cpu);
     let bce =
@@ -421,6 +469,10 @@ pub fn run_train_goal_offset(
     let seeds = first_train_houses(settings.houses)?;
     let t0 = Instant::now();
     let houses = Houses::generate(&seeds)?;
+    let grid = match settings.map_block {
+        None => model.manifest.reach_map_grid(GoalModality::Image),
+        Some(block) => Some(model.manifest.map_grid(block)?),
+    };
     let data = offset_pairs(
         &houses,
         &model,
@@ -428,6 +480,7 @@ pub fn run_train_goal_offset(
         settings.goals_per_house,
         settings.sighted_views,
         settings.gate_views,
+        grid,
     )?;
     // Generation drops unhealthy houses: split what is there.
     let built = houses.worlds.len();
@@ -460,13 +513,17 @@ pub fn run_train_goal_offset(
         built - held_from
     ));
     let t1 = Instant::now();
-    let (e, grid) = (
-        model.manifest.architecture.embedding_size,
-        model.manifest.reach_map_grid(GoalModality::Image),
-    );
+    let e = model.manifest.architecture.embedding_size;
     let vm = VarMap::new();
     let mut scores = Vec::new();
     let mut predicted = Vec::new();
+    // The held-out gate views that are the gate's positives, scored for the offsets apart.
+    let gate_positives: Vec<u32> = gate_held
+        .iter()
+        .copied()
+        .filter(|&i| data.gate_only[i as usize] && data.pairs.labels[i as usize] > 0.5)
+        .collect();
+    let mut gate_positive_guesses = vec![[0.0f32; 2]; gate_positives.len()];
     for (axis, name) in ["ahead", "left"].iter().enumerate() {
         let target: Vec<f32> = data.offsets.iter().map(|o| o[axis]).collect();
         let (head, own) = fresh_head(&vm, name, axis as u64 + 11, e, grid, &dev)?;
@@ -481,6 +538,12 @@ pub fn run_train_goal_offset(
             &dev,
             |z, y| Ok(candle_nn::loss::mse(z, y)?),
         )?;
+        for (k, v) in predict(&head, &data.pairs, &gate_positives, &dev)?
+            .into_iter()
+            .enumerate()
+        {
+            gate_positive_guesses[k][axis] = v;
+        }
         let p = predict(&head, &data.pairs, &held, &dev)?;
         let truth: Vec<f32> = held.iter().map(|&i| target[i as usize]).collect();
         let mean = train.iter().map(|&i| target[i as usize]).sum::<f32>() / train.len() as f32;
@@ -525,6 +588,23 @@ pub fn run_train_goal_offset(
     } else {
         None
     };
+    let gate_positive_offsets = (!gate_positives.is_empty()).then(|| {
+        let truth: Vec<[f32; 2]> = gate_positives
+            .iter()
+            .map(|&i| data.offsets[i as usize])
+            .collect();
+        let s = offset_score(&gate_positive_guesses, &truth);
+        log(&format!(
+            "offsets on {} held-out gate positives: median error {:.2} m at {:.2} m, median \
+             relative error {:.2}, {:.1} % within half the distance",
+            s.views,
+            s.median_error_m,
+            s.median_distance_m,
+            s.median_relative_error,
+            100.0 * s.within_half_distance
+        ));
+        s
+    });
     let train_seconds = t1.elapsed().as_secs_f64();
     let sided: Vec<usize> = (0..held.len())
         .filter(|&k| data.offsets[held[k] as usize][1].abs() >= SIDED_M)
@@ -553,6 +633,7 @@ pub fn run_train_goal_offset(
         left,
         side_right,
         gate,
+        gate_positive_offsets,
         data_seconds,
         train_seconds,
     };
@@ -679,6 +760,7 @@ mod tests {
             last_mile_side: Some(0.5),
             sighted_views: 2,
             gate_views: 2,
+            map_block: None,
         };
         let e = format!(
             "{:#}",

@@ -12,7 +12,8 @@ use crate::goal::{Goal, GoalEncoder, ReachView};
 use crate::model_files::{Decoding, Model, StopSource};
 use crate::nn::categorical::probabilities;
 use crate::nn::{
-    GoalOffsetHead, Policy, ReachFeatures, ReachHead, SplitMix64, VisualEncoder, NUM_ACTIONS,
+    GoalLocator, GoalOffsetHead, Policy, ReachFeatures, ReachHead, SplitMix64, VisualEncoder,
+    LOCATOR_MAP_BLOCK, NUM_ACTIONS,
 };
 use anyhow::{bail, Context, Result};
 use candle_core::{DType, Device, Tensor};
@@ -25,6 +26,8 @@ struct Episode {
     goal: Tensor,
     /// The goal's map [1, C, H, W] after its reach head's block, kept where the head compares maps.
     goal_map: Option<Tensor>,
+    /// The goal's first-block map [1, C, H, W], kept where its modality has a goal locator.
+    locator_goal_map: Option<Tensor>,
     hidden: Tensor,
     prev_action: Option<Action>,
     steps: u64,
@@ -79,6 +82,9 @@ pub struct BatchAgent {
     /// The goal-offset head a modality's last mile walks by (absent: none for it); it sees
     /// what that modality's reach head sees.
     goal_offsets: HashMap<GoalModality, GoalOffsetHead>,
+    /// The goal locator a modality's last mile walks by instead (absent: none for it); it
+    /// compares the view's and the goal's first-block f_G^I maps.
+    goal_locators: HashMap<GoalModality, GoalLocator>,
     episodes: Vec<Option<Episode>>,
     selection: ActionSelection,
     decoding: Decoding,
@@ -115,6 +121,7 @@ impl BatchAgent {
                 .collect(),
             reach_heads: HashMap::new(),
             goal_offsets: HashMap::new(),
+            goal_locators: HashMap::new(),
             episodes: (0..num_envs).map(|_| None).collect(),
             selection: ActionSelection::Greedy,
             decoding: Decoding::default(),
@@ -139,11 +146,17 @@ impl BatchAgent {
             .into_iter()
             .map(|(m, p)| (m, p.net))
             .collect();
+        let goal_locators = model
+            .goal_locators
+            .into_iter()
+            .map(|(m, p)| (m, p.net))
+            .collect();
         let encoders = model.goal_encoders.into_values().map(|p| p.net);
         let mut agent =
             BatchAgent::new(model.observation.net, model.policy.net, encoders, num_envs)?;
         agent.reach_heads = reach_heads;
         agent.goal_offsets = goal_offsets;
+        agent.goal_locators = goal_locators;
         agent.set_decoding(decoding)?;
         Ok(agent)
     }
@@ -183,13 +196,18 @@ impl BatchAgent {
             {
                 bail!("the decoding takes STOP for {m} goals from a reach head but this agent has none for them")
             }
-            if decoding.last_mile_side_for(m).is_some() && !self.goal_offsets.contains_key(&m) {
-                bail!("the decoding walks a last mile for {m} goals but this agent has no goal-offset head for them")
+            let locates = self.goal_locators.contains_key(&m);
+            if decoding.last_mile_side_for(m).is_some()
+                && !self.goal_offsets.contains_key(&m)
+                && !locates
+            {
+                bail!("the decoding walks a last mile for {m} goals but this agent has no goal-offset head or goal locator for them")
             }
             if decoding.offset_gate_from_for(m).is_some()
                 && !self.goal_offsets.get(&m).is_some_and(GoalOffsetHead::gated)
+                && !locates
             {
-                bail!("the decoding gates the goal-offset guesses for {m} goals but this agent's goal-offset head for them has no gate")
+                bail!("the decoding gates the goal-offset guesses for {m} goals but this agent's goal-offset head for them has no gate and it has no goal locator for them")
             }
         }
         self.stop_thresholds = GoalModality::ALL
@@ -301,7 +319,12 @@ impl BatchAgent {
         modality: GoalModality,
         inputs: &ReachInputs,
         gate_from: Option<f32>,
+        pixels: &Tensor,
+        episode: &Episode,
     ) -> Result<Option<[f32; 2]>> {
+        if let Some(locator) = self.goal_locators.get(&modality) {
+            return self.locate(locator, row, gate_from, pixels, episode);
+        }
         let (Some(head), Some((rows, seen, goal))) =
             (self.goal_offsets.get(&modality), inputs.get(&modality))
         else {
@@ -316,6 +339,36 @@ impl BatchAgent {
             .first()
             .copied()
             .flatten())
+    }
+
+    /// Where `locator` puts episode `row`'s goal from its view in `pixels`; None where its
+    /// facing probability is below `gate_from`.
+    fn locate(
+        &self,
+        locator: &GoalLocator,
+        row: usize,
+        gate_from: Option<f32>,
+        pixels: &Tensor,
+        episode: &Episode,
+    ) -> Result<Option<[f32; 2]>> {
+        let goal_map = episode
+            .locator_goal_map
+            .as_ref()
+            .context("a goal locator needs the goal's map, kept at reset")?;
+        let encoder = self
+            .goal_encoders
+            .get(&GoalModality::Image)
+            .context("the goal locator needs the image goal encoder to see the view")?;
+        let view = ReachView::Image
+            .features(
+                encoder.as_ref(),
+                &pixels.narrow(0, row, 1)?,
+                Some(LOCATOR_MAP_BLOCK),
+            )?
+            .map
+            .context("f_G^I gave no map")?;
+        let here = locator.locate(&view, goal_map)?[0];
+        Ok((gate_from.is_none_or(|from| here.facing >= from)).then_some(here.offset))
     }
 
     /// The decoding in use.
@@ -394,7 +447,24 @@ impl BatchAgent {
         };
         let (embedding, goal_map) =
             encoded.with_context(|| format!("encoding the {modality} goal"))?;
-        self.start(env, modality, embedding, goal_map)
+        let locator_goal_map = match self.goal_locators.contains_key(&modality) {
+            true => Some(
+                encoder
+                    .prepare(goal)
+                    .and_then(
+                        |x| Ok(encoder.forward_with_map(&x.unsqueeze(0)?, LOCATOR_MAP_BLOCK)?),
+                    )
+                    .with_context(|| format!("mapping the {modality} goal for its locator"))?
+                    .1
+                    .context("the goal encoder gave no map")?,
+            ),
+            false => None,
+        };
+        self.start(env, modality, embedding, goal_map)?;
+        if let Some(Some(e)) = self.episodes.get_mut(env) {
+            e.locator_goal_map = locator_goal_map.map(|m| m.detach());
+        }
+        Ok(())
     }
 
     /// Starts `env`'s episode from a precomputed goal embedding [1, E] or [E].
@@ -410,6 +480,9 @@ impl BatchAgent {
             .is_some_and(|(h, _)| h.sees_maps())
         {
             bail!("the {modality} reach head compares the goal's map: reset with the goal itself")
+        }
+        if self.goal_locators.contains_key(&modality) {
+            bail!("the {modality} goal locator compares the goal's map: reset with the goal itself")
         }
         self.start(env, modality, embedding, None)
     }
@@ -441,6 +514,7 @@ impl BatchAgent {
             modality,
             goal: goal.detach(),
             goal_map: goal_map.map(|m| m.detach()),
+            locator_goal_map: None,
             hidden,
             prev_action: None,
             steps: 0,
@@ -572,7 +646,16 @@ impl BatchAgent {
                     e.prev_action,
                     &mut head,
                     rule.moves,
-                    || self.goal_offset(i, e.modality, &reach_inputs, rule.moves.offset_gate_from),
+                    || {
+                        self.goal_offset(
+                            i,
+                            e.modality,
+                            &reach_inputs,
+                            rule.moves.offset_gate_from,
+                            &pixels,
+                            e,
+                        )
+                    },
                 )?;
                 action = policy_stop_or(action, probabilities[Action::Stop as usize], rule.moves);
             }

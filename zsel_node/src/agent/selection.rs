@@ -177,6 +177,8 @@ pub struct HeadMoves {
     /// From which gate probability the goal-offset head's guesses count
     /// (`GoalOffsetHead::gated_offsets`; None: all count).
     pub offset_gate_from: Option<f32>,
+    /// STOP where homing reaches the goal memory's goal.
+    pub stop_at_memory: bool,
 }
 
 impl HeadMoves {
@@ -190,6 +192,7 @@ impl HeadMoves {
         escape_after: None,
         policy_stop_from: None,
         offset_gate_from: None,
+        stop_at_memory: false,
     };
 
     /// The rule `decoding` sets for goals of modality `m`; the node and the evaluation both
@@ -204,6 +207,7 @@ impl HeadMoves {
             escape_after: decoding.escape_after_for(m),
             policy_stop_from: decoding.policy_stop_from_for(m),
             offset_gate_from: decoding.offset_gate_from_for(m),
+            stop_at_memory: decoding.stop_at_memory_for(m),
         }
     }
 }
@@ -255,6 +259,10 @@ pub fn head_action<E>(
             target = state.memory.offset(keep);
             if target.is_some_and(|[ahead, left]| ahead.hypot(left) < HOMING_NEAR_M) {
                 state.memory.forget();
+                // Arrived where the guesses put the goal: no approach, no last mile.
+                if rule.stop_at_memory {
+                    return Ok(Action::Stop);
+                }
             }
         }
         // Blocked, the policy decides.
@@ -438,6 +446,44 @@ mod tests {
         // goal is still 1.25 m ahead at the last).
         assert_eq!(walk(Some(2)), [F, F, F, R, R, R]);
         assert_eq!(walk(Some(10)), [F, F, F, F, F, F]);
+    }
+
+    #[test]
+    fn with_stop_at_memory_the_agent_stops_where_homing_reaches_the_remembered_goal() {
+        use Action::{MoveForward as F, Stop as S, TurnRight as R};
+        let rule = |stop_at_memory| HeadMoves {
+            forward: 1,
+            last_mile_side: Some(0.5),
+            homing_from: Some(0.15),
+            goal_memory_steps: Some(10),
+            stop_at_memory,
+            ..HeadMoves::NONE
+        };
+        // Seen 1 m ahead once, then out of sight: three steps forward reach it (0.25 m
+        // left: arrived), where the memory is forgotten and the policy turns or it STOPs.
+        let walk = |stop_at_memory| {
+            let mut state = HeadState::default();
+            let (mut previous, mut last_p) = (None, None);
+            [0.5, 0.1, 0.11, 0.12]
+                .into_iter()
+                .map(|p: f32| {
+                    let a = head_action(
+                        R,
+                        p,
+                        last_p,
+                        previous,
+                        &mut state,
+                        rule(stop_at_memory),
+                        || Ok::<_, ()>(Some([1.0, 0.0])),
+                    )
+                    .unwrap();
+                    (previous, last_p) = (Some(a), Some(p));
+                    a
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(walk(false), [F, F, F, R]);
+        assert_eq!(walk(true), [F, F, F, S]);
     }
 
     #[test]

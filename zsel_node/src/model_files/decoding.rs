@@ -82,6 +82,12 @@ pub struct Decoding {
     /// averaged in the episode's frame by dead reckoning). Needs `homing_from_by_modality`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub goal_memory_steps_by_modality: BTreeMap<String, u32>,
+    /// Modality name → whether the agent STOPs where homing reaches the goal memory's goal
+    /// (within half a metre by dead reckoning). Worth it only where the guesses the memory
+    /// keeps are good: with a goal locator, not with the goal-offset head, whose guesses put
+    /// the goal near the view whatever the truth. Needs `goal_memory_steps_by_modality`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub stop_at_memory_by_modality: BTreeMap<String, bool>,
     /// Modality name → the goal-offset head's gate probability from which its guesses count
     /// (homing, the goal memory, the last mile); below it the view is taken to tell nothing of
     /// where the goal is. The head fires near the goal facing away from the goal view too,
@@ -116,6 +122,7 @@ impl Decoding {
             homing_from_by_modality: BTreeMap::new(),
             look_around_every_by_modality: BTreeMap::new(),
             goal_memory_steps_by_modality: BTreeMap::new(),
+            stop_at_memory_by_modality: BTreeMap::new(),
             offset_gate_from_by_modality: BTreeMap::new(),
             escape_after_by_modality: BTreeMap::new(),
             policy_stop_from_by_modality: BTreeMap::new(),
@@ -126,6 +133,11 @@ impl Decoding {
     /// reach head (None: never).
     pub fn policy_stop_from_for(&self, modality: GoalModality) -> Option<f32> {
         for_modality(&self.policy_stop_from_by_modality, modality).copied()
+    }
+
+    /// Whether `modality`'s agent STOPs where homing reaches the remembered goal.
+    pub fn stop_at_memory_for(&self, modality: GoalModality) -> bool {
+        for_modality(&self.stop_at_memory_by_modality, modality).is_some_and(|s| *s)
     }
 
     /// After how many steps on one spot `modality`'s agent escapes (None: never).
@@ -293,6 +305,13 @@ impl Decoding {
                 if self.homing_from_for(modality).is_none() {
                     bail!("decoding.{field}.{m} is set but homing_from_by_modality.{m} is not")
                 }
+            }
+        }
+        for (m, on) in &self.stop_at_memory_by_modality {
+            let modality = GoalModality::parse(m)
+                .with_context(|| format!("decoding.stop_at_memory_by_modality key {m:?}"))?;
+            if *on && self.goal_memory_steps_for(modality).is_none() {
+                bail!("decoding.stop_at_memory_by_modality.{m} is set but goal_memory_steps_by_modality.{m} is not")
             }
         }
         for (m, from) in &self.offset_gate_from_by_modality {

@@ -3,6 +3,7 @@
 //! `VarBuilder`, so it can be trained (VarMap) or loaded (safetensors) with the same names.
 
 pub mod categorical;
+pub mod goal_locator;
 pub mod goal_offset;
 pub mod gru;
 pub mod init;
@@ -14,6 +15,7 @@ pub mod resnet9;
 pub mod running_mean_and_var;
 pub mod visual_encoder;
 
+pub use goal_locator::{GoalLocator, Location, LOCATOR_MAP_BLOCK, LOCATOR_OUTPUTS};
 pub use goal_offset::GoalOffsetHead;
 pub use gru::Gru;
 pub use init::{frozen_var_builder, seeded_var_builder, SplitMix64};

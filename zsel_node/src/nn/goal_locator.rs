@@ -1,0 +1,213 @@
+//! The goal locator: where the goal pose lies from the current view (metres ahead, metres to
+//! the left), how the view is turned from the goal view, and whether it faces the goal view's
+//! way — from the first backbone block's maps of both views (f_G^I's, frozen).
+//!
+//! The goal-offset head regresses the offsets from what the reach head compares: embeddings
+//! and cosines between the two views' coarse cells. Those features were trained to match
+//! views across places and headings, so they keep little of the geometry; within 3 m of the
+//! goal its guesses are off by most of the distance (`zsel_train train-goal-locator` scores
+//! both). The locator instead sees both 16×16 maps (at 64²) and, as optical-flow networks
+//! do, their cost volume: at every view cell, the cosine with the goal cell a few cells to
+//! either side and above or below. Turns shift the view sideways and distance along the view
+//! spreads it out from the centre, so both read as patterns of displacements that a few
+//! convolutions find.
+
+use candle_core::{bail, Result, Tensor, D};
+use candle_nn::{Conv2dConfig, Module, VarBuilder};
+
+use super::layers::linear;
+
+/// The backbone block whose maps it compares (16×16 at 64²).
+pub const LOCATOR_MAP_BLOCK: usize = 1;
+/// Outputs per pair: ahead (m), left (m), sin and cos of the view's turn from the goal view,
+/// and the logit of "faces within 45° of the goal view".
+pub const LOCATOR_OUTPUTS: usize = 5;
+/// Channels of its convolutions.
+const WIDTHS: [usize; 3] = [64, 128, 128];
+/// Width of its hidden layer.
+const HIDDEN: usize = 256;
+/// The cost volume's horizontal displacements: −`MAX_DX`..=`MAX_DX` cells (5.6° each at 16
+/// cells over 90°) …
+pub const MAX_DX: usize = 7;
+/// … and vertical ones.
+pub const MAX_DY: usize = 1;
+/// Cosines are in [-1, 1]; scaled so their spread matches the maps'.
+const COST_SCALE: f64 = 4.0;
+
+/// Displacements in the cost volume.
+pub const fn cost_channels() -> usize {
+    (2 * MAX_DX + 1) * (2 * MAX_DY + 1)
+}
+
+/// The cost volume of maps [N, C, H, W]: channel (dy, dx) at view cell (y, x) is the cosine
+/// of the view's cell with the goal's cell (y + dy, x + dx) (0 outside the map) →
+/// [N, `cost_channels()`, H, W].
+pub fn cost_volume(view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
+    let unit = |m: &Tensor| -> Result<Tensor> {
+        m.broadcast_div(&(m.sqr()?.sum_keepdim(1)?.sqrt()? + 1e-6)?)
+    };
+    let (v, g) = (unit(view_map)?, unit(goal_map)?);
+    let (_, _, h, w) = v.dims4()?;
+    let g = g
+        .pad_with_zeros(2, MAX_DY, MAX_DY)?
+        .pad_with_zeros(3, MAX_DX, MAX_DX)?;
+    let mut out = Vec::with_capacity(cost_channels());
+    for dy in 0..=2 * MAX_DY {
+        for dx in 0..=2 * MAX_DX {
+            let shifted = g.narrow(2, dy, h)?.narrow(3, dx, w)?;
+            out.push((&v * &shifted)?.sum_keepdim(1)?);
+        }
+    }
+    Tensor::cat(&out, 1)? * COST_SCALE
+}
+
+/// What the locator says about one view.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Location {
+    /// [metres ahead, metres to the left] of the goal pose.
+    pub offset: [f32; 2],
+    /// The view's heading minus the goal view's (radians, −π..π).
+    pub turn: f32,
+    /// Probability that the view faces within 45° of the goal view.
+    pub facing: f32,
+}
+
+/// Three convolutions over the two maps and their cost volume stacked, then an MLP to
+/// `LOCATOR_OUTPUTS`.
+#[derive(Clone, Debug)]
+pub struct GoalLocator {
+    channels: usize,
+    side: usize,
+    convs: Vec<candle_nn::Conv2d>,
+    hidden: candle_nn::Linear,
+    out: candle_nn::Linear,
+}
+
+impl GoalLocator {
+    /// Builds it for maps of `channels` × `side` × `side` (side divisible by 4); tensors
+    /// `conv{1,2,3}.*`, `hidden.*`, `out.*`.
+    pub fn new(channels: usize, side: usize, vb: VarBuilder) -> Result<Self> {
+        if side == 0 || !side.is_multiple_of(4) {
+            bail!("the goal locator needs maps whose side is a multiple of 4, not {side}")
+        }
+        let mut convs = Vec::new();
+        let mut cin = 2 * channels + cost_channels();
+        for (i, (&cout, stride)) in WIDTHS.iter().zip([2, 1, 2]).enumerate() {
+            let cfg = Conv2dConfig {
+                padding: 1,
+                stride,
+                ..Default::default()
+            };
+            convs.push(candle_nn::conv2d(
+                cin,
+                cout,
+                3,
+                cfg,
+                vb.pp(format!("conv{}", i + 1)),
+            )?);
+            cin = cout;
+        }
+        let flat = WIDTHS[2] * (side / 4) * (side / 4);
+        Ok(GoalLocator {
+            channels,
+            side,
+            convs,
+            hidden: linear(flat, HIDDEN, vb.pp("hidden"))?,
+            out: linear(HIDDEN, LOCATOR_OUTPUTS, vb.pp("out"))?,
+        })
+    }
+
+    /// Raw outputs [N, `LOCATOR_OUTPUTS`] for view and goal maps, both [N, C, side, side].
+    pub fn forward(&self, view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
+        let want = [self.channels, self.side, self.side];
+        for (what, m) in [("view", view_map), ("goal", goal_map)] {
+            if m.dims().len() != 4 || m.dims()[1..] != want {
+                bail!(
+                    "the goal locator compares [N, {}, {}, {}] maps; the {what} map is {:?}",
+                    want[0],
+                    want[1],
+                    want[2],
+                    m.dims()
+                )
+            }
+        }
+        let cost = cost_volume(view_map, goal_map)?;
+        let mut x = Tensor::cat(&[view_map, goal_map, &cost], 1)?;
+        for conv in &self.convs {
+            x = conv.forward(&x)?.relu()?;
+        }
+        let x = self.hidden.forward(&x.flatten_from(1)?)?.relu()?;
+        self.out.forward(&x)
+    }
+
+    /// One `Location` per row of the maps.
+    pub fn locate(&self, view_map: &Tensor, goal_map: &Tensor) -> Result<Vec<Location>> {
+        let out = self.forward(view_map, goal_map)?;
+        let facing = candle_nn::ops::sigmoid(&out.narrow(D::Minus1, 4, 1)?)?;
+        let rows: Vec<Vec<f32>> = Tensor::cat(&[out.narrow(D::Minus1, 0, 4)?, facing], 1)?
+            .to_dtype(candle_core::DType::F32)?
+            .to_vec2()?;
+        Ok(rows
+            .into_iter()
+            .map(|r| Location {
+                offset: [r[0], r[1]],
+                turn: r[2].atan2(r[3]),
+                facing: r[4],
+            })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::init::seeded_var_builder;
+    use candle_core::Device;
+    use candle_nn::VarMap;
+
+    #[test]
+    fn the_cost_volume_finds_a_shifted_map_at_its_shift() -> Result<()> {
+        let dev = Device::Cpu;
+        let g = Tensor::randn(0f32, 1.0, (1, 16, 6, 12), &dev)?;
+        // The view is the goal moved 2 cells to the right: view (y, x) = goal (y, x − 2).
+        let v = Tensor::cat(&[&g.narrow(3, 0, 2)?, &g.narrow(3, 0, 10)?], 3)?;
+        let c = cost_volume(&v, &g)?;
+        assert_eq!(c.dims(), &[1, cost_channels(), 6, 12]);
+        // dy = 0, dx = −2 is channel MAX_DY·(2·MAX_DX + 1) + MAX_DX − 2.
+        let want = MAX_DY * (2 * MAX_DX + 1) + MAX_DX - 2;
+        let best: Vec<u32> = c.narrow(3, 4, 8)?.argmax(1)?.flatten_all()?.to_vec1()?;
+        assert!(best.iter().all(|&b| b as usize == want), "{best:?}");
+        let top = c
+            .narrow(1, want, 1)?
+            .narrow(3, 4, 8)?
+            .min_all()?
+            .to_scalar::<f32>()?;
+        assert!((top - COST_SCALE as f32).abs() < 1e-3, "{top}");
+        Ok(())
+    }
+
+    #[test]
+    fn locates_each_pair_and_names_a_wrong_map() -> Result<()> {
+        let dev = Device::Cpu;
+        let vm = VarMap::new();
+        let loc = GoalLocator::new(8, 16, seeded_var_builder(&vm, 3, &dev))?;
+        let v = Tensor::randn(0f32, 1.0, (3, 8, 16, 16), &dev)?;
+        let g = Tensor::randn(0f32, 1.0, (3, 8, 16, 16), &dev)?;
+        let out = loc.locate(&v, &g)?;
+        assert_eq!(out.len(), 3);
+        for l in &out {
+            assert!((0.0..=1.0).contains(&l.facing), "{l:?}");
+            assert!(l.turn.abs() <= std::f32::consts::PI);
+        }
+        // Each row depends on its own pair only.
+        let first = loc.locate(&v.narrow(0, 0, 1)?, &g.narrow(0, 0, 1)?)?;
+        assert!((first[0].offset[0] - out[0].offset[0]).abs() < 1e-4);
+        let e = loc
+            .forward(&v.narrow(1, 0, 4)?, &g)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("view map"), "{e}");
+        assert!(GoalLocator::new(8, 10, seeded_var_builder(&vm, 3, &dev)).is_err());
+        Ok(())
+    }
+}
