@@ -523,11 +523,7 @@ pub fn run_episodes_observed(
                                     .features_frames(frame, 1, res, Some(LOCATOR_MAP_BLOCK), &dev)?
                                     .map
                                     .context("f_G^I gave no map")?;
-                                let here = loc.locate(&view, &goal)?[0];
-                                let gate_from = a.moves.offset_gate_from;
-                                Ok(gate_from
-                                    .is_none_or(|from| here.facing >= from)
-                                    .then_some(here.offset))
+                                Ok(loc.gated_offset(&view, &goal, a.moves.offset_gate_from)?)
                             };
                             let recent = &reach_recent[i];
                             let last_p = recent.len().checked_sub(2).map(|k| recent[k]);

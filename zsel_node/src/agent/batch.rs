@@ -367,8 +367,7 @@ impl BatchAgent {
             )?
             .map
             .context("f_G^I gave no map")?;
-        let here = locator.locate(&view, goal_map)?[0];
-        Ok((gate_from.is_none_or(|from| here.facing >= from)).then_some(here.offset))
+        Ok(locator.gated_offset(&view, goal_map, gate_from)?)
     }
 
     /// The decoding in use.

@@ -43,7 +43,11 @@ pub const fn cost_channels() -> usize {
 /// of the view's cell with the goal's cell (y + dy, x + dx) (0 outside the map) →
 /// [N, `cost_channels()`, H, W].
 pub fn cost_volume(view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
+    // Centred per channel first: the maps are ReLU outputs, and uncentred every cell is like
+    // every other (and most like the one at the same place in the other view, whatever the
+    // turn: floors are low and ceilings high in every view).
     let unit = |m: &Tensor| -> Result<Tensor> {
+        let m = m.broadcast_sub(&m.mean_keepdim(3)?.mean_keepdim(2)?)?;
         m.broadcast_div(&(m.sqr()?.sum_keepdim(1)?.sqrt()? + 1e-6)?)
     };
     let (v, g) = (unit(view_map)?, unit(goal_map)?);
@@ -140,6 +144,22 @@ impl GoalLocator {
         self.out.forward(&x)
     }
 
+    /// The offset of a single view and goal (maps [1, C, side, side]), None where its facing
+    /// probability is below `gate_from` (kept without a threshold): what the decoding walks by.
+    pub fn gated_offset(
+        &self,
+        view_map: &Tensor,
+        goal_map: &Tensor,
+        gate_from: Option<f32>,
+    ) -> Result<Option<[f32; 2]>> {
+        let Some(here) = self.locate(view_map, goal_map)?.first().copied() else {
+            bail!("the goal locator was given no view")
+        };
+        Ok(gate_from
+            .is_none_or(|from| here.facing >= from)
+            .then_some(here.offset))
+    }
+
     /// One `Location` per row of the maps.
     pub fn locate(&self, view_map: &Tensor, goal_map: &Tensor) -> Result<Vec<Location>> {
         let out = self.forward(view_map, goal_map)?;
@@ -182,7 +202,8 @@ mod tests {
             .narrow(3, 4, 8)?
             .min_all()?
             .to_scalar::<f32>()?;
-        assert!((top - COST_SCALE as f32).abs() < 1e-3, "{top}");
+        // Nearly 1 (×scale): centring each map on its own mean moves the cosines a little.
+        assert!((top - COST_SCALE as f32).abs() < 0.05, "{top}");
         Ok(())
     }
 
@@ -207,6 +228,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("view map"), "{e}");
+        let (v0, g0) = (v.narrow(0, 0, 1)?, g.narrow(0, 0, 1)?);
+        assert_eq!(loc.gated_offset(&v0, &g0, None)?, Some(first[0].offset));
+        assert_eq!(
+            loc.gated_offset(&v0, &g0, Some(0.0))?,
+            Some(first[0].offset)
+        );
+        assert_eq!(loc.gated_offset(&v0, &g0, Some(1.01))?, None);
         assert!(GoalLocator::new(8, 10, seeded_var_builder(&vm, 3, &dev)).is_err());
         Ok(())
     }
