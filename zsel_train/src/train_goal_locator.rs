@@ -23,8 +23,9 @@ use serde::Serialize;
 use zsel_msgs::GoalModality;
 use zsel_node::goal::ReachView;
 use zsel_node::model_files::{save_vars, Model};
+use zsel_node::nn::goal_locator::{pair_feature_count, pair_features};
 use zsel_node::nn::init::seeded_var_builder;
-use zsel_node::nn::{GoalLocator, Kernels, LOCATOR_MAP_BLOCK};
+use zsel_node::nn::{GoalLocator, Kernels, Location, LOCATOR_MAP_BLOCK};
 use zsel_sim_bridge::scene::{wrap_angle, SimRng};
 
 use crate::embed::{goal_features, ViewEncoder};
@@ -102,15 +103,13 @@ enum ViewKind {
     Far,
 }
 
-/// One house-set's views: maps, goals, truths.
+/// One house-set's views: the locator's features of each (view, goal) pair, truths.
 struct LocatorViews {
-    /// Floats per map (C·side·side).
-    map_len: usize,
+    /// Floats per pair (`pair_feature_count`).
+    feature_len: usize,
     channels: usize,
     side: usize,
-    goal_maps: Vec<f32>,
-    view_maps: Vec<f32>,
-    goal_of: Vec<u32>,
+    features: Vec<f32>,
     offsets: Vec<[f32; 2]>,
     /// View heading − goal heading (radians).
     turns: Vec<f32>,
@@ -121,25 +120,18 @@ struct LocatorViews {
 
 impl LocatorViews {
     fn len(&self) -> usize {
-        self.goal_of.len()
+        self.offsets.len()
     }
 
-    /// View and goal maps of views `idx`, [n, C, side, side] each.
-    fn maps(&self, idx: &[u32], dev: &Device) -> Result<(Tensor, Tensor)> {
-        let (n, k) = (idx.len(), self.map_len);
-        let mut v = Vec::with_capacity(n * k);
-        let mut g = Vec::with_capacity(n * k);
+    /// The features of pairs `idx`, [n, F].
+    fn features(&self, idx: &[u32], dev: &Device) -> Result<Tensor> {
+        let k = self.feature_len;
+        let mut f = Vec::with_capacity(idx.len() * k);
         for &i in idx {
             let i = i as usize;
-            v.extend_from_slice(&self.view_maps[i * k..(i + 1) * k]);
-            let j = self.goal_of[i] as usize;
-            g.extend_from_slice(&self.goal_maps[j * k..(j + 1) * k]);
+            f.extend_from_slice(&self.features[i * k..(i + 1) * k]);
         }
-        let shape = (n, self.channels, self.side, self.side);
-        Ok((
-            Tensor::from_vec(v, shape, dev)?,
-            Tensor::from_vec(g, shape, dev)?,
-        ))
+        Ok(Tensor::from_vec(f, (idx.len(), k), dev)?)
     }
 
     /// Whether view `i` trains the offsets and the turn.
@@ -204,12 +196,10 @@ fn locator_views(
             None => {
                 let (_, c, s, _) = goal_maps.dims4()?;
                 out.insert(LocatorViews {
-                    map_len: c * s * s,
+                    feature_len: pair_feature_count(c, s),
                     channels: c,
                     side: s,
-                    goal_maps: Vec::new(),
-                    view_maps: Vec::new(),
-                    goal_of: Vec::new(),
+                    features: Vec::new(),
                     offsets: Vec::new(),
                     turns: Vec::new(),
                     facing: Vec::new(),
@@ -218,15 +208,20 @@ fn locator_views(
                 })
             }
         };
-        let base = (o.goal_maps.len() / o.map_len) as u32;
-        let flat = |t: &Tensor| -> Result<Vec<f32>> {
-            Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?)
-        };
-        o.goal_maps.extend(flat(&goal_maps)?);
-        o.view_maps.extend(flat(&view_maps)?);
+        let of: Vec<u32> = views.iter().map(|(g, _, _)| *g as u32).collect();
+        let of = Tensor::from_vec(of, views.len(), &Device::Cpu)?;
+        let goal_maps = goal_maps.index_select(&of, 0)?;
+        for from in (0..views.len()).step_by(256) {
+            let len = 256.min(views.len() - from);
+            let f = pair_features(
+                &view_maps.narrow(0, from, len)?,
+                &goal_maps.narrow(0, from, len)?,
+            )?;
+            o.features
+                .extend(f.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?);
+        }
         for (g, p, kind) in &views {
             let goal = goals[*g];
-            o.goal_of.push(base + *g as u32);
             o.offsets.push(goal_offset(goal, *p));
             o.turns.push(wrap_angle(p.heading - goal.heading));
             o.facing.push(gate_label(goal, *p));
@@ -276,15 +271,10 @@ fn score(
 ) -> Result<LocatorScore> {
     let mut locs = Vec::with_capacity(idx.len());
     let mut logits = Vec::with_capacity(idx.len());
-    for chunk in idx.chunks(512) {
-        let (v, g) = data.maps(chunk, dev)?;
-        locs.extend(net.locate(&v, &g)?);
-        logits.extend(
-            net.forward(&v, &g)?
-                .narrow(1, 4, 1)?
-                .flatten_all()?
-                .to_vec1::<f32>()?,
-        );
+    for chunk in idx.chunks(2048) {
+        let z = net.forward_features(&data.features(chunk, dev)?)?;
+        locs.extend(Location::of_outputs(&z)?);
+        logits.extend(z.narrow(1, 4, 1)?.flatten_all()?.to_vec1::<f32>()?);
     }
     let pick = |keep: &dyn Fn(usize) -> bool| -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
         idx.iter()
@@ -417,8 +407,12 @@ pub fn run_train_goal_locator(
             opt.set_learning_rate(
                 settings.lr * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())),
             );
-            let (v, g) = data.maps(b, &dev)?;
-            let l = loss(&net.forward(&v, &g)?, &data, b, &dev)?;
+            let l = loss(
+                &net.forward_features(&data.features(b, &dev)?)?,
+                &data,
+                b,
+                &dev,
+            )?;
             opt.backward_step(&l)?;
             total += l.to_scalar::<f32>()? as f64 * b.len() as f64;
             step += 1;

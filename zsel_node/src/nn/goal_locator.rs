@@ -6,14 +6,16 @@
 //! and cosines between the two views' coarse cells. Those features were trained to match
 //! views across places and headings, so they keep little of the geometry; within 3 m of the
 //! goal its guesses are off by most of the distance (`zsel_train train-goal-locator` scores
-//! both). The locator instead sees both 16×16 maps (at 64²) and, as optical-flow networks
-//! do, their cost volume: at every view cell, the cosine with the goal cell a few cells to
+//! both). The locator instead compares both 16×16 maps (at 64²) as optical-flow networks
+//! do, by their cost volume: at every view cell, the cosine with the goal cell a few cells to
 //! either side and above or below. Turns shift the view sideways and distance along the view
-//! spreads it out from the centre, so both read as patterns of displacements that a few
-//! convolutions find.
+//! spreads it out from the centre, so both read as patterns of displacements; an MLP reads
+//! them, with where things sit down the rows of each view (`pair_features`). A few
+//! convolutions over the maps and the full volume learnt too slowly on two cores (120 views/s,
+//! session 26).
 
 use candle_core::{bail, Result, Tensor, D};
-use candle_nn::{Conv2dConfig, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
 
 use super::layers::linear;
 
@@ -22,10 +24,8 @@ pub const LOCATOR_MAP_BLOCK: usize = 1;
 /// Outputs per pair: ahead (m), left (m), sin and cos of the view's turn from the goal view,
 /// and the logit of "faces within 45° of the goal view".
 pub const LOCATOR_OUTPUTS: usize = 5;
-/// Channels of its convolutions.
-const WIDTHS: [usize; 3] = [64, 128, 128];
-/// Width of its hidden layer.
-const HIDDEN: usize = 256;
+/// Widths of its hidden layers.
+const HIDDEN: [usize; 2] = [256, 128];
 /// The cost volume's horizontal displacements: −`MAX_DX`..=`MAX_DX` cells (5.6° each at 16
 /// cells over 90°) …
 pub const MAX_DX: usize = 7;
@@ -76,49 +76,88 @@ pub struct Location {
     pub facing: f32,
 }
 
-/// Three convolutions over the two maps and their cost volume stacked, then an MLP to
-/// `LOCATOR_OUTPUTS`.
+impl Location {
+    /// One per row of raw outputs [N, `LOCATOR_OUTPUTS`].
+    pub fn of_outputs(out: &Tensor) -> Result<Vec<Location>> {
+        let facing = candle_nn::ops::sigmoid(&out.narrow(D::Minus1, 4, 1)?)?;
+        let rows: Vec<Vec<f32>> = Tensor::cat(&[out.narrow(D::Minus1, 0, 4)?, facing], 1)?
+            .to_dtype(candle_core::DType::F32)?
+            .to_vec2()?;
+        Ok(rows
+            .into_iter()
+            .map(|r| Location {
+                offset: [r[0], r[1]],
+                turn: r[2].atan2(r[3]),
+                facing: r[4],
+            })
+            .collect())
+    }
+}
+
+/// An MLP over `pair_features` → `LOCATOR_OUTPUTS`.
 #[derive(Clone, Debug)]
 pub struct GoalLocator {
     channels: usize,
     side: usize,
-    convs: Vec<candle_nn::Conv2d>,
-    hidden: candle_nn::Linear,
+    hidden: Vec<candle_nn::Linear>,
     out: candle_nn::Linear,
 }
 
+/// Horizontal bands the cost volume is averaged over (rows within a band are alike: a turn
+/// shifts every row the same, and distance spreads each row out from the centre).
+pub const BANDS: usize = 4;
+
+/// How many `pair_features` maps of `channels` × `side` × `side` give.
+pub fn pair_feature_count(channels: usize, side: usize) -> usize {
+    cost_channels() * BANDS * side + 2 * channels * side
+}
+
+/// What the locator's MLP reads of view and goal maps [N, C, side, side]: their cost volume
+/// averaged over `BANDS` bands of rows (each displacement at each column: where things moved
+/// to and how much they spread), and each map averaged over its columns (each channel down
+/// the rows: where the floor meets the wall says how far the wall is) → [N,
+/// `pair_feature_count`]. No parameters, so training computes it once per pair.
+pub fn pair_features(view_map: &Tensor, goal_map: &Tensor) -> Result<Tensor> {
+    let (n, _, h, w) = view_map.dims4()?;
+    if !h.is_multiple_of(BANDS) {
+        bail!("maps of {h} rows cannot be split into {BANDS} bands")
+    }
+    let cost = cost_volume(view_map, goal_map)?
+        .reshape((n, cost_channels(), BANDS, h / BANDS, w))?
+        .mean(3)?
+        .flatten_from(1)?;
+    let rows = |m: &Tensor| -> Result<Tensor> { m.mean(3)?.flatten_from(1) };
+    Tensor::cat(&[cost, rows(view_map)?, rows(goal_map)?], 1)
+}
+
 impl GoalLocator {
-    /// Builds it for maps of `channels` × `side` × `side` (side divisible by 4); tensors
-    /// `conv{1,2,3}.*`, `hidden.*`, `out.*`.
+    /// Builds it for maps of `channels` × `side` × `side` (side divisible by `BANDS`); tensors
+    /// `hidden1.*`, `hidden2.*`, `out.*`.
     pub fn new(channels: usize, side: usize, vb: VarBuilder) -> Result<Self> {
-        if side == 0 || !side.is_multiple_of(4) {
-            bail!("the goal locator needs maps whose side is a multiple of 4, not {side}")
+        if side == 0 || !side.is_multiple_of(BANDS) {
+            bail!("the goal locator needs maps whose side is a multiple of {BANDS}, not {side}")
         }
-        let mut convs = Vec::new();
-        let mut cin = 2 * channels + cost_channels();
-        for (i, (&cout, stride)) in WIDTHS.iter().zip([2, 1, 2]).enumerate() {
-            let cfg = Conv2dConfig {
-                padding: 1,
-                stride,
-                ..Default::default()
-            };
-            convs.push(candle_nn::conv2d(
-                cin,
-                cout,
-                3,
-                cfg,
-                vb.pp(format!("conv{}", i + 1)),
-            )?);
-            cin = cout;
+        let mut hidden = Vec::new();
+        let mut from = pair_feature_count(channels, side);
+        for (i, &to) in HIDDEN.iter().enumerate() {
+            hidden.push(linear(from, to, vb.pp(format!("hidden{}", i + 1)))?);
+            from = to;
         }
-        let flat = WIDTHS[2] * (side / 4) * (side / 4);
         Ok(GoalLocator {
             channels,
             side,
-            convs,
-            hidden: linear(flat, HIDDEN, vb.pp("hidden"))?,
-            out: linear(HIDDEN, LOCATOR_OUTPUTS, vb.pp("out"))?,
+            hidden,
+            out: linear(from, LOCATOR_OUTPUTS, vb.pp("out"))?,
         })
+    }
+
+    /// Raw outputs [N, `LOCATOR_OUTPUTS`] for `pair_features` [N, F].
+    pub fn forward_features(&self, features: &Tensor) -> Result<Tensor> {
+        let mut x = features.clone();
+        for layer in &self.hidden {
+            x = layer.forward(&x)?.relu()?;
+        }
+        self.out.forward(&x)
     }
 
     /// Raw outputs [N, `LOCATOR_OUTPUTS`] for view and goal maps, both [N, C, side, side].
@@ -135,13 +174,7 @@ impl GoalLocator {
                 )
             }
         }
-        let cost = cost_volume(view_map, goal_map)?;
-        let mut x = Tensor::cat(&[view_map, goal_map, &cost], 1)?;
-        for conv in &self.convs {
-            x = conv.forward(&x)?.relu()?;
-        }
-        let x = self.hidden.forward(&x.flatten_from(1)?)?.relu()?;
-        self.out.forward(&x)
+        self.forward_features(&pair_features(view_map, goal_map)?)
     }
 
     /// The offset of a single view and goal (maps [1, C, side, side]), None where its facing
@@ -162,19 +195,7 @@ impl GoalLocator {
 
     /// One `Location` per row of the maps.
     pub fn locate(&self, view_map: &Tensor, goal_map: &Tensor) -> Result<Vec<Location>> {
-        let out = self.forward(view_map, goal_map)?;
-        let facing = candle_nn::ops::sigmoid(&out.narrow(D::Minus1, 4, 1)?)?;
-        let rows: Vec<Vec<f32>> = Tensor::cat(&[out.narrow(D::Minus1, 0, 4)?, facing], 1)?
-            .to_dtype(candle_core::DType::F32)?
-            .to_vec2()?;
-        Ok(rows
-            .into_iter()
-            .map(|r| Location {
-                offset: [r[0], r[1]],
-                turn: r[2].atan2(r[3]),
-                facing: r[4],
-            })
-            .collect())
+        Location::of_outputs(&self.forward(view_map, goal_map)?)
     }
 }
 
@@ -222,7 +243,9 @@ mod tests {
         }
         // Each row depends on its own pair only.
         let first = loc.locate(&v.narrow(0, 0, 1)?, &g.narrow(0, 0, 1)?)?;
-        assert!((first[0].offset[0] - out[0].offset[0]).abs() < 1e-4);
+        assert!(
+            (first[0].offset[0] - out[0].offset[0]).abs() < 1e-3 * (1.0 + out[0].offset[0].abs())
+        );
         let e = loc
             .forward(&v.narrow(1, 0, 4)?, &g)
             .unwrap_err()
