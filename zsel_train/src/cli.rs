@@ -259,31 +259,8 @@ pub enum Command {
         /// The model folder (its f_G^I; the locator is written into it).
         #[arg(long, default_value = "models/zsel-default")]
         model: PathBuf,
-        /// Training houses: the first N of the train split (the last fifth are held out).
-        #[arg(long, default_value_t = 400)]
-        houses: usize,
-        /// Goal poses per house.
-        #[arg(long, default_value_t = 40)]
-        goals_per_house: usize,
-        /// Views per goal pose within 3 m of it, at any heading.
-        #[arg(long, default_value_t = 6)]
-        near_views: usize,
-        /// Views per goal pose that see the goal position from 1–4.5 m.
-        #[arg(long, default_value_t = 2)]
-        sighted_views: usize,
-        /// Views per goal pose anywhere in the house (negatives for "faces the goal view's
-        /// way" where the reach head fires far from the goal).
-        #[arg(long, default_value_t = 1)]
-        far_views: usize,
-        /// Passes over the training views.
-        #[arg(long, default_value_t = 8)]
-        epochs: usize,
-        /// AdamW learning rate (cosine-annealed to a tenth).
-        #[arg(long, default_value_t = 1e-3)]
-        lr: f64,
-        /// Views per step.
-        #[arg(long, default_value_t = 64)]
-        batch: usize,
+        #[command(flatten)]
+        settings: crate::train_goal_locator::GoalLocatorTraining,
     },
     /// Copy the run's current model into a model folder with manifest and provenance.
     Export {

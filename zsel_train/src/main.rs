@@ -70,30 +70,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             },
             kernels,
         ),
-        Command::TrainGoalLocator {
-            model,
-            houses,
-            goals_per_house,
-            near_views,
-            sighted_views,
-            far_views,
-            epochs,
-            lr,
-            batch,
-        } => train_goal_locator::run_train_goal_locator(
-            &model,
-            &train_goal_locator::GoalLocatorTraining {
-                houses,
-                goals_per_house,
-                near_views,
-                sighted_views,
-                far_views,
-                epochs,
-                lr,
-                batch,
-            },
-            kernels,
-        ),
+        Command::TrainGoalLocator { model, settings } => {
+            train_goal_locator::run_train_goal_locator(&model, &settings, kernels)
+        }
         Command::Export {
             run_dir,
             out,

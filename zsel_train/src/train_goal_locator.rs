@@ -45,26 +45,34 @@ pub const TRAIN_TURN_DEG: f32 = 75.0;
 /// Weight of the turn's loss beside the offsets'.
 const TURN_WEIGHT: f64 = 0.5;
 
-/// How to fit the locator.
-#[derive(Clone, Debug, Serialize)]
+/// How to fit the locator (also `train-goal-locator`'s options).
+#[derive(Clone, Debug, Serialize, clap::Args)]
 pub struct GoalLocatorTraining {
     /// Training houses: the first N of the train split (the last fifth are held out).
+    #[arg(long, default_value_t = 400)]
     pub houses: usize,
     /// Goal poses per house.
+    #[arg(long, default_value_t = 40)]
     pub goals_per_house: usize,
-    /// Views per goal pose within 3 m at any heading.
+    /// Views per goal pose within 3 m of it, at any heading.
+    #[arg(long, default_value_t = 6)]
     pub near_views: usize,
     /// Views per goal pose that see the goal position from 1–4.5 m.
+    #[arg(long, default_value_t = 2)]
     pub sighted_views: usize,
     /// Views per goal pose anywhere in the house: "faces the goal view's way" negatives
     /// (mostly) from where the reach head fires far from the goal; they train no offsets.
+    #[arg(long, default_value_t = 1)]
     #[serde(default)]
     pub far_views: usize,
     /// Passes over the training views.
+    #[arg(long, default_value_t = 20)]
     pub epochs: usize,
     /// AdamW learning rate (cosine-annealed to a tenth).
+    #[arg(long, default_value_t = 1e-3)]
     pub lr: f64,
     /// Views per AdamW step.
+    #[arg(long, default_value_t = 256)]
     pub batch: usize,
 }
 
