@@ -5,14 +5,15 @@
 //! The goal-offset head regresses the offsets from what the reach head compares: embeddings
 //! and cosines between the two views' coarse cells. Those features were trained to match
 //! views across places and headings, so they keep little of the geometry; within 3 m of the
-//! goal its guesses are off by most of the distance (`zsel_train train-goal-locator` scores
-//! both). The locator instead compares both 16×16 maps (at 64²) as optical-flow networks
+//! goal its guesses are off by most of the distance (`train-goal-offset` and
+//! `train-goal-locator` score them on the same kind of held-out views). The locator instead compares both 16×16 maps (at 64²) as optical-flow networks
 //! do, by their cost volume: at every view cell, the cosine with the goal cell a few cells to
 //! either side and above or below. Turns shift the view sideways and distance along the view
 //! spreads it out from the centre, so both read as patterns of displacements; an MLP reads
 //! them, with where things sit down the rows of each view (`pair_features`). A few
 //! convolutions over the maps and the full volume learnt too slowly on two cores (120 views/s,
-//! session 26).
+//! session 26). Trained so far, it places the goal no better than the head (a median 1.54 m
+//! off at 1.94 m): f_G^I's maps keep what stays the same when the camera moves.
 
 use candle_core::{bail, Result, Tensor, D};
 use candle_nn::{Module, VarBuilder};
