@@ -248,7 +248,9 @@ pub enum Command {
         #[arg(long, default_value_t = 0)]
         gate_views: usize,
         /// Correlate this backbone block's maps (the second is 8×8 at 64²) instead of the
-        /// image reach head's.
+        /// image reach head's. The decoding feeds the head the reach head's features, so a
+        /// head on another block is only scored (`goal_offset_image_scored_only.json`); the
+        /// model is left as it was.
         #[arg(long)]
         map_block: Option<usize>,
     },

@@ -620,9 +620,21 @@ pub fn run_train_goal_offset(
         sided.len(),
         100.0 * side_right
     ));
-    // Both regressors' variables were made in `vm`, each fit trained only its own.
-    save_vars(&vm, &model_dir.join(GOAL_OFFSET_FILE), manifest.storage)?;
-    manifest.write(model_dir)?;
+    // The decoding feeds a goal-offset head the features its reach head compared, so a head
+    // on another block's maps is scored, not written into the model.
+    let reach_grid = model.manifest.reach_map_grid(GoalModality::Image);
+    let report_name = if grid == reach_grid {
+        // Both regressors' variables were made in `vm`, each fit trained only its own.
+        save_vars(&vm, &model_dir.join(GOAL_OFFSET_FILE), manifest.storage)?;
+        manifest.write(model_dir)?;
+        GOAL_OFFSET_FILE.to_string()
+    } else {
+        log(&format!(
+            "a head on {grid:?} maps is scored only: the decoding feeds goal-offset heads the \
+             image reach head's features ({reach_grid:?}); the model is unchanged"
+        ));
+        GOAL_OFFSET_FILE.replace(".safetensors", "_scored_only.safetensors")
+    };
     let [ahead, left]: [AxisScore; 2] = scores.try_into().expect("two axes");
     let report = GoalOffsetReport {
         settings: settings.clone(),
@@ -637,7 +649,7 @@ pub fn run_train_goal_offset(
         data_seconds,
         train_seconds,
     };
-    write_report(model_dir, GOAL_OFFSET_FILE, &report)
+    write_report(model_dir, &report_name, &report)
 }
 
 #[cfg(test)]
@@ -793,6 +805,16 @@ mod tests {
         assert!(report["gate"]["accuracy"].is_number(), "{report}");
         assert!(loaded.manifest.goal_offset_gated.contains("image"));
         assert!(loaded.goal_offset_heads[&GoalModality::Image].net.gated());
+        // A head on another block's maps is scored only: the model keeps the head it had.
+        let head_before = std::fs::read(dir.join(GOAL_OFFSET_FILE))?;
+        let other_block = GoalOffsetTraining {
+            map_block: Some(2),
+            ..settings
+        };
+        run_train_goal_offset(&dir, &other_block, Kernels::Stock)?;
+        assert!(dir.join("goal_offset_image_scored_only.json").exists());
+        assert_eq!(std::fs::read(dir.join(GOAL_OFFSET_FILE))?, head_before);
+        Model::load(&dir, Kernels::Stock, &dev)?;
         std::fs::remove_dir_all(&dir)?;
         Ok(())
     }
