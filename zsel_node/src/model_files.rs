@@ -452,10 +452,7 @@ impl Manifest {
 
     /// The modalities with a goal-offset head.
     pub fn goal_offset_head_modalities(&self) -> Vec<GoalModality> {
-        self.goal_offset_head_by_modality
-            .keys()
-            .filter_map(|k| GoalModality::parse(k).ok())
-            .collect()
+        modalities_of(&self.goal_offset_head_by_modality)
     }
 
     /// The goal locator file of `modality`'s goals, if it has one.
@@ -465,19 +462,18 @@ impl Manifest {
 
     /// The modalities with a goal locator.
     pub fn goal_locator_modalities(&self) -> Vec<GoalModality> {
-        self.goal_locator_by_modality
-            .keys()
-            .filter_map(|k| GoalModality::parse(k).ok())
-            .collect()
+        modalities_of(&self.goal_locator_by_modality)
     }
 
     /// The [channels, side] of the maps a goal locator compares (`LOCATOR_MAP_BLOCK`'s).
     pub fn locator_map_shape(&self) -> [usize; 2] {
         let b = LOCATOR_MAP_BLOCK;
-        [
-            self.architecture.base_planes << (b - 1),
-            self.architecture.resolution >> (b + 1),
-        ]
+        [self.architecture.base_planes << (b - 1), self.map_side(b)]
+    }
+
+    /// The side of backbone block `block`'s map: resolution / 2^(block+1).
+    fn map_side(&self, block: usize) -> usize {
+        self.architecture.resolution >> (block + 1)
     }
 
     /// How the reach head of `modality`'s goals sees the view.
@@ -485,8 +481,7 @@ impl Manifest {
         for_modality(&self.reach_view_by_modality, modality).map_or(ReachView::Image, |v| *v)
     }
 
-    /// The map the reach head of `modality` correlates (None: it sees no maps): block b's
-    /// map is resolution/2^(b+1) on a side.
+    /// The map the reach head of `modality` correlates (None: it sees no maps).
     pub fn reach_map_grid(&self, modality: GoalModality) -> Option<MapGrid> {
         let sees = |k: &String| GoalModality::parse(k).ok() == Some(modality);
         if !self.reach_head_sees_maps.iter().any(sees) {
@@ -496,13 +491,13 @@ impl Manifest {
             .map_or(DEFAULT_MAP_BLOCK, |b| *b);
         Some(MapGrid {
             block,
-            cells: (self.architecture.resolution >> (block + 1)).pow(2),
+            cells: self.map_side(block).pow(2),
         })
     }
 
     /// The grid of backbone block `block`'s map at this architecture's resolution.
     pub fn map_grid(&self, block: usize) -> Result<MapGrid> {
-        let side = self.architecture.resolution >> (block + 1);
+        let side = self.map_side(block);
         if block == 0 || side == 0 {
             bail!(
                 "block {block} has no map at resolution {}",
@@ -517,10 +512,7 @@ impl Manifest {
 
     /// The modalities with a reach head of their own.
     pub fn reach_head_modalities(&self) -> Vec<GoalModality> {
-        self.reach_head_by_modality
-            .keys()
-            .filter_map(|k| GoalModality::parse(k).ok())
-            .collect()
+        modalities_of(&self.reach_head_by_modality)
     }
 
     /// The modalities the model has encoders for.
@@ -530,6 +522,14 @@ impl Manifest {
             .filter_map(|k| GoalModality::parse(k).ok())
             .collect()
     }
+}
+
+/// The modalities a by-modality table names (names `check` refuses are skipped).
+fn modalities_of<V>(by_modality: &BTreeMap<String, V>) -> Vec<GoalModality> {
+    by_modality
+        .keys()
+        .filter_map(|k| GoalModality::parse(k).ok())
+        .collect()
 }
 
 /// A network with the variables it is made of: train with `vars.all_vars()`, save with

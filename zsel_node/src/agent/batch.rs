@@ -342,7 +342,8 @@ impl BatchAgent {
     }
 
     /// Where `locator` puts episode `row`'s goal from its view in `pixels`; None where its
-    /// facing probability is below `gate_from`.
+    /// facing probability is below `gate_from`. It costs one more f_G^I pass over that one
+    /// view (the reach head's stops at another block), only on steps that ask for a guess.
     fn locate(
         &self,
         locator: &GoalLocator,
